@@ -1,0 +1,135 @@
+"""The paper's 65 audio features per 10 ms frame, and its 24-frame context window.
+
+Per frame (python_speech_features 0.6 conventions, which the original VisemeNet release used):
+  [0:13]  MFCC 13 (26 mel filters, DCT-II ortho, lifter 22; c0 replaced by log frame energy)
+  [13:39] log mel filterbank energies, 26 filters
+  [39:65] spectral subband centroids (Hz), 26 filters
+Signal: 16 kHz mono, pre-emphasis 0.97 over the whole signal, rectangular 25 ms windows
+(400 samples) every 10 ms (160 samples), FFT 512, power spectrum |X|^2 / 512.
+
+Timing: frame t covers pre-emphasised samples [160 t, 160 t + 400) (zero-padded past the end), i.e.
+seconds [0.01 t, 0.01 t + 0.025); its centre is at 0.01 t + 0.0125 s. A clip of n samples has
+1 + ceil((n - 400) / 160) frames (1 when n <= 400). Dense animation frame t is at time 0.01 t.
+
+Unlike the original release we always resample to 16 kHz first (at 44.1 kHz the release truncated
+1103-sample windows to the 512-point FFT).
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from .audio import SAMPLE_RATE
+
+WIN = 400          # samples per window (25 ms at 16 kHz)
+HOP = 160          # samples per hop (10 ms)
+NFFT = 512
+N_FILT = 26
+N_CEP = 13
+PREEMPH = 0.97
+LIFTER = 22
+N_FEAT = N_CEP + 2 * N_FILT          # 65
+CONTEXT_BEFORE, CONTEXT_AFTER = 12, 11
+CONTEXT = CONTEXT_BEFORE + 1 + CONTEXT_AFTER   # 24 frames
+N_WINDOWED = N_FEAT * CONTEXT                  # 1560
+_EPS = np.finfo(float).eps
+_BLOCK = 8192      # frames per FFT block: bounds memory on long clips
+
+
+def n_frames(n_samples: int) -> int:
+    """Number of feature frames for n_samples at 16 kHz."""
+    if n_samples <= WIN:
+        return 1
+    return 1 + int(np.ceil((n_samples - WIN) / HOP))
+
+
+def frame_span(t: int) -> tuple:
+    """(first, last+1) sample index that frame t covers."""
+    return HOP * t, HOP * t + WIN
+
+
+@lru_cache(maxsize=4)
+def mel_filterbank(n_filt: int = N_FILT, nfft: int = NFFT, rate: int = SAMPLE_RATE) -> np.ndarray:
+    """Triangular mel filters (n_filt, nfft//2+1), python_speech_features' bin rounding."""
+    hz2mel = lambda hz: 2595 * np.log10(1 + hz / 700.0)
+    mel2hz = lambda mel: 700 * (10 ** (mel / 2595.0) - 1)
+    mel = np.linspace(hz2mel(0), hz2mel(rate / 2), n_filt + 2)
+    bins = np.floor((nfft + 1) * mel2hz(mel) / rate)
+    fb = np.zeros((n_filt, nfft // 2 + 1))
+    for j in range(n_filt):
+        a, b, c = int(bins[j]), int(bins[j + 1]), int(bins[j + 2])
+        i = np.arange(a, b)
+        fb[j, a:b] = (i - bins[j]) / (bins[j + 1] - bins[j])
+        i = np.arange(b, c)
+        fb[j, b:c] = (bins[j + 2] - i) / (bins[j + 2] - bins[j + 1])
+    return fb
+
+
+@lru_cache(maxsize=2)
+def _dct_lifter_matrix(n_in: int = N_FILT, n_out: int = N_CEP, lifter: int = LIFTER) -> np.ndarray:
+    """DCT-II (orthonormal) followed by the sinusoidal lifter, as one (n_in, n_out) matrix."""
+    n = np.arange(n_in)
+    k = np.arange(n_out)
+    m = np.cos(np.pi * np.outer(2 * n + 1, k) / (2 * n_in)) * np.sqrt(2.0 / n_in)
+    m[:, 0] *= np.sqrt(0.5)
+    lift = 1 + (lifter / 2.0) * np.sin(np.pi * k / lifter)
+    return m * lift[None, :]
+
+
+def _rfft_power(frames: np.ndarray) -> np.ndarray:
+    try:  # scipy's pocketfft keeps float32 (faster); Blender has no scipy, numpy is the fallback
+        from scipy.fft import rfft
+        spec = rfft(frames, NFFT, axis=1, workers=1)
+    except ImportError:
+        spec = np.fft.rfft(frames, NFFT, axis=1)
+    return (spec.real ** 2 + spec.imag ** 2) * (1.0 / NFFT)
+
+
+def compute(samples: np.ndarray, rate: int = SAMPLE_RATE) -> np.ndarray:
+    """65 features per 10 ms frame: float32 (n_frames, 65). `samples`: mono float at 16 kHz."""
+    if rate != SAMPLE_RATE:
+        raise ValueError(f"features need {SAMPLE_RATE} Hz audio, got {rate} Hz: resample first")
+    x = np.asarray(samples, dtype=np.float32)
+    T = n_frames(len(x))
+    pad = (T - 1) * HOP + WIN
+    sig = np.zeros(pad, np.float32)
+    sig[0] = x[0] if len(x) else 0.0
+    sig[1:len(x)] = x[1:] - PREEMPH * x[:-1]
+    fb = mel_filterbank().astype(np.float32)
+    freqs = np.linspace(1, SAMPLE_RATE / 2, NFFT // 2 + 1).astype(np.float32)
+    fb_r = (fb * freqs[None, :])
+    dctm = _dct_lifter_matrix()
+    out = np.empty((T, N_FEAT), np.float32)
+    view = np.lib.stride_tricks.sliding_window_view(sig, WIN)[::HOP]
+    for s in range(0, T, _BLOCK):
+        frames = view[s:s + _BLOCK]
+        p = _rfft_power(frames).astype(np.float32)
+        energy = p.sum(axis=1, dtype=np.float64)
+        energy = np.where(energy == 0, _EPS, energy)
+        fe = p @ fb.T
+        fe64 = np.where(fe == 0, _EPS, fe).astype(np.float64)
+        logfe = np.log(fe64)
+        mf = logfe @ dctm
+        mf[:, 0] = np.log(energy)
+        # SSC: python_speech_features replaces zero power bins by eps before both sums
+        pz = np.where(p == 0, np.float32(_EPS), p)
+        ssc = (pz @ fb_r.T).astype(np.float64) / (pz @ fb.T).astype(np.float64)
+        o = out[s:s + len(frames)]
+        o[:, :N_CEP] = mf
+        o[:, N_CEP:N_CEP + N_FILT] = logfe
+        o[:, N_CEP + N_FILT:] = ssc
+    return out
+
+
+def context_window(feat: np.ndarray, before: int = CONTEXT_BEFORE, after: int = CONTEXT_AFTER) -> np.ndarray:
+    """Stack frames t-12 .. t+11 (edges replicated): (T, 65) -> (T, 24*65), oldest frame first."""
+    T, D = feat.shape
+    padded = np.concatenate([np.repeat(feat[:1], before, 0), feat, np.repeat(feat[-1:], after, 0)])
+    win = np.lib.stride_tricks.sliding_window_view(padded, (before + 1 + after, D))[:, 0]
+    return np.ascontiguousarray(win.reshape(T, (before + 1 + after) * D))
+
+
+def frame_times(n: int) -> np.ndarray:
+    """Time in seconds of dense frame t (= 0.01 t, the start of its analysis window)."""
+    return np.arange(n) / 100.0
