@@ -1,0 +1,193 @@
+"""espeak-ng through its C library (ctypes): audio plus exact phoneme start times.
+
+The library reports a PHONEME event per phone with `audio_position` (ms from the start of the
+synthesis); a phone ends where the next one (or the audio) starts. Phone names are IPA (the
+library's espeakINITIALIZE_PHONEME_IPA option), so every language maps through schema's IPA
+table (phone_set="ipa"). Language-switch pseudo-phonemes such as "(en)" are dropped.
+
+One library instance per process (the library is global state): a module-level lock serialises
+calls in threads; corpus workers are separate processes, each with its own instance.
+"""
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import re
+import threading
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+from ..phones import Phone
+
+AUDIO_OUTPUT_SYNCHRONOUS = 0x02
+INIT_PHONEME_EVENTS = 0x0001
+INIT_PHONEME_IPA = 0x0002
+INIT_DONT_EXIT = 0x8000
+EV_LIST_TERMINATED, EV_WORD, EV_SENTENCE, EV_MARK, EV_PLAY, EV_END, EV_MSG_TERMINATED, EV_PHONEME = range(8)
+PARAM_RATE, PARAM_VOLUME, PARAM_PITCH, PARAM_RANGE = 1, 2, 3, 4
+CHARS_UTF8 = 1
+POS_CHARACTER = 1
+
+DEFAULT_RATE_WPM = 175       # espeak-ng's default speaking rate
+MIN_RATE_WPM, MAX_RATE_WPM = 80, 450
+DEFAULT_PITCH = 50           # 0..99
+_LANG_SWITCH = re.compile(r"^\(.*\)$")
+# Pause symbols the IPA event stream uses ("_" pauses, empty names at clause ends).
+_PAUSE = {"", "_", "_:", "_!", "_;", "_^_", " ", "||", "|"}
+
+
+class EspeakError(RuntimeError):
+    """espeak-ng library missing, voice unknown or synthesis failed (message says which)."""
+
+
+class _Id(ctypes.Union):
+    _fields_ = [("number", ctypes.c_int), ("name", ctypes.c_char_p), ("string", ctypes.c_char * 8)]
+
+
+class _Event(ctypes.Structure):
+    _fields_ = [("type", ctypes.c_int), ("unique_identifier", ctypes.c_uint),
+                ("text_position", ctypes.c_int), ("length", ctypes.c_int),
+                ("audio_position", ctypes.c_int), ("sample", ctypes.c_int),
+                ("user_data", ctypes.c_void_p), ("id", _Id)]
+
+
+_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_short), ctypes.c_int,
+                             ctypes.POINTER(_Event))
+_lock = threading.Lock()
+_state = {"lib": None, "rate": None, "cb": None, "pid": None}
+_buf: dict = {"wav": [], "events": []}
+
+
+def _on_synth(wav, n, events):
+    if n > 0 and wav:
+        _buf["wav"].append(np.ctypeslib.as_array(wav, shape=(n,)).copy())
+    i = 0
+    while True:
+        ev = events[i]
+        if ev.type == EV_LIST_TERMINATED:
+            break
+        if ev.type == EV_PHONEME:
+            name = bytes(ev.id.string).split(b"\0", 1)[0].decode("utf-8", "replace")
+            _buf["events"].append((ev.audio_position, name))
+        elif ev.type == EV_WORD:
+            # text_position is 1-based, in characters of the UTF-8 input
+            _buf["events"].append((ev.audio_position, (ev.text_position - 1, ev.length)))
+        i += 1
+    return 0
+
+
+def _library_path() -> str:
+    for cand in ("libespeak-ng.so.1", ctypes.util.find_library("espeak-ng")):
+        if cand:
+            try:
+                ctypes.CDLL(cand)
+                return cand
+            except OSError:
+                continue
+    try:  # the PyPI wheel ships its own library and data
+        import espeakng_loader  # type: ignore
+        return espeakng_loader.get_library_path()
+    except ImportError:
+        pass
+    raise EspeakError("libespeak-ng not found: install the Debian package libespeak-ng1 "
+                      "(or pip install espeakng-loader)")
+
+
+def _lib():
+    if _state["lib"] is not None and _state["pid"] == os.getpid():
+        return _state["lib"]
+    lib = ctypes.CDLL(_library_path())
+    lib.espeak_Initialize.restype = ctypes.c_int
+    lib.espeak_Initialize.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
+    data = None
+    try:
+        import espeakng_loader  # type: ignore
+        if _library_path() == espeakng_loader.get_library_path():
+            data = espeakng_loader.get_data_path().encode()
+    except ImportError:
+        pass
+    rate = lib.espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 0, data,
+                                 INIT_PHONEME_EVENTS | INIT_PHONEME_IPA | INIT_DONT_EXIT)
+    if rate <= 0:
+        raise EspeakError(f"espeak_Initialize failed (returned {rate})")
+    cb = _CALLBACK(_on_synth)
+    lib.espeak_SetSynthCallback(cb)
+    lib.espeak_SetVoiceByName.argtypes = [ctypes.c_char_p]
+    lib.espeak_SetParameter.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int]
+    lib.espeak_Synth.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_uint, ctypes.c_int,
+                                 ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p, ctypes.c_void_p]
+    _state.update(lib=lib, rate=rate, cb=cb, pid=os.getpid())
+    return lib
+
+
+def sample_rate() -> int:
+    """Output rate of the library in Hz (22050 for espeak-ng's own voices)."""
+    with _lock:
+        _lib()
+        return int(_state["rate"])
+
+
+def synthesize(text: str, voice: str = "en-us", rate_wpm: int = DEFAULT_RATE_WPM,
+               pitch: int = DEFAULT_PITCH, pitch_range: Optional[int] = None
+               ) -> Tuple[np.ndarray, int, List[Phone]]:
+    """Speak `text` with espeak-ng voice `voice` ("en-us", "de", "en-gb+f3" ...).
+
+    rate_wpm: words per minute (80..450); pitch: 0..99 (50 = voice default).
+    Returns (float32 samples in [-1, 1], sample rate in Hz, IPA phones with times in seconds).
+    """
+    if not text or not text.strip():
+        raise EspeakError("espeak-ng: empty text")
+    with _lock:
+        lib = _lib()
+        if lib.espeak_SetVoiceByName(voice.encode()) != 0:
+            raise EspeakError(f"espeak-ng: unknown voice {voice!r} (see `espeak-ng --voices` and "
+                              f"the variants in espeak-ng-data/voices/!v)")
+        lib.espeak_SetParameter(PARAM_RATE, int(np.clip(rate_wpm, MIN_RATE_WPM, MAX_RATE_WPM)), 0)
+        lib.espeak_SetParameter(PARAM_PITCH, int(np.clip(pitch, 0, 99)), 0)
+        if pitch_range is not None:
+            lib.espeak_SetParameter(PARAM_RANGE, int(np.clip(pitch_range, 0, 99)), 0)
+        _buf["wav"], _buf["events"] = [], []
+        raw = text.encode("utf-8") + b"\0"
+        err = lib.espeak_Synth(raw, len(raw), 0, POS_CHARACTER, 0, CHARS_UTF8, None, None)
+        lib.espeak_Synchronize()
+        if err != 0:
+            raise EspeakError(f"espeak-ng: espeak_Synth failed with code {err} for voice {voice!r}")
+        wav = np.concatenate(_buf["wav"]) if _buf["wav"] else np.zeros(0, np.int16)
+        events = list(_buf["events"])
+        sr = int(_state["rate"])
+    x = wav.astype(np.float32) / 32768.0
+    return x, sr, _events_to_phones(events, len(x) / sr, text)
+
+
+def _events_to_phones(events, total_s: float, text: str = "") -> List[Phone]:
+    """(audio_position ms, IPA name | (char offset, length) of a word start) events -> Phones."""
+    marks = []           # (start_s, label, word text)
+    word = None
+    for pos, name in events:
+        if isinstance(name, tuple):
+            word = text[name[0]:name[0] + name[1]] or None
+            continue
+        if _LANG_SWITCH.match(name):
+            continue
+        label = "sil" if name.strip() in _PAUSE else name
+        marks.append((pos / 1000.0, label, word))
+    phones: List[Phone] = []
+    t0 = 0.0
+    for k, (start, label, w) in enumerate(marks):
+        end = marks[k + 1][0] if k + 1 < len(marks) else total_s
+        start = max(start, t0)
+        end = min(max(end, start), total_s)
+        if end - start <= 0:
+            continue
+        if phones and phones[-1].label == "sil" and label == "sil":
+            phones[-1] = Phone("sil", phones[-1].start, end, "ipa")
+        else:
+            phones.append(Phone(label, start, end, "ipa", None if label == "sil" else w))
+        t0 = end
+    if phones and phones[0].start > 0:
+        phones.insert(0, Phone("sil", 0.0, phones[0].start, "ipa"))
+    if phones and phones[-1].end < total_s:
+        phones.append(Phone("sil", phones[-1].end, total_s, "ipa"))
+    return phones

@@ -1,0 +1,108 @@
+"""festival 2.5 (Debian): waveforms plus exact segment end times (`utt.save.segs`).
+
+Many sentences go through one festival process (its start-up is ~0.2 s); each sentence gives a
+RIFF wav and a .segs file ("end_time 100 phone" lines) in a temporary folder.
+Rate: `Duration_Stretch` works on the diphone voices; the HTS voice ignores it (the caller
+then changes tempo with sox, see tts.synthesize). Phones are festival's "radio" set (ARPAbet in
+lower case plus pau), phone_set="festival".
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import tempfile
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ..phones import Phone
+
+VOICES = ("kal_diphone", "ked_diphone", "cmu_us_slt_arctic_hts")
+# voices whose synthesis honours Duration_Stretch
+STRETCH_VOICES = frozenset({"kal_diphone", "ked_diphone"})
+
+
+class FestivalError(RuntimeError):
+    """festival missing, voice not installed, or a sentence failed (message says which)."""
+
+
+def _scheme_string(text: str) -> str:
+    # festival strings: backslash and double quote need escaping; newlines would split commands
+    return '"' + " ".join(text.split()).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def available_voices() -> List[str]:
+    """English voices festival can load here (asks festival itself)."""
+    if not shutil.which("festival"):
+        return []
+    out = subprocess.run(["festival", "--pipe"], input="(print (voice.list))\n",
+                         capture_output=True, text=True, timeout=60).stdout
+    names = out.replace("(", " ").replace(")", " ").split()
+    return [v for v in VOICES if v in names]
+
+
+def synthesize_batch(texts: Sequence[str], voice: str, duration_stretch=1.0,
+                     timeout_s: float = 600.0) -> List[Tuple[np.ndarray, int, List[Phone]]]:
+    """Speak each text with one festival process. Returns (float32 samples, rate Hz, phones).
+
+    duration_stretch: one factor (>1 slower) or one per text; ignored by the HTS voice.
+    """
+    stretches = ([float(duration_stretch)] * len(texts) if np.isscalar(duration_stretch)
+                 else [float(v) for v in duration_stretch])
+    if not shutil.which("festival"):
+        raise FestivalError("festival not installed (Debian package festival)")
+    if voice not in VOICES:
+        raise FestivalError(f"festival voice {voice!r} unknown; known: {', '.join(VOICES)}")
+    import soundfile as sf
+    tmp = tempfile.mkdtemp(prefix="vn_festival_")
+    try:
+        lines = [f"(voice_{voice})"]
+        for i, t in enumerate(texts):
+            if voice in STRETCH_VOICES:
+                lines.append(f"(Parameter.set 'Duration_Stretch {stretches[i]:.4f})")
+            if not t.strip():
+                raise FestivalError(f"festival: text {i} is empty")
+            w, s = os.path.join(tmp, f"{i}.wav"), os.path.join(tmp, f"{i}.segs")
+            lines.append(f'(set! u (SynthText {_scheme_string(t)}))'
+                         f'(utt.save.wave u "{w}" \'riff)(utt.save.segs u "{s}")')
+        script = os.path.join(tmp, "run.scm")
+        with open(script, "w", encoding="latin-1", errors="replace") as f:
+            f.write("\n".join(lines) + "\n")
+        r = subprocess.run(["festival", "--batch", script], capture_output=True, text=True,
+                           timeout=timeout_s)
+        out = []
+        for i, t in enumerate(texts):
+            w, s = os.path.join(tmp, f"{i}.wav"), os.path.join(tmp, f"{i}.segs")
+            if not (os.path.exists(w) and os.path.exists(s)):
+                raise FestivalError(f"festival voice {voice}: no output for text {i} {t[:60]!r} "
+                                    f"(stderr: {r.stderr.strip()[-300:]})")
+            x, sr = sf.read(w, dtype="float32", always_2d=True)
+            out.append((x[:, 0].copy(), int(sr), read_segs(s, len(x) / sr)))
+        return out
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def read_segs(path: str, total_s: Optional[float] = None) -> List[Phone]:
+    """Parse a festival .segs file (header up to '#', then 'end_time 100 phone')."""
+    phones: List[Phone] = []
+    t0 = 0.0
+    body = False
+    with open(path, encoding="latin-1") as f:
+        for line in f:
+            if not body:
+                body = line.strip() == "#"
+                continue
+            parts = line.split()
+            if len(parts) < 3:
+                continue
+            end, label = float(parts[0]), parts[2]
+            if total_s is not None:
+                end = min(end, total_s)
+            if end > t0:
+                phones.append(Phone(label, t0, end, "festival"))
+                t0 = end
+    if total_s is not None and phones and phones[-1].end < total_s:
+        phones.append(Phone("pau", phones[-1].end, total_s, "festival"))
+    return phones
