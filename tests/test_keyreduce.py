@@ -1,0 +1,105 @@
+"""Key reduction: deviation of the auto-clamped Bezier result, feature keys, frame grids, density."""
+import numpy as np
+import pytest
+
+from visemenet_core import keyreduce as kr
+from visemenet_core.schema import CHANNELS
+
+
+def bump(n, centre, width, height=1.0):
+    t = np.arange(n)
+    x = np.clip(1 - np.abs(t - centre) / width, 0, 1)
+    return height * (3 * x ** 2 - 2 * x ** 3)
+
+
+def synthetic_dense(seconds=6.0, seed=0):
+    """Speech-like curves: smooth bumps of random height on every channel, JA/LI wandering."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * 100)
+    d = np.zeros((n, len(CHANNELS)))
+    for j in range(len(CHANNELS) - 2):
+        for c in rng.uniform(0, n, rng.integers(0, 5)):
+            d[:, j] = np.maximum(d[:, j], bump(n, c, rng.uniform(6, 20), rng.uniform(0.3, 1)))
+    t = np.arange(n) / 100
+    d[:, -2] = 0.5 + 0.3 * np.sin(2 * np.pi * 0.7 * t)
+    d[:, -1] = 0.4 + 0.2 * np.sin(2 * np.pi * 0.4 * t + 1)
+    return d
+
+
+def test_flat_curve_is_one_key():
+    k = kr.reduce_curve(np.zeros(300))
+    assert k.shape == (1, 2) and k[0, 1] == 0
+
+
+@pytest.mark.parametrize("tol", [0.01, 0.03, 0.1])
+def test_deviation_within_tolerance(tol):
+    d = synthetic_dense()
+    for j in range(d.shape[1]):
+        keys = kr.reduce_curve(d[:, j], 100, tol)
+        assert kr.max_deviation(keys, d[:, j], 100) <= tol + 1e-9
+
+
+def test_keeps_apex_onset_release():
+    v = bump(200, 100, 15, 0.8)
+    keys = kr.reduce_curve(v, 100, 0.03)
+    times = set(np.round(keys[:, 0] * 100).astype(int))
+    assert 100 in times                       # apex
+    assert 85 in times and 115 in times       # onset (last rest sample) and release
+    assert len(keys) <= 6
+
+
+def test_closure_hold_is_kept():
+    v = np.zeros(200)
+    v[80:110] = 1.0                           # a lip closure held 300 ms
+    v[70:80] = np.linspace(0, 1, 11)[:-1]
+    keys = kr.reduce_curve(v, 100, 0.03)
+    times = set(np.round(keys[:, 0] * 100).astype(int))
+    assert {80, 109} <= times
+    assert kr.max_deviation(keys, v) <= 0.03 + 1e-9
+
+
+def test_sparse_keys_on_speech_like_curves():
+    d = synthetic_dense(10.0, seed=3)
+    keys = kr.reduce_animation(d, CHANNELS, 100, 0.03)
+    per_s = kr.key_count(keys) / 10.0
+    assert per_s < 0.15 * 100 * len(CHANNELS) / 10  # far fewer than the 3100 dense values/s
+    # ~6 bumps/s over all channels: at most ~6 keys per bump plus one key per flat channel and
+    # the two slowly wandering style curves (the real-speech figure is measured in bench/)
+    n_bumps = sum(len(np.flatnonzero(np.diff((d[:, j] > 0).astype(int)) == 1)) for j in range(29))
+    assert kr.key_count(keys) <= 6 * n_bumps + len(CHANNELS) + 2 * 20
+
+
+@pytest.mark.parametrize("fps,base,start", [(24, 1.0, 1), (24, 1.001, 1), (30, 1.001, 101), (25, 1, 0.5), (60, 1, 1)])
+def test_scene_frame_grid(fps, base, start):
+    d = synthetic_dense(4.0, seed=1)
+    for j in (0, 5, 17, 29):
+        keys = kr.reduce_curve(d[:, j], 100, 0.03, scene_fps=fps, fps_base=base, frame_start=start)
+        frames = kr.to_scene_frames(keys[:, 0], fps, base, start)
+        assert np.allclose(frames, np.round(frames), atol=1e-6)      # keys on whole frames
+        assert kr.max_deviation(keys, d[:, j], 100, scene_fps=fps, fps_base=base, frame_start=start) <= 0.03 + 1e-9
+
+
+def test_to_scene_frames_23976():
+    # 23.976 fps: one second of audio is 23.976 frames
+    f = kr.to_scene_frames(np.array([0.0, 1.0, 10.0]), 24, 1.001, 1)
+    assert np.allclose(f, [1, 1 + 24 / 1.001, 1 + 240 / 1.001])
+
+
+def test_constant_holds_exact():
+    v = np.zeros(100)
+    v[20:40] = 1
+    v[60:70] = 1
+    keys = kr.reduce_curve(v, 100, 0.0, constant=True)
+    assert np.allclose(keys[:, 0] * 100, [0, 20, 40, 60, 70])
+    assert kr.max_deviation(keys, v, interpolation="CONSTANT") == 0
+
+
+def test_evaluator_is_blender_like():
+    # auto-clamped: an interior extremum has a flat tangent and the curve never overshoots the keys
+    keys = np.array([[0, 0], [1, 1], [2, 0.2], [3, 0.25], [4, 0]], float)
+    t = np.linspace(0, 4, 401)
+    y = kr.evaluate(keys, t)
+    assert y.max() <= 1 + 1e-9 and y.min() >= -1e-9
+    assert np.allclose(kr.evaluate(keys, keys[:, 0]), keys[:, 1])
+    eps = 1e-4
+    assert abs(kr.evaluate(keys, [1 - eps])[0] - kr.evaluate(keys, [1 + eps])[0]) < 1e-6

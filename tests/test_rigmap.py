@@ -1,0 +1,159 @@
+"""Rig templates: names are their ecosystem's, validation errors are clear, applying gives the
+expected values (MBP closes the mouth in every template), auto-detection picks the right one."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from visemenet_core import rigmap
+from visemenet_core.schema import CHANNELS, COARTIC, VISEMES
+
+ARKIT52 = """eyeBlinkLeft eyeLookDownLeft eyeLookInLeft eyeLookOutLeft eyeLookUpLeft eyeSquintLeft
+eyeWideLeft eyeBlinkRight eyeLookDownRight eyeLookInRight eyeLookOutRight eyeLookUpRight
+eyeSquintRight eyeWideRight jawForward jawLeft jawRight jawOpen mouthClose mouthFunnel mouthPucker
+mouthLeft mouthRight mouthSmileLeft mouthSmileRight mouthFrownLeft mouthFrownRight mouthDimpleLeft
+mouthDimpleRight mouthStretchLeft mouthStretchRight mouthRollLower mouthRollUpper mouthShrugLower
+mouthShrugUpper mouthPressLeft mouthPressRight mouthLowerDownLeft mouthLowerDownRight
+mouthUpperUpLeft mouthUpperUpRight browDownLeft browDownRight browInnerUp browOuterUpLeft
+browOuterUpRight cheekPuff cheekSquintLeft cheekSquintRight noseSneerLeft noseSneerRight tongueOut""".split()
+OCULUS = "sil PP FF TH DD kk CH SS nn RR aa E ih oh ou".split()
+VRC = ["vrc.v_" + n.lower() for n in OCULUS]
+
+
+@pytest.fixture(scope="module")
+def T():
+    return rigmap.load_all()
+
+
+def test_names_are_the_ecosystems(T):
+    assert set(T) == {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair"}
+    assert list(T["jali"].targets) == list(VISEMES + COARTIC)
+    assert sorted(T["arkit52"].names) == sorted(ARKIT52) and len(ARKIT52) == 52
+    assert "ARFaceAnchor.BlendShapeLocation" in T["arkit52"].source
+    assert list(T["oculus15"].names) == OCULUS
+    assert sorted(T["oculus15"].name_sets["vrc"].values()) == sorted(VRC)
+    assert list(T["rhubarb"].names) == list("ABCDEFGHX")
+    assert sorted(T["preston_blair"].names) == sorted("AI E etc FV L MBP O U rest".split())
+    assert T["rhubarb"].constant and T["preston_blair"].constant
+    assert not T["arkit52"].constant
+
+
+def anim_with(**vals):
+    d = np.zeros((50, len(CHANNELS)))
+    d[:, CHANNELS.index("JA")] = 0.5
+    d[:, CHANNELS.index("LI")] = 0.5
+    for k, v in vals.items():
+        d[10:40, CHANNELS.index(k)] = v
+    return d
+
+
+def test_mbp_drives_closure_in_every_template(T):
+    d = anim_with(MBP=1.0, lips_MMM=1.0)
+    closure = {"jali": ["MBP", "lips_MMM"], "arkit52": ["mouthClose", "mouthPressLeft", "mouthPressRight"],
+               "oculus15": ["PP"], "rhubarb": ["A"], "preston_blair": ["MBP"]}
+    for name, targets in closure.items():
+        out = T[name].apply(d)
+        for tg in targets:
+            j = T[name].targets.index(tg)
+            assert out[25, j] >= 0.8, (name, tg, out[25, j])
+            assert out[5, j] <= 1e-9 or T[name].constant, (name, tg)
+    # the closing lips are not an open jaw
+    ak = T["arkit52"]
+    assert ak.apply(d)[25, ak.targets.index("jawOpen")] == 0
+
+
+def test_arkit_values_follow_weights(T):
+    ak = T["arkit52"]
+    d = anim_with(Ah=0.8)
+    out = ak.apply(d)
+    ctrl = ak.controls[ak.targets.index("jawOpen")]
+    w = dict(ctrl.inputs)["Ah"]
+    assert out[25, ak.targets.index("jawOpen")] == pytest.approx(0.8 * w)   # JA at neutral 0.5
+    # style: JA doubles jaw opening (clamped), strength and gains scale it
+    d[:, CHANNELS.index("JA")] = 1.0
+    assert ak.apply(d)[25, ak.targets.index("jawOpen")] == pytest.approx(min(1, 0.8 * w * 2))
+    assert ak.apply(d, ja_gain=0.5)[25, ak.targets.index("jawOpen")] == pytest.approx(0.8 * w)
+
+
+def test_oculus_rest_and_vowel(T):
+    oc = T["oculus15"]
+    out = oc.apply(anim_with(Ah=1.0))
+    assert out[25, oc.targets.index("aa")] == 1.0
+    assert out[25, oc.targets.index("sil")] == 0.0 and out[2, oc.targets.index("sil")] == 1.0
+
+
+def test_rhubarb_one_shape_at_a_time(T):
+    rh = T["rhubarb"]
+    d = anim_with(Ah=0.9)
+    d[40:45, CHANNELS.index("FV")] = 1.0          # 50 ms: shorter than the 60 ms minimum hold
+    out = rh.apply(d)
+    assert np.all(out.sum(axis=1) == 1)
+    seq = rigmap.shape_sequence(rh, d)
+    # the 50 ms G and the 50 ms rest after it are both too short: D holds to the end
+    assert [s for _, s in seq] == ["X", "D"] and seq[1][0] == pytest.approx(0.10)
+
+
+def test_detect_each_ecosystem(T):
+    assert rigmap.detect(["Basis"] + list(VISEMES + COARTIC), T).template.name == "jali"
+    m = rigmap.detect(["Basis"] + ARKIT52, T)
+    assert m.template.name == "arkit52" and not m.missing
+    assert rigmap.detect(["Basis"] + OCULUS, T).template.name == "oculus15"
+    m = rigmap.detect(["Basis"] + VRC + ["Blink"], T)
+    assert m.template.name == "oculus15" and m.name_set == "vrc" and m.name_map["aa"] == "vrc.v_aa"
+    assert rigmap.detect(list("ABCDEFGHX"), T).template.name == "rhubarb"
+    m = rigmap.detect(["Basis", "Ah", "MBP", "jawOpen"], T)
+    assert m.summary().startswith(f"{m.matched} of {len(m.required)}")
+    part = rigmap.match(T["jali"], ["Ah", "MBP", "ShChZh"])
+    assert part.matched == 3 and "Eh" in part.missing and len(part.missing) == 26
+
+
+def test_case_insensitive_names(T):
+    m = rigmap.match(T["arkit52"], [n.upper() for n in ARKIT52])
+    assert not m.missing and m.name_map["jawOpen"] == "JAWOPEN"
+
+
+def write(tmp_path, d):
+    p = tmp_path / "t.json"
+    p.write_text(json.dumps(d))
+    return str(p)
+
+
+GOOD = {"format": "visemenet.rig_template/1", "name": "mine", "controls": [{"target": "Open", "from": {"Ah": 1}}]}
+
+
+@pytest.mark.parametrize("patch,msg", [
+    ({"format": "x"}, "'format'"),
+    ({"name": "Bad Name"}, "'name'"),
+    ({"controls": []}, "'controls'"),
+    ({"controls": [{"target": "Open", "from": {"Nope": 1}}]}, "unknown channel 'Nope'"),
+    ({"controls": [{"target": "Open", "from": {"Ah": "x"}}]}, "weight of 'Ah'"),
+    ({"controls": [{"target": "Open", "from": {"Ah": 1}, "kind": "mesh"}]}, "'kind'"),
+    ({"controls": [{"target": "Open", "from": {"Ah": 1}, "clamp": [1, 0]}]}, "'clamp'"),
+    ({"controls": [{"target": "Open", "from": {"Ah": 1}, "kind": "bone"}]}, "needs 'bone'"),
+    ({"controls": [{"target": "Open", "from": {"Ah": 1}, "wat": 1}]}, "unknown field"),
+    ({"controls": [{"target": "O", "from": {"Ah": 1}}, {"target": "O", "from": {"Aa": 1}}]}, "twice"),
+    ({"interpolation": "constant"}, "needs 'select'"),
+])
+def test_validation_errors(tmp_path, patch, msg):
+    with pytest.raises(rigmap.RigTemplateError) as e:
+        rigmap.load(write(tmp_path, dict(GOOD, **patch)))
+    assert msg in str(e.value) and "t.json" in str(e.value)
+
+
+def test_custom_template_bone_and_gamma(tmp_path):
+    d = dict(GOOD, controls=[
+        {"target": "Open", "from": {"Ah": 1}, "gamma": 2.0},
+        {"target": "jaw", "kind": "bone", "bone": "jaw", "property": "rotation_euler", "index": 0,
+         "scale": 0.4, "from": {"Ah": 0.5, "Aa": 0.5}}])
+    t = rigmap.load(write(tmp_path, d))
+    out = t.apply(anim_with(Ah=0.5))
+    assert out[25, 0] == pytest.approx(0.25) and out[25, 1] == pytest.approx(0.25)
+    assert t.controls[1].scale == 0.4 and t.controls[1].bone == "jaw"
+
+
+def test_broken_json(tmp_path):
+    p = tmp_path / "b.json"
+    p.write_text("{oops")
+    with pytest.raises(rigmap.RigTemplateError, match="not valid JSON"):
+        rigmap.load(str(p))

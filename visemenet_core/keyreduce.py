@@ -1,0 +1,344 @@
+"""Dense 100 fps curves -> sparse keys an animator can edit (numpy only; used by every exporter
+and the Blender add-on).
+
+Keys are (time_seconds, value) pairs. Between keys the curve is what Blender draws for Bezier keys
+with AUTO_CLAMPED handles (F-Curve auto smoothing "None", constant extrapolation); `evaluate`
+reproduces that in numpy so the reducer, and the tests, can measure the real deviation.
+
+Reduction (per channel):
+  1. Candidate key times: the dense samples (fps_in), or the scene's frames when scene_fps is given
+     (times where frame_start + t * scene_fps / fps_base is a whole frame), so keys land on frames.
+  2. Feature keys an animator expects: first and last sample, onsets (last rest sample before a
+     rise) and releases (first rest sample after a fall), apexes and dips whose prominence is at
+     least the tolerance (closures are apexes of the closure channels; their holds are kept by 3).
+  3. Greedy refinement: evaluate the Bezier curve through the keys and, in every key interval whose
+     max deviation from the reference exceeds the tolerance, add a key at the worst sample.
+  4. Pruning: drop non-feature keys whose removal keeps both neighbouring intervals in tolerance.
+The max deviation is measured on the candidate grid (the frames Blender shows).
+"""
+from __future__ import annotations
+
+from typing import Dict, Optional, Sequence
+
+import numpy as np
+
+from .schema import DENSE_FPS
+
+HANDLE_DIV = 2.5614          # Blender's handle length divisor for auto handles (curve.cc)
+DEFAULT_TOLERANCE = 0.03
+
+
+# --- Blender F-Curve Bezier (AUTO_CLAMPED) in numpy ---------------------------------------------
+def auto_clamped_handles(t: np.ndarray, v: np.ndarray):
+    """Handles Blender computes for AUTO_CLAMPED keys of an F-Curve (auto smoothing 'NONE').
+
+    Returns (left_t, left_v, right_t, right_v). First/last keys get flat handles (constant
+    extrapolation); interior extrema get flat handles; others get the average of the adjacent
+    slopes, clamped so a handle never passes the neighbouring key's value.
+    """
+    t = np.asarray(t, np.float64)
+    v = np.asarray(v, np.float64)
+    n = len(t)
+    lt, rt = t.copy(), t.copy()
+    lv, rv = v.copy(), v.copy()
+    if n < 2:
+        return lt, lv, rt, rv
+    dt = np.diff(t)
+    la = np.empty(n)
+    lb = np.empty(n)
+    la[1:] = dt
+    lb[:-1] = dt
+    la[0] = lb[0]          # end keys mirror their one neighbour
+    lb[-1] = la[-1]
+    la = np.where(la == 0, 1.0, la)
+    lb = np.where(lb == 0, 1.0, lb)
+    # slope of the tangent: mean of the two adjacent slopes (tvec / 2 in Blender's terms)
+    sa = np.empty(n)
+    sb = np.empty(n)
+    dv = np.diff(v)
+    sa[1:] = dv / la[1:]
+    sb[:-1] = dv / lb[:-1]
+    sa[0] = sb[0]
+    sb[-1] = sa[-1]
+    slope = 0.5 * (sa + sb)
+    la_c = np.minimum(la, 5.0 * lb)       # handle lengths limited to 5x the other side
+    lb_c = np.minimum(lb, 5.0 * la)
+    hl = la_c / HANDLE_DIV
+    hr = lb_c / HANDLE_DIV
+    lt = t - hl
+    rt = t + hr
+    lv = v - slope * hl
+    rv = v + slope * hr
+    # clamping of interior keys
+    y1 = np.empty(n)
+    y2 = np.empty(n)
+    y1[1:] = v[:-1] - v[1:]        # prev - this
+    y2[:-1] = v[1:] - v[:-1]       # next - this
+    inner = np.zeros(n, bool)
+    inner[1:-1] = True
+    extremum = inner & (((y1 <= 0) & (y2 <= 0)) | ((y1 >= 0) & (y2 >= 0)))
+    prev_v = np.empty(n)
+    next_v = np.empty(n)
+    prev_v[1:] = v[:-1]
+    next_v[:-1] = v[1:]
+    prev_v[0], next_v[-1] = v[0], v[-1]
+    rising = y1 <= 0               # prev below (or equal): the curve rises through this key
+    left_over = inner & ~extremum & np.where(rising, prev_v > lv, prev_v < lv)
+    right_over = inner & ~extremum & np.where(rising, next_v < rv, next_v > rv)
+    lv = np.where(extremum, v, np.where(left_over, prev_v, lv))
+    rv = np.where(extremum, v, np.where(right_over, next_v, rv))
+    # re-align the other handle (collinear): left wins when it was clamped
+    h1x = lt - t
+    h2x = t - rt
+    fix_r = left_over | extremum
+    fix_l = right_over & ~fix_r
+    rv = np.where(fix_r, v + ((v - lv) / np.where(h1x == 0, 1, h1x)) * h2x, rv)
+    lv = np.where(fix_l, v + ((v - rv) / np.where(h2x == 0, 1, h2x)) * h1x, lv)
+    # end keys: flat (constant extrapolation)
+    for i in (0, n - 1):
+        lv[i] = rv[i] = v[i]
+    return lt, lv, rt, rv
+
+
+def evaluate(keys: np.ndarray, times: np.ndarray, interpolation: str = "BEZIER") -> np.ndarray:
+    """Value of the F-Curve through `keys` ((n, 2): time, value) at `times` (same unit as keys).
+
+    interpolation: 'BEZIER' (auto-clamped handles, Blender's F-Curve evaluation), 'CONSTANT'
+    (hold) or 'LINEAR'. Outside the keys the first/last value holds.
+    """
+    keys = np.asarray(keys, np.float64).reshape(-1, 2)
+    times = np.asarray(times, np.float64)
+    n = len(keys)
+    if n == 0:
+        return np.zeros_like(times)
+    kt, kv = keys[:, 0], keys[:, 1]
+    if n == 1:
+        return np.full_like(times, kv[0])
+    seg = np.clip(np.searchsorted(kt, times, side="right") - 1, 0, n - 2)
+    if interpolation == "CONSTANT":
+        out = kv[np.clip(np.searchsorted(kt, times, side="right") - 1, 0, n - 1)]
+        return np.where(times < kt[0], kv[0], out)
+    t0, t1 = kt[seg], kt[seg + 1]
+    v0, v1 = kv[seg], kv[seg + 1]
+    if interpolation == "LINEAR":
+        u = np.clip((times - t0) / np.where(t1 > t0, t1 - t0, 1), 0, 1)
+        out = v0 + (v1 - v0) * u
+    else:
+        lt, lv, rt, rv = auto_clamped_handles(kt, kv)
+        # control points of the segment's cubic; x(s) is monotonic (handles < 1/2.56 of the gap)
+        x0, x1, x2, x3 = t0, rt[seg], lt[seg + 1], t1
+        y0, y1, y2, y3 = v0, rv[seg], lv[seg + 1], v1
+        xq = np.clip(times, t0, t1)
+        lo = np.zeros_like(xq)
+        hi = np.ones_like(xq)
+        for _ in range(40):          # bisection on x(s) = xq; 40 halvings is below float32 eps
+            s = 0.5 * (lo + hi)
+            m = 1 - s
+            x = m * m * m * x0 + 3 * m * m * s * x1 + 3 * m * s * s * x2 + s * s * s * x3
+            below = x < xq
+            lo = np.where(below, s, lo)
+            hi = np.where(below, hi, s)
+        s = 0.5 * (lo + hi)
+        m = 1 - s
+        out = m * m * m * y0 + 3 * m * m * s * y1 + 3 * m * s * s * y2 + s * s * s * y3
+    out = np.where(times <= kt[0], kv[0], out)
+    return np.where(times >= kt[-1], kv[-1], out)
+
+
+# --- frame grids ------------------------------------------------------------------------------
+def to_scene_frames(times_s, fps: float, fps_base: float = 1.0, frame_start: float = 1.0) -> np.ndarray:
+    """Seconds from the start of the sound -> scene frames (float), as Blender plays a sound strip
+    starting at `frame_start`: frame = frame_start + t * fps / fps_base (23.976 = 24000/1001 is
+    fps=24, fps_base=1.001)."""
+    return float(frame_start) + np.asarray(times_s, np.float64) * (float(fps) / float(fps_base))
+
+
+def scene_grid(duration_s: float, fps: float, fps_base: float = 1.0, frame_start: float = 1.0) -> np.ndarray:
+    """Times (seconds from the sound's start) of the whole scene frames within [0, duration_s]."""
+    rate = float(fps) / float(fps_base)
+    f0 = np.ceil(frame_start - 1e-9)
+    f1 = np.floor(frame_start + duration_s * rate + 1e-9)
+    frames = np.arange(f0, f1 + 1)
+    return (frames - frame_start) / rate
+
+
+# --- reduction ------------------------------------------------------------------------------------
+def _feature_indices(v: np.ndarray, tol: float) -> np.ndarray:
+    """First and last sample, plus every apex and dip whose prominence is at least `tol`, as the
+    two ends of its plateau (samples within tol/4 of the extreme): for a dip at rest these ends
+    are the release of the previous shape and the onset of the next; for an apex, the start and
+    end of the hold (a lip closure's contact)."""
+    n = len(v)
+    feats = {0, n - 1}
+    d = np.diff(v)
+    nz = np.flatnonzero(d != 0)
+    if len(nz) < 2:
+        f = np.array(sorted(feats), np.int64)
+        return f, f
+    sgn = np.sign(d[nz])
+    turn = np.flatnonzero(sgn[1:] != sgn[:-1])
+    cand = nz[turn] + 1          # where the slope flips (the first sample of a flat top/bottom)
+    # zigzag filter: a turning point counts once the curve has moved away from it by >= tol
+    pivots = []
+    piv_i, piv_v = 0, v[0]
+    direction = 0                # +1: looking for a maximum, -1: a minimum
+    for i in cand:
+        x = v[i]
+        if direction == 0:
+            if abs(x - piv_v) >= tol:
+                direction = 1 if x > piv_v else -1
+                piv_i, piv_v = i, x
+            elif x > piv_v and x - v[0] > 0 or x < piv_v and v[0] - x > 0:
+                piv_i, piv_v = i, x
+            continue
+        if (direction > 0 and x >= piv_v) or (direction < 0 and x <= piv_v):
+            piv_i, piv_v = i, x
+        elif abs(x - piv_v) >= tol:
+            pivots.append(piv_i)
+            direction = -direction
+            piv_i, piv_v = i, x
+    if direction != 0 and abs(v[-1] - piv_v) >= tol:
+        pivots.append(piv_i)
+    band = 0.25 * tol
+    for p in pivots:
+        a = p
+        while a > 0 and abs(v[a - 1] - v[p]) <= band:
+            a -= 1
+        b = p
+        while b < n - 1 and abs(v[b + 1] - v[p]) <= band:
+            b += 1
+        feats.update((int(a), int(b)))
+    f = np.array(sorted(feats), np.int64)
+    return f, f
+
+
+def _errors(gt: np.ndarray, gv: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    keys = np.stack([gt[idx], gv[idx]], 1)
+    return np.abs(evaluate(keys, gt) - gv)
+
+
+def _reduce_grid(gt: np.ndarray, gv: np.ndarray, tol: float) -> np.ndarray:
+    n = len(gv)
+    if n <= 2 or float(gv.max() - gv.min()) <= 1e-7:
+        return np.array([0] if n else [], np.int64) if n and float(np.ptp(gv)) <= 1e-7 else np.arange(n)
+    feats, pivots = _feature_indices(gv, tol)
+    keyset = np.array(feats)
+    for _ in range(n):
+        err = _errors(gt, gv, keyset)
+        starts = keyset[:-1]
+        seg_max = np.maximum.reduceat(err, starts) if len(starts) else np.zeros(0)
+        bad = np.flatnonzero(seg_max > tol)
+        if len(bad) == 0:
+            break
+        new = []
+        for b in bad:
+            a, c = keyset[b], keyset[b + 1]
+            j = a + int(np.argmax(err[a:c + 1]))
+            if a < j < c:
+                new.append(j)
+        if not new:
+            break
+        keyset = np.union1d(keyset, new)
+    # prune keys that turned out redundant (never an apex/dip itself or an end)
+    fset = set(int(i) for i in pivots)
+    keyset = list(keyset)
+    for _ in range(3):
+        before = len(keyset)
+        keyset = _prune(gt, gv, keyset, fset, tol)
+        if len(keyset) == before:
+            break
+    return np.array(keyset, np.int64)
+
+
+def _prune(gt, gv, keyset, fset, tol):
+    i = 1
+    while i < len(keyset) - 1:
+        k = keyset[i]
+        if k in fset:
+            i += 1
+            continue
+        trial = np.array(keyset[:i] + keyset[i + 1:])
+        lo = keyset[max(i - 3, 0)]
+        hi = keyset[min(i + 3, len(keyset) - 1)]
+        # handles reach two keys away, so check the affected span only
+        sl = slice(lo, hi + 1)
+        sub = trial[(trial >= lo) & (trial <= hi)]
+        keys = np.stack([gt[sub], gv[sub]], 1)
+        if np.max(np.abs(evaluate(keys, gt[sl]) - gv[sl])) <= tol:
+            keyset = list(trial)
+        else:
+            i += 1
+    return keyset
+
+
+def _reduce_constant(gv: np.ndarray, tol: float) -> np.ndarray:
+    """Hold keys: a key where the value moves more than tol from the held value (steps: exact)."""
+    if len(gv) == 0:
+        return np.zeros(0, np.int64)
+    out = [0]
+    held = gv[0]
+    for i in np.flatnonzero(np.abs(np.diff(gv)) > 0) + 1:
+        if abs(gv[i] - held) > tol or tol == 0:
+            out.append(int(i))
+            held = gv[i]
+    return np.array(out, np.int64)
+
+
+def reduce_curve(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_TOLERANCE, *,
+                 scene_fps: Optional[float] = None, fps_base: float = 1.0, frame_start: float = 0.0,
+                 constant: bool = False) -> np.ndarray:
+    """One dense curve (sampled at fps_in, sample i at i / fps_in seconds) -> (n, 2) keys of
+    (time_seconds, value) whose auto-clamped Bezier (or hold, with constant=True) stays within
+    `tolerance` of the curve on the candidate grid.
+
+    scene_fps/fps_base/frame_start: put keys on whole scene frames of a sound strip starting at
+    `frame_start`; without scene_fps keys are on dense samples.
+    """
+    v = np.asarray(values, np.float64).ravel()
+    if v.size == 0:
+        return np.zeros((0, 2))
+    dur = (len(v) - 1) / float(fps_in)
+    t_dense = np.arange(len(v)) / float(fps_in)
+    if scene_fps:
+        gt = scene_grid(dur, scene_fps, fps_base, frame_start)
+        if len(gt) == 0:
+            gt = np.array([0.0])
+        gv = np.interp(gt, t_dense, v)
+    else:
+        gt, gv = t_dense, v
+    idx = _reduce_constant(gv, tolerance) if constant else _reduce_grid(gt, gv, tolerance)
+    return np.stack([gt[idx], gv[idx]], 1)
+
+
+def reduce_animation(dense, channels: Sequence[str], fps: float = DENSE_FPS,
+                     tolerance: float = DEFAULT_TOLERANCE, *, scene_fps: Optional[float] = None,
+                     fps_base: float = 1.0, frame_start: float = 0.0,
+                     constant: Sequence[str] = ()) -> Dict[str, np.ndarray]:
+    """(T, C) dense curves at `fps` -> {channel: (n, 2) keys (time_seconds, value)}.
+
+    constant: names of channels keyed as holds (2D mouth shapes)."""
+    dense = np.asarray(dense, np.float64)
+    if dense.ndim != 2 or dense.shape[1] != len(channels):
+        raise ValueError(f"dense must be (frames, {len(channels)}), got {dense.shape}")
+    const = set(constant)
+    return {c: reduce_curve(dense[:, j], fps, tolerance, scene_fps=scene_fps, fps_base=fps_base,
+                            frame_start=frame_start, constant=c in const)
+            for j, c in enumerate(channels)}
+
+
+def max_deviation(keys: np.ndarray, values, fps_in: float = DENSE_FPS, *,
+                  scene_fps: Optional[float] = None, fps_base: float = 1.0,
+                  frame_start: float = 0.0, interpolation: str = "BEZIER") -> float:
+    """Max |curve through keys - dense curve| on the same grid reduce_curve checks."""
+    v = np.asarray(values, np.float64).ravel()
+    t_dense = np.arange(len(v)) / float(fps_in)
+    if scene_fps:
+        gt = scene_grid((len(v) - 1) / float(fps_in), scene_fps, fps_base, frame_start)
+        gv = np.interp(gt, t_dense, v)
+    else:
+        gt, gv = t_dense, v
+    return float(np.max(np.abs(evaluate(keys, gt, interpolation) - gv))) if len(gv) else 0.0
+
+
+def key_count(keys: Dict[str, np.ndarray]) -> int:
+    return int(sum(len(k) for k in keys.values()))

@@ -1,0 +1,426 @@
+"""Rig templates: JALI channels -> the controls of a real rig (numpy only, no bpy).
+
+A template (rig_templates/*.json, format "visemenet.rig_template/1") lists target controls; each
+is a weighted sum of JALI channels (schema.CHANNELS, plus the pseudo-channel "_rest" = 1 - the
+largest viseme value), clamped, optionally shaped by a gamma curve, and optionally scaled by a
+JALI style field:
+
+    base(t)  = gamma(clamp(sum_c w_c * channel_c(t), lo, hi))          (what the rig keys)
+    value(t) = clamp(base(t) * strength * gain_S * S(t) / style_neutral, lo, hi)
+               where S = JA for style "jaw", LI for style "lip"; no style: clamp(base * strength)
+
+"value" is what the Blender add-on either keys directly onto shape keys, or what its drivers
+compute from keyed "base" controls (min/max/product: a simple expression), so both paths agree.
+
+Templates with "interpolation": "constant" (2D mouth charts) instead pick one shape per frame
+("select"): the control with the highest base value wins if it is at least `threshold`,
+otherwise the rest shape; a choice is held at least `min_hold_s`. The result is one-hot (0/1).
+
+Validation errors name the file and the field (RigTemplateError).
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, field
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .schema import CHANNELS, CHANNEL_INDEX, DENSE_FPS, VISEMES
+
+TEMPLATE_FORMAT = "visemenet.rig_template/1"
+KINDS = ("shape_key", "custom_property", "bone")
+STYLES = (None, "jaw", "lip")
+REST = "_rest"
+BONE_PROPS = ("location", "rotation_euler", "scale")
+TEMPLATE_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "rig_templates")
+
+
+class RigTemplateError(ValueError):
+    """A template file that breaks the format (names the file and the field)."""
+
+
+@dataclass(frozen=True)
+class Control:
+    target: str                          # shape-key / property / bone name in the rig
+    inputs: Tuple[Tuple[str, float], ...]  # (channel, weight)
+    kind: str = "shape_key"
+    style: Optional[str] = None          # None, "jaw" (JA) or "lip" (LI)
+    clamp: Tuple[float, float] = (0.0, 1.0)
+    gamma: float = 1.0
+    bone: Optional[str] = None           # kind "bone": the pose bone
+    prop: str = "rotation_euler"         # kind "bone": location / rotation_euler / scale
+    index: int = 0                       # kind "bone": axis
+    scale: float = 1.0                   # kind "bone": value -> transform units (radians, m)
+    optional: bool = False               # not needed for a match (e.g. JA/LI properties)
+
+
+@dataclass
+class Template:
+    name: str
+    label: str
+    controls: Tuple[Control, ...]
+    names: Tuple[str, ...]               # every name of the ecosystem (detection, docs)
+    interpolation: str = "smooth"
+    source: str = ""
+    name_sets: Dict[str, Dict[str, str]] = field(default_factory=dict)  # alt naming: target -> name
+    style_neutral: float = 0.5
+    select: Optional[Dict] = None
+    path: Optional[str] = None
+
+    @property
+    def constant(self) -> bool:
+        return self.interpolation == "constant"
+
+    @property
+    def targets(self) -> Tuple[str, ...]:
+        return tuple(c.target for c in self.controls)
+
+    def apply(self, dense, strength: float = 1.0, ja_gain: float = 1.0, li_gain: float = 1.0,
+              channels: Sequence[str] = CHANNELS, fps: float = DENSE_FPS) -> np.ndarray:
+        """(T, len(channels)) dense -> (T, len(controls)) final control values (see module doc)."""
+        return apply_template(self, dense, strength, ja_gain, li_gain, channels, fps)
+
+    def base(self, dense, channels: Sequence[str] = CHANNELS) -> np.ndarray:
+        return base_values(self, dense, channels)
+
+
+# --- loading and validation -------------------------------------------------------------------
+def _err(where: str, msg: str):
+    raise RigTemplateError(f"{where}: {msg}")
+
+
+def _num(x, where, what):
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x):
+        _err(where, f"{what} must be a number, got {x!r}")
+    return float(x)
+
+
+def _parse_control(c, where: str) -> Control:
+    if not isinstance(c, dict):
+        _err(where, "a control must be a JSON object")
+    known = {"target", "from", "kind", "style", "clamp", "gamma", "bone", "property", "index",
+             "scale", "optional", "comment"}
+    extra = set(c) - known
+    if extra:
+        _err(where, f"unknown field(s) {sorted(extra)}; allowed: {sorted(known)}")
+    tgt = c.get("target")
+    if not isinstance(tgt, str) or not tgt:
+        _err(where, "'target' must be a non-empty string")
+    where = f"{where} ({tgt})"
+    src = c.get("from")
+    if not isinstance(src, dict) or not src:
+        _err(where, "'from' must be an object {channel: weight} with at least one channel")
+    inputs = []
+    for ch, w in src.items():
+        if ch not in CHANNEL_INDEX and ch != REST:
+            _err(where, f"'from' names unknown channel {ch!r}; channels are schema.CHANNELS or {REST!r}")
+        inputs.append((ch, _num(w, where, f"weight of {ch!r}")))
+    kind = c.get("kind", "shape_key")
+    if kind not in KINDS:
+        _err(where, f"'kind' must be one of {KINDS}, got {kind!r}")
+    style = c.get("style")
+    if style not in STYLES:
+        _err(where, f"'style' must be one of {STYLES}, got {style!r}")
+    cl = c.get("clamp", [0.0, 1.0])
+    if not (isinstance(cl, list) and len(cl) == 2):
+        _err(where, "'clamp' must be [low, high]")
+    lo, hi = _num(cl[0], where, "clamp low"), _num(cl[1], where, "clamp high")
+    if not lo < hi:
+        _err(where, f"'clamp' low {lo} must be below high {hi}")
+    gamma = _num(c.get("gamma", 1.0), where, "'gamma'")
+    if gamma <= 0:
+        _err(where, "'gamma' must be > 0")
+    bone, prop, index, scale = None, "rotation_euler", 0, 1.0
+    if kind == "bone":
+        bone = c.get("bone")
+        if not isinstance(bone, str) or not bone:
+            _err(where, "kind 'bone' needs 'bone': the pose bone's name")
+        prop = c.get("property", "rotation_euler")
+        if prop not in BONE_PROPS:
+            _err(where, f"'property' must be one of {BONE_PROPS}, got {prop!r}")
+        index = c.get("index", 0)
+        if index not in (0, 1, 2):
+            _err(where, "'index' must be 0, 1 or 2")
+        scale = _num(c.get("scale", 1.0), where, "'scale'")
+    return Control(tgt, tuple(inputs), kind, style, (lo, hi), gamma, bone, prop, index, scale,
+                   bool(c.get("optional", False)))
+
+
+def parse(d, where: str = "template") -> Template:
+    """Validate a template dict and build a Template (RigTemplateError on any problem)."""
+    if not isinstance(d, dict):
+        _err(where, "not a JSON object")
+    if d.get("format") != TEMPLATE_FORMAT:
+        _err(where, f"'format' is {d.get('format')!r}, expected {TEMPLATE_FORMAT!r}")
+    name = d.get("name")
+    if not isinstance(name, str) or not re.fullmatch(r"[a-z][a-z0-9_]*", name or ""):
+        _err(where, f"'name' must be a lower-case identifier, got {name!r}")
+    interp = d.get("interpolation", "smooth")
+    if interp not in ("smooth", "constant"):
+        _err(where, f"'interpolation' must be 'smooth' or 'constant', got {interp!r}")
+    ctrls = d.get("controls")
+    if not isinstance(ctrls, list) or not ctrls:
+        _err(where, "'controls' must be a non-empty list")
+    controls = tuple(_parse_control(c, f"{where}: controls[{i}]") for i, c in enumerate(ctrls))
+    seen = set()
+    for c in controls:
+        if c.target in seen:
+            _err(where, f"target {c.target!r} appears twice in 'controls'")
+        seen.add(c.target)
+    names = d.get("names", [c.target for c in controls])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        _err(where, "'names' must be a list of strings")
+    if len(set(names)) != len(names):
+        _err(where, "'names' has duplicates")
+    missing = [c.target for c in controls if c.kind == "shape_key" and c.target not in names]
+    if missing:
+        _err(where, f"shape-key targets not in 'names': {missing}")
+    name_sets = d.get("name_sets", {})
+    if not isinstance(name_sets, dict):
+        _err(where, "'name_sets' must be an object {set: {target: name}}")
+    for sname, m in name_sets.items():
+        if not isinstance(m, dict) or not all(isinstance(v, str) for v in m.values()):
+            _err(where, f"name_sets[{sname!r}] must map target names to strings")
+        bad = [k for k in m if k not in names]
+        if bad:
+            _err(where, f"name_sets[{sname!r}] renames unknown names {bad}")
+    select = d.get("select")
+    if interp == "constant":
+        if not isinstance(select, dict):
+            _err(where, "a constant template needs 'select': {rest, threshold, min_hold_s}")
+        if select.get("rest") not in seen:
+            _err(where, f"select.rest {select.get('rest')!r} is not a control target")
+        _num(select.get("threshold", 0.15), where, "select.threshold")
+        _num(select.get("min_hold_s", 0.06), where, "select.min_hold_s")
+    neutral = _num(d.get("style_neutral", 0.5), where, "'style_neutral'")
+    if neutral <= 0:
+        _err(where, "'style_neutral' must be > 0")
+    return Template(name, str(d.get("label", name)), controls, tuple(names), interp,
+                    str(d.get("source", "")), {k: dict(v) for k, v in name_sets.items()},
+                    neutral, select)
+
+
+def load(path: str) -> Template:
+    if not os.path.exists(path):
+        raise RigTemplateError(f"{path}: template file not found")
+    try:
+        with open(path, encoding="utf-8") as f:
+            d = json.load(f)
+    except (json.JSONDecodeError, UnicodeDecodeError) as ex:
+        raise RigTemplateError(f"{path}: not valid JSON ({ex})") from None
+    t = parse(d, path)
+    t.path = path
+    return t
+
+
+def template_dir() -> str:
+    """rig_templates/ of the source tree, or the copy inside the Blender extension (visemenet_core
+    vendored next to rig_templates/)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    for cand in (os.path.join(here, "rig_templates"), TEMPLATE_DIR,
+                 os.path.join(os.path.dirname(here), "rig_templates")):
+        if os.path.isdir(cand):
+            return cand
+    return TEMPLATE_DIR
+
+
+def load_all(directory: Optional[str] = None) -> Dict[str, Template]:
+    """All *.json templates of a folder, by name (sorted)."""
+    directory = directory or template_dir()
+    out = {}
+    for fn in sorted(os.listdir(directory)):
+        if fn.endswith(".json"):
+            t = load(os.path.join(directory, fn))
+            if t.name in out:
+                raise RigTemplateError(f"{fn}: template name {t.name!r} also used by {out[t.name].path}")
+            out[t.name] = t
+    return out
+
+
+def get(name: str, directory: Optional[str] = None) -> Template:
+    allt = load_all(directory)
+    if name not in allt:
+        raise RigTemplateError(f"unknown rig template {name!r}; known: {', '.join(allt)}")
+    return allt[name]
+
+
+# --- applying ---------------------------------------------------------------------------------
+def _channel_matrix(dense, channels: Sequence[str]) -> Tuple[np.ndarray, Dict[str, int]]:
+    dense = np.asarray(dense, np.float64)
+    idx = {c: i for i, c in enumerate(channels)}
+    if dense.ndim != 2 or dense.shape[1] != len(channels):
+        raise ValueError(f"dense must be (frames, {len(channels)}), got {dense.shape}")
+    return dense, idx
+
+
+def _rest(dense, idx) -> np.ndarray:
+    vis = [idx[v] for v in VISEMES if v in idx]
+    return 1.0 - np.max(dense[:, vis], axis=1) if vis else np.ones(len(dense))
+
+
+def base_values(t: Template, dense, channels: Sequence[str] = CHANNELS) -> np.ndarray:
+    """(T, len(controls)) base control values: gamma(clamp(weighted sum)), before style/strength."""
+    dense, idx = _channel_matrix(dense, channels)
+    out = np.zeros((dense.shape[0], len(t.controls)))
+    rest = None
+    for j, c in enumerate(t.controls):
+        acc = np.zeros(dense.shape[0])
+        for ch, w in c.inputs:
+            if ch == REST:
+                rest = _rest(dense, idx) if rest is None else rest
+                acc += w * rest
+            elif ch in idx:
+                acc += w * dense[:, idx[ch]]
+        lo, hi = c.clamp
+        acc = np.clip(acc, lo, hi)
+        if c.gamma != 1.0:
+            # gamma on the [lo, hi] span keeps the ends fixed
+            acc = lo + (hi - lo) * ((acc - lo) / (hi - lo)) ** c.gamma
+        out[:, j] = acc
+    return out
+
+
+def style_field(t: Template, dense, channels: Sequence[str] = CHANNELS):
+    """JA and LI (T,) of the dense curves (zeros if absent)."""
+    dense, idx = _channel_matrix(dense, channels)
+    z = np.zeros(dense.shape[0])
+    return (dense[:, idx["JA"]] if "JA" in idx else z), (dense[:, idx["LI"]] if "LI" in idx else z)
+
+
+def finish(t: Template, base: np.ndarray, ja: np.ndarray, li: np.ndarray, strength: float = 1.0,
+           ja_gain: float = 1.0, li_gain: float = 1.0) -> np.ndarray:
+    """base (T, n) + style field -> final values; the drivers compute exactly this per frame."""
+    out = np.empty_like(base)
+    for j, c in enumerate(t.controls):
+        v = base[:, j] * strength
+        if c.style == "jaw":
+            v = v * ja_gain * ja / t.style_neutral
+        elif c.style == "lip":
+            v = v * li_gain * li / t.style_neutral
+        out[:, j] = np.clip(v, *c.clamp)
+    return out
+
+
+def apply_template(t: Template, dense, strength: float = 1.0, ja_gain: float = 1.0,
+                   li_gain: float = 1.0, channels: Sequence[str] = CHANNELS,
+                   fps: float = DENSE_FPS) -> np.ndarray:
+    """Dense JALI curves -> (T, len(controls)) control values (one-hot holds for constant templates)."""
+    base = base_values(t, dense, channels)
+    if t.constant:
+        return select_shapes(t, base, fps)
+    ja, li = style_field(t, dense, channels)
+    return finish(t, base, ja, li, strength, ja_gain, li_gain)
+
+
+def select_shapes(t: Template, base: np.ndarray, fps: float = DENSE_FPS) -> np.ndarray:
+    """Constant templates: one shape per frame (one-hot), rest below the threshold, min hold."""
+    sel = t.select or {}
+    rest = t.targets.index(sel["rest"])
+    thr = float(sel.get("threshold", 0.15))
+    hold = max(1, int(round(float(sel.get("min_hold_s", 0.06)) * fps)))
+    T = base.shape[0]
+    choice = np.where(base.max(axis=1) >= thr, np.argmax(base, axis=1), rest) if T else np.zeros(0, int)
+    # runs shorter than the minimum hold merge into the previous shape (first run: into the next)
+    if T:
+        starts = np.flatnonzero(np.r_[True, choice[1:] != choice[:-1]])
+        ends = np.r_[starts[1:], T]
+        out = choice.copy()
+        prev_val = None
+        for a, b in zip(starts, ends):
+            if b - a < hold and prev_val is not None:
+                out[a:b] = prev_val
+            else:
+                prev_val = out[a]
+        choice = out
+    onehot = np.zeros_like(base)
+    if T:
+        onehot[np.arange(T), choice] = 1.0
+    return onehot
+
+
+def shape_sequence(t: Template, dense, channels: Sequence[str] = CHANNELS,
+                   fps: float = DENSE_FPS) -> List[Tuple[float, str]]:
+    """Constant templates: [(start_seconds, target)] at every change of shape."""
+    onehot = apply_template(t, dense, channels=channels, fps=fps)
+    if len(onehot) == 0:
+        return []
+    choice = np.argmax(onehot, axis=1)
+    starts = np.flatnonzero(np.r_[True, choice[1:] != choice[:-1]])
+    return [(float(i) / fps, t.targets[choice[i]]) for i in starts]
+
+
+# --- auto-detection ---------------------------------------------------------------------------
+def _norm(s: str) -> str:
+    return re.sub(r"[^a-z0-9]", "", s.lower())
+
+
+@dataclass
+class Match:
+    template: Template
+    name_map: Dict[str, str]             # control target -> the rig's name
+    missing: List[str]                   # required shape-key targets the rig lacks
+    name_set: Optional[str] = None       # which alternative naming matched (e.g. "vrc")
+
+    @property
+    def required(self) -> List[str]:
+        return [c.target for c in self.template.controls if c.kind == "shape_key" and not c.optional]
+
+    @property
+    def matched(self) -> int:
+        return sum(1 for t in self.required if t in self.name_map)
+
+    @property
+    def score(self) -> float:
+        r = len(self.required)
+        return self.matched / r if r else 0.0
+
+    def summary(self) -> str:
+        s = f"{self.matched} of {len(self.required)} {self.template.label} controls matched"
+        if self.name_set:
+            s += f" ({self.name_set} names)"
+        return s
+
+
+def match(t: Template, names: Iterable[str]) -> Match:
+    """Which of a template's shape-key targets a rig has: exact names first, then any alternative
+    name set, then case/punctuation-insensitive names."""
+    names = list(names)
+    have = set(names)
+    by_norm = {}
+    for n in names:
+        by_norm.setdefault(_norm(n), n)
+    best = None
+    for set_name, renames in [(None, {})] + list(t.name_sets.items()):
+        nm = {}
+        for c in t.controls:
+            if c.kind != "shape_key":
+                continue
+            want = renames.get(c.target, c.target)
+            if want in have:
+                nm[c.target] = want
+            elif _norm(want) in by_norm:
+                nm[c.target] = by_norm[_norm(want)]
+        m = Match(t, nm, [], set_name)
+        if best is None or m.matched > best.matched:
+            best = m
+    best.missing = [x for x in best.required if x not in best.name_map]
+    return best
+
+
+def detect(names: Iterable[str], templates: Optional[Dict[str, Template]] = None) -> Match:
+    """The template whose names a rig (its shape-key names) matches best. Ties go to the template
+    whose full ecosystem name list covers more of the rig's names (fewer unexplained names)."""
+    names = list(names)
+    templates = templates or load_all()
+    norm_names = {_norm(n) for n in names}
+
+    def key(m: Match):
+        eco = {_norm(x) for x in m.template.names}
+        for r in m.template.name_sets.values():
+            eco |= {_norm(x) for x in r.values()}
+        return (m.matched, m.score, len(norm_names & eco))
+    ms = [match(t, names) for t in templates.values()]
+    return max(ms, key=key)
