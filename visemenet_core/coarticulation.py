@@ -28,7 +28,9 @@ APEX_MARGIN_S = 0.05      # a long phone reaches its shape this soon after it st
 PAUSE_S = 0.15            # a silence at least this long is a pause: the face returns to rest
 MERGE_GAP_S = 0.02        # identical visemes closer than this merge into one
 SHORT_S = 0.08            # obstruents/nasals shorter than this move the jaw less
-NEIGHBOUR_LIP_AMP = 0.5   # a consonant's own lip shape when a lip-heavy neighbour takes over
+JAW_CLOSE = 0.5           # how far a consonant closes the jaw the vowels opened ...
+JAW_CLOSE_SHORT = 0.15    # ... and a very short obstruent or nasal
+NEIGHBOUR_LIP_AMP = 0.3   # a consonant's own lip shape when a lip-heavy neighbour takes over
 TONGUE_ONLY_AMP = 0.5     # tongue-only visemes keep only a hint of their own viseme shape
 
 
@@ -39,11 +41,12 @@ class Event:
     end: float
     amp: float = 1.0      # apex value of the viseme curve
     coartic_amp: float = 1.0   # apex value of the co-articulation controls it drives
-    jaw: float = 1.0      # weight of this event in the JA (jaw) field
+    jaw: float = 1.0      # JA field: a vowel's jaw opening, or how far a consonant closes the jaw
     onset: float = ONSET_S
     decay: float = DECAY_S
     apex_start: float = -1.0   # filled by `place_apex`
     apex_end: float = -1.0
+    jaw_apex: tuple = ()  # the apex before lip rules extend it: the jaw follows the phone itself
 
     @property
     def name(self) -> str:
@@ -69,7 +72,7 @@ def events_from_segments(segs: Sequence[Segment]) -> List[Event]:
         if s.group == SILENCE_GROUP:
             continue
         name = VISEMES[s.group]
-        out.append(Event(s.group, s.start, s.end, jaw=1.0 if name in VOWELS else 0.6))
+        out.append(Event(s.group, s.start, s.end, jaw=1.0 if name in VOWELS else JAW_CLOSE))
     return out
 
 
@@ -108,7 +111,7 @@ def place_apex(events: List[Event]) -> List[Event]:
         if a1 - a0 < 0.02:
             mid = 0.5 * (e.start + e.end)
             a0 = a1 = mid
-        out.append(replace(e, apex_start=a0, apex_end=a1))
+        out.append(replace(e, apex_start=a0, apex_end=a1, jaw_apex=(a0, a1)))
     return out
 
 
@@ -141,19 +144,23 @@ def lip_heavy(events: List[Event]) -> List[Event]:
 
 def tongue_only(events: List[Event]) -> List[Event]:
     """Tongue-only visemes (LNTD, GK, Th, S, JY) leave the lips to their neighbours: their own
-    viseme is damped, the neighbouring vowels hold through them, and the tongue co-articulation
-    control gets the full value."""
+    viseme is damped, the neighbouring vowels hold their shape through them (each up to the
+    consonant's middle when both sides are vowels, all the way otherwise), and the tongue
+    co-articulation control gets the full value."""
     out = list(events)
     for i, e in enumerate(events):
         if e.name not in TONGUE_ONLY:
             continue
         out[i] = replace(out[i], amp=min(out[i].amp, TONGUE_ONLY_AMP), coartic_amp=1.0)
-        if i > 0 and events[i - 1].name in VOWELS:
+        prev_v = i > 0 and events[i - 1].name in VOWELS
+        next_v = i + 1 < len(events) and events[i + 1].name in VOWELS
+        mid = 0.5 * (e.start + e.end)
+        if prev_v:
             p = out[i - 1]
-            out[i - 1] = replace(p, decay=max(p.decay, e.end - p.apex_end))
-        if i + 1 < len(events) and events[i + 1].name in VOWELS:
+            out[i - 1] = replace(p, apex_end=max(p.apex_end, mid if next_v else e.end))
+        if next_v:
             n = out[i + 1]
-            out[i + 1] = replace(n, onset=max(n.onset, n.apex_start - e.start))
+            out[i + 1] = replace(n, apex_start=min(n.apex_start, mid if prev_v else e.start))
     return out
 
 
@@ -175,7 +182,7 @@ def closures(events: List[Event]) -> List[Event]:
 
 def short_obstruent_jaw(events: List[Event]) -> List[Event]:
     """Very short obstruents and nasals (< 80 ms) move the jaw less than long ones."""
-    return [replace(e, jaw=min(e.jaw, 0.25)) if e.name in OBSTRUENT_NASAL and e.duration < SHORT_S
+    return [replace(e, jaw=min(e.jaw, JAW_CLOSE_SHORT)) if e.name in OBSTRUENT_NASAL and e.duration < SHORT_S
             else e for e in events]
 
 
@@ -222,9 +229,11 @@ def profile(e: Event, t: np.ndarray) -> np.ndarray:
 
 
 def render(events: Sequence[Event], n_frames: int, fps: float = 100.0):
-    """Events -> (rig (n_frames, 31) with JA/LI columns left 0, jaw weight envelope (n_frames,))."""
+    """Events -> (rig (n_frames, 31) with JA/LI columns left 0, jaw envelope (n_frames,)).
+    Jaw envelope = vowel opening * (1 - consonant closing)."""
     rig = np.zeros((n_frames, N_CHANNELS), np.float64)
-    jaw = np.zeros(n_frames, np.float64)
+    jaw_open = np.zeros(n_frames, np.float64)
+    jaw_close = np.zeros(n_frames, np.float64)
     for e in events:
         a = max(int(np.floor(e.left * fps)), 0)
         b = min(int(np.ceil(e.right * fps)) + 1, n_frames)
@@ -235,9 +244,14 @@ def render(events: Sequence[Event], n_frames: int, fps: float = 100.0):
         np.maximum(rig[a:b, e.viseme], e.amp * p, out=rig[a:b, e.viseme])
         for ch, gain in coartic_for(e.name):
             np.maximum(rig[a:b, ch], gain * e.coartic_amp * p, out=rig[a:b, ch])
-        np.maximum(jaw[a:b], e.jaw * p, out=jaw[a:b])
+        j0, j1 = e.jaw_apex or (e.apex_start, e.apex_end)
+        je = replace(e, apex_start=max(e.apex_start, j0), apex_end=min(e.apex_end, j1),
+                     onset=min(ONSET_S, e.onset), decay=min(DECAY_S, e.decay))
+        env = jaw_open if e.name in VOWELS else jaw_close
+        np.maximum(env[a:b], e.jaw * profile(je, t), out=env[a:b])
     # While the lips are closed (MBP) or tucked (FV), the vowel shapes give way.
     closure = np.maximum(rig[:, VISEMES.index("MBP")], rig[:, VISEMES.index("FV")])
     for v in VOWELS:
         rig[:, VISEMES.index(v)] *= 1.0 - 0.8 * closure
+    jaw = jaw_open * (1.0 - jaw_close)
     return np.clip(rig, 0.0, 1.0), np.clip(jaw, 0.0, 1.0)

@@ -96,30 +96,34 @@ def compute(samples: np.ndarray, rate: int = SAMPLE_RATE) -> np.ndarray:
     sig = np.zeros(pad, np.float32)
     sig[0] = x[0] if len(x) else 0.0
     sig[1:len(x)] = x[1:] - PREEMPH * x[:-1]
-    fb = mel_filterbank().astype(np.float32)
-    freqs = np.linspace(1, SAMPLE_RATE / 2, NFFT // 2 + 1).astype(np.float32)
-    fb_r = (fb * freqs[None, :])
-    dctm = _dct_lifter_matrix()
-    out = np.empty((T, N_FEAT), np.float32)
     view = np.lib.stride_tricks.sliding_window_view(sig, WIN)[::HOP]
+    out = np.empty((T, N_FEAT), np.float32)
     for s in range(0, T, _BLOCK):
-        frames = view[s:s + _BLOCK]
-        p = _rfft_power(frames).astype(np.float32)
-        energy = p.sum(axis=1, dtype=np.float64)
-        energy = np.where(energy == 0, _EPS, energy)
-        fe = p @ fb.T
-        fe64 = np.where(fe == 0, _EPS, fe).astype(np.float64)
-        logfe = np.log(fe64)
-        mf = logfe @ dctm
-        mf[:, 0] = np.log(energy)
-        # SSC: python_speech_features replaces zero power bins by eps before both sums
-        pz = np.where(p == 0, np.float32(_EPS), p)
-        ssc = (pz @ fb_r.T).astype(np.float64) / (pz @ fb.T).astype(np.float64)
-        o = out[s:s + len(frames)]
-        o[:, :N_CEP] = mf
-        o[:, N_CEP:N_CEP + N_FILT] = logfe
-        o[:, N_CEP + N_FILT:] = ssc
+        out[s:s + _BLOCK] = compute_frames(view[s:s + _BLOCK])
     return out
+
+
+def preemphasis_frame_count(n_samples: int) -> int:
+    """Samples the zero-padded pre-emphasised signal has for n_samples of audio."""
+    return (n_frames(n_samples) - 1) * HOP + WIN
+
+
+def compute_frames(frames: np.ndarray) -> np.ndarray:
+    """(n, 400) pre-emphasised windows -> (n, 65) features (the per-frame core of `compute`;
+    the streaming engine calls it one frame at a time)."""
+    fb = mel_filterbank().astype(np.float32)
+    fb_r = fb * np.linspace(1, SAMPLE_RATE / 2, NFFT // 2 + 1).astype(np.float32)[None, :]
+    p = _rfft_power(np.asarray(frames, np.float32)).astype(np.float32)
+    energy = p.sum(axis=1, dtype=np.float64)
+    energy = np.where(energy == 0, _EPS, energy)
+    fe = p @ fb.T
+    logfe = np.log(np.where(fe == 0, _EPS, fe).astype(np.float64))
+    mf = logfe @ _dct_lifter_matrix()
+    mf[:, 0] = np.log(energy)
+    # SSC: python_speech_features replaces zero power bins by eps before both sums
+    pz = np.where(p == 0, np.float32(_EPS), p)
+    ssc = (pz @ fb_r.T).astype(np.float64) / (pz @ fb.T).astype(np.float64)
+    return np.concatenate([mf, logfe, ssc], axis=1).astype(np.float32)
 
 
 def context_window(feat: np.ndarray, before: int = CONTEXT_BEFORE, after: int = CONTEXT_AFTER) -> np.ndarray:

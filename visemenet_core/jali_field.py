@@ -7,8 +7,8 @@ Per 10 ms frame (frame t: samples [160 t, 160 t + 400) at 16 kHz, as features.py
   hf(t)    = clip((H(t) + 70 dB) / 50 dB)          H = level above 3 kHz in dBFS
   JA(t) = smooth( loud_v(t) * jaw(t) )             loud_v: loudness of voiced (vowel) frames,
                                                     held across the rest; jaw(t): the animator's
-                                                    jaw-weight envelope (vowels 1, consonants 0.6,
-                                                    short obstruents/nasals 0.25, rest 0)
+                                                    jaw envelope = vowel opening x (1 - consonant
+                                                    closing: 0.5, short obstruents/nasals 0.15)
   LI(t) = smooth( (0.5 pitch(t) + 0.5 hf(t)) * speech(t) )
 smooth = Hann window of 15 frames (150 ms). The calibration is in absolute dBFS, so the range of
 plausible speech levels (-50 .. -10 dBFS) maps to [0, 1]: a louder rendering of the same sentence

@@ -165,9 +165,11 @@ def ipa_segments(ipa: str) -> Tuple[str, ...]:
     together by longest match; every other base letter is one segment (so a diphthong "aɪ"
     gives ("a", "ɪ")). Unknown letters raise PhoneSetError.
     """
-    s = unicodedata.normalize("NFD", ipa)
+    s = unicodedata.normalize("NFC", ipa.replace("ɡ", "g"))
+    # precomposed letters the table does not know (ã, é ...) fall back to their base letter
+    s = "".join(ch if ch in _IPA_GROUP or ch in _EXTRA_IPA else unicodedata.normalize("NFD", ch)[0]
+                for ch in s)
     s = "".join(ch for ch in s if ch not in _STRIP and not unicodedata.combining(ch))
-    s = unicodedata.normalize("NFC", s.replace("ɡ", "g"))
     out = []
     i = 0
     while i < len(s):

@@ -1,0 +1,66 @@
+"""The 65 features match python_speech_features; frame timing and the 24-frame window."""
+import numpy as np
+import pytest
+
+from visemenet_core import features as F
+
+
+def _psf(x):
+    psf = pytest.importorskip("python_speech_features")
+    x = x.astype(np.float64)
+    return np.hstack([psf.mfcc(x, 16000), psf.logfbank(x, 16000), psf.ssc(x, 16000)])
+
+
+def _reldiff(a, b):
+    return np.max(np.abs(a - b) / np.maximum(np.abs(b), 1.0))
+
+
+def test_parity_with_python_speech_features_on_speech(flite_sentence):
+    x = flite_sentence.samples
+    f = F.compute(x)
+    ref = _psf(x)
+    assert f.shape == ref.shape == (F.n_frames(len(x)), 65) and f.dtype == np.float32
+    assert _reldiff(f, ref) <= 1e-4
+
+
+def test_parity_on_noise_with_digital_silence():
+    rng = np.random.default_rng(1)
+    x = (0.1 * rng.standard_normal(16000 * 3)).astype(np.float32)
+    x[4000:9000] = 0.0           # TTS pauses are digital zero: the eps paths of the reference
+    assert _reldiff(F.compute(x), _psf(x)) <= 1e-4
+
+
+@pytest.mark.parametrize("n", [400, 401, 560, 561, 16000])
+def test_frame_count(n):
+    assert F.n_frames(n) == 1 + max(0, int(np.ceil((n - 400) / 160)))
+    assert F.compute(np.zeros(n, np.float32)).shape[0] == F.n_frames(n)
+
+
+def test_frame_t_covers_samples_160t_to_160t_plus_400():
+    """A click at sample k raises the energy (c0) exactly of the frames whose span contains k
+    (pre-emphasis spreads it to k+1 too)."""
+    k = 5000
+    x = np.zeros(16000, np.float32)
+    x[k] = 1.0
+    c0 = F.compute(x)[:, 0]
+    hit = np.flatnonzero(c0 > np.log(1e-6))
+    expect = [t for t in range(F.n_frames(16000))
+              if F.frame_span(t)[0] <= k + 1 and k < F.frame_span(t)[1]]
+    assert list(hit) == expect
+    assert F.frame_span(hit[0]) == (160 * hit[0], 160 * hit[0] + 400)
+
+
+def test_context_window_order_and_edges():
+    T = 30
+    feat = np.arange(T, dtype=np.float32)[:, None] * np.ones((1, 65), np.float32)
+    w = F.context_window(feat)
+    assert w.shape == (T, 1560)
+    blocks = w.reshape(T, 24, 65)[:, :, 0]
+    assert list(blocks[15]) == list(range(3, 27))            # t-12 .. t+11
+    assert list(blocks[0][:13]) == [0] * 13                   # start edge replicated
+    assert list(blocks[T - 1][12:]) == [T - 1] * 12           # end edge replicated
+
+
+def test_rejects_wrong_rate():
+    with pytest.raises(ValueError, match="16000 Hz"):
+        F.compute(np.zeros(1000, np.float32), rate=44100)

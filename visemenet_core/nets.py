@@ -1,0 +1,105 @@
+"""The VisemeNet network in torch (training and the reference for the numpy engine).
+
+Paper section 4. Input per frame: the 1560-dim window of normalised features (frames t-12..t+11).
+  shared:  3 unidirectional LSTM layers (hidden) over the window
+  phoneme-group decoder: FC(fc) + ReLU + FC(21)  -> z_t (pre-softmax logits)
+  landmark decoder:      FC(fc) + ReLU + FC(76)  -> q_t (displacements from the neutral face)
+  viseme stage input: [z_t, q_t, x_t (the current frame's 65 features)], three separate 3-layer
+  LSTMs, each with FC(fc) + ReLU + FC: 29 activation logits (sigmoid), 29 rig values, 2 JA/LI.
+Ablations (section 6) are config switches: `viseme_inputs` (which of z, q, x feed the viseme stage)
+and `cell` ("lstm" or "gru").
+
+Torch is only needed for training; torch is imported here, never by the engine.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Dict, Tuple
+
+import torch
+from torch import nn
+
+from .features import CONTEXT_AFTER, CONTEXT_BEFORE, N_FEAT
+from .landmarks import N_COORDS
+from .schema import N_GROUPS, N_RIG
+
+
+@dataclass
+class NetConfig:
+    hidden: int = 256            # LSTM state size, shared stage
+    layers: int = 3              # LSTM layers, shared stage
+    viseme_hidden: int = 256     # LSTM state size, each viseme-stage branch
+    viseme_layers: int = 3
+    fc: int = 256                # width of the decoders' hidden FC layer
+    cell: str = "lstm"           # "lstm" (paper) or "gru" (ablation)
+    viseme_inputs: str = "zqx"   # z: group logits, q: landmarks, x: current features
+    context_before: int = CONTEXT_BEFORE
+    context_after: int = CONTEXT_AFTER
+
+    @property
+    def n_window(self) -> int:
+        return N_FEAT * (self.context_before + 1 + self.context_after)
+
+    @property
+    def viseme_in(self) -> int:
+        return (N_GROUPS * ("z" in self.viseme_inputs) + N_COORDS * ("q" in self.viseme_inputs)
+                + N_FEAT * ("x" in self.viseme_inputs))
+
+    def to_dict(self) -> Dict:
+        return asdict(self)
+
+
+class Decoder(nn.Sequential):
+    def __init__(self, n_in: int, n_hidden: int, n_out: int):
+        super().__init__(nn.Linear(n_in, n_hidden), nn.ReLU(), nn.Linear(n_hidden, n_out))
+
+
+def _rnn(cfg: NetConfig, n_in: int, hidden: int, layers: int) -> nn.Module:
+    cls = nn.LSTM if cfg.cell == "lstm" else nn.GRU
+    return cls(n_in, hidden, layers, batch_first=True)
+
+
+class VisemeNet(nn.Module):
+    def __init__(self, cfg: NetConfig = NetConfig()):
+        super().__init__()
+        self.cfg = cfg
+        self.shared = _rnn(cfg, cfg.n_window, cfg.hidden, cfg.layers)
+        self.group_dec = Decoder(cfg.hidden, cfg.fc, N_GROUPS)
+        self.lmk_dec = Decoder(cfg.hidden, cfg.fc, N_COORDS)
+        vh, vl = cfg.viseme_hidden, cfg.viseme_layers
+        self.act_rnn = _rnn(cfg, cfg.viseme_in, vh, vl)
+        self.act_dec = Decoder(vh, cfg.fc, N_RIG)
+        self.val_rnn = _rnn(cfg, cfg.viseme_in, vh, vl)
+        self.val_dec = Decoder(vh, cfg.fc, N_RIG)
+        self.jali_rnn = _rnn(cfg, cfg.viseme_in, vh, vl)
+        self.jali_dec = Decoder(vh, cfg.fc, 2)
+
+    def shared_stage(self, xw: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        h, _ = self.shared(xw)
+        return self.group_dec(h), self.lmk_dec(h)
+
+    def viseme_stage(self, z: torch.Tensor, q: torch.Tensor, x: torch.Tensor):
+        parts = [t for k, t in (("z", z), ("q", q), ("x", x)) if k in self.cfg.viseme_inputs]
+        v_in = torch.cat(parts, dim=-1)
+        a = self.act_dec(self.act_rnn(v_in)[0])
+        v = self.val_dec(self.val_rnn(v_in)[0])
+        j = self.jali_dec(self.jali_rnn(v_in)[0])
+        return a, v, j
+
+    def forward(self, xw: torch.Tensor, x: torch.Tensor) -> Dict[str, torch.Tensor]:
+        """xw: (B, T, 1560) windowed normalised features; x: (B, T, 65) the current frames.
+        Returns group logits (B,T,21), landmarks (B,T,76), activation logits (B,T,29),
+        rig values (B,T,29), JA/LI (B,T,2)."""
+        z, q = self.shared_stage(xw)
+        a, v, j = self.viseme_stage(z, q, x)
+        return {"z": z, "q": q, "a": a, "v": v, "j": j}
+
+
+def window(x: torch.Tensor, before: int = CONTEXT_BEFORE, after: int = CONTEXT_AFTER) -> torch.Tensor:
+    """(B, T, 65) -> (B, T, 24*65): frames t-12..t+11, edges replicated (as features.context_window)."""
+    B, T, D = x.shape
+    left = x[:, :1].expand(B, before, D)
+    right = x[:, -1:].expand(B, after, D)
+    xp = torch.cat([left, x, right], dim=1)
+    w = xp.unfold(1, before + 1 + after, 1)          # (B, T, D, K)
+    return w.permute(0, 1, 3, 2).reshape(B, T, (before + 1 + after) * D)

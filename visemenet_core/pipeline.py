@@ -1,0 +1,69 @@
+"""Audio -> Animation: the one entry point the CLI, the exporters and the Blender add-on call.
+
+    load/resample -> features (65 per 10 ms) -> numpy engine (chunked) -> post-processing
+    -> dense 100 fps curves -> sparse keys (keyreduce)
+With `text`, the transcript mode runs instead: forced alignment -> procedural JALI animator.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Callable, Optional
+
+import numpy as np
+
+from . import audio as audio_mod
+from . import features, model_io, postprocess
+from .animation import Animation
+from .schema import CHANNELS, DENSE_FPS
+
+
+@lru_cache(maxsize=2)
+def _engine(path: Optional[str]):
+    from .engine import Engine
+    return Engine(model_io.load(path))
+
+
+def get_engine(model: Optional[str] = None):
+    """The numpy engine for a model file (default: the packaged model); cached."""
+    return _engine(model)
+
+
+def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
+            model: Optional[str] = None, tolerance: float = 0.03,
+            progress: Optional[Callable[[float], None]] = None,
+            cancel: Optional[Callable[[], bool]] = None) -> Animation:
+    """source: a path, an Audio, or a mono/multi-channel array with `rate`.
+    Raises audio.AudioError (bad audio), model_io.ModelError (missing/corrupt model),
+    InterruptedError (cancel() returned True)."""
+    a = audio_mod.as_audio(source, rate)
+    if text:
+        return animate_transcript(a, text, tolerance=tolerance)
+    eng = get_engine(model)
+    feats = features.compute(a.samples)
+    if progress:
+        progress(0.05)
+    out = eng.run(feats, progress=(lambda f: progress(0.05 + 0.9 * f)) if progress else None,
+                  cancel=cancel)
+    dense = postprocess.to_dense(out, eng.model.thresholds)
+    anim = Animation(dense=dense, channels=CHANNELS, fps=DENSE_FPS, source=a.source,
+                     duration=a.duration, activations=out["a"],
+                     phoneme_groups=np.argmax(out["z"], axis=1),
+                     meta={"mode": "network", "model": eng.model.meta.get("name", "visemenet")})
+    anim.with_keys(tolerance)
+    if progress:
+        progress(1.0)
+    return anim
+
+
+def animate_transcript(source, text: str, rate: Optional[int] = None,
+                       tolerance: float = 0.03) -> Animation:
+    """Transcript mode: pocketsphinx forced alignment of `text`, then the procedural animator."""
+    from . import align, animator
+    a = audio_mod.as_audio(source, rate)
+    if not text or not text.strip():
+        raise ValueError(f"{a.source or 'audio'}: the transcript is empty")
+    phones = align.align(a.samples, text)
+    anim = animator.animate(phones, a.samples, a.rate, source=a.source)
+    anim.meta = {"mode": "transcript", "text": text,
+                 "phones": [[p.label, round(p.start, 3), round(p.end, 3)] for p in phones]}
+    return anim.with_keys(tolerance)

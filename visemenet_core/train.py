@@ -1,0 +1,251 @@
+"""Training (paper section 5): pre-train the shared stages, then train the whole network jointly.
+
+Losses exactly as the paper writes them (weights from its hold-out validation):
+  L1 = 0.75 Lc + 0.25 Lq + 0.1 Lq'
+  L2 = L1 + 0.1 La + 0.2 Lv + 0.2 Lj + 0.15 Lv' + 0.15 Lj'
+  Lc  cross-entropy of the phoneme groups          Lq  mean L1 of the 76 landmark coordinates
+  Lq' mean |d q / dt| of the predicted landmarks   La  mean binary cross-entropy of 29 activations
+  Lv  L1 of the 29 rig values on frames where the control is active in the truth, normalised per
+      control by its active-frame count;          Lv' the same mask on |d v / dt| (predicted)
+  Lj  mean L1 of JA/LI                             Lj' mean |d j / dt|
+  Derivatives by central differences (x[t+1] - x[t-1]) / 2, in units per 10 ms frame.
+
+Optimiser: Adam (lr 1e-3, cosine decay) instead of the paper's SGD with momentum at lr 1e-5 over
+2.2M iterations, which would take weeks on two CPU cores; Adam reaches a usable model in minutes.
+Batches: random crops of `crop` frames from the concatenated training utterances, bf16 autocast
+(the CPU has AMX). Checkpoints every `ckpt_every` steps; a run resumes from its last checkpoint.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .nets import NetConfig, VisemeNet, window
+from .schema import N_RIG
+
+W_PRE = {"c": 0.75, "q": 0.25, "dq": 0.1}
+W_JOINT = {"a": 0.1, "v": 0.2, "j": 0.2, "dv": 0.15, "dj": 0.15}
+
+
+@dataclass
+class TrainConfig:
+    pretrain_steps: int = 2000
+    joint_steps: int = 3000
+    batch: int = 16
+    crop: int = 200              # frames per training crop (2 s)
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    threads: int = 2
+    bf16: bool = True
+    ckpt_every: int = 250
+    log_every: int = 25
+    seed: int = 0
+    max_minutes: float = 1e9     # wall-clock budget for the whole run (both phases)
+    net: NetConfig = field(default_factory=NetConfig)
+
+
+@dataclass
+class Data:
+    """Concatenated utterances: feats (N,65) normalised float32, targets aligned per frame."""
+    feats: np.ndarray
+    groups: np.ndarray
+    rig: np.ndarray      # (N, 31): 29 rig values + JA, LI
+    act: np.ndarray      # (N, 29)
+    lmk: np.ndarray      # (N, 76)
+    offsets: np.ndarray  # (n_utts+1,)
+    ids: List[str]
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.feats)
+
+    def utterance(self, i: int):
+        a, b = self.offsets[i], self.offsets[i + 1]
+        return (self.feats[a:b], self.groups[a:b], self.rig[a:b], self.act[a:b], self.lmk[a:b])
+
+
+def stack_utterances(utts: Sequence[tuple]) -> Data:
+    """[(feats, groups, rig, act, lmk, utt_id), ...] -> Data (unnormalised)."""
+    off = np.cumsum([0] + [len(u[0]) for u in utts])
+    return Data(np.concatenate([u[0] for u in utts]).astype(np.float32),
+                np.concatenate([u[1] for u in utts]).astype(np.int64),
+                np.concatenate([u[2] for u in utts]).astype(np.float32),
+                np.concatenate([u[3] for u in utts]).astype(np.float32),
+                np.concatenate([u[4] for u in utts]).astype(np.float32), off,
+                [str(u[5]) for u in utts])
+
+
+def norm_stats(feats: np.ndarray):
+    mean = feats.mean(0, dtype=np.float64)
+    std = feats.std(0, dtype=np.float64)
+    return mean.astype(np.float32), np.maximum(std, 1e-3).astype(np.float32)
+
+
+def _ddt(x: torch.Tensor) -> torch.Tensor:
+    """Central differences along time (B, T, D) -> (B, T-2, D)."""
+    return 0.5 * (x[:, 2:] - x[:, :-2])
+
+
+def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool) -> Dict[str, torch.Tensor]:
+    z, q = out["z"].float(), out["q"].float()
+    L = {"c": F.cross_entropy(z.reshape(-1, z.shape[-1]), groups.reshape(-1)),
+         "q": (q - lmk).abs().mean(),
+         "dq": _ddt(q).abs().mean()}
+    L["pre"] = sum(W_PRE[k] * L[k] for k in W_PRE)
+    if joint:
+        a, v, j = out["a"].float(), out["v"].float(), out["j"].float()
+        L["a"] = F.binary_cross_entropy_with_logits(a, act)
+        m = act                                              # (B, T, 29) truth activity
+        n_act = m.sum(dim=(0, 1))                            # per control
+        has = n_act > 0
+        lv = ((v - rig[..., :N_RIG]).abs() * m).sum(dim=(0, 1)) / n_act.clamp(min=1)
+        L["v"] = lv[has].mean() if has.any() else lv.sum() * 0
+        md = m[:, 1:-1]
+        nd = md.sum(dim=(0, 1))
+        lvd = (_ddt(v).abs() * md).sum(dim=(0, 1)) / nd.clamp(min=1)
+        L["dv"] = lvd[nd > 0].mean() if (nd > 0).any() else lvd.sum() * 0
+        L["j"] = (j - rig[..., N_RIG:]).abs().sum(-1).mean()
+        L["dj"] = _ddt(j).abs().sum(-1).mean()
+        L["total"] = L["pre"] + sum(W_JOINT[k] * L[k] for k in W_JOINT)
+    else:
+        L["total"] = L["pre"]
+    return L
+
+
+class Sampler:
+    """Random fixed-length crops of the concatenated training stream (seeded)."""
+
+    def __init__(self, data: Data, crop: int, batch: int, seed: int):
+        self.d, self.crop, self.batch = data, crop, batch
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self):
+        n = self.d.n_frames - self.crop
+        starts = self.rng.integers(0, max(n, 1), self.batch)
+        idx = starts[:, None] + np.arange(self.crop)[None, :]
+        idx = np.minimum(idx, self.d.n_frames - 1)
+        t = lambda a, dt: torch.from_numpy(np.ascontiguousarray(a[idx])).to(dt)
+        return (t(self.d.feats, torch.float32), t(self.d.groups, torch.long),
+                t(self.d.rig, torch.float32), t(self.d.act, torch.float32),
+                t(self.d.lmk, torch.float32))
+
+
+def _log(path: Optional[str], msg: str) -> None:
+    line = time.strftime("%H:%M:%S ") + msg
+    print(line, flush=True)
+    if path:
+        with open(path, "a") as f:
+            f.write(line + "\n")
+
+
+def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
+          model: Optional[VisemeNet] = None) -> VisemeNet:
+    """Pre-training then joint training; resumes from run_dir/ckpt.pt. data.feats must be normalised."""
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    model = model or VisemeNet(cfg.net)
+    pre_params = (list(model.shared.parameters()) + list(model.group_dec.parameters())
+                  + list(model.lmk_dec.parameters()))
+    total_steps = cfg.pretrain_steps + cfg.joint_steps
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    step, elapsed = 0, 0.0
+    log = os.path.join(run_dir, "train.log") if run_dir else None
+    ckpt = os.path.join(run_dir, "ckpt.pt") if run_dir else None
+    if ckpt and os.path.exists(ckpt):
+        st = torch.load(ckpt, map_location="cpu", weights_only=False)
+        model.load_state_dict(st["model"])
+        opt.load_state_dict(st["opt"])
+        step, elapsed = st["step"], st.get("elapsed", 0.0)
+        _log(log, f"resumed at step {step}")
+    sampler = Sampler(data, cfg.crop, cfg.batch, cfg.seed + step)
+    t0 = time.time() - elapsed
+    model.train()
+    run = {}
+    while step < total_steps:
+        joint = step >= cfg.pretrain_steps
+        # cosine decay within each phase
+        p0, n = (cfg.pretrain_steps, cfg.joint_steps) if joint else (0, cfg.pretrain_steps)
+        lr = cfg.lr * 0.5 * (1 + math.cos(math.pi * (step - p0) / max(n, 1)))
+        for g in opt.param_groups:
+            g["lr"] = max(lr, cfg.lr * 0.02)
+        x, groups, rig, act, lmk = sampler()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+            xw = window(x, cfg.net.context_before, cfg.net.context_after)
+            if joint:
+                out = model(xw, x)
+            else:
+                z, q = model.shared_stage(xw)
+                out = {"z": z, "q": q}
+        L = losses(out, groups, rig, act, lmk, joint)
+        opt.zero_grad(set_to_none=True)
+        L["total"].backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters() if joint else pre_params, 1.0)
+        opt.step()
+        step += 1
+        for k, v in L.items():
+            run[k] = 0.9 * run.get(k, float(v)) + 0.1 * float(v)
+        if step % cfg.log_every == 0 or step == total_steps:
+            fps = step * cfg.batch * cfg.crop / max(time.time() - t0, 1e-6)
+            _log(log, f"step {step}/{total_steps} {'joint' if joint else 'pre'} lr {lr:.2e} "
+                      + " ".join(f"{k} {v:.4f}" for k, v in sorted(run.items()))
+                      + f" | {fps:.0f} frames/s")
+        if ckpt and (step % cfg.ckpt_every == 0 or step == total_steps):
+            tmp = ckpt + ".tmp"
+            torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step,
+                        "elapsed": time.time() - t0, "cfg": asdict(cfg)}, tmp)
+            os.replace(tmp, ckpt)
+        if (time.time() - t0) / 60 > cfg.max_minutes:
+            _log(log, f"time budget of {cfg.max_minutes} min reached at step {step}")
+            break
+    model.eval()
+    return model
+
+
+@torch.no_grad()
+def predict(model: VisemeNet, feats_norm: np.ndarray) -> Dict[str, np.ndarray]:
+    """One utterance (T, 65) normalised -> numpy outputs (fp32, one sequence)."""
+    x = torch.from_numpy(np.ascontiguousarray(feats_norm, np.float32))[None]
+    out = model(window(x, model.cfg.context_before, model.cfg.context_after), x)
+    return {k: v[0].float().numpy() for k, v in out.items()}
+
+
+def grid_thresholds(prob: np.ndarray, truth: np.ndarray, grid=np.linspace(0.02, 0.98, 49)) -> np.ndarray:
+    """Per-control activation threshold maximising F1 (balance of precision and recall) on hold-out.
+    prob, truth: (N, 29)."""
+    thr = np.full(prob.shape[1], 0.5, np.float32)
+    t = truth > 0.5
+    for a in range(prob.shape[1]):
+        if not t[:, a].any():
+            continue
+        best = -1.0
+        for g in grid:
+            p = prob[:, a] > g
+            tp = (p & t[:, a]).sum()
+            f1 = 2 * tp / max(p.sum() + t[:, a].sum(), 1)
+            if f1 > best:
+                best, thr[a] = f1, g
+    return thr
+
+
+def save_model(model: VisemeNet, path_json: str, thresholds, norm_mean, norm_std,
+               meta: Optional[Dict] = None) -> None:
+    """Write the model files (fp16 npz + JSON metadata) that model_io/engine read."""
+    from . import model_io
+    weights = {k: v.detach().float().numpy() for k, v in model.state_dict().items()}
+    model_io.save(path_json, weights, model.cfg.to_dict(), thresholds, norm_mean, norm_std, meta)
+
+
+def round_to_fp16_(model: VisemeNet) -> VisemeNet:
+    """Round the weights to what the fp16 model file stores (for exact parity checks)."""
+    with torch.no_grad():
+        for p in model.parameters():
+            p.copy_(p.half().float())
+    return model

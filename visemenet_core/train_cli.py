@@ -1,0 +1,167 @@
+"""`visemenet train`: corpus -> trained model files (+ evaluation on the held-out splits).
+
+    visemenet train --corpus corpus/full --run runs/main --minutes 40
+Steps: load the "train" (and "real_train") split; hold out 10% of its utterances (by id hash) for
+the activation thresholds; normalise features with the training statistics; pre-train, then joint
+training (train.py); grid-search thresholds on the hold-out; score the test splits; write
+RUN/model.json + RUN/model.npz. `--install` copies the model into the package when it beats the
+packaged one on the held-out voices split (F1 of activations, then curve difference).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import time
+from dataclasses import asdict
+from typing import Dict, List
+
+import numpy as np
+
+EVAL_SPLITS = ("test_voices", "test_texts", "real_dev")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("train", help="train the network on a corpus (torch)")
+    p.add_argument("--corpus", required=True, help="corpus folder (visemenet corpus build)")
+    p.add_argument("--run", required=True, help="run folder: log, checkpoint, model files")
+    p.add_argument("--pretrain-steps", type=int, default=1500)
+    p.add_argument("--joint-steps", type=int, default=3000)
+    p.add_argument("--minutes", type=float, default=1e9, help="wall-clock budget")
+    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--crop", type=int, default=200)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--hidden", type=int, default=256)
+    p.add_argument("--viseme-hidden", type=int, default=256)
+    p.add_argument("--layers", type=int, default=3)
+    p.add_argument("--viseme-layers", type=int, default=3)
+    p.add_argument("--cell", choices=("lstm", "gru"), default="lstm")
+    p.add_argument("--viseme-inputs", default="zqx", help="ablations: zqx (full), x, zx, qx")
+    p.add_argument("--context", type=int, nargs=2, default=(12, 11), metavar=("BEFORE", "AFTER"))
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--max-utts", type=int, default=0, help="cap training utterances (0 = all)")
+    p.add_argument("--install", action="store_true", help="copy into the package if it beats it")
+    p.set_defaults(func=cmd_train)
+
+
+def _holdout(uid: str) -> bool:
+    return int(hashlib.md5(uid.encode()).hexdigest(), 16) % 10 == 0
+
+
+def load_utterances(corpus: str, splits) -> List[tuple]:
+    from .corpus.dataset import load_split
+    out = []
+    for s in splits:
+        try:
+            out += list(load_split(corpus, s))
+        except (KeyError, FileNotFoundError):
+            pass
+    return out
+
+
+def evaluate_split(model, utts, thresholds, mean, std) -> Dict:
+    """Paper measures of the torch model + post-processing on a list of utterances."""
+    from . import evaluate, postprocess
+    from .train import predict
+    total = evaluate.Counts()
+    for feats, groups, rig, act, lmk, uid in utts:
+        out = predict(model, (feats - mean) / std)
+        out["a"] = 1 / (1 + np.exp(-out["a"]))
+        dense = postprocess.to_dense(out, thresholds)
+        total.add(evaluate.counts(dense, rig.astype(np.float32), true_active=act,
+                                  pred_groups=out["z"].argmax(1), true_groups=groups))
+    s = evaluate.scores(total)
+    return {"precision": s.precision, "recall": s.recall, "curve_difference": s.curve_difference,
+            "group_accuracy": s.group_accuracy, "frames": s.frames, "utterances": len(utts),
+            "per_control": s.per_control}
+
+
+def cmd_train(args) -> int:
+    import torch
+    from . import model_io
+    from .nets import NetConfig
+    from .train import (TrainConfig, grid_thresholds, norm_stats, predict, save_model,
+                        stack_utterances, train)
+    os.makedirs(args.run, exist_ok=True)
+    t0 = time.time()
+    utts = load_utterances(args.corpus, ("train", "real_train"))
+    if not utts:
+        raise ValueError(f"{args.corpus}: no training utterances found")
+    if args.max_utts:
+        utts = utts[:args.max_utts]
+    hold = [u for u in utts if _holdout(u[5])]
+    fit = [u for u in utts if not _holdout(u[5])] or utts
+    data = stack_utterances(fit)
+    mean, std = norm_stats(data.feats)
+    data.feats = (data.feats - mean) / std
+    net = NetConfig(hidden=args.hidden, layers=args.layers, viseme_hidden=args.viseme_hidden,
+                    viseme_layers=args.viseme_layers, cell=args.cell,
+                    viseme_inputs=args.viseme_inputs, context_before=args.context[0],
+                    context_after=args.context[1])
+    cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
+                      batch=args.batch, crop=args.crop, lr=args.lr, threads=args.threads,
+                      max_minutes=args.minutes, net=net)
+    print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
+          f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
+    model = train(data, cfg, args.run)
+    torch.set_num_threads(args.threads)
+    # thresholds on the hold-out
+    probs, truth = [], []
+    for feats, groups, rig, act, lmk, uid in hold:
+        out = predict(model, (feats - mean) / std)
+        probs.append(1 / (1 + np.exp(-out["a"])))
+        truth.append(act)
+    thr = grid_thresholds(np.concatenate(probs), np.concatenate(truth)) if hold else np.full(29, 0.5)
+    evals = {"holdout": evaluate_split(model, hold, thr, mean, std)}
+    for split in EVAL_SPLITS:
+        u = load_utterances(args.corpus, (split,))
+        if u:
+            evals[split] = evaluate_split(model, u, thr, mean, std)
+    summary_path = os.path.join(args.corpus, "summary.json")
+    corpus_summary = json.load(open(summary_path)) if os.path.exists(summary_path) else {}
+    meta = {"name": os.path.basename(os.path.normpath(args.run)),
+            "training": {"corpus": os.path.basename(os.path.normpath(args.corpus)),
+                         "utterances": len(fit), "hours": round(data.n_frames / 360000, 3),
+                         "train_config": {k: v for k, v in asdict(cfg).items() if k != "net"},
+                         "wall_minutes": round((time.time() - t0) / 60, 1),
+                         "corpus_summary": {k: corpus_summary[k] for k in corpus_summary
+                                            if k in ("hours", "voices", "languages", "seed")}},
+            "evaluation": {k: {m: v[m] for m in v if m != "per_control"} for k, v in evals.items()}}
+    out_json = os.path.join(args.run, "model.json")
+    save_model(model, out_json, thr, mean, std, meta)
+    with open(os.path.join(args.run, "eval.json"), "w") as f:
+        json.dump(evals, f, indent=1, default=float)
+    for k, v in evals.items():
+        print(f"{k}: precision {v['precision']:.3f} recall {v['recall']:.3f} "
+              f"curve diff {v['curve_difference']:.3f} group acc {v['group_accuracy']}")
+    if args.install:
+        install_if_better(out_json)
+    return 0
+
+
+def _score(meta: Dict) -> tuple:
+    e = meta.get("evaluation", {}).get("test_voices") or meta.get("evaluation", {}).get("holdout", {})
+    p, r = e.get("precision", 0) or 0, e.get("recall", 0) or 0
+    f1 = 2 * p * r / (p + r) if p + r > 0 else 0
+    return (round(f1, 3), -(e.get("curve_difference") or 1))
+
+
+def install_if_better(model_json: str) -> bool:
+    from . import model_io
+    new = json.load(open(model_json))
+    dst = model_io.default_path()
+    if os.path.exists(dst):
+        old = json.load(open(dst))
+        if _score(new) <= _score(old):
+            print(f"not installed: {_score(new)} does not beat the packaged model's {_score(old)}")
+            return False
+    src_npz = os.path.splitext(model_json)[0] + ".npz"
+    dst_npz = os.path.splitext(dst)[0] + ".npz"
+    shutil.copy(src_npz, dst_npz)
+    new["weights_file"] = os.path.basename(dst_npz)
+    with open(dst, "w") as f:
+        json.dump(new, f, indent=1)
+    model_io.load(dst)      # checks checksum and shapes
+    print(f"installed {model_json} as {dst}")
+    return True
