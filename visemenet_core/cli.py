@@ -41,12 +41,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[List[str]] = None) -> int:
     from .audio import AudioError
+    from .model_io import ModelError
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
-    known = [AudioError, CliError, ValueError, FileNotFoundError]
+    known = [AudioError, ModelError, CliError, ValueError, FileNotFoundError]
     try:
         rc = args.func(args)
     except tuple(known) as ex:

@@ -1,0 +1,122 @@
+"""numpy engine vs torch; chunked vs one sequence; streaming vs offline; model-file checks;
+a few training steps lower the loss."""
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from visemenet_core import animator, engine, features as F, landmarks, model_io, train
+from visemenet_core.nets import NetConfig, VisemeNet
+from visemenet_core.tts import Voice, synthesize
+
+
+@pytest.fixture(scope="module")
+def speech():
+    r = synthesize(Voice("flite", "rms"), "Please pass the bread and the butter, my friend.")
+    return r
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory, speech):
+    torch.manual_seed(0)
+    net = VisemeNet(NetConfig()).eval()           # paper sizes
+    train.round_to_fp16_(net)
+    feats = F.compute(speech.samples)
+    mean, std = train.norm_stats(feats)
+    path = str(tmp_path_factory.mktemp("m") / "m.json")
+    train.save_model(net, path, np.full(29, 0.5), mean, std, {"name": "test"})
+    return net, path, feats, mean, std
+
+
+def test_numpy_matches_torch_fp32(model_file):
+    net, path, feats, mean, std = model_file
+    ref = train.predict(net, (feats - mean) / std)
+    eng = engine.Engine(model_io.load(path))
+    got = eng.run_sequence(feats)
+    ref["a"] = 1 / (1 + np.exp(-ref["a"]))
+    for k in ("z", "q", "a", "v", "j"):
+        assert np.abs(got[k] - ref[k]).max() <= 1e-4, k
+    chunked = eng.run(feats, chunk=80, warmup=40)
+    for k in ("z", "q", "a", "v", "j"):
+        assert np.abs(chunked[k] - ref[k]).max() <= 1e-4, k
+
+
+def test_streaming_equals_offline_with_12_frame_lag(model_file, speech):
+    net, path, feats, mean, std = model_file
+    eng = engine.Engine(model_io.load(path))
+    offline = eng.run_sequence(feats)
+    st = eng.streamer()
+    rows = []
+    x = speech.samples
+    for i in range(0, len(x) - 160, 160):           # 10 ms pushes
+        rows += st.push(x[i:i + 160])
+        n = i + 160
+        available = 0 if n < 400 else 1 + (n - 400) // 160
+        # frame t comes out as soon as frame t+11's features exist: the paper's 120 ms lag
+        assert len(rows) == max(0, available - 11)
+    rows += st.push(x[i + 160:])
+    rows += st.flush()
+    assert len(rows) == len(feats)
+    for k in ("z", "v", "j"):
+        got = np.stack([r[k] for r in rows])
+        assert np.abs(got - offline[k]).max() <= 1e-4, k
+
+
+def test_corrupt_or_wrong_model_is_refused(model_file, tmp_path):
+    _, path, *_ = model_file
+    d = tmp_path / "copy"
+    d.mkdir()
+    js, npz = d / "m.json", d / "m.npz"
+    shutil.copy(path, js)
+    shutil.copy(os.path.splitext(path)[0] + ".npz", npz)
+    model_io.load(str(js))
+    data = bytearray(npz.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    npz.write_bytes(bytes(data))
+    with pytest.raises(model_io.ModelError, match="checksum mismatch"):
+        model_io.load(str(js))
+    doc = json.loads(js.read_text())
+    doc["schema"] = "visemenet.model/99"
+    js.write_text(json.dumps(doc))
+    with pytest.raises(model_io.ModelError, match="schema"):
+        model_io.load(str(js))
+    js.write_text("{")
+    with pytest.raises(model_io.ModelError, match="corrupt"):
+        model_io.load(str(js))
+    with pytest.raises(model_io.ModelError, match="no trained model"):
+        model_io.load(str(tmp_path / "missing.json"))
+
+
+def test_a_few_training_steps_lower_the_loss(speech):
+    utts = []
+    for v in ("slt", "awb"):
+        for t in ("Bob made a map of the moon.", "She sells sea shells.", "Five frogs flew fast."):
+            r = synthesize(Voice("flite", v), t)
+            a = animator.animate(r.phones, r.samples)
+            utts.append((F.compute(r.samples), a.phoneme_groups, a.dense, a.activations,
+                         landmarks.rig_to_landmarks(a.dense), f"{v}:{t}"))
+    data = train.stack_utterances(utts)
+    mean, std = train.norm_stats(data.feats)
+    data.feats = (data.feats - mean) / std
+    cfg = train.TrainConfig(pretrain_steps=15, joint_steps=25, batch=8, crop=100, lr=3e-3,
+                            log_every=1000, net=NetConfig(hidden=48, viseme_hidden=32, fc=32, layers=2,
+                                                          viseme_layers=2))
+    torch.manual_seed(0)
+    net = VisemeNet(cfg.net)
+    sampler = train.Sampler(data, 100, 32, seed=123)
+    batch = sampler()
+
+    def loss_now():
+        net.eval()
+        with torch.no_grad():
+            x = batch[0]
+            out = net(train.window(x), x)
+            return float(train.losses(out, *batch[1:], joint=True)["total"])
+    before = loss_now()
+    train.train(data, cfg, model=net)
+    after = loss_now()
+    assert after < 0.8 * before, (before, after)
