@@ -28,53 +28,86 @@ def _sigmoid(x):
 
 
 class _LSTM:
-    """A stack of LSTM layers from torch-named weights: prefix.weight_ih_l{k} ..."""
+    """S parallel LSTM stacks that read the same input (S = 1 for the shared stage, 3 for the
+    viseme stage), from torch-named weights: prefix.weight_ih_l{k} ...
 
-    def __init__(self, w: Dict[str, np.ndarray], prefix: str):
+    Per layer: W_ih (S, D, 4H), W_hh (S, H, 4H), b (S, 4H), gates reordered to (i, f, o, g) with the
+    sigmoid gates' rows pre-scaled by 0.5, so that one tanh per step gives all four gates:
+    sigmoid(x) = 0.5 + 0.5 tanh(x / 2).
+    """
+
+    def __init__(self, w: Dict[str, np.ndarray], prefixes):
+        self.S = len(prefixes)
         self.layers = []
         k = 0
-        while f"{prefix}.weight_ih_l{k}" in w:
-            wih, whh = w[f"{prefix}.weight_ih_l{k}"], w[f"{prefix}.weight_hh_l{k}"]
-            b = w[f"{prefix}.bias_ih_l{k}"] + w[f"{prefix}.bias_hh_l{k}"]
-            H = whh.shape[1]
-            order = np.r_[0:2 * H, 3 * H:4 * H, 2 * H:3 * H]     # i f g o -> i f o g
-            self.layers.append((np.ascontiguousarray(wih[order].T), np.ascontiguousarray(whh[order].T),
-                                b[order].astype(np.float32), H))
+        while f"{prefixes[0]}.weight_ih_l{k}" in w:
+            wih, whh, bs = [], [], []
+            for p in prefixes:
+                H = w[f"{p}.weight_hh_l{k}"].shape[1]
+                order = np.r_[0:2 * H, 3 * H:4 * H, 2 * H:3 * H]     # i f g o -> i f o g
+                scale = np.r_[np.full(3 * H, 0.5), np.ones(H)].astype(np.float32)
+                wih.append((w[f"{p}.weight_ih_l{k}"][order] * scale[:, None]).T)
+                whh.append((w[f"{p}.weight_hh_l{k}"][order] * scale[:, None]).T)
+                bs.append((w[f"{p}.bias_ih_l{k}"] + w[f"{p}.bias_hh_l{k}"])[order] * scale)
+            self.layers.append((np.ascontiguousarray(np.stack(wih), np.float32),
+                                np.ascontiguousarray(np.stack(whh), np.float32),
+                                np.stack(bs).astype(np.float32), H))
             k += 1
         if not self.layers:
-            raise KeyError(f"no LSTM weights under {prefix!r}")
+            raise KeyError(f"no LSTM weights under {prefixes[0]!r}")
 
     def state(self, batch: int):
-        return [(np.zeros((batch, H), np.float32), np.zeros((batch, H), np.float32))
+        return [(np.zeros((self.S, batch, H), np.float32), np.zeros((self.S, batch, H), np.float32))
                 for (_, _, _, H) in self.layers]
 
+    @staticmethod
+    def _cell(g, c, H):
+        t = np.tanh(g)
+        s = t[..., :3 * H]
+        s *= 0.5
+        s += 0.5
+        c = s[..., H:2 * H] * c
+        c += s[..., :H] * t[..., 3 * H:]
+        return s[..., 2 * H:] * np.tanh(c), c
+
+    def _project(self, x, li):
+        """Input projections of layer li for all steps: x (B,T,D) shared or (S,B,T,D)."""
+        wih, _, b, H = self.layers[li]
+        if x.ndim == 3:          # same input for every stack: one GEMM
+            B, T, D = x.shape
+            cat = wih.transpose(1, 0, 2).reshape(D, self.S * 4 * H)
+            xp = (x.reshape(B * T, D) @ cat).reshape(B, T, self.S, 4 * H).transpose(2, 0, 1, 3)
+        else:
+            S, B, T, D = x.shape
+            xp = np.matmul(x.reshape(S, B * T, D), wih).reshape(S, B, T, 4 * H)
+        return xp + b[:, None, None, :]
+
     def run(self, x: np.ndarray) -> np.ndarray:
-        """x (B, T, D) -> top layer h (B, T, H), from zero state."""
-        B, T, _ = x.shape
+        """x (B, T, D) -> top layer h (S, B, T, H), from zero state."""
+        B, T = x.shape[:2]
         h_seq = x
-        for wih, whh, b, H in self.layers:
-            xp = (h_seq.reshape(B * T, -1) @ wih + b).reshape(B, T, 4 * H)
-            h = np.zeros((B, H), np.float32)
-            c = np.zeros((B, H), np.float32)
-            out = np.empty((B, T, H), np.float32)
+        for li, (_, whh, _, H) in enumerate(self.layers):
+            xp = self._project(h_seq, li)
+            h = np.zeros((self.S, B, H), np.float32)
+            c = np.zeros((self.S, B, H), np.float32)
+            out = np.empty((self.S, B, T, H), np.float32)
             for t in range(T):
-                g = xp[:, t] + h @ whh
-                s = _sigmoid(g[:, :3 * H])
-                c = s[:, H:2 * H] * c + s[:, :H] * np.tanh(g[:, 3 * H:])
-                h = s[:, 2 * H:] * np.tanh(c)
-                out[:, t] = h
+                g = np.matmul(h, whh)
+                g += xp[:, :, t]
+                h, c = self._cell(g, c, H)
+                out[:, :, t] = h
             h_seq = out
         return h_seq
 
     def step(self, x: np.ndarray, state) -> np.ndarray:
-        """One frame for (B, D) input; updates `state` in place; returns top h (B, H)."""
+        """One frame for (B, D) input; updates `state` in place; returns top h (S, B, H)."""
         h_in = x
         for li, (wih, whh, b, H) in enumerate(self.layers):
             h, c = state[li]
-            g = h_in @ wih + b + h @ whh
-            s = _sigmoid(g[:, :3 * H])
-            c = s[:, H:2 * H] * c + s[:, :H] * np.tanh(g[:, 3 * H:])
-            h = s[:, 2 * H:] * np.tanh(c)
+            g = np.matmul(h_in, wih) if h_in.ndim == 3 else np.matmul(h_in[None], wih)
+            g += np.matmul(h, whh)
+            g += b[:, None, :]
+            h, c = self._cell(g, c, H)
             state[li] = (h, c)
             h_in = h
         return h_in
@@ -101,9 +134,9 @@ class Engine:
         self.before, self.after = cfg["context_before"], cfg["context_after"]
         self.inputs = cfg.get("viseme_inputs", "zqx")
         self.mean, self.std = model.norm_mean, model.norm_std
-        self.shared = _LSTM(w, "shared")
+        self.shared = _LSTM(w, ["shared"])
         self.group_dec, self.lmk_dec = _MLP(w, "group_dec"), _MLP(w, "lmk_dec")
-        self.act_rnn, self.val_rnn, self.jali_rnn = (_LSTM(w, n) for n in ("act_rnn", "val_rnn", "jali_rnn"))
+        self.viseme = _LSTM(w, ["act_rnn", "val_rnn", "jali_rnn"])    # three stacks, one input
         self.act_dec, self.val_dec, self.jali_dec = (_MLP(w, n) for n in ("act_dec", "val_dec", "jali_dec"))
 
     def normalise(self, feats: np.ndarray) -> np.ndarray:
@@ -114,11 +147,11 @@ class Engine:
 
     def _forward(self, xw: np.ndarray, x: np.ndarray) -> Dict[str, np.ndarray]:
         """(B, T, 1560), (B, T, 65) normalised -> outputs, each (B, T, n)."""
-        h = self.shared.run(xw)
+        h = self.shared.run(xw)[0]
         z, q = self.group_dec(h), self.lmk_dec(h)
-        vin = self._viseme_in(z, q, x)
-        return {"z": z, "q": q, "a": _sigmoid(self.act_dec(self.act_rnn.run(vin))),
-                "v": self.val_dec(self.val_rnn.run(vin)), "j": self.jali_dec(self.jali_rnn.run(vin))}
+        ha, hv, hj = self.viseme.run(self._viseme_in(z, q, x))
+        return {"z": z, "q": q, "a": _sigmoid(self.act_dec(ha)), "v": self.val_dec(hv),
+                "j": self.jali_dec(hj)}
 
     def run_sequence(self, feats: np.ndarray) -> Dict[str, np.ndarray]:
         """One long sequence, no chunking (the reference for the chunked mode)."""
@@ -183,7 +216,7 @@ class Streamer:
         self.first = None
         self.n_out = 0
         self.n_feat = 0
-        self.states = {n: getattr(engine, n).state(1) for n in ("shared", "act_rnn", "val_rnn", "jali_rnn")}
+        self.states = {"shared": engine.shared.state(1), "viseme": engine.viseme.state(1)}
 
     def _emit(self, t: int) -> Dict[str, np.ndarray]:
         e = self.e
@@ -193,13 +226,11 @@ class Streamer:
                 for i in range(t - e.before, t + e.after + 1)]
         xw = np.concatenate(rows)[None]
         x = self.feats[t - base][None]
-        h = e.shared.step(xw, self.states["shared"])
+        h = e.shared.step(xw, self.states["shared"])[0]
         z, q = e.group_dec(h), e.lmk_dec(h)
-        vin = e._viseme_in(z, q, x)
-        out = {"z": z[0], "q": q[0],
-               "a": _sigmoid(e.act_dec(e.act_rnn.step(vin, self.states["act_rnn"])))[0],
-               "v": e.val_dec(e.val_rnn.step(vin, self.states["val_rnn"]))[0],
-               "j": e.jali_dec(e.jali_rnn.step(vin, self.states["jali_rnn"]))[0]}
+        ha, hv, hj = e.viseme.step(e._viseme_in(z, q, x), self.states["viseme"])
+        out = {"z": z[0], "q": q[0], "a": _sigmoid(e.act_dec(ha))[0], "v": e.val_dec(hv)[0],
+               "j": e.jali_dec(hj)[0]}
         # keep only what future windows need
         need = self.n_out + 1 - e.before
         while len(self.feats) > 1 and self.n_feat - len(self.feats) < need:
