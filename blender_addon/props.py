@@ -1,0 +1,83 @@
+"""Settings saved with the scene (Scene.lipsync) and transient job state (WindowManager.lipsync_state)."""
+import bpy
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
+                       StringProperty)
+
+from . import keying
+
+_items_cache = []
+
+
+def _template_items(self, context):
+    # EnumProperty items callbacks must keep their strings alive (Blender holds raw pointers)
+    global _items_cache
+    items = [("AUTO", "Auto-detect", "Pick the template from the target's shape-key names")]
+    try:
+        for name, t in keying.templates().items():
+            items.append((name, t.label, t.source[:200]))
+    except Exception as ex:                   # a broken template file: show it, don't crash the UI
+        items.append(("ERROR", "Templates unreadable", str(ex)[:200]))
+    _items_cache = items
+    return _items_cache
+
+
+class LipSyncSettings(bpy.types.PropertyGroup):
+    # no poll= on the pointer: the bpy 4.2 wheel crashes at exit once such a poll was registered
+    target: PointerProperty(type=bpy.types.Object, name="Target",
+                            description="Face mesh whose shape keys get the lip-sync keys")
+    source: EnumProperty(name="Sound", items=[
+        ("STRIP", "Sound Strip", "A sound strip of the Sequencer"),
+        ("FILE", "Sound File", "A file; Generate adds it as a sound strip at the chosen frame")],
+        default="STRIP")
+    strip_name: StringProperty(name="Strip", description="Sound strip with the dialogue")
+    filepath: StringProperty(name="File", subtype='FILE_PATH', description="Dialogue recording")
+    file_frame: IntProperty(name="Start Frame", default=1, description="Frame where the added strip starts")
+    template: EnumProperty(name="Rig Template", items=_template_items,
+                           description="How JALI curves map onto the rig's controls")
+    strength: FloatProperty(name="Strength", default=1.0, min=0.0, soft_max=2.0,
+                            description="Scales every mouth control")
+    ja_gain: FloatProperty(name="Jaw (JA)", default=1.0, min=0.0, soft_max=2.0,
+                           description="Jaw style gain: more or less jaw opening")
+    li_gain: FloatProperty(name="Lip (LI)", default=1.0, min=0.0, soft_max=2.0,
+                           description="Lip style gain: more or less lip articulation")
+    density: EnumProperty(name="Key Density", items=[
+        ("SPARSE", "Sparse", "Fewest keys (max deviation 0.06)"),
+        ("NORMAL", "Normal", "Max deviation 0.03 from the engine's curves"),
+        ("DENSE", "Dense", "Closest to the engine's curves (max deviation 0.015)")], default="NORMAL")
+    frame_offset: IntProperty(name="Frame Offset", default=0, soft_min=-12, soft_max=12,
+                              description="Shift the keys (negative: mouth leads the sound)")
+    use_drivers: BoolProperty(name="Style Drivers", default=False,
+                              description="Key custom properties on a controller and drive the shape "
+                                          "keys, so strength and JA/LI gains stay editable afterwards")
+    animation_path: StringProperty(name="Animation", subtype='FILE_PATH',
+                                   description="Optional: use a precomputed animation JSON "
+                                               "(visemenet infer/align) instead of the neural engine")
+
+    def to_settings(self) -> keying.Settings:
+        return keying.Settings(template=self.template, strength=self.strength, ja_gain=self.ja_gain,
+                               li_gain=self.li_gain, tolerance=keying.DENSITY_TOLERANCE[self.density],
+                               frame_offset=self.frame_offset, use_drivers=self.use_drivers,
+                               animation_path=self.animation_path)
+
+
+class LipSyncState(bpy.types.PropertyGroup):
+    running: BoolProperty(default=False)
+    progress: FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0, subtype='FACTOR')
+    status: StringProperty(default="")
+
+
+classes = (LipSyncSettings, LipSyncState)
+
+
+def register():
+    for c in classes:
+        bpy.utils.register_class(c)
+    bpy.types.Scene.lipsync = PointerProperty(type=LipSyncSettings)
+    bpy.types.WindowManager.lipsync_state = PointerProperty(type=LipSyncState)
+
+
+def unregister():
+    del bpy.types.WindowManager.lipsync_state
+    del bpy.types.Scene.lipsync
+    for c in reversed(classes):
+        bpy.utils.unregister_class(c)

@@ -1,0 +1,111 @@
+#!/usr/bin/env python3
+"""Build the installable Blender extension zip (dist/visemenet_lipsync-<version>.zip).
+
+    python build_addon.py [--output-dir dist] [--with-soundfile]
+
+Layout of the extension (module visemenet_lipsync):
+  __init__.py ... (blender_addon/*.py), blender_manifest.toml (from blender_addon/'s template),
+  visemenet_core/  the numpy engine, vendored as a subpackage (no torch/training/TTS modules),
+                   with the model weights in visemenet_core/models/,
+  rig_templates/*.json.
+--with-soundfile bundles soundfile (+cffi, pycparser) wheels for a Blender without the aud module
+(e.g. the bpy 4.2 wheel); every full Blender build has aud, so the default zip has no wheels.
+The staged folder is checked and zipped with Blender's own extension tool (blender_ext.py, which
+ships inside the bpy wheel and runs with plain Python).
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import importlib.util
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.abspath(__file__))
+PKG_ID = "visemenet_lipsync"
+CORE_EXCLUDE = {"train.py", "train_cli.py", "nets.py", "corpus", "tts", "__pycache__"}
+
+
+def version() -> str:
+    with open(os.path.join(ROOT, "pyproject.toml"), encoding="utf-8") as f:
+        m = re.search(r'^version\s*=\s*"([^"]+)"', f.read(), re.M)
+    return m.group(1) if m else "0.1.0"
+
+
+def find_blender_ext() -> str:
+    spec = importlib.util.find_spec("bpy")
+    roots = [os.path.dirname(spec.origin)] if spec and spec.origin else []
+    for r in roots:
+        hits = sorted(glob.glob(os.path.join(r, "*", "scripts", "addons_core", "bl_pkg", "cli", "blender_ext.py")))
+        if hits:
+            return hits[-1]
+    raise SystemExit("build_addon: blender_ext.py not found: install the bpy wheel (pip install bpy==5.0.1)")
+
+
+def stage(dest: str, wheels=()) -> str:
+    pkg = os.path.join(dest, PKG_ID)
+    shutil.rmtree(pkg, ignore_errors=True)
+    os.makedirs(pkg)
+    for fn in sorted(os.listdir(os.path.join(ROOT, "blender_addon"))):
+        if fn.endswith(".py"):
+            shutil.copy2(os.path.join(ROOT, "blender_addon", fn), pkg)
+    core_src = os.path.join(ROOT, "visemenet_core")
+    shutil.copytree(core_src, os.path.join(pkg, "visemenet_core"),
+                    ignore=lambda d, names: [n for n in names if n in CORE_EXCLUDE or n.endswith(".pyc")])
+    shutil.copytree(os.path.join(ROOT, "rig_templates"), os.path.join(pkg, "rig_templates"),
+                    ignore=lambda d, names: [n for n in names if not (n.endswith(".json") or n.endswith(".md"))])
+    wl = []
+    if wheels:
+        os.makedirs(os.path.join(pkg, "wheels"))
+        for w in wheels:
+            shutil.copy2(w, os.path.join(pkg, "wheels"))
+            wl.append(f'"./wheels/{os.path.basename(w)}"')
+    with open(os.path.join(ROOT, "blender_addon", "blender_manifest.toml"), encoding="utf-8") as f:
+        tmpl = f.read()
+    text = (tmpl.replace("{version}", version())
+            .replace("{wheels}", f"wheels = [{', '.join(wl)}]" if wl else "")
+            .replace("{platforms}", 'platforms = ["linux-x64"]' if wl else ""))
+    with open(os.path.join(pkg, "blender_manifest.toml"), "w", encoding="utf-8") as f:
+        f.write(text)
+    return pkg
+
+
+def fetch_soundfile_wheels(dest: str):
+    os.makedirs(dest, exist_ok=True)
+    subprocess.run([sys.executable, "-m", "pip", "download", "-q", "--only-binary=:all:",
+                    "--python-version", "3.11", "--platform", "manylinux_2_28_x86_64",
+                    "--platform", "manylinux2014_x86_64", "-d", dest, "soundfile"], check=True)
+    return sorted(glob.glob(os.path.join(dest, "*.whl")))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--output-dir", default=os.path.join(ROOT, "dist"))
+    ap.add_argument("--build-dir", default=os.path.join(ROOT, "build", "addon"))
+    ap.add_argument("--with-soundfile", action="store_true")
+    a = ap.parse_args(argv)
+    wheels = fetch_soundfile_wheels(os.path.join(a.build_dir, "wheels")) if a.with_soundfile else ()
+    pkg = stage(a.build_dir, wheels)
+    tool = find_blender_ext()
+    os.makedirs(a.output_dir, exist_ok=True)          # blender_ext needs an existing folder
+    r = subprocess.run([sys.executable, tool, "validate", pkg], capture_output=True, text=True)
+    if r.returncode != 0:
+        print(f"build_addon: the extension does not validate:\n{r.stdout}{r.stderr}", file=sys.stderr)
+        return 1
+    out = os.path.join(a.output_dir, f"{PKG_ID}-{version()}.zip")
+    if os.path.exists(out):
+        os.remove(out)
+    cmd = [sys.executable, tool, "build", "--source-dir", pkg, "--output-filepath", out]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0 or not os.path.exists(out):
+        print(f"build_addon: build failed:\n{r.stdout}{r.stderr}", file=sys.stderr)
+        return 1
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
