@@ -7,7 +7,7 @@ Paper section 4. Input per frame: the 1560-dim window of normalised features (fr
   viseme stage input: [z_t, q_t, x_t (the current frame's 65 features)], three separate 3-layer
   LSTMs, each with FC(fc) + ReLU + FC: 29 activation logits (sigmoid), 29 rig values, 2 JA/LI.
 Ablations (section 6) are config switches: `viseme_inputs` (which of z, q, x feed the viseme stage)
-and `cell` ("lstm" or "gru").
+and `cell` ("lstm", "gru", or "mlp": the sliding-window network without memory).
 
 Torch is only needed for training; torch is imported here, never by the engine.
 """
@@ -31,7 +31,7 @@ class NetConfig:
     viseme_hidden: int = 256     # LSTM state size, each viseme-stage branch
     viseme_layers: int = 3
     fc: int = 256                # width of the decoders' hidden FC layer
-    cell: str = "lstm"           # "lstm" (paper) or "gru" (ablation)
+    cell: str = "lstm"           # "lstm" (paper), "gru" or "mlp" (sliding-window ablation)
     viseme_inputs: str = "zqx"   # z: group logits, q: landmarks, x: current features
     context_before: int = CONTEXT_BEFORE
     context_after: int = CONTEXT_AFTER
@@ -54,8 +54,25 @@ class Decoder(nn.Sequential):
         super().__init__(nn.Linear(n_in, n_hidden), nn.ReLU(), nn.Linear(n_hidden, n_out))
 
 
+class FrameMLP(nn.Module):
+    """The sliding-window ablation: per-frame FC + ReLU layers instead of recurrent ones (it sees
+    only the 24-frame input window, no memory). Returns (h, None) like nn.LSTM."""
+
+    def __init__(self, n_in: int, hidden: int, layers: int):
+        super().__init__()
+        mods = []
+        for k in range(layers):
+            mods += [nn.Linear(n_in if k == 0 else hidden, hidden), nn.ReLU()]
+        self.net = nn.Sequential(*mods)
+
+    def forward(self, x):
+        return self.net(x), None
+
+
 def _rnn(cfg: NetConfig, n_in: int, hidden: int, layers: int) -> nn.Module:
-    cls = nn.LSTM if cfg.cell == "lstm" else nn.GRU
+    if cfg.cell == "mlp":
+        return FrameMLP(n_in, hidden, layers)
+    cls = {"lstm": nn.LSTM, "gru": nn.GRU}[cfg.cell]
     return cls(n_in, hidden, layers, batch_first=True)
 
 

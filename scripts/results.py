@@ -1,0 +1,76 @@
+"""Collect evaluation results into docs/results.md and docs/results.json.
+
+Rows: the packaged model (runs/main, or --main RUN) and the ablations (runs/abl_*), each on the
+held-out voices, held-out texts and real-speech dev splits: the paper's Table 1/2 measures
+(activation precision, recall, motion-curve difference) and phoneme-group accuracy.
+    .venv/bin/python scripts/results.py [--main runs/main]
+"""
+import argparse
+import glob
+import json
+import os
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ABLATIONS = {"full": "full method (same reduced budget)", "audio": "audio-based (x only)",
+             "phoneme": "phoneme-based (z, x)", "landmark": "landmark-based (q, x)",
+             "gru": "GRU-based", "window": "sliding-window (per-frame MLP)"}
+SPLITS = ("test_voices", "test_texts", "real_dev", "holdout")
+
+
+def _row(name, ev, split):
+    e = ev.get(split)
+    if not e:
+        return None
+    ga = e.get("group_accuracy")
+    return (f"| {name} | {100 * e['precision']:.1f} | {100 * e['recall']:.1f} | "
+            f"{100 * e['curve_difference']:.1f} | {'n/a' if ga is None else f'{100 * ga:.1f}'} | "
+            f"{e.get('utterances', '')} |")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--main", default=os.path.join(ROOT, "runs", "main"))
+    args = ap.parse_args()
+    res = {}
+    main_eval = os.path.join(args.main, "eval.json")
+    if os.path.exists(main_eval):
+        res["main"] = json.load(open(main_eval))
+        res["main_model"] = json.load(open(os.path.join(args.main, "model.json"))).get("training", {})
+    for d in sorted(glob.glob(os.path.join(ROOT, "runs", "abl_*"))):
+        f = os.path.join(d, "eval.json")
+        if os.path.exists(f):
+            res[os.path.basename(d)[4:]] = json.load(open(f))
+    L = ["# Results", "",
+         "Measures as the paper's section 6: activation precision and recall over all (control, frame)",
+         "pairs of the 29 rig controls, motion-curve difference (mean |difference| where the control is",
+         "active in truth or prediction, all 31 channels), and frame-level phoneme-group accuracy (21",
+         "classes). Truth = the procedural JALI animator on exact TTS phone timings (held-out voices and",
+         "texts) or on pocketsphinx forced alignments (real speech: Debian's asterisk prompts).",
+         "Goal on held-out voices: precision >= 90%, recall >= 92%, curve difference <= 8%",
+         "(paper, BIWI: 89.5%, 92.2%, 7.8%).", ""]
+    hdr = ["| model | precision % | recall % | curve diff % | group acc % | utterances |",
+           "|---|---|---|---|---|---|"]
+    for split in SPLITS:
+        rows = []
+        if "main" in res:
+            rows.append(_row("**packaged model**", res["main"], split))
+        for k, label in ABLATIONS.items():
+            if k in res:
+                rows.append(_row(label, res[k], split))
+        rows = [r for r in rows if r]
+        if rows:
+            L += [f"## {split}", ""] + hdr + rows + [""]
+    if "main_model" in res:
+        L += ["## Packaged model training", "", "```", json.dumps(res["main_model"], indent=1), "```", ""]
+    L += ["Ablations: scripts/ablations.sh (each 400 pre-training + 800 joint steps, hidden 128, one",
+          "thread, on corpus/small: 0.5 h TTS + 0.5 h real speech). Packaged model: see the training",
+          "block above. Regenerate: .venv/bin/python scripts/results.py"]
+    with open(os.path.join(ROOT, "docs", "results.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+    with open(os.path.join(ROOT, "docs", "results.json"), "w") as f:
+        json.dump(res, f, indent=1, default=float)
+    print("\n".join(L))
+
+
+if __name__ == "__main__":
+    main()
