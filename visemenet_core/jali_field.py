@@ -10,7 +10,8 @@ Per 10 ms frame (frame t: samples [160 t, 160 t + 400) at 16 kHz, as features.py
                                                     jaw envelope = vowel opening x (1 - consonant
                                                     closing: 0.5, short obstruents/nasals 0.15)
   LI(t) = smooth( (0.5 pitch(t) + 0.5 hf(t)) * speech(t) )
-smooth = Hann window of 15 frames (150 ms). The calibration is in absolute dBFS, so the range of
+smooth = Hann window of 25 frames (250 ms: JA/LI are style, slower than the visemes).
+The calibration is in absolute dBFS, so the range of
 plausible speech levels (-50 .. -10 dBFS) maps to [0, 1]: a louder rendering of the same sentence
 gets a higher JA and a quiet, mumbled (low-passed) one lower JA and LI. A per-clip min-max
 normalisation would erase exactly that style difference.
@@ -23,7 +24,7 @@ import numpy as np
 
 from .features import HOP, WIN, n_frames as count_frames
 
-SMOOTH_FRAMES = 15
+SMOOTH_FRAMES = 25
 F0_MIN, F0_MAX = 75.0, 400.0
 
 

@@ -173,9 +173,9 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         joint = step >= cfg.pretrain_steps
         # cosine decay within each phase
         p0, n = (cfg.pretrain_steps, cfg.joint_steps) if joint else (0, cfg.pretrain_steps)
-        lr = cfg.lr * 0.5 * (1 + math.cos(math.pi * (step - p0) / max(n, 1)))
+        lr = max(cfg.lr * 0.5 * (1 + math.cos(math.pi * (step - p0) / max(n, 1))), cfg.lr * 0.02)
         for g in opt.param_groups:
-            g["lr"] = max(lr, cfg.lr * 0.02)
+            g["lr"] = lr
         x, groups, rig, act, lmk = sampler()
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
             xw = window(x, cfg.net.context_before, cfg.net.context_after)
