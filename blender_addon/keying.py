@@ -132,7 +132,13 @@ def read_audio(path: str) -> Tuple[np.ndarray, int]:
         aud = None
     try:
         if aud is not None:
-            x = aud.Sound(path).rechannel(1).resample(SAMPLE_RATE, True).data()[:, 0]
+            snd = aud.Sound(path)
+            # probe first: .specs raises aud.error for an unreadable file, while .data() on a
+            # resampled unreadable file aborts the whole process (uncaught C++ exception)
+            specs = snd.specs
+            if snd.length == 0:
+                raise LipSyncError(f"Sound '{shown}' is empty: pick a dialogue recording")
+            x = snd.rechannel(1).resample(SAMPLE_RATE, True).data()[:, 0]
             x = np.asarray(x, np.float32)
         else:
             x, rate = _read_without_aud(path)
@@ -235,6 +241,7 @@ def prepare(scene, obj, settings: Settings, strip_name: Optional[str] = None,
         rate_f = fps / base
         frame_start = float(strip.frame_start)
         t0 = max(0.0, (strip.frame_final_start - frame_start) / rate_f)
+        # up to the strip's end (or the sound's, if sooner): the rest pose lands where it stops
         t1 = min(dur, (strip.frame_final_end - frame_start) / rate_f)
         name = strip.sound.name if strip.sound else strip.name
         fp = None
@@ -280,7 +287,7 @@ def window(anim, t0: float, t1: float) -> np.ndarray:
     """Dense curves of the played part [t0, t1] s, resampled at t0 + k/100 s."""
     d = np.asarray(anim.dense, np.float64)
     src_t = np.arange(len(d)) / float(anim.fps)
-    n = int(np.floor((t1 - t0) * schema.DENSE_FPS + 1e-9)) + 1
+    n = int(np.ceil((t1 - t0) * schema.DENSE_FPS - 1e-6)) + 1      # reaches t1 (last frame)
     t = t0 + np.arange(n) / schema.DENSE_FPS
     idx = np.clip(np.searchsorted(src_t, t) - 1, 0, max(len(d) - 2, 0))
     if len(d) < 2:

@@ -52,12 +52,15 @@ class LipSyncSettings(bpy.types.PropertyGroup):
     animation_path: StringProperty(name="Animation", subtype='FILE_PATH',
                                    description="Optional: use a precomputed animation JSON "
                                                "(visemenet infer/align) instead of the neural engine")
+    model_path: StringProperty(name="Model", subtype='FILE_PATH',
+                               description="Optional: another trained model (.json) than the bundled one")
 
     def to_settings(self) -> keying.Settings:
         return keying.Settings(template=self.template, strength=self.strength, ja_gain=self.ja_gain,
                                li_gain=self.li_gain, tolerance=keying.DENSITY_TOLERANCE[self.density],
                                frame_offset=self.frame_offset, use_drivers=self.use_drivers,
-                               animation_path=self.animation_path)
+                               animation_path=self.animation_path,
+                               model=bpy.path.abspath(self.model_path) if self.model_path else None)
 
 
 class LipSyncState(bpy.types.PropertyGroup):

@@ -219,8 +219,14 @@ def _errors(gt: np.ndarray, gv: np.ndarray, idx: np.ndarray) -> np.ndarray:
 
 def _reduce_grid(gt: np.ndarray, gv: np.ndarray, tol: float) -> np.ndarray:
     n = len(gv)
-    if n <= 2 or float(gv.max() - gv.min()) <= 1e-7:
-        return np.array([0] if n else [], np.int64) if n and float(np.ptp(gv)) <= 1e-7 else np.arange(n)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    if float(np.ptp(gv)) <= 1e-7:
+        return np.array([0], np.int64)          # a flat curve: one key holds it
+    if n <= 2:
+        return np.arange(n)
+    if gv.max() <= tol and gv.min() >= 0:
+        return np.array([int(np.argmin(gv))], np.int64)  # never leaves rest by more than tol
     feats, pivots = _feature_indices(gv, tol)
     keyset = np.array(feats)
     for _ in range(n):
@@ -233,7 +239,7 @@ def _reduce_grid(gt: np.ndarray, gv: np.ndarray, tol: float) -> np.ndarray:
         new = []
         for b in bad:
             a, c = keyset[b], keyset[b + 1]
-            j = a + int(np.argmax(err[a:c + 1]))
+            j = a + int(np.argmax(err[a:c + 1]))      # the worst sample
             if a < j < c:
                 new.append(j)
         if not new:
@@ -284,6 +290,14 @@ def _reduce_constant(gv: np.ndarray, tol: float) -> np.ndarray:
     return np.array(out, np.int64)
 
 
+def _on_grid(v: np.ndarray, fps_in: float, gt: np.ndarray, hold: bool) -> np.ndarray:
+    """Dense curve at grid times: linear between samples, or the sample in effect (holds: a
+    one-hot mouth shape stays 0/1 on every frame)."""
+    if hold:
+        return v[np.clip(np.floor(gt * fps_in + 1e-6).astype(np.int64), 0, len(v) - 1)]
+    return np.interp(gt, np.arange(len(v)) / float(fps_in), v)
+
+
 def reduce_curve(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_TOLERANCE, *,
                  scene_fps: Optional[float] = None, fps_base: float = 1.0, frame_start: float = 0.0,
                  constant: bool = False) -> np.ndarray:
@@ -303,7 +317,7 @@ def reduce_curve(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_T
         gt = scene_grid(dur, scene_fps, fps_base, frame_start)
         if len(gt) == 0:
             gt = np.array([0.0])
-        gv = np.interp(gt, t_dense, v)
+        gv = _on_grid(v, fps_in, gt, constant)
     else:
         gt, gv = t_dense, v
     idx = _reduce_constant(gv, tolerance) if constant else _reduce_grid(gt, gv, tolerance)
@@ -334,7 +348,7 @@ def max_deviation(keys: np.ndarray, values, fps_in: float = DENSE_FPS, *,
     t_dense = np.arange(len(v)) / float(fps_in)
     if scene_fps:
         gt = scene_grid((len(v) - 1) / float(fps_in), scene_fps, fps_base, frame_start)
-        gv = np.interp(gt, t_dense, v)
+        gv = _on_grid(v, fps_in, gt, interpolation == "CONSTANT")
     else:
         gt, gv = t_dense, v
     return float(np.max(np.abs(evaluate(keys, gt, interpolation) - gv))) if len(gv) else 0.0

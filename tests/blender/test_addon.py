@@ -1,0 +1,443 @@
+"""The add-on in real Blender (bpy module): installed from the built zip, keys on the demo face,
+values vs the core's curves, regenerate, undo, save/reload, errors, batch CLI, templates."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from visemenet_core import keyreduce, rigmap  # noqa: E402
+from visemenet_core.schema import COARTIC, VISEMES  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+TOL = 0.03
+
+
+# --- helpers ---------------------------------------------------------------------------------
+def add_strip(scene, addon, path, frame=1, name="ada"):
+    strip = addon.compat.strips_top(scene).new_sound(name=name, filepath=path, channel=1, frame_start=frame)
+    return strip
+
+
+def setup(scene, addon, speech, naming="jali", controller=False, fps=24, fps_base=1.0, frame=1):
+    scene.render.fps, scene.render.fps_base = fps, fps_base
+    ob = addon.demo_face.build(scene, naming=naming, controller=controller)
+    strip = add_strip(scene, addon, speech["wav"], frame)
+    s = scene.lipsync
+    s.target, s.source, s.strip_name = ob, "STRIP", strip.name
+    s.animation_path = speech["anim_path"]
+    s.template = "AUTO"
+    return ob, strip
+
+
+def fcurves(addon, id_data):
+    ad = id_data.animation_data
+    return addon.compat.action_fcurves(ad.action, id_data) if ad and ad.action else []
+
+
+def keys_of(fc):
+    n = len(fc.keyframe_points)
+    co = np.zeros(2 * n, np.float32)
+    fc.keyframe_points.foreach_get("co", co)
+    return co.reshape(-1, 2)
+
+
+def snapshot(addon):
+    """Everything an error must leave alone."""
+    out = {"actions": sorted(a.name for a in bpy.data.actions),
+           "objects": sorted(o.name for o in bpy.data.objects)}
+    for sc in bpy.data.scenes:
+        out["strips:" + sc.name] = sorted(s.name for s in addon.compat.strips(sc))
+    for k in bpy.data.shape_keys:
+        ad = k.animation_data
+        out["drivers:" + k.name] = len(ad.drivers) if ad else 0
+        out["keys:" + k.name] = [(fc.data_path, len(fc.keyframe_points)) for fc in fcurves(addon, k)]
+    return out
+
+
+def expected_at(values, key_start, frames, fps, fps_base):
+    """Template values (100 fps from the played window's start) at scene frames."""
+    t = (np.asarray(frames, float) - key_start) * fps_base / fps
+    grid = np.arange(values.shape[0]) / 100.0
+    return np.stack([np.interp(t, grid, values[:, j]) for j in range(values.shape[1])], 1)
+
+
+def job_and_result(addon, scene):
+    s = scene.lipsync
+    job = addon.keying.prepare(scene, s.target, s.to_settings(), strip_name=s.strip_name)
+    return job, addon.keying.compute(job)
+
+
+# --- tests -------------------------------------------------------------------------------------
+def test_installed_zip_is_enabled(addon):
+    assert addon.name in bpy.context.preferences.addons
+    assert addon.pkg.__file__.startswith(os.environ["BLENDER_USER_RESOURCES"])
+    # the engine and templates come from inside the extension, not from the source tree
+    assert addon.core.pkg.__name__ == addon.name + ".visemenet_core"
+    assert set(addon.keying.templates()) == {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair"}
+    assert hasattr(bpy.types, "VIEW3D_PT_lipsync") and hasattr(bpy.types, "SEQUENCER_PT_lipsync")
+    assert bpy.types.VIEW3D_PT_lipsync.bl_category == "Lip Sync"
+
+
+def test_panel_reports_what_will_be_keyed(scene, addon):
+    ob = addon.demo_face.build(scene, controller=False)
+    m = addon.keying.resolve(ob, "AUTO")
+    lines = addon.keying.describe(m)
+    assert lines[:2] == ["20 of 20 visemes matched", "9 of 9 co-articulation controls matched"]
+    ob.shape_key_remove(ob.data.shape_keys.key_blocks["Eh"])
+    lines = addon.keying.describe(addon.keying.resolve(ob, "jali"))
+    assert lines[0] == "19 of 20 visemes matched" and lines[-1] == "Missing: Eh"
+
+
+@pytest.mark.parametrize("fps,fps_base", [(24, 1.0), (24, 1.001)])
+def test_keys_land_and_match_dense(scene, addon, speech, fps, fps_base):
+    ob, strip = setup(scene, addon, speech, fps=fps, fps_base=fps_base, frame=11)
+    assert bpy.ops.lipsync.generate() == {'FINISHED'}
+    key = ob.data.shape_keys
+    act = key.animation_data.action
+    assert act.name == "LipSync_ada" and act.get("visemenet_lipsync")
+    fcs = fcurves(addon, key)
+    want = {f'key_blocks["{n}"].value' for n in VISEMES + COARTIC}
+    assert {fc.data_path for fc in fcs} == want
+    groups = {fc.data_path: fc.group.name for fc in fcs}
+    assert groups['key_blocks["Ah"].value'] == "Visemes"
+    assert groups['key_blocks["lips_MMM"].value'] == "Co-articulation"
+    E = bpy.types.Keyframe.bl_rna.properties
+    for fc in fcs:
+        k = keys_of(fc)
+        assert np.allclose(k[:, 0], np.round(k[:, 0]), atol=1e-3)           # whole frames
+        assert k[0, 0] >= strip.frame_final_start - 1e-3
+        kp = fc.keyframe_points[len(fc.keyframe_points) // 2]
+        assert kp.interpolation == 'BEZIER' and kp.handle_left_type == 'AUTO_CLAMPED'
+    # evaluated shape-key values on scene frames vs the template applied to the core's dense curves
+    job, res = job_and_result(addon, scene)
+    t = job.match.template
+    frames = np.arange(int(strip.frame_final_start), int(strip.frame_final_end), 2)
+    exp = expected_at(res.values, res.key_start, frames, fps, fps_base)
+    got = np.zeros_like(exp)
+    names = [c.target for c in t.controls]
+    for i, f in enumerate(frames):
+        scene.frame_set(int(f))
+        got[i] = [key.key_blocks[n].value for n in names]
+    err = np.abs(got - exp).max()
+    assert err <= TOL + 1e-4, f"max deviation {err:.4f} at tolerance {TOL}"
+    # the closure really closes: MBP reaches >= 0.8 somewhere, where the dense curve does
+    j = names.index("MBP")
+    assert got[:, j].max() > 0.8 and exp[:, j].max() > 0.8
+
+
+def test_key_density(scene, addon, speech):
+    ob, strip = setup(scene, addon, speech)
+    bpy.ops.lipsync.generate()
+    n = sum(len(fc.keyframe_points) for fc in fcurves(addon, ob.data.shape_keys))
+    per_s = n / speech["seconds"]
+    frames = (strip.frame_final_end - strip.frame_final_start)
+    # far sparser than per-frame baking (29 curves x every frame)
+    assert n < 0.25 * 29 * frames, (n, frames)
+    print(f"\nkey density: {n} keys, {per_s:.1f} keys/s of audio over 29 curves at tolerance {TOL}")
+
+
+@pytest.mark.xfail(strict=True, reason="goal of <=40 keys/s not met: the procedural animator's "
+                   "raised-cosine ramps need ~2 keys per side with auto-clamped handles (measured ~80/s)")
+def test_key_density_goal(scene, addon, speech):
+    ob, _ = setup(scene, addon, speech)
+    bpy.ops.lipsync.generate()
+    n = sum(len(fc.keyframe_points) for fc in fcurves(addon, ob.data.shape_keys))
+    assert n / speech["seconds"] <= 40
+
+
+def test_drivers_follow_controller(scene, addon, speech):
+    ob, strip = setup(scene, addon, speech, controller=True)     # the demo rig with JA/LI drivers
+    assert bpy.ops.lipsync.generate() == {'FINISHED'}
+    key = ob.data.shape_keys
+    ctrl = addon.keying.controller_of(ob)
+    assert ctrl is not None and ctrl.animation_data.action.name == "LipSync_ada"
+    paths = {fc.data_path for fc in fcurves(addon, ctrl)}
+    assert {'["JA"]', '["LI"]', '["Ah"]', '["lips_MMM"]'} <= paths and len(paths) == 31
+    assert not key.animation_data.action                             # the keys live on the controller
+    drv = {fc.data_path: fc.driver for fc in key.animation_data.drivers}
+    assert len(drv) == 29 and all(d.is_simple_expression for d in drv.values())
+    job, res = job_and_result(addon, scene)
+    t = job.match.template
+    frames = np.arange(int(strip.frame_final_start), int(strip.frame_final_end), 3)
+    base_exp = expected_at(t.base(res.dense), res.key_start, frames, 24, 1)
+    names = [c.target for c in t.controls]
+    for i, f in enumerate(frames):
+        scene.frame_set(int(f))
+        b = np.array([ctrl[n] for n in names])
+        assert np.abs(b - base_exp[i]).max() <= TOL + 1e-4
+        ja, li = ctrl["JA"], ctrl["LI"]
+        want = rigmap.finish(t, b[None], np.array([ja]), np.array([li]), ctrl["strength"],
+                             ctrl["ja_gain"], ctrl["li_gain"])[0]
+        got = np.array([key.key_blocks[n].value for n in names])
+        assert np.abs(got - want).max() < 1e-4                       # drivers = rigmap.finish
+    # restyle after generation: a bigger jaw gain opens the jaw visemes more
+    f = int(frames[np.argmax(base_exp[:, names.index("Ah")])])
+    scene.frame_set(f)
+    before = key.key_blocks["Ah"].value
+    ctrl["ja_gain"] = 1.5
+    scene.frame_set(f)
+    assert key.key_blocks["Ah"].value > before + 0.01 or key.key_blocks["Ah"].value == 1.0
+
+
+def test_trimmed_strip_offsets(scene, addon, speech):
+    ob, strip = setup(scene, addon, speech, frame=101)
+    strip.frame_offset_start = 12                                   # trims 0.5 s at 24 fps
+    scene.lipsync.frame_offset = -2
+    bpy.ops.lipsync.generate()
+    assert strip.frame_final_start == 113
+    first = min(keys_of(fc)[0, 0] for fc in fcurves(addon, ob.data.shape_keys))
+    assert first == pytest.approx(111)                              # trim start + offset
+    job, res = job_and_result(addon, scene)
+    assert job.t0 == pytest.approx(0.5) and res.key_start == pytest.approx(111)
+
+
+def test_regenerate_is_idempotent(scene, addon, speech):
+    ob, _ = setup(scene, addon, speech)
+    bpy.ops.lipsync.generate()
+    key = ob.data.shape_keys
+    a = {fc.data_path: keys_of(fc) for fc in fcurves(addon, key)}
+    n_actions = len(bpy.data.actions)
+    bpy.ops.lipsync.generate()
+    b = {fc.data_path: keys_of(fc) for fc in fcurves(addon, key)}
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    assert len(bpy.data.actions) == n_actions and key.animation_data.action.name == "LipSync_ada"
+    # other settings replace the keys in the same action
+    scene.lipsync.strength = 0.5
+    bpy.ops.lipsync.generate()
+    c = {fc.data_path: keys_of(fc) for fc in fcurves(addon, key)}
+    assert c['key_blocks["Ah"].value'][:, 1].max() < a['key_blocks["Ah"].value'][:, 1].max()
+    assert len(bpy.data.actions) == n_actions
+
+
+def test_animators_action_untouched(scene, addon, speech):
+    ob, _ = setup(scene, addon, speech)
+    key = ob.data.shape_keys
+    blink = ob.shape_key_add(name="Blink", from_mix=False)
+    blink.value = 0.0
+    blink.keyframe_insert("value", frame=1)
+    blink.value = 1.0
+    blink.keyframe_insert("value", frame=30)
+    mine = key.animation_data.action
+    mine.name = "AnimatorKeys"
+    before = {fc.data_path: keys_of(fc) for fc in fcurves(addon, key)}
+    assert bpy.ops.lipsync.generate() == {'FINISHED'}
+    assert key.animation_data.action == mine                        # still the animator's action
+    after = {fc.data_path: keys_of(fc) for fc in fcurves(addon, key)}
+    assert before.keys() == after.keys() and all(np.array_equal(before[k], after[k]) for k in before)
+    track = key.animation_data.nla_tracks["LipSync"]
+    assert track.strips[0].action.name == "LipSync_ada"
+    # both play: the animator's blink and our mouth
+    job, res = job_and_result(addon, scene)
+    names = [c.target for c in job.match.template.controls]
+    frames = np.arange(10, 130, 7)
+    exp = expected_at(res.values, res.key_start, frames, 24, 1)
+    for i, f in enumerate(frames):
+        scene.frame_set(int(f))
+        got = np.array([key.key_blocks[n].value for n in names])
+        assert np.abs(got - exp[i]).max() <= TOL + 1e-4
+    scene.frame_set(30)
+    assert key.key_blocks["Blink"].value == pytest.approx(1.0)
+
+
+def test_undo_restores(scene, addon, speech):
+    ob, _ = setup(scene, addon, speech, controller=True)
+    bpy.ops.ed.undo_push(message="scene set up")
+    before = snapshot(addon)
+    # undo=True: an undo step as when the button is clicked (Python calls skip it by default)
+    assert bpy.ops.lipsync.generate('EXEC_DEFAULT', True) == {'FINISHED'}
+    assert snapshot(addon) != before
+    bpy.ops.ed.undo()
+    assert snapshot(addon) == before
+    assert bpy.data.actions.get("LipSync_ada") is None
+
+
+def test_save_reload_keeps_everything(scene, addon, speech, tmp_path):
+    ob, _ = setup(scene, addon, speech, controller=True)
+    s = scene.lipsync
+    s.source, s.filepath, s.file_frame = "FILE", speech["wav"], 5       # the operator adds the strip
+    for st in list(addon.compat.strips(scene)):
+        addon.compat.strips_top(scene).remove(st)
+    bpy.ops.lipsync.generate()
+    ctrl = addon.keying.controller_of(ob)
+    keys = {fc.data_path: keys_of(fc) for fc in fcurves(addon, ctrl)}
+    exprs = sorted((fc.data_path, fc.driver.expression) for fc in ob.data.shape_keys.animation_data.drivers)
+    path = str(tmp_path / "saved.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    ob = bpy.data.objects["Face"]
+    ctrl = bpy.data.objects["Face_LipSync"]
+    keys2 = {fc.data_path: keys_of(fc) for fc in fcurves(addon, ctrl)}
+    assert keys.keys() == keys2.keys() and all(np.array_equal(keys[k], keys2[k]) for k in keys)
+    assert sorted((fc.data_path, fc.driver.expression) for fc in ob.data.shape_keys.animation_data.drivers) == exprs
+    strips = [st for st in addon.compat.strips(bpy.context.scene) if st.type == 'SOUND']
+    assert len(strips) == 1 and strips[0].frame_start == 5
+    assert os.path.samefile(bpy.path.abspath(strips[0].sound.filepath), speech["wav"])
+
+
+def _bad_sound(tmp):
+    p = os.path.join(tmp, "broken.wav")
+    with open(p, "wb") as f:
+        f.write(b"RIFF\x00\x00\x00\x00WAVEjunkjunkjunk" * 10)
+    return p
+
+
+def _corrupt_model(tmp):
+    p = os.path.join(tmp, "bad_model.json")
+    with open(p, "w") as f:
+        f.write('{"schema": "visemenet.model/1", "weights_file": "nothere.npz", "sha256": "0"}')
+    return p
+
+
+@pytest.mark.parametrize("case,message", [
+    ("no_target", "No target: pick the face mesh"),
+    ("no_matching_keys", "has no shape keys of the JALI template; missing: Ah, Aa, Eh"),
+    ("no_sound", "No sound: pick a sound strip"),
+    ("unreadable_sound", "Cannot read sound 'broken.wav'"),
+    ("missing_file", "Sound file not found"),
+    ("corrupt_model", "model is missing or corrupt"),
+])
+def test_errors_leave_file_unchanged(scene, addon, speech, tmp_path, case, message):
+    ob, strip = setup(scene, addon, speech, controller=True)
+    s = scene.lipsync
+    if case == "no_target":
+        s.target = None
+    elif case == "no_matching_keys":
+        me = bpy.data.meshes.new("Plain")
+        me.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [(0, 1, 2)])
+        other = bpy.data.objects.new("Plain", me)
+        scene.collection.objects.link(other)
+        other.shape_key_add(name="Basis")
+        other.shape_key_add(name="Smile")
+        s.target, s.template = other, "jali"
+    elif case == "no_sound":
+        s.strip_name = ""
+    elif case == "unreadable_sound":
+        s.source, s.filepath = "FILE", _bad_sound(str(tmp_path))
+    elif case == "missing_file":
+        s.source, s.filepath = "FILE", str(tmp_path / "nope.wav")
+    elif case == "corrupt_model":
+        s.animation_path = ""
+        s.model_path = _corrupt_model(str(tmp_path))
+    before = snapshot(addon)
+    with pytest.raises(RuntimeError) as e:
+        bpy.ops.lipsync.generate()
+    assert message in str(e.value)
+    assert snapshot(addon) == before
+
+
+@pytest.mark.parametrize("naming,template,closure", [
+    ("arkit52", "arkit52", ["mouthClose", "mouthPressLeft"]),
+    ("oculus15", "oculus15", ["PP"]),
+])
+def test_templates_on_demo_meshes(scene, addon, speech, naming, template, closure):
+    ob, strip = setup(scene, addon, speech, naming=naming)
+    m = addon.keying.resolve(ob, "AUTO")
+    assert m.template.name == template and not m.missing
+    bpy.ops.lipsync.generate()
+    key = ob.data.shape_keys
+    paths = {fc.data_path for fc in fcurves(addon, key)}
+    assert {f'key_blocks["{c}"].value' for c in closure} <= paths
+    job, res = job_and_result(addon, scene)
+    names = [c.target for c in m.template.controls]
+    j = names.index(closure[0])
+    f = res.key_start + np.argmax(res.values[:, j]) * 24 / 100.0   # the strongest closure
+    scene.frame_set(int(round(f)))
+    assert key.key_blocks[closure[0]].value > 0.4
+
+
+def test_2d_mouth_chart_holds(scene, addon, speech):
+    scene.render.fps = 24
+    me = bpy.data.meshes.new("Mouth2D")
+    me.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [(0, 1, 2)])
+    ob = bpy.data.objects.new("Mouth2D", me)
+    scene.collection.objects.link(ob)
+    ob.shape_key_add(name="Basis")
+    for n in "ABCDEFGHX":
+        ob.shape_key_add(name=n).value = 0.0
+    strip = add_strip(scene, addon, speech["wav"])
+    s = scene.lipsync
+    s.target, s.strip_name, s.animation_path, s.template = ob, strip.name, speech["anim_path"], "AUTO"
+    assert addon.keying.resolve(ob, "AUTO").template.name == "rhubarb"
+    bpy.ops.lipsync.generate()
+    fcs = fcurves(addon, ob.data.shape_keys)
+    assert all(kp.interpolation == 'CONSTANT' for fc in fcs for kp in fc.keyframe_points)
+    seen = set()
+    for f in range(1, int(strip.frame_final_end), 2):
+        scene.frame_set(f)
+        vals = [ob.data.shape_keys.key_blocks[n].value for n in "ABCDEFGHX"]
+        assert sorted(vals)[-1] == 1.0 and sum(vals) == 1.0           # one mouth shape at a time
+        seen.add("ABCDEFGHX"[int(np.argmax(vals))])
+    assert {"A", "X"} <= seen and len(seen) >= 5
+
+
+def _run_cli(args):
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    env.pop("BLENDER_USER_RESOURCES", None)
+    return subprocess.run([sys.executable, "-m", "blender_addon.cli"] + args, cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_cli_forms_give_the_same_keys(scene, addon, speech, tmp_path):
+    ob, strip = setup(scene, addon, speech)
+    for st in list(addon.compat.strips(scene)):
+        addon.compat.strips_top(scene).remove(st)
+    scene_path = str(tmp_path / "scene.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=scene_path)
+    outs = {}
+    for form, extra in (("audio", ["--audio", speech["wav"]]), ("strip", None)):
+        out = str(tmp_path / f"out_{form}.blend")
+        if extra is None:
+            # a scene with the strip already in it
+            bpy.ops.wm.open_mainfile(filepath=scene_path)
+            add_strip(bpy.context.scene, addon, speech["wav"], name="voice")
+            p2 = str(tmp_path / "scene_strip.blend")
+            bpy.ops.wm.save_as_mainfile(filepath=p2)
+            r = _run_cli(["--blend", p2, "--object", "Face", "--strip", "voice", "--template", "auto",
+                          "--animation", speech["anim_path"], "-o", out])
+        else:
+            r = _run_cli(["--blend", scene_path, "--object", "Face"] + extra +
+                         ["--template", "auto", "--animation", speech["anim_path"], "-o", out])
+        assert r.returncode == 0, r.stderr
+        assert "keys on 29 curves (jali)" in r.stdout
+        bpy.ops.wm.open_mainfile(filepath=out)
+        key = bpy.data.objects["Face"].data.shape_keys
+        outs[form] = {fc.data_path: keys_of(fc) for fc in fcurves(addon, key)}
+    assert outs["audio"].keys() == outs["strip"].keys()
+    assert all(np.array_equal(outs["audio"][k], outs["strip"][k]) for k in outs["audio"])
+    # and a failure is one line with a non-zero exit
+    r = _run_cli(["--blend", scene_path, "--object", "Face", "--strip", "nope", "-o", str(tmp_path / "x.blend")])
+    assert r.returncode == 1
+    assert r.stderr.strip().splitlines()[-1].startswith("visemenet-blender: error: No sound strip named 'nope'")
+    assert not os.path.exists(tmp_path / "x.blend")
+
+
+def _have_model():
+    from visemenet_core import model_io
+    return model_io.available()
+
+
+@pytest.mark.skipif(not _have_model(), reason="no trained model in visemenet_core/models/ yet "
+                    "(runs once visemenet_default.json/.npz is committed)")
+def test_end_to_end_neural_engine(scene, addon):
+    """examples/hello.wav through the bundled model, as an animator clicks it."""
+    scene.render.fps = 24
+    ob = addon.demo_face.build(scene, controller=False)
+    s = scene.lipsync
+    s.target, s.source, s.filepath, s.file_frame = ob, "FILE", os.path.join(ROOT, "examples", "hello.wav"), 1
+    assert bpy.ops.lipsync.generate() == {'FINISHED'}
+    key = ob.data.shape_keys
+    fcs = fcurves(addon, key)
+    assert len(fcs) == 29 and sum(len(fc.keyframe_points) for fc in fcs) > 29
+    job = addon.keying.prepare(scene, ob, s.to_settings(), strip_name=addon.keying.LAST["strip"])
+    res = addon.keying.compute(job)
+    names = [c.target for c in job.match.template.controls]
+    frames = np.arange(1, int(res.key_start + len(res.dense) * 0.24), 3)
+    exp = expected_at(res.values, res.key_start, frames, 24, 1)
+    for i, f in enumerate(frames):
+        scene.frame_set(int(f))
+        got = np.array([key.key_blocks[n].value for n in names])
+        assert np.abs(got - exp[i]).max() <= TOL + 1e-4
