@@ -129,16 +129,15 @@ def evaluate(keys: np.ndarray, times: np.ndarray, interpolation: str = "BEZIER")
         x0, x1, x2, x3 = t0, rt[seg], lt[seg + 1], t1
         y0, y1, y2, y3 = v0, rv[seg], lv[seg + 1], v1
         xq = np.clip(times, t0, t1)
-        lo = np.zeros_like(xq)
-        hi = np.ones_like(xq)
-        for _ in range(40):          # bisection on x(s) = xq; 40 halvings is below float32 eps
-            s = 0.5 * (lo + hi)
+        # Newton on x(s) = xq from the linear guess: x(s) is strictly increasing (every control
+        # point lies inside the segment), so it converges in a few steps to float64 precision
+        span = np.where(x3 > x0, x3 - x0, 1.0)
+        s = np.clip((xq - x0) / span, 0.0, 1.0)
+        for _ in range(8):
             m = 1 - s
             x = m * m * m * x0 + 3 * m * m * s * x1 + 3 * m * s * s * x2 + s * s * s * x3
-            below = x < xq
-            lo = np.where(below, s, lo)
-            hi = np.where(below, hi, s)
-        s = 0.5 * (lo + hi)
+            dx = 3 * m * m * (x1 - x0) + 6 * m * s * (x2 - x1) + 3 * s * s * (x3 - x2)
+            s = np.clip(s - (x - xq) / np.where(dx > 0, dx, 1.0), 0.0, 1.0)
         m = 1 - s
         out = m * m * m * y0 + 3 * m * m * s * y1 + 3 * m * s * s * y2 + s * s * s * y3
     out = np.where(times <= kt[0], kv[0], out)
@@ -245,36 +244,37 @@ def _reduce_grid(gt: np.ndarray, gv: np.ndarray, tol: float) -> np.ndarray:
         if not new:
             break
         keyset = np.union1d(keyset, new)
-    # prune keys that turned out redundant (never an apex/dip itself or an end)
-    fset = set(int(i) for i in pivots)
-    keyset = list(keyset)
-    for _ in range(3):
-        before = len(keyset)
-        keyset = _prune(gt, gv, keyset, fset, tol)
-        if len(keyset) == before:
+    # prune keys that turned out redundant (never a feature key)
+    return _prune(gt, gv, keyset, feats, tol)
+
+
+def _prune(gt, gv, keys, protected, tol, passes: int = 2):
+    """Drop keys whose removal keeps the curve within tol. Removing key i changes the handles of
+    i-1 and i+1, so the error can change only between keys i-2 and i+2: candidates 4 keys apart
+    are independent and are tried together with one evaluation of the whole curve."""
+    keys = np.asarray(keys, np.int64)
+    prot = np.asarray(protected, np.int64)
+    for _ in range(passes):
+        changed = False
+        for r in range(4):
+            n = len(keys)
+            idx = np.arange(1, n - 1)
+            cand = idx[(idx % 4 == r) & ~np.isin(keys[idx], prot)]
+            if len(cand) == 0:
+                continue
+            trial = np.delete(keys, cand)
+            err = np.abs(evaluate(np.stack([gt[trial], gv[trial]], 1), gt) - gv)
+            lo = keys[np.maximum(cand - 2, 0)]
+            hi = keys[np.minimum(cand + 2, n - 1)]
+            bounds = np.stack([lo, hi], 1).ravel()          # non-decreasing: spans only touch
+            span_max = np.maximum.reduceat(np.r_[err, 0.0], bounds)[0::2]
+            ok = (span_max <= tol) & (hi > lo)
+            if ok.any():
+                keys = np.delete(keys, cand[ok])
+                changed = True
+        if not changed:
             break
-    return np.array(keyset, np.int64)
-
-
-def _prune(gt, gv, keyset, fset, tol):
-    i = 1
-    while i < len(keyset) - 1:
-        k = keyset[i]
-        if k in fset:
-            i += 1
-            continue
-        trial = np.array(keyset[:i] + keyset[i + 1:])
-        lo = keyset[max(i - 3, 0)]
-        hi = keyset[min(i + 3, len(keyset) - 1)]
-        # handles reach two keys away, so check the affected span only
-        sl = slice(lo, hi + 1)
-        sub = trial[(trial >= lo) & (trial <= hi)]
-        keys = np.stack([gt[sub], gv[sub]], 1)
-        if np.max(np.abs(evaluate(keys, gt[sl]) - gv[sl])) <= tol:
-            keyset = list(trial)
-        else:
-            i += 1
-    return keyset
+    return keys
 
 
 def _reduce_constant(gv: np.ndarray, tol: float) -> np.ndarray:

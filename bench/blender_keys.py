@@ -1,0 +1,73 @@
+"""Benchmark: key writing for a 5-minute dialogue clip in Blender (goal: <= 0.2 s), plus the key
+reduction time and the key density (goal: <= 40 keys per second of audio over all curves).
+
+    .venv/bin/python bench/blender_keys.py [--minutes 5]
+
+The clip is examples/hello.wav repeated; its curves come from the procedural JALI animator on
+flite's phone timings of the same text (the engine input while no trained model ships).
+"""
+import argparse
+import os
+import sys
+import tempfile
+import time
+import wave
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--minutes", type=float, default=5.0)
+    ap.add_argument("--fps", type=float, default=24.0)
+    a = ap.parse_args()
+    import bpy
+    import blender_addon
+    blender_addon.register()
+    from blender_addon import keying, demo_face
+    from visemenet_core import animator, keyreduce
+    from visemenet_core.animation import Animation
+    from visemenet_core.tts import flite
+    text = open(os.path.join(ROOT, "examples", "hello.txt")).read().strip()
+    x, sr, phones = flite.synthesize(text)
+    base = animator.animate(phones, x, sr)
+    reps = int(np.ceil(a.minutes * 60 / base.duration))
+    n = int(a.minutes * 60 * 100)
+    dense = np.tile(base.dense, (reps, 1))[:n]
+    audio = np.tile(x, reps)[:int(a.minutes * 60 * sr)]
+    tmp = tempfile.mkdtemp()
+    wav = os.path.join(tmp, "long.wav")
+    with wave.open(wav, "wb") as w:
+        w.setnchannels(1), w.setsampwidth(2), w.setframerate(sr)
+        w.writeframes((np.clip(audio, -1, 1) * 32767).astype("<i2").tobytes())
+    anim_path = os.path.join(tmp, "long.json")
+    Animation(dense).to_json(anim_path)
+
+    scene = bpy.context.scene
+    scene.render.fps = int(a.fps)
+    ob = demo_face.build(scene, controller=False)
+    settings = keying.Settings(animation_path=anim_path)
+    t0 = time.perf_counter()
+    job = keying.prepare(scene, ob, settings, filepath=wav, file_frame=1)
+    t1 = time.perf_counter()
+    res = keying.compute(job)
+    t2 = time.perf_counter()
+    info = keying.write(scene, job, res)
+    t3 = time.perf_counter()
+    secs = a.minutes * 60
+    print(f"clip {secs:.0f} s at {a.fps:g} fps, {info['curves']} curves")
+    print(f"prepare (read audio) {t1 - t0:.2f} s | compute (template + key reduction) {t2 - t1:.2f} s | "
+          f"write keys {t3 - t2:.3f} s (goal <= 0.2 s)")
+    print(f"keys {info['keys']} = {info['keys'] / secs:.1f} keys/s of audio (goal <= 40) at tolerance "
+          f"{settings.tolerance}")
+    k31 = keyreduce.reduce_animation(dense, base.channels, 100, settings.tolerance, scene_fps=a.fps)
+    print(f"all 31 JALI channels: {keyreduce.key_count(k31) / secs:.1f} keys/s")
+    sys.stdout.flush()
+    os._exit(0)
+
+
+if __name__ == "__main__":
+    main()
