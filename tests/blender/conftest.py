@@ -23,7 +23,8 @@ except ImportError:
     HAVE_BPY = False
 
 PKG = "bl_ext.user_default.visemenet_lipsync"
-TEXT = "Hello! My name is Ada. I turn a voice recording into lip sync. Watch my mouth move."
+# one utterance: the flite wrapper drops phones after a sentence break (reported)
+TEXT = "I turn a voice recording into lip sync, so watch my mouth move"
 
 
 def pytest_collection_modifyitems(config, items):
