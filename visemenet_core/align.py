@@ -164,7 +164,11 @@ class Aligner:
                 d.start_utt()
                 d.process_raw(raw, full_utt=True)
                 d.end_utt()
-                got = [_base(s.word) for s in d.seg() if not s.word.startswith(("<", "[", "+"))]
+                seg = d.seg() if d.hyp() is not None else None
+                if seg is None:
+                    problems.append(f"attempt {attempt + 1}: the word pass found no path")
+                    continue
+                got = [_base(s.word) for s in seg if not s.word.startswith(("<", "[", "+"))]
                 if got != words:
                     problems.append(f"attempt {attempt + 1}: word pass matched {len(got)} of "
                                     f"{len(words)} words")

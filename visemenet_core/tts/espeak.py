@@ -13,8 +13,10 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
+import pickle
 import re
 import threading
+import unicodedata
 from typing import List, Optional, Tuple
 
 import numpy as np
@@ -33,6 +35,10 @@ POS_CHARACTER = 1
 DEFAULT_RATE_WPM = 175       # espeak-ng's default speaking rate
 MIN_RATE_WPM, MAX_RATE_WPM = 80, 450
 DEFAULT_PITCH = 50           # 0..99
+# Phonemes whose IPA name espeak-ng 1.51 lacks: the event then carries its mnemonic or "??".
+# Found by synthesising 300 fortune sentences per voice (tests/test_phone_coverage.py checks).
+_IPA_FIX = {'u"': "ʉ", "a:": "aː", "ɪ^": "ɪ", "i^": "i", "u^": "u"}
+_UNKNOWN_IPA = {"de": "ʊɐ"}          # German "UR" (Frankfurt, Kurt)
 _LANG_SWITCH = re.compile(r"^\(.*\)$")
 # Pause symbols the IPA event stream uses ("_" pauses, empty names at clause ends).
 _PAUSE = {"", "_", "_:", "_!", "_;", "_^_", " ", "||", "|"}
@@ -129,39 +135,97 @@ def sample_rate() -> int:
         return int(_state["rate"])
 
 
+def _synth_raw(lib, text: str, voice: str, rate_wpm: int, pitch: int,
+               pitch_range: Optional[int]):
+    """(int16 samples, events) or an error string; runs in the calling process."""
+    if lib.espeak_SetVoiceByName(voice.encode()) != 0:
+        return (f"espeak-ng: unknown voice {voice!r} (see `espeak-ng --voices` and the variants "
+                f"in espeak-ng-data/voices/!v)")
+    lib.espeak_SetParameter(PARAM_RATE, int(np.clip(rate_wpm, MIN_RATE_WPM, MAX_RATE_WPM)), 0)
+    lib.espeak_SetParameter(PARAM_PITCH, int(np.clip(pitch, 0, 99)), 0)
+    if pitch_range is not None:
+        lib.espeak_SetParameter(PARAM_RANGE, int(np.clip(pitch_range, 0, 99)), 0)
+    _buf["wav"], _buf["events"] = [], []
+    raw = text.encode("utf-8") + b"\0"
+    err = lib.espeak_Synth(raw, len(raw), 0, POS_CHARACTER, 0, CHARS_UTF8, None, None)
+    lib.espeak_Synchronize()
+    if err != 0:
+        return f"espeak-ng: espeak_Synth failed with code {err} for voice {voice!r}"
+    wav = np.concatenate(_buf["wav"]) if _buf["wav"] else np.zeros(0, np.int16)
+    return wav, list(_buf["events"])
+
+
+def _synth_isolated(lib, *args):
+    """Synthesise in a forked child. The library keeps state from one sentence to the next
+    (measured: a German sentence before an English one changes the English audio by ~10 ms),
+    so for a corpus that must not depend on the order of work every sentence starts from the
+    same freshly initialised state: the parent only initialises, each child speaks once."""
+    rfd, wfd = os.pipe()
+    pid = os.fork()
+    if pid == 0:          # child: speak, send, leave without running the parent's exit handlers
+        code = 0
+        try:
+            os.close(rfd)
+            res = _synth_raw(lib, *args)
+            data = pickle.dumps(res if isinstance(res, str) else (res[0].tobytes(), res[1]))
+            with os.fdopen(wfd, "wb") as f:
+                f.write(data)
+        except BaseException:
+            code = 1
+        os._exit(code)
+    os.close(wfd)
+    with os.fdopen(rfd, "rb") as f:
+        data = f.read()
+    _, status = os.waitpid(pid, 0)
+    if status != 0 or not data:
+        return f"espeak-ng: synthesis process failed (status {status}) for voice {args[1]!r}"
+    res = pickle.loads(data)
+    if isinstance(res, str):
+        return res
+    return np.frombuffer(res[0], np.int16), res[1]
+
+
 def synthesize(text: str, voice: str = "en-us", rate_wpm: int = DEFAULT_RATE_WPM,
-               pitch: int = DEFAULT_PITCH, pitch_range: Optional[int] = None
-               ) -> Tuple[np.ndarray, int, List[Phone]]:
-    """Speak `text` with espeak-ng voice `voice` ("en-us", "de", "en-gb+f3" ...).
+               pitch: int = DEFAULT_PITCH, pitch_range: Optional[int] = None,
+               isolate: bool = True) -> Tuple[np.ndarray, int, List[Phone]]:
+    """Speak `text` with espeak-ng voice `voice` ("en-us", "de", "en+f3" ...).
 
     rate_wpm: words per minute (80..450); pitch: 0..99 (50 = voice default).
+    isolate: speak in a forked child (~5 ms more) so the result does not depend on earlier calls.
     Returns (float32 samples in [-1, 1], sample rate in Hz, IPA phones with times in seconds).
     """
     if not text or not text.strip():
         raise EspeakError("espeak-ng: empty text")
     with _lock:
         lib = _lib()
-        if lib.espeak_SetVoiceByName(voice.encode()) != 0:
-            raise EspeakError(f"espeak-ng: unknown voice {voice!r} (see `espeak-ng --voices` and "
-                              f"the variants in espeak-ng-data/voices/!v)")
-        lib.espeak_SetParameter(PARAM_RATE, int(np.clip(rate_wpm, MIN_RATE_WPM, MAX_RATE_WPM)), 0)
-        lib.espeak_SetParameter(PARAM_PITCH, int(np.clip(pitch, 0, 99)), 0)
-        if pitch_range is not None:
-            lib.espeak_SetParameter(PARAM_RANGE, int(np.clip(pitch_range, 0, 99)), 0)
-        _buf["wav"], _buf["events"] = [], []
-        raw = text.encode("utf-8") + b"\0"
-        err = lib.espeak_Synth(raw, len(raw), 0, POS_CHARACTER, 0, CHARS_UTF8, None, None)
-        lib.espeak_Synchronize()
-        if err != 0:
-            raise EspeakError(f"espeak-ng: espeak_Synth failed with code {err} for voice {voice!r}")
-        wav = np.concatenate(_buf["wav"]) if _buf["wav"] else np.zeros(0, np.int16)
-        events = list(_buf["events"])
+        args = (text, voice, rate_wpm, pitch, pitch_range)
+        res = _synth_isolated(lib, *args) if isolate and hasattr(os, "fork") else \
+            _synth_raw(lib, *args)
         sr = int(_state["rate"])
+    if isinstance(res, str):
+        raise EspeakError(res)
+    wav, events = res
     x = wav.astype(np.float32) / 32768.0
-    return x, sr, _events_to_phones(events, len(x) / sr, text)
+    lang = voice.split("+")[0].split("-")[0]
+    return x, sr, _events_to_phones(events, len(x) / sr, text, lang)
 
 
-def _events_to_phones(events, total_s: float, text: str = "") -> List[Phone]:
+def _modifier_only(label: str) -> bool:
+    """True for an event name made only of diacritics/modifier letters (no segment of its own)."""
+    return all(unicodedata.combining(c) or unicodedata.category(c) in ("Lm", "Sk", "Mn")
+               or c in "ːˑ'" for c in label)
+
+
+def fix_ipa(name: str, language: str = "") -> str:
+    """Repair event names espeak-ng gives without a proper IPA spelling."""
+    if name in _IPA_FIX:
+        return _IPA_FIX[name]
+    if "?" in name:
+        return _UNKNOWN_IPA.get(language, "ə")
+    return name
+
+
+def _events_to_phones(events, total_s: float, text: str = "", language: str = "") -> List[Phone]:
     """(audio_position ms, IPA name | (char offset, length) of a word start) events -> Phones."""
     marks = []           # (start_s, label, word text)
     word = None
@@ -171,7 +235,12 @@ def _events_to_phones(events, total_s: float, text: str = "") -> List[Phone]:
             continue
         if _LANG_SWITCH.match(name):
             continue
-        label = "sil" if name.strip() in _PAUSE else name
+        label = "sil" if name.strip() in _PAUSE else fix_ipa(name, language)
+        if label != "sil" and _modifier_only(label):
+            # e.g. Polish palatalisation "ʲ" comes as its own event: it belongs to the phone before
+            if marks and marks[-1][1] != "sil":
+                marks[-1] = (marks[-1][0], marks[-1][1] + label, marks[-1][2])
+            continue
         marks.append((pos / 1000.0, label, word))
     phones: List[Phone] = []
     t0 = 0.0

@@ -1,0 +1,159 @@
+"""The corpus builder: a tiny real build (all engines, real prompts), its format, splits,
+timing alignment, determinism and resuming."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from visemenet_core import features
+from visemenet_core.corpus import build as B
+from visemenet_core.corpus import dataset, text as T, voices as V
+from visemenet_core.schema import N_GROUPS, SILENCE_GROUP, VISEME_INDEX, VOWELS
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("corpus") / "tiny")
+    summary = B.build(out, 0.0, seed=7, workers=2, tiny=True, log=lambda m: None)
+    return out, summary
+
+
+def lines_of(out):
+    return dataset.read_manifest(out)
+
+
+def test_tiny_build_covers_every_engine_and_split(tiny):
+    out, s = tiny
+    assert s["complete"] and s["failures"] == 0, s["failure_examples"]
+    ls = lines_of(out)
+    assert {ln["engine"] for ln in ls if ln["split"] == "train"} == {"festival", "flite", "espeak"}
+    assert {ln["split"] for ln in ls} == set(B.SPLITS)
+    assert len({ln["language"] for ln in ls}) >= 2
+    for split in B.SPLITS:
+        cov = s["splits"][split]["group_coverage"]
+        assert set(cov) and abs(sum(cov.values()) - 1.0) < 1e-3
+    assert s["build_wall_seconds"] > 0 and s["licences"]
+
+
+def test_shard_arrays_shapes_dtypes_ranges(tiny):
+    out, _ = tiny
+    ls = lines_of(out)
+    shards = sorted({ln["shard"] for ln in ls})
+    for sh in shards:
+        with np.load(os.path.join(out, sh)) as z:
+            f, g, rig, act, lmk = z["feats"], z["groups"], z["rig"], z["act"], z["lmk"]
+            off, ids = z["utt_offsets"], z["utt_ids"]
+        N = f.shape[0]
+        assert f.dtype == np.float32 and f.shape == (N, 65) and np.isfinite(f).all()
+        assert g.dtype == np.int8 and g.shape == (N,) and g.min() >= 0 and g.max() < N_GROUPS
+        assert rig.dtype == np.float16 and rig.shape == (N, 31)
+        assert rig.min() >= 0 and rig.max() <= 1 and rig.max() > 0.3
+        assert act.dtype == np.uint8 and act.shape == (N, 29) and set(np.unique(act)) <= {0, 1}
+        assert lmk.dtype == np.float16 and lmk.shape == (N, 76) and np.isfinite(lmk).all()
+        assert np.abs(lmk).max() > 0
+        assert off.dtype == np.int64 and off[0] == 0 and off[-1] == N and len(ids) == len(off) - 1
+        mine = [ln for ln in ls if ln["shard"] == sh]
+        assert [ln["id"] for ln in mine] == list(ids)
+        for i, ln in enumerate(mine):
+            assert ln["offset"] == off[i] and ln["n_frames"] == off[i + 1] - off[i]
+            # frame count follows features.n_frames of the audio length
+            assert ln["n_frames"] == features.n_frames(int(round(ln["duration"] * 16000)))
+            for key in ("engine", "voice", "variant", "language", "text", "text_source",
+                        "augmentation", "rate_factor", "pitch", "duration", "split"):
+                assert key in ln
+
+
+def test_phone_timings_line_up_with_audio(tiny):
+    """Frame log-energy (feature 0) of vowel frames must exceed that of silence frames by far
+    in every utterance recorded without added noise or reverb."""
+    out, _ = tiny
+    man = {ln["id"]: ln for ln in lines_of(out)}
+    vowels = [VISEME_INDEX[v] for v in VOWELS]
+    checked = 0
+    for split in B.SPLITS:
+        for u in dataset.iter_split(out, split):
+            aug = man[u.utt_id]["augmentation"]
+            if "noise" in aug or "reverb" in aug:
+                continue
+            e = u.feats[:, 0]
+            g = u.groups.astype(int)
+            sil = e[g == SILENCE_GROUP]
+            vow = e[np.isin(g, vowels)]
+            if len(sil) < 5 or len(vow) < 5:
+                continue
+            # log energy is natural-log power: 3.45 nats = 15 dB
+            assert np.median(vow) - np.median(sil) > 3.45, (u.utt_id, np.median(vow), np.median(sil))
+            checked += 1
+    assert checked >= 10
+
+
+def test_splits_are_disjoint(tiny):
+    out, _ = tiny
+    ls = lines_of(out)
+    held = {v.name for v in V.test_voices()}
+    name = lambda ln: f"{ln['engine']}:{ln['voice']}{'+' + ln['variant'] if ln['variant'] else ''}"
+    for ln in ls:
+        if ln["split"] in ("train", "test_texts"):
+            assert name(ln) not in held
+            assert T.is_held_out_text(ln["text"]) == (ln["split"] == "test_texts")
+        if ln["split"] == "test_voices":
+            assert name(ln) in held
+    dev = {ln["prompt"] for ln in ls if ln["split"] == "real_dev"}
+    train = {ln["prompt"] for ln in ls if ln["split"] == "real_train"}
+    assert dev and train and not dev & train
+    # the full plan holds out voices of festival, flite and espeak
+    assert {v.engine for v in V.test_voices()} == {"festival", "flite", "espeak"}
+    assert not {v.name for v in V.train_voices()} & held
+
+
+def test_same_seed_same_corpus_and_resume(tiny, tmp_path):
+    out, _ = tiny
+    other = str(tmp_path / "again")
+    B.build(other, 0.0, seed=7, workers=1, tiny=True, log=lambda m: None)
+    a, b = lines_of(out), lines_of(other)
+    assert a == b
+    for sh in sorted({ln["shard"] for ln in a}):
+        with np.load(os.path.join(out, sh)) as za, np.load(os.path.join(other, sh)) as zb:
+            for k in za.files:
+                assert np.array_equal(za[k], zb[k]), (sh, k)
+    # resume: a lost shard is rebuilt, identical; the others are left alone
+    victim = os.path.join(other, a[0]["shard"])
+    keep = os.path.join(other, a[-1]["shard"])
+    mtime = os.path.getmtime(keep)
+    os.remove(victim)
+    B.build(other, 0.0, seed=7, workers=1, tiny=True, log=lambda m: None)
+    assert lines_of(other) == a
+    assert os.path.getmtime(keep) == mtime or a[0]["shard"] == a[-1]["shard"]
+    with np.load(os.path.join(out, a[0]["shard"])) as za, np.load(victim) as zb:
+        assert np.array_equal(za["rig"], zb["rig"]) and np.array_equal(za["feats"], zb["feats"])
+    # a different seed is refused in the same folder, and plans differently
+    with pytest.raises(B.CorpusError, match="seed 7"):
+        B.build(other, 0.0, seed=8, workers=1, tiny=True, log=lambda m: None)
+    p7, p8 = B.make_plan(7, 0.0, tiny=True), B.make_plan(8, 0.0, tiny=True)
+    assert [u["text"] for s in p7["shards"] for u in s["utts"]] != \
+           [u["text"] for s in p8["shards"] for u in s["utts"]]
+
+
+def test_full_plan_meets_the_issue(tmp_path):
+    p = B.make_plan(0, 10.0)
+    utts = [u for s in p["shards"] for u in s["utts"]]
+    train = [u for u in utts if u["split"] == "train"]
+    configs = {(u["engine"], u["voice"], u["variant"]) for u in train}
+    assert len(configs) >= 30
+    assert len({u["language"] for u in train} - {"en"}) >= 4
+    assert sum(u["est_s"] for u in train) >= 10 * 3600
+    assert {u["engine"] for u in utts if u["split"] == "test_voices"} == {"festival", "flite", "espeak"}
+    # every augmentation kind occurs, and each is recorded per utterance
+    kinds = {k for u in train for k in u["augmentation"]}
+    assert {"tempo", "pitch_cents", "gain", "reverb", "noise", "telephone", "floor_dbfs"} <= kinds
+    assert {u["augmentation"]["gain"]["kind"] for u in train} == {"quiet", "normal", "loud"}
+
+
+def test_bad_options_are_errors(tmp_path):
+    with pytest.raises(B.CorpusError, match="--hours"):
+        B.make_plan(0, 0.0)
+    with pytest.raises(FileNotFoundError, match="manifest"):
+        dataset.read_manifest(str(tmp_path))
+    with pytest.raises(ValueError, match="unknown split"):
+        dataset.read_manifest(str(tmp_path), "nope")

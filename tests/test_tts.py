@@ -1,0 +1,94 @@
+"""TTS wrappers: real synthesis with every engine; phone times must line up with the audio."""
+import numpy as np
+import pytest
+
+from visemenet_core import tts
+from visemenet_core.schema import SILENCE_GROUP, phone_to_groups
+
+TEXT = "Bin blue at f two now, please. The ship sailed away."
+VOICES = [tts.Voice("festival", "kal_diphone"), tts.Voice("festival", "cmu_us_slt_arctic_hts"),
+          tts.Voice("flite", "slt"), tts.Voice("flite", "kal"), tts.Voice("espeak", "en-us", "f3"),
+          tts.Voice("espeak", "de", "", "de")]
+
+
+def frame_rms(x, t0, t1, rate=16000):
+    seg = x[int(t0 * rate):int(t1 * rate)]
+    return float(np.sqrt(np.mean(seg.astype(np.float64) ** 2))) if len(seg) else 0.0
+
+
+def energy_check(r):
+    """Vowels/voiced phones must be much louder than the silences the engine reports."""
+    voiced, silent = [], []
+    for p in r.phones:
+        g = phone_to_groups(p.label, tts.PHONE_SET[r.voice.engine])
+        if p.duration < 0.03:
+            continue
+        # skip 20 ms at each edge: boundary smearing of the window
+        e = frame_rms(r.samples, p.start + 0.02, p.end - 0.02) if p.duration > 0.06 else \
+            frame_rms(r.samples, p.start, p.end)
+        if g == (SILENCE_GROUP,):
+            silent.append(e)
+        elif g[0] < 10:            # vowel groups come first in schema.VISEMES
+            voiced.append(e)
+    assert voiced, "no vowels found"
+    return np.median(voiced), (np.median(silent) if silent else 0.0)
+
+
+@pytest.mark.parametrize("voice", VOICES, ids=lambda v: v.name)
+def test_synthesis_timings_match_audio(voice):
+    text = TEXT if voice.language == "en" else "Das Schiff segelte weit weg, bitte sehr."
+    r = tts.synthesize(voice, text)
+    assert r.samples.dtype == np.float32 and r.samples.ndim == 1
+    assert 1.0 < r.duration < 8.0
+    # phones are contiguous, inside the audio, and cover it
+    assert r.phones[0].start == pytest.approx(0.0, abs=1e-6)
+    assert r.phones[-1].end == pytest.approx(r.duration, abs=0.011)
+    for a, b in zip(r.phones, r.phones[1:]):
+        assert b.start == pytest.approx(a.end, abs=1e-6)
+        assert a.end > a.start
+    for p in r.phones:
+        phone_to_groups(p.label, tts.PHONE_SET[voice.engine])   # every phone maps
+    v, s = energy_check(r)
+    assert v > 10 * max(s, 1e-6), f"vowel RMS {v:.4f} vs silence RMS {s:.4f}"
+
+
+def test_rate_control_changes_duration_all_engines():
+    for voice in (VOICES[0], VOICES[1], VOICES[2], VOICES[4]):
+        slow = tts.synthesize(voice, TEXT, rate_factor=0.8)
+        fast = tts.synthesize(voice, TEXT, rate_factor=1.3)
+        ratio = slow.duration / fast.duration
+        assert 1.25 < ratio < 1.9, (voice.name, ratio)
+        # the phone timings scale with the audio
+        assert fast.phones[-1].end == pytest.approx(fast.duration, abs=0.011)
+
+
+def test_pitch_control_moves_f0():
+    def f0(r):
+        from visemenet_core.jali_field import frame_levels
+        _, _, f = frame_levels(r.samples)
+        return np.median(f[f > 0])
+    for voice in (VOICES[2], tts.Voice("flite", "kal16"), VOICES[4]):
+        lo, hi = tts.synthesize(voice, TEXT, pitch_semitones=-3), tts.synthesize(voice, TEXT, pitch_semitones=3)
+        assert f0(hi) > f0(lo) * 1.15, voice.name
+        # pitch changes keep the timings (sox pitch / engine f0 do not stretch time)
+        assert abs(hi.duration - lo.duration) < 0.05 * lo.duration
+
+
+def test_espeak_drops_language_switch_and_repairs_missing_ipa():
+    r = tts.synthesize(tts.Voice("espeak", "de", "", "de"), "Frankfurt ist schön. Hello computer world.")
+    labels = [p.label for p in r.phones]
+    assert not any(l.startswith("(") for l in labels)
+    assert "??" not in labels
+    for p in r.phones:
+        phone_to_groups(p.label, "ipa")
+
+
+def test_bad_input_errors_name_the_problem():
+    with pytest.raises(tts.TTSError, match="unknown voice"):
+        tts.synthesize(tts.Voice("espeak", "xx-nonexistent"), "hello")
+    with pytest.raises(tts.TTSError, match="flite voice"):
+        tts.synthesize(tts.Voice("flite", "nobody"), "hello")
+    with pytest.raises(tts.TTSError, match="unknown engine"):
+        tts.synthesize(tts.Voice("mbrola", "x"), "hello")
+    with pytest.raises(tts.TTSError, match="empty"):
+        tts.synthesize(tts.Voice("espeak", "en-us"), "   ")

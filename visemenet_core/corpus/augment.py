@@ -1,0 +1,184 @@
+"""Augmentations of 16 kHz speech, each drawn per utterance and recorded in the manifest.
+
+Order (a real recording chain): tempo/pitch (sox, done by the builder since it moves the phone
+times) -> gain to a target speech level -> room reverb -> additive noise at an SNR -> telephone
+band -> noise floor/dither -> clip to [-1, 1].
+Reverb keeps the direct sound at its original time (the impulse response is cut before its
+direct-path peak), so phone times stay exact; the reverberant tail past the end is cut.
+"""
+from __future__ import annotations
+
+from typing import Dict, Tuple
+
+import numpy as np
+
+from ..audio import SAMPLE_RATE, resample
+
+# probabilities and ranges (what docs/corpus.md describes)
+P_TEMPO, TEMPO_RANGE = 0.25, (0.85, 1.15)
+P_PITCH, PITCH_CENTS = 0.25, (-300.0, 300.0)
+P_REVERB, RT60_RANGE = 0.30, (0.15, 0.9)          # seconds
+P_NOISE, SNR_RANGE_DB = 0.45, (0.0, 30.0)
+NOISE_KINDS = ("white", "pink", "brown", "speech_shaped", "hum")
+P_PHONE = 0.15
+P_QUIET, P_LOUD = 0.12, 0.12
+LEVEL_NORMAL_DB = (-30.0, -16.0)     # speech RMS (active frames) in dBFS
+LEVEL_QUIET_DB = (-48.0, -36.0)
+LEVEL_LOUD_DB = (-13.0, -8.0)        # may clip: loud renderings are allowed to saturate
+FLOOR_DB = (-80.0, -58.0)            # noise floor RMS in dBFS, always added
+
+
+def draw(rng: np.random.Generator, real: bool = False) -> Dict:
+    """Draw one utterance's augmentation parameters (a JSON-able dict)."""
+    a: Dict = {}
+    if rng.random() < P_TEMPO:
+        a["tempo"] = round(float(np.exp(rng.uniform(*np.log(TEMPO_RANGE)))), 4)
+    if rng.random() < P_PITCH:
+        a["pitch_cents"] = round(float(rng.uniform(*PITCH_CENTS)), 1)
+    u = rng.random()
+    kind = "quiet" if u < P_QUIET else "loud" if u < P_QUIET + P_LOUD else "normal"
+    rng_db = {"quiet": LEVEL_QUIET_DB, "loud": LEVEL_LOUD_DB, "normal": LEVEL_NORMAL_DB}[kind]
+    a["gain"] = {"kind": kind, "level_dbfs": round(float(rng.uniform(*rng_db)), 2)}
+    if rng.random() < P_REVERB:
+        a["reverb"] = {"rt60_s": round(float(rng.uniform(*RT60_RANGE)), 3),
+                       "room_m": [round(float(v), 2) for v in rng.uniform([3, 3, 2.4], [12, 9, 4.5])],
+                       "seed": int(rng.integers(2 ** 31))}
+    if rng.random() < P_NOISE:
+        a["noise"] = {"kind": str(rng.choice(NOISE_KINDS)),
+                      "snr_db": round(float(rng.uniform(*SNR_RANGE_DB)), 2),
+                      "seed": int(rng.integers(2 ** 31))}
+    # real prompts are already 8 kHz telephone band: band-limiting them again adds nothing
+    if not real and rng.random() < P_PHONE:
+        a["telephone"] = {"codec": str(rng.choice(["linear", "mulaw"]))}
+    a["floor_dbfs"] = round(float(rng.uniform(*FLOOR_DB)), 2)
+    a["floor_seed"] = int(rng.integers(2 ** 31))
+    return a
+
+
+def active_rms(x: np.ndarray, rate: int = SAMPLE_RATE) -> float:
+    """RMS over the louder frames (speech, not pauses): mean power of frames above -40 dB of the peak."""
+    n = int(0.02 * rate)
+    m = len(x) // n
+    if m == 0:
+        return float(np.sqrt(np.mean(x.astype(np.float64) ** 2)) + 1e-12)
+    p = np.mean(x[:m * n].astype(np.float64).reshape(m, n) ** 2, axis=1)
+    act = p[p > p.max() * 1e-4]
+    return float(np.sqrt(act.mean()) + 1e-12)
+
+
+def set_level(x: np.ndarray, level_dbfs: float) -> np.ndarray:
+    return (x * (10 ** (level_dbfs / 20.0) / active_rms(x))).astype(np.float32)
+
+
+def room_ir(rt60_s: float, room_m, seed: int, rate: int = SAMPLE_RATE) -> np.ndarray:
+    """Impulse response: image-source early reflections (pyroomacoustics, when installed) plus an
+    exponentially decaying noise tail with the requested RT60. Normalised, direct path at index 0."""
+    rng = np.random.default_rng(seed)
+    dims = np.asarray(room_m, float)
+    early = None
+    try:
+        import pyroomacoustics as pra
+        absorb, max_order = pra.inverse_sabine(rt60_s, dims)
+        room = pra.ShoeBox(dims, fs=rate, materials=pra.Material(absorb), max_order=min(max_order, 8))
+        room.add_source(dims * rng.uniform(0.2, 0.8, 3))
+        room.add_microphone(dims * rng.uniform(0.2, 0.8, 3))
+        room.compute_rir()
+        early = np.asarray(room.rir[0][0], np.float64)
+        early = early[int(np.argmax(np.abs(early))):]
+    except ImportError:
+        pass
+    except ValueError:     # pyroomacoustics: "room may be too large for required RT60"
+        early = None
+    n = int(rt60_s * rate)
+    t = np.arange(n) / rate
+    tail = rng.standard_normal(n) * np.exp(-6.9078 * t / rt60_s)     # -60 dB at rt60
+    onset = int(0.005 * rate)
+    tail[:onset] *= np.linspace(0, 1, onset)
+    if early is None:
+        early = np.zeros(1)
+        early[0] = 1.0
+    # direct-to-reverberant balance: tail energy comparable to the early part's
+    tail *= np.sqrt(np.sum(early ** 2) / (np.sum(tail ** 2) + 1e-12)) * 0.7
+    h = np.zeros(max(len(early), n))
+    h[:len(early)] += early
+    h[:n] += tail
+    h[0] = max(abs(h[0]), np.max(np.abs(h[1:])) if len(h) > 1 else 0) * np.sign(h[0] or 1.0)
+    return (h / np.sqrt(np.sum(h ** 2))).astype(np.float32)
+
+
+def make_noise(kind: str, n: int, rng: np.random.Generator, ref: np.ndarray,
+               rate: int = SAMPLE_RATE) -> np.ndarray:
+    """Unit-RMS noise of a kind: white, pink (1/f), brown (1/f^2), speech_shaped (the long-term
+    spectrum of `ref`), hum (50/60 Hz mains with harmonics plus a little white noise)."""
+    if kind == "hum":
+        f0 = rng.choice([50.0, 60.0])
+        t = np.arange(n) / rate
+        y = sum(rng.uniform(0.2, 1.0) / k * np.sin(2 * np.pi * f0 * k * t + rng.uniform(0, 6.3))
+                for k in range(1, 8)) + 0.05 * rng.standard_normal(n)
+    else:
+        w = rng.standard_normal(n)
+        if kind == "white":
+            y = w
+        else:
+            spec = np.fft.rfft(w)
+            f = np.fft.rfftfreq(n, 1.0 / rate)
+            if kind == "pink":
+                spec[1:] /= np.sqrt(f[1:])
+            elif kind == "brown":
+                spec[1:] /= np.maximum(f[1:], 20.0)
+            elif kind == "speech_shaped":
+                mag = np.abs(np.fft.rfft(ref.astype(np.float64), n))
+                k = max(1, len(mag) // 200)
+                mag = np.convolve(mag, np.ones(k) / k, mode="same")   # smooth: spectral envelope
+                spec *= mag
+            else:
+                raise ValueError(f"unknown noise kind {kind!r}; known: {', '.join(NOISE_KINDS)}")
+            spec[0] = 0
+            y = np.fft.irfft(spec, n)
+    y = np.asarray(y, np.float64)
+    return (y / (np.sqrt(np.mean(y ** 2)) + 1e-12)).astype(np.float32)
+
+
+def telephone(x: np.ndarray, codec: str = "linear") -> np.ndarray:
+    """8 kHz telephone channel and back: 300-3400 Hz band, optional mu-law quantisation."""
+    from scipy.signal import butter, sosfilt
+    y = resample(x, SAMPLE_RATE, 8000)
+    sos = butter(4, [300, 3400], btype="bandpass", fs=8000, output="sos")
+    y = sosfilt(sos, y).astype(np.float32)
+    if codec == "mulaw":
+        mu = 255.0
+        c = np.sign(y) * np.log1p(mu * np.minimum(np.abs(y), 1.0)) / np.log1p(mu)
+        c = np.round(c * 127) / 127
+        y = (np.sign(c) * np.expm1(np.abs(c) * np.log1p(mu)) / mu).astype(np.float32)
+    z = resample(y, 8000, SAMPLE_RATE)
+    out = np.zeros_like(x)
+    out[:min(len(x), len(z))] = z[:len(x)]
+    return out
+
+
+def apply(x: np.ndarray, a: Dict) -> Tuple[np.ndarray, np.ndarray]:
+    """Apply the drawn augmentation (except tempo/pitch) to 16 kHz float32 speech.
+
+    Returns (augmented audio, clean speech at the rendered level). The second is what the JA/LI
+    targets are computed from: the speaker's loudness, not the room or the noise.
+    """
+    x = np.asarray(x, np.float32)
+    g = a.get("gain")
+    clean = set_level(x, g["level_dbfs"]) if g else x.copy()
+    y = clean.astype(np.float64)
+    if "reverb" in a:
+        r = a["reverb"]
+        from scipy.signal import fftconvolve
+        y = fftconvolve(y, room_ir(r["rt60_s"], r["room_m"], r["seed"]))[:len(x)]
+    if "noise" in a:
+        nz = a["noise"]
+        rng = np.random.default_rng(nz["seed"])
+        noise = make_noise(nz["kind"], len(y), rng, clean)
+        sig = active_rms(y.astype(np.float32))
+        y = y + noise * (sig / 10 ** (nz["snr_db"] / 20.0))
+    if "telephone" in a:
+        y = telephone(y.astype(np.float32), a["telephone"]["codec"]).astype(np.float64)
+    if "floor_dbfs" in a:
+        rng = np.random.default_rng(a.get("floor_seed", 0))
+        y = y + rng.standard_normal(len(y)) * 10 ** (a["floor_dbfs"] / 20.0)
+    return np.clip(y, -1.0, 1.0).astype(np.float32), np.clip(clean, -1.0, 1.0).astype(np.float32)

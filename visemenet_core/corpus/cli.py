@@ -1,0 +1,30 @@
+"""`visemenet corpus build --out DIR --hours N [--seed S] [--workers W] [--tiny]`."""
+from __future__ import annotations
+
+import sys
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("corpus", help="build the synthetic + real training corpus")
+    sub = p.add_subparsers(dest="corpus_command", metavar="SUBCOMMAND")
+    b = sub.add_parser("build", help="render, augment and label the corpus into shards (resumable)")
+    b.add_argument("--out", required=True, help="output folder (resumes a build already there)")
+    b.add_argument("--hours", type=float, default=10.0, help="hours of training audio (default 10)")
+    b.add_argument("--seed", type=int, default=0, help="random seed (same seed, same corpus)")
+    b.add_argument("--workers", type=int, default=None, help="processes (default: 2 or the cores)")
+    b.add_argument("--tiny", action="store_true",
+                   help="a few utterances per engine and split (CI); --hours is ignored")
+    b.add_argument("--nice", type=int, default=0, help="niceness of the worker processes")
+    b.set_defaults(func=_build)
+    p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
+
+
+def _build(args) -> int:
+    from .build import build
+    log = lambda msg: print(msg, file=sys.stderr, flush=True)
+    s = build(args.out, 0.0 if args.tiny else args.hours, args.seed, args.workers, args.tiny,
+              args.nice, log=log)
+    print(f"corpus in {args.out}: {s['hours']} hours per split, "
+          f"{s['train_voice_configurations']} training voice configurations, "
+          f"{s['failures']} failed utterances, {s['build_wall_seconds']} s")
+    return 0 if s["complete"] else 1

@@ -1,0 +1,72 @@
+"""Voice configurations of the corpus and which of them are held out (the test_voices split).
+
+Every English festival voice and every usable flite voice is here (flite's awb_time is a
+limited-domain voice that only says clock times); espeak-ng gives 8 English accents with
+variants (espeak's "en" voice is its British English) and 6 further languages (the paper claims language-agnostic animation).
+Held out, never in training: festival ked_diphone, flite rms, and some espeak combinations.
+"""
+from __future__ import annotations
+
+from typing import Dict, List, Tuple
+
+from ..tts import Voice
+
+FESTIVAL_TRAIN = ("kal_diphone", "cmu_us_slt_arctic_hts")
+FESTIVAL_TEST = ("ked_diphone",)
+FLITE_TRAIN = ("kal", "kal16", "awb", "slt")
+FLITE_TEST = ("rms",)
+
+# (accent, variant) for English espeak-ng
+ESPEAK_EN_TRAIN: Tuple[Tuple[str, str], ...] = (
+    ("en-us", ""), ("en-us", "f3"), ("en-us", "m3"), ("en-us", "klatt2"), ("en-us", "Annie"),
+    ("en-us", "max"), ("en", ""), ("en", "f2"), ("en", "m7"), ("en", "klatt4"),
+    ("en", "edward"), ("en-gb-scotland", "m1"), ("en-gb-scotland", "f4"),
+    ("en-gb-x-rp", "f1"), ("en-gb-x-rp", "m5"), ("en-gb-x-gbclan", "m2"),
+    ("en-gb-x-gbclan", "f5"), ("en-gb-x-gbcwmd", "m6"), ("en-gb-x-gbcwmd", "Alicia"),
+    ("en-029", "m4"), ("en-029", "linda"), ("en-us-nyc", "f2"), ("en-us-nyc", "john"),
+    ("en-us", "Andy"),
+)
+ESPEAK_EN_TEST: Tuple[Tuple[str, str], ...] = (
+    ("en-gb-x-rp", "klatt3"), ("en-us", "f4"), ("en-029", "f1"), ("en-us-nyc", "m8"),
+)
+# (espeak voice, variant, language code of the text source)
+ESPEAK_OTHER_TRAIN: Tuple[Tuple[str, str, str], ...] = (
+    ("de", "", "de"), ("de", "f3", "de"), ("de", "m4", "de"),
+    ("es", "", "es"), ("es", "f2", "es"), ("es-419", "m6", "es"),
+    ("it", "", "it"), ("it", "f1", "it"), ("it", "m3", "it"),
+    ("pt-br", "", "pt"), ("pt-br", "f4", "pt"), ("pt-br", "m2", "pt"),
+    ("ru", "", "ru"), ("ru", "f2", "ru"), ("ru", "m7", "ru"),
+    ("pl", "", "pl"), ("pl", "m1", "pl"), ("pl", "f5", "pl"),
+)
+ESPEAK_OTHER_TEST: Tuple[Tuple[str, str, str], ...] = (
+    ("de", "klatt3", "de"), ("es", "f3", "es"), ("ru", "m2", "ru"),
+)
+# share of the training hours per voice group (equal share per voice inside a group)
+GROUP_SHARE = {"festival": 0.16, "flite": 0.20, "espeak_en": 0.38, "espeak_other": 0.26}
+
+
+def _group(v: Voice) -> str:
+    if v.engine != "espeak":
+        return v.engine
+    return "espeak_en" if v.language == "en" else "espeak_other"
+
+
+def train_voices() -> List[Voice]:
+    return ([Voice("festival", v) for v in FESTIVAL_TRAIN] + [Voice("flite", v) for v in FLITE_TRAIN]
+            + [Voice("espeak", a, b, "en") for a, b in ESPEAK_EN_TRAIN]
+            + [Voice("espeak", a, b, lang) for a, b, lang in ESPEAK_OTHER_TRAIN])
+
+
+def test_voices() -> List[Voice]:
+    return ([Voice("festival", v) for v in FESTIVAL_TEST] + [Voice("flite", v) for v in FLITE_TEST]
+            + [Voice("espeak", a, b, "en") for a, b in ESPEAK_EN_TEST]
+            + [Voice("espeak", a, b, lang) for a, b, lang in ESPEAK_OTHER_TEST])
+
+
+def hour_shares(voices: List[Voice]) -> Dict[str, float]:
+    """Voice name -> share of the hours (sums to 1 over `voices`)."""
+    groups: Dict[str, List[Voice]] = {}
+    for v in voices:
+        groups.setdefault(_group(v), []).append(v)
+    total = sum(GROUP_SHARE[g] for g in groups)
+    return {v.name: GROUP_SHARE[g] / total / len(vs) for g, vs in groups.items() for v in vs}
