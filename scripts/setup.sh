@@ -6,7 +6,8 @@ cd "$(dirname "$0")/.."
 if command -v apt-get >/dev/null; then
   export DEBIAN_FRONTEND=noninteractive
   APT_PKGS="festival flite espeak-ng libespeak-ng1 sox libsndfile1 festvox-kallpc16k festvox-kdlpc16k
-            festvox-us-slt-hts asterisk-core-sounds-en-wav asterisk-core-sounds-en"
+            festvox-us-slt-hts asterisk-core-sounds-en-wav asterisk-core-sounds-en
+            fortunes fortunes-min fortunes-de fortunes-es fortunes-it fortunes-br fortunes-ru fortunes-pl"
   missing=$(for p in $APT_PKGS; do dpkg -s "$p" >/dev/null 2>&1 || echo "$p"; done)
   if [ -n "$missing" ]; then
     apt-get update -qq
