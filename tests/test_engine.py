@@ -120,3 +120,21 @@ def test_a_few_training_steps_lower_the_loss(speech):
     train.train(data, cfg, model=net)
     after = loss_now()
     assert after < 0.8 * before, (before, after)
+
+
+def test_training_resumes_from_its_checkpoint(tmp_path, speech):
+    a = animator.animate(speech.phones, speech.samples)
+    f = F.compute(speech.samples)
+    data = train.stack_utterances([(f, a.phoneme_groups, a.dense, a.activations,
+                                    landmarks.rig_to_landmarks(a.dense), "u")])
+    net = NetConfig(hidden=16, viseme_hidden=8, fc=8, layers=1, viseme_layers=1)
+    cfg = train.TrainConfig(pretrain_steps=4, joint_steps=4, batch=2, crop=50, ckpt_every=2,
+                            log_every=1, net=net)
+    train.train(data, cfg, str(tmp_path))
+    first = torch.load(tmp_path / "ckpt.pt", weights_only=False)
+    assert first["step"] == 8
+    cfg.joint_steps = 8
+    train.train(data, cfg, str(tmp_path))
+    log = (tmp_path / "train.log").read_text()
+    assert "resumed at step 8" in log and "step 12/12" in log
+    assert torch.load(tmp_path / "ckpt.pt", weights_only=False)["step"] == 12

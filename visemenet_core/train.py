@@ -48,7 +48,7 @@ class TrainConfig:
     ckpt_every: int = 250
     log_every: int = 25
     seed: int = 0
-    max_minutes: float = 1e9     # wall-clock budget for the whole run (both phases)
+    max_minutes: float = 1e9     # wall-clock budget; when set, the schedule follows time, not steps
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -169,11 +169,22 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
     t0 = time.time() - elapsed
     model.train()
     run = {}
-    while step < total_steps:
-        joint = step >= cfg.pretrain_steps
+    timed = cfg.max_minutes < 1e8
+    pre_frac = cfg.pretrain_steps / max(total_steps, 1)
+    while True:
+        # progress through the run: by steps, or by wall-clock when a time budget is given (the
+        # phases then split the budget in the ratio of their step counts)
+        if timed:
+            prog = (time.time() - t0) / (60.0 * cfg.max_minutes)
+        else:
+            prog = step / max(total_steps, 1)
+        if prog >= 1.0:
+            break
+        joint = prog >= pre_frac
         # cosine decay within each phase
-        p0, n = (cfg.pretrain_steps, cfg.joint_steps) if joint else (0, cfg.pretrain_steps)
-        lr = max(cfg.lr * 0.5 * (1 + math.cos(math.pi * (step - p0) / max(n, 1))), cfg.lr * 0.02)
+        a, b = (pre_frac, 1.0) if joint else (0.0, pre_frac)
+        phase = (prog - a) / max(b - a, 1e-9)
+        lr = max(cfg.lr * 0.5 * (1 + math.cos(math.pi * phase)), cfg.lr * 0.02)
         for g in opt.param_groups:
             g["lr"] = lr
         x, groups, rig, act, lmk = sampler()
@@ -192,21 +203,25 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         step += 1
         for k, v in L.items():
             run[k] = 0.9 * run.get(k, float(v)) + 0.1 * float(v)
-        if step % cfg.log_every == 0 or step == total_steps:
+        if step % cfg.log_every == 0:
             fps = step * cfg.batch * cfg.crop / max(time.time() - t0, 1e-6)
             _log(log, f"step {step}/{total_steps} {'joint' if joint else 'pre'} lr {lr:.2e} "
                       + " ".join(f"{k} {v:.4f}" for k, v in sorted(run.items()))
                       + f" | {fps:.0f} frames/s")
-        if ckpt and (step % cfg.ckpt_every == 0 or step == total_steps):
-            tmp = ckpt + ".tmp"
-            torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step,
-                        "elapsed": time.time() - t0, "cfg": asdict(cfg)}, tmp)
-            os.replace(tmp, ckpt)
-        if (time.time() - t0) / 60 > cfg.max_minutes:
-            _log(log, f"time budget of {cfg.max_minutes} min reached at step {step}")
-            break
+        if ckpt and step % cfg.ckpt_every == 0:
+            _save_ckpt(ckpt, model, opt, step, time.time() - t0, cfg)
+    if ckpt:
+        _save_ckpt(ckpt, model, opt, step, time.time() - t0, cfg)
+    _log(log, f"finished at step {step} after {(time.time() - t0) / 60:.1f} min")
     model.eval()
     return model
+
+
+def _save_ckpt(path, model, opt, step, elapsed, cfg) -> None:
+    tmp = path + ".tmp"
+    torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step,
+                "elapsed": elapsed, "cfg": asdict(cfg)}, tmp)
+    os.replace(tmp, path)
 
 
 @torch.no_grad()
