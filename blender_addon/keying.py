@@ -86,7 +86,7 @@ def describe(m) -> List[str]:
     t = m.template
     lines = []
     if t.name == "jali":
-        for cat, names in (("visemes", schema.VISEMES), ("co-articulation controls", schema.COARTIC)):
+        for cat, names in (("visemes", schema.VISEMES), ("co-articulation", schema.COARTIC)):
             lines.append(f"{sum(1 for n in names if n in m.name_map)} of {len(names)} {cat} matched")
     else:
         lines.append(m.summary())

@@ -86,7 +86,7 @@ def test_panel_reports_what_will_be_keyed(scene, addon):
     ob = addon.demo_face.build(scene, controller=False)
     m = addon.keying.resolve(ob, "AUTO")
     lines = addon.keying.describe(m)
-    assert lines[:2] == ["20 of 20 visemes matched", "9 of 9 co-articulation controls matched"]
+    assert lines[:2] == ["20 of 20 visemes matched", "9 of 9 co-articulation matched"]
     ob.shape_key_remove(ob.data.shape_keys.key_blocks["Eh"])
     lines = addon.keying.describe(addon.keying.resolve(ob, "jali"))
     assert lines[0] == "19 of 20 visemes matched" and lines[-1] == "Missing: Eh"
@@ -441,3 +441,55 @@ def test_end_to_end_neural_engine(scene, addon):
         scene.frame_set(int(f))
         got = np.array([key.key_blocks[n].value for n in names])
         assert np.abs(got - exp[i]).max() <= TOL + 1e-4
+
+
+def _blender_binary():
+    import shutil
+    exe = shutil.which("blender")
+    if not exe:
+        return None
+    try:
+        out = subprocess.run([exe, "-b", "--factory-startup", "--version"], capture_output=True,
+                             text=True, timeout=60).stdout
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return exe if "Blender" in out else None
+
+
+BLENDER = _blender_binary()
+
+
+@pytest.mark.skipif(BLENDER is None, reason="no `blender` binary on PATH (Debian: apt-get install blender)")
+def test_blender_b_form_matches_bpy_module_form(addon, speech, tmp_path):
+    """`blender -b scene.blend --python blender_addon/cli.py -- ...` and `python -m
+    blender_addon.cli --blend scene.blend ...` give the same keys and drivers."""
+    scene_path = str(tmp_path / "scene_bin.blend")
+    mk = ("import sys; sys.path.insert(0, %r); import bpy, blender_addon; blender_addon.register(); "
+          "from blender_addon import demo_face; [bpy.data.objects.remove(o) for o in list(bpy.data.objects)]; "
+          "demo_face.build(bpy.context.scene); bpy.ops.wm.save_as_mainfile(filepath=%r)") % (ROOT, scene_path)
+    r = subprocess.run([BLENDER, "-b", "--factory-startup", "--python-exit-code", "1", "--python-expr", mk],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    args = ["--object", "Face", "--audio", speech["wav"], "--template", "auto", "--animation", speech["anim_path"]]
+    out_bin, out_mod = str(tmp_path / "out_bin.blend"), str(tmp_path / "out_mod.blend")
+    r = subprocess.run([BLENDER, "-b", scene_path, "--factory-startup", "--python-exit-code", "1", "--python",
+                        os.path.join(ROOT, "blender_addon", "cli.py"), "--"] + args + ["-o", out_bin],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    r = _run_cli(["--blend", scene_path] + args + ["-o", out_mod])
+    assert r.returncode == 0, r.stderr
+    got = {}
+    for name, path in (("bin", out_bin), ("mod", out_mod)):
+        bpy.ops.wm.open_mainfile(filepath=path)
+        ctrl = bpy.data.objects["Face_LipSync"]
+        got[name] = ({fc.data_path: keys_of(fc) for fc in fcurves(addon, ctrl)},
+                     sorted((fc.data_path, fc.driver.expression)
+                            for fc in bpy.data.objects["Face"].data.shape_keys.animation_data.drivers))
+    assert got["bin"][0].keys() == got["mod"][0].keys() and len(got["bin"][0]) == 31
+    assert all(np.array_equal(got["bin"][0][k], got["mod"][0][k]) for k in got["bin"][0])
+    assert got["bin"][1] == got["mod"][1]
+    # an error is a non-zero exit there too
+    r = subprocess.run([BLENDER, "-b", scene_path, "--factory-startup", "--python-exit-code", "1", "--python",
+                        os.path.join(ROOT, "blender_addon", "cli.py"), "--", "--object", "Nope", "--strip", "x",
+                        "-o", str(tmp_path / "no.blend")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and "visemenet-blender: error: no object named 'Nope'" in r.stderr
