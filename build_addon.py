@@ -89,6 +89,9 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     wheels = fetch_soundfile_wheels(os.path.join(a.build_dir, "wheels")) if a.with_soundfile else ()
     pkg = stage(a.build_dir, wheels)
+    if not glob.glob(os.path.join(pkg, "visemenet_core", "models", "*.npz")):
+        print("build_addon: warning: no model weights in visemenet_core/models/: the add-on will "
+              "report 'model missing' until one is added (animation files still work)", file=sys.stderr)
     tool = find_blender_ext()
     os.makedirs(a.output_dir, exist_ok=True)          # blender_ext needs an existing folder
     r = subprocess.run([sys.executable, tool, "validate", pkg], capture_output=True, text=True)

@@ -36,6 +36,9 @@ def draw_panel(layout, context):
                 box.label(text=f"Detected: {m.template.label}", icon='CHECKMARK' if m.matched else 'ERROR')
             for i, line in enumerate(keying.describe(m)):
                 box.label(text=line, icon='SHAPEKEY_DATA' if i == 0 else 'NONE')
+            ctrl = keying.controller_of(ob)
+            if ctrl is not None and not m.template.constant:
+                box.label(text=f"Keys go to {ctrl.name} (drives the shape keys)", icon='DRIVER')
         except Exception as ex:
             box.label(text=str(ex)[:80], icon='ERROR')
     col.separator()

@@ -80,6 +80,12 @@ def test_installed_zip_is_enabled(addon):
     assert set(addon.keying.templates()) == {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair"}
     assert hasattr(bpy.types, "VIEW3D_PT_lipsync") and hasattr(bpy.types, "SEQUENCER_PT_lipsync")
     assert bpy.types.VIEW3D_PT_lipsync.bl_category == "Lip Sync"
+    # numpy engine only (no torch/training code) and the model weights when the tree has them
+    core_dir = os.path.dirname(addon.core.pkg.__file__)
+    assert not os.path.exists(os.path.join(core_dir, "nets.py"))
+    assert not os.path.exists(os.path.join(core_dir, "train.py"))
+    src_models = sorted(f for f in os.listdir(os.path.join(ROOT, "visemenet_core", "models")) if f.endswith((".npz", ".json")))
+    assert sorted(f for f in os.listdir(os.path.join(core_dir, "models")) if f.endswith((".npz", ".json"))) == src_models
 
 
 def test_panel_reports_what_will_be_keyed(scene, addon):
@@ -493,3 +499,28 @@ def test_blender_b_form_matches_bpy_module_form(addon, speech, tmp_path):
                         os.path.join(ROOT, "blender_addon", "cli.py"), "--", "--object", "Nope", "--strip", "x",
                         "-o", str(tmp_path / "no.blend")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and "visemenet-blender: error: no object named 'Nope'" in r.stderr
+
+
+@pytest.mark.skipif(BLENDER is None or not __import__("shutil").which("xvfb-run") or not _have_model(),
+                    reason="needs a `blender` binary, xvfb-run and a trained model")
+def test_ui_button_runs_in_a_worker_thread(tmp_path):
+    """In a real Blender UI the button's invoke returns at once (RUNNING_MODAL), the progress
+    moves while the engine runs off the main thread, and the keys arrive at the end."""
+    blend = str(tmp_path / "ui.blend")
+    prep = ("import sys; sys.path.insert(0, %r); import bpy, blender_addon; blender_addon.register(); "
+            "from blender_addon import demo_face; sc = bpy.context.scene; "
+            "[bpy.data.objects.remove(o) for o in list(bpy.data.objects)]; ob = demo_face.build(sc); "
+            "s = sc.lipsync; s.target, s.source, s.filepath = ob, 'FILE', %r; "
+            "bpy.ops.wm.save_as_mainfile(filepath=%r)") % (ROOT, os.path.join(ROOT, "examples", "hello.wav"), blend)
+    r = subprocess.run([BLENDER, "-b", "--factory-startup", "--python-exit-code", "1", "--python-expr", prep],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = str(tmp_path / "ui.json")
+    r = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1200x800x24", BLENDER, blend, "--python",
+                        os.path.join(ROOT, "tests", "blender", "ui_modal_check.py"), "--", out],
+                       capture_output=True, text=True, timeout=240)
+    import json
+    log = json.load(open(out))
+    assert log["invoke"] == ["RUNNING_MODAL"] and log["seen_running"]
+    assert log["progress"] == sorted(log["progress"]) and log["progress"][-1] > 0.5
+    assert log["action"] == "LipSync_hello" and log["keys"] > 29
