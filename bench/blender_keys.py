@@ -3,8 +3,8 @@ reduction time and the key density (goal: <= 40 keys per second of audio over al
 
     .venv/bin/python bench/blender_keys.py [--minutes 5]
 
-The clip is examples/hello.wav repeated; its curves come from the procedural JALI animator on
-flite's phone timings of the same text (the engine input while no trained model ships).
+The clip is one flite sentence repeated; its curves come from the procedural JALI animator on
+flite's phone timings (exact, so the numbers do not depend on a trained model).
 """
 import argparse
 import os
@@ -31,7 +31,7 @@ def main():
     from visemenet_core import animator, keyreduce
     from visemenet_core.animation import Animation
     from visemenet_core.tts import flite
-    text = open(os.path.join(ROOT, "examples", "hello.txt")).read().strip()
+    text = "I turn a voice recording into lip sync, so watch my mouth move"   # one utterance
     x, sr, phones = flite.synthesize(text)
     base = animator.animate(phones, x, sr)
     reps = int(np.ceil(a.minutes * 60 / base.duration))

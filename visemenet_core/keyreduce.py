@@ -207,7 +207,16 @@ def _feature_indices(v: np.ndarray, tol: float) -> np.ndarray:
         while b < n - 1 and abs(v[b + 1] - v[p]) <= band:
             b += 1
         feats.update((int(a), int(b)))
-    f = np.array(sorted(feats), np.int64)
+    f = sorted(feats)
+    # a curve that starts (ends) flat needs no key at its first (last) sample: the onset (release)
+    # key holds the value outwards, and a key one frame away would shorten its Bezier handles
+    # (Blender limits a handle to 5x the other side's interval)
+    band = 0.25 * tol
+    if len(f) > 2 and np.all(np.abs(v[:f[1] + 1] - v[f[1]]) <= band):
+        f = f[1:]
+    if len(f) > 2 and np.all(np.abs(v[f[-2]:] - v[f[-2]]) <= band):
+        f = f[:-1]
+    f = np.array(f, np.int64)
     return f, f
 
 

@@ -147,7 +147,7 @@ def test_key_density(scene, addon, speech):
 
 
 @pytest.mark.xfail(strict=True, reason="goal of <=40 keys/s not met: the procedural animator's "
-                   "raised-cosine ramps need ~2 keys per side with auto-clamped handles (measured ~50-60/s, bench/blender_keys.py)")
+                   "raised-cosine ramps need ~2 keys per side with auto-clamped handles (measured ~100/s at 24 fps: ramps of 3-4 frames, bench/blender_keys.py)")
 def test_key_density_goal(scene, addon, speech):
     ob, _ = setup(scene, addon, speech)
     bpy.ops.lipsync.generate()
