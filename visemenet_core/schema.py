@@ -134,6 +134,10 @@ ESPEAK_EN_IPA: Dict[str, str] = {
     "S": "ʃ", "t": "t", "t#": "ɾ", "T": "θ", "tS": "tʃ", "v": "v", "w": "w", "z": "z", "Z": "ʒ",
     "x": "x", "?": "ʔ", "n-": "n", "l/": "l", "l/2": "l", "m-": "m", "w#": "w", "z#": "z",
     "I@": "ɪə", "e#": "ɛ", "3:r": "ɝ", "i@r": "ɪɚ",
+    # found by asking espeak-ng 1.51 (tests/test_phone_coverage.py): dental t (en-029), Scottish
+    # r-coloured vowels; pauses and the zero-length ";" linking marker carry no mouth shape
+    "t[": "t̪", "VR": "ʌɹ", "IR": "ɪɹ",
+    "_": "", "_:": "", "_!": "", "_|": "", ";": "",
 }
 # festival "mrpa" set (British voices in Debian use radio, but keep mrpa for other lexicons).
 MRPA_IPA: Dict[str, str] = {

@@ -121,8 +121,9 @@ def sentences(entry: str, language: str) -> List[str]:
     body = body.replace("``", '"').replace("''", '"')
     allowed = re.compile(rf"^[{_LETTERS[language]}\s.,;:!?'\"()¿¡«»„“”’-]+$")
     out = []
-    for s in re.split(r"(?<=[.!?])\s+", body):
-        s = s.strip(" \"'()«»„“”")
+    # ":" and ";" end a sentence too: flite starts a new utterance there
+    for s in re.split(r"(?<=[.!?:;])\s+|(?<=[.!?:;][\"'”»])\s+", body):
+        s = s.strip(" \"'()«»„“”").rstrip(":;,")
         if not s or _BAD.search(s) or not allowed.match(s):
             continue
         n = len(s.split())

@@ -7,6 +7,7 @@ phone_set="flite". awb_time is a limited-domain voice (it only says clock times)
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -35,7 +36,34 @@ def available_voices() -> List[str]:
 
 def synthesize(text: str, voice: str = "slt", duration_stretch: float = 1.0,
                f0_mean_hz: Optional[float] = None) -> Tuple[np.ndarray, int, List[Phone]]:
-    """Speak `text`. Returns (float32 samples, rate Hz, phones with times in seconds)."""
+    """Speak `text`. Returns (float32 samples, rate Hz, phones with times in seconds).
+
+    Text that flite splits into several utterances is spoken sentence by sentence and joined,
+    each piece's phones offset by the exact length of the audio before it.
+    """
+    try:
+        return _synthesize_one(text, voice, duration_stretch, f0_mean_hz)
+    except _MultiUtterance:
+        pieces = [p for p in re.split(r"(?<=[.!?:;])\s+", " ".join(text.split())) if p.strip()]
+        if len(pieces) < 2:
+            raise FliteError(f"flite voice {voice}: {text[:60]!r} is several utterances to flite "
+                             f"and has no sentence boundary to split it at") from None
+        xs, phones, t = [], [], 0.0
+        sr = None
+        for piece in pieces:
+            x, sr, ph = synthesize(piece, voice, duration_stretch, f0_mean_hz)
+            phones += [Phone(p.label, p.start + t, p.end + t, p.phone_set, p.word) for p in ph]
+            xs.append(x)
+            t += len(x) / sr
+        return np.concatenate(xs), sr, phones
+
+
+class _MultiUtterance(Exception):
+    pass
+
+
+def _synthesize_one(text: str, voice: str, duration_stretch: float,
+                    f0_mean_hz: Optional[float]) -> Tuple[np.ndarray, int, List[Phone]]:
     if not shutil.which("flite"):
         raise FliteError("flite not installed (Debian package flite)")
     if voice not in VOICES:
@@ -65,7 +93,13 @@ def synthesize(text: str, voice: str = "slt", duration_stretch: float = 1.0,
 
 
 def parse_psdur(out: str, total_s: Optional[float] = None) -> List[Phone]:
-    """`phone:end_time` tokens -> Phones (seconds)."""
+    """`phone:end_time` tokens -> Phones (seconds).
+
+    flite splits a long text into utterances (at sentence ends, also at ":") and restarts the
+    times at each; the wav holds them back to back but without the whole of each final pause,
+    so offsetting the times drifts (measured: ~0.1 s after 20 sentences). A time that goes
+    backwards raises _MultiUtterance, and synthesize() then speaks sentence by sentence.
+    """
     phones: List[Phone] = []
     t0 = 0.0
     for tok in out.split():
@@ -76,6 +110,8 @@ def parse_psdur(out: str, total_s: Optional[float] = None) -> List[Phone]:
             e = float(end)
         except ValueError:
             continue
+        if e < t0 - 1e-6:
+            raise _MultiUtterance(f"time {e:.3f} s after {t0:.3f} s")
         if total_s is not None:
             e = min(e, total_s)
         if e > t0:
