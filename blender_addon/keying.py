@@ -432,12 +432,20 @@ def write(scene, job: Job, res: Result) -> Dict:
     obj = bpy.data.objects[job.obj_name]
     key = obj.data.shape_keys
     s = job.settings
+    warning = None
     if job.filepath:
         top = compat.strips_top(scene)
         chan = 1 + max((st.channel for st in compat.strips(scene)), default=0)
-        strip = top.new_sound(name=job.sound_name, filepath=job.filepath, channel=min(chan, 128),
-                              frame_start=job.file_frame)
-        job.strip_name = strip.name
+        try:
+            strip = top.new_sound(name=job.sound_name, filepath=job.filepath, channel=min(chan, 128),
+                                  frame_start=job.file_frame)
+            job.strip_name = strip.name
+        except RuntimeError as ex:
+            if "audaspace" not in str(ex).lower():
+                raise LipSyncError(f"Cannot add a sound strip for '{job.sound_name}': {ex}") from None
+            # the bpy 4.2 module has no audio: key anyway, the keys still start at file_frame
+            warning = "This Blender has no audio support: keys written, but no sound strip added"
+            job.strip_name = None
     name = ACTION_PREFIX + job.sound_name
     if s.use_drivers and not job.match.template.constant:
         ctrl = ensure_controller(scene, obj, job.match.template, s)
@@ -473,7 +481,7 @@ def write(scene, job: Job, res: Result) -> Dict:
     global LAST
     LAST = {"keys": n_keys, "curves": len(res.curves), "action": act.name,
             "template": job.match.template.name, "strip": job.strip_name,
-            "seconds": float(job.t1 - job.t0)}
+            "seconds": float(job.t1 - job.t0), "warning": warning}
     return LAST
 
 

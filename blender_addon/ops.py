@@ -35,6 +35,8 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
 
     def _done(self, context, job, res):
         info = keying.write(context.scene, job, res)
+        if info.get("warning"):
+            self.report({'WARNING'}, info["warning"])
         self.report({'INFO'}, f"Lip-sync: {info['keys']} keys on {info['curves']} curves in "
                               f"'{info['action']}' ({info['template']})")
         return {'FINISHED'}
@@ -113,7 +115,11 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
         if self._err:
             self.report({'ERROR'}, self._err)
             return {'CANCELLED'}
-        return self._done(context, self._job, self._res)
+        try:
+            return self._done(context, self._job, self._res)
+        except keying.LipSyncError as ex:
+            self.report({'ERROR'}, str(ex))
+            return {'CANCELLED'}
 
     def cancel(self, context):
         self._cancel = True
