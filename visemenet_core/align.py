@@ -177,29 +177,37 @@ class Aligner:
                 d.start_utt()
                 d.process_raw(raw, full_utt=True)
                 d.end_utt()
-                phones = self._phones(d.get_alignment(), len(x) / SAMPLE_RATE)
+                phones, inside = self._phones(d.get_alignment(), len(x) / SAMPLE_RATE)
             except RuntimeError as ex:   # pocketsphinx reports search failures this way
                 problems.append(f"attempt {attempt + 1}: {ex}")
                 continue
-            if len([p for p in phones if p.label != "SIL"]) == 0:
-                problems.append(f"attempt {attempt + 1}: no phones in the state pass")
+            # every word must keep at least one phone inside the audio (not only in the padding)
+            if inside != words:
+                problems.append(f"attempt {attempt + 1}: only {len(inside)} of {len(words)} words "
+                                f"have phones inside the audio (the rest fell in the padding)")
                 continue
             return phones
         raise AlignmentError(f"could not align {len(words)} words ({' '.join(words[:8])}"
                              f"{' ...' if len(words) > 8 else ''}): " + "; ".join(problems))
 
     @staticmethod
-    def _phones(alignment, total_s: float) -> List[Phone]:
+    def _phones(alignment, total_s: float):
+        """(phones in seconds with the padding removed, transcript words that kept a phone)."""
         out: List[Phone] = []
+        inside: List[str] = []
         for w in alignment:
             name = w.name
             filler = name.startswith(("<", "[", "+"))
+            kept = False
             for p in w:
                 a = p.start * FRAME_SECONDS - PAD_SECONDS
                 b = (p.start + p.duration) * FRAME_SECONDS - PAD_SECONDS
                 a, b = max(a, 0.0), min(b, total_s)
-                if b <= a:
+                if b - a < 0.5 * FRAME_SECONDS:
                     continue
+                if not filler and not kept:
+                    inside.append(_base(name))
+                    kept = True
                 label = "SIL" if filler or p.name in ("SIL", "sil") else p.name
                 if out and label == "SIL" and out[-1].label == "SIL":
                     out[-1] = Phone("SIL", out[-1].start, b, "arpabet")
@@ -210,7 +218,7 @@ class Aligner:
                 out[-1] = Phone("SIL", out[-1].start, total_s, "arpabet")
             else:
                 out.append(Phone("SIL", out[-1].end, total_s, "arpabet"))
-        return out
+        return out, inside
 
 
 _default: Optional[Aligner] = None
