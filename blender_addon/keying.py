@@ -225,8 +225,11 @@ def prepare(scene, obj, settings: Settings, strip_name: Optional[str] = None,
             f"'{obj.name}' has no shape keys of the {m.template.label} template; missing: "
             f"{', '.join(m.missing[:12])}{' ...' if len(m.missing) > 12 else ''}. Add them (or run "
             f"Add Demo Face), or pick the rig template that matches its shape-key names")
-    if settings.animation_path and not os.path.isfile(bpy.path.abspath(settings.animation_path)):
-        raise LipSyncError(f"Animation file not found: {settings.animation_path}")
+    if settings.animation_path:
+        # resolved here: compute() runs in a worker thread and must not touch bpy
+        settings.animation_path = bpy.path.abspath(settings.animation_path)
+        if not os.path.isfile(settings.animation_path):
+            raise LipSyncError(f"Animation file not found: {settings.animation_path}")
     if settings.tolerance <= 0:
         raise LipSyncError("Key tolerance must be above 0")
     fps, base = float(scene.render.fps), float(scene.render.fps_base)
@@ -263,7 +266,7 @@ def run_engine(job: Job, progress=None, cancel=None):
     s = job.settings
     if s.animation_path:
         try:
-            return animation.Animation.load(bpy.path.abspath(s.animation_path))
+            return animation.Animation.load(s.animation_path)
         except animation.AnimationFormatError as ex:
             raise LipSyncError(f"Animation file unusable: {ex}") from None
     try:
