@@ -463,6 +463,8 @@ def summarize(out_dir: str, plan: Dict, wall_runs: List[float]) -> Dict:
         "complete": done == len(plan["shards"]), "shards_done": done, "shards": len(plan["shards"]),
         "splits": per,
         "hours": {s: per[s]["hours"] for s in SPLITS},
+        "voices": {s: per[s]["voices"] for s in SPLITS},
+        "languages": {s: per[s]["languages"] for s in SPLITS},
         "train_voice_configurations": per["train"]["n_voices"],
         "failures": len(failures), "failure_examples": failures[:20],
         "failures_by_split": dict(Counter(f["id"].split("-")[0] for f in failures)),

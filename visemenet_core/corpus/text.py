@@ -4,7 +4,7 @@
   "command colour preposition letter digit adverb"), generated here; a grammar is not copyrightable
   text and no GRID data is used.
 * fortune cookies from Debian's fortune packages: English (fortunes, fortunes-min: BSD-style),
-  German (fortunes-de, GPL-2+), Spanish (fortunes-es, GPL-2+), Italian (fortunes-it, GPL-2+),
+  German (fortunes-de, GPL-2+), Spanish (fortunes-es, GPL-2+), Italian (fortunes-it, freeware),
   Brazilian Portuguese (fortunes-br, GPL-2+), Russian (fortunes-ru), Polish (fortunes-pl).
 Entries are split into sentences and filtered (length, characters) so a TTS engine reads them
 the way they are written (no digits, URLs, code or ASCII art).
@@ -52,10 +52,10 @@ LICENCES = {
     "fortune:en": "Debian fortunes/fortunes-min (fortune-mod data): BSD-style, see /usr/share/doc/fortunes/copyright",
     "fortune:de": "Debian fortunes-de: GPL-2+",
     "fortune:es": "Debian fortunes-es: GPL-2+",
-    "fortune:it": "Debian fortunes-it: GPL-2+ (see its copyright file)",
+    "fortune:it": "Debian fortunes-it: declared freeware/public domain by its copyright file",
     "fortune:pt": "Debian fortunes-br: GPL-2+",
-    "fortune:ru": "Debian fortunes-ru: see /usr/share/doc/fortunes-ru/copyright",
-    "fortune:pl": "Debian fortunes-pl: GPL-2+ (see its copyright file)",
+    "fortune:ru": "Debian fortunes-ru: GPL-2 / GPL-2+",
+    "fortune:pl": "Debian fortunes-pl: GPL-2+",
     "asterisk": "Debian asterisk-core-sounds-en(-wav): CC BY-SA 3.0 (Digium, voice Allison Smith)",
 }
 MIN_WORDS, MAX_WORDS, MAX_CHARS = 3, 24, 180
