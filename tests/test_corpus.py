@@ -33,7 +33,9 @@ def test_tiny_build_covers_every_engine_and_split(tiny):
     for split in B.SPLITS:
         cov = s["splits"][split]["group_coverage"]
         assert set(cov) and abs(sum(cov.values()) - 1.0) < 1e-3
-    assert s["build_wall_seconds"] > 0 and s["licences"]
+    assert s["licences"]
+    # the CI-sized build must stay well under two minutes (it takes ~10 s on 2 cores)
+    assert 0 < s["build_wall_seconds"] < 120
 
 
 def test_shard_arrays_shapes_dtypes_ranges(tiny):
