@@ -49,11 +49,39 @@ class Settings:
 _templates = None
 
 
+TEMPLATE_PATH_ENV = "VISEMENET_RIG_TEMPLATES"   # extra template folders (os.pathsep-separated)
+
+
 def templates() -> Dict[str, "rigmap.Template"]:
+    """The bundled templates plus those in the folders of $VISEMENET_RIG_TEMPLATES (which may
+    replace a bundled one of the same name)."""
     global _templates
     if _templates is None:
-        _templates = rigmap.load_all()
+        t = rigmap.load_all()
+        for d in filter(None, os.environ.get(TEMPLATE_PATH_ENV, "").split(os.pathsep)):
+            if os.path.isdir(d):
+                t.update(rigmap.load_all(d))
+        _templates = t
     return _templates
+
+
+def reload_templates():
+    global _templates
+    _templates = None
+    return templates()
+
+
+def rig_armature(obj):
+    """The armature that deforms/parents the face (for bone targets), or None."""
+    if obj is None:
+        return None
+    if obj.type == 'ARMATURE':
+        return obj
+    for md in getattr(obj, "modifiers", ()):
+        if md.type == 'ARMATURE' and md.object is not None:
+            return md.object
+    p = obj.parent
+    return p if p is not None and p.type == 'ARMATURE' else None
 
 
 def shape_key_names(obj) -> List[str]:
@@ -64,12 +92,32 @@ def shape_key_names(obj) -> List[str]:
 
 
 def resolve(obj, template: str = "AUTO"):
+    """Template match on the shape-key names, plus the template's custom-property targets found on
+    the object and bone targets found in its armature (Match.extra: target -> kind)."""
     names = shape_key_names(obj)
     if template in ("AUTO", "", None):
-        return rigmap.detect(names, templates())
-    if template not in templates():
+        m = rigmap.detect(names, templates())
+    elif template not in templates():
         raise LipSyncError(f"Unknown rig template '{template}'; choose one of {', '.join(templates())}")
-    return rigmap.match(templates()[template], names)
+    else:
+        m = rigmap.match(templates()[template], names)
+    m.extra = {}
+    m.extra_missing = []
+    arm = rig_armature(obj)
+    for c in m.template.controls:
+        if c.kind == "custom_property":
+            if obj is not None and c.target in obj.keys():
+                m.name_map[c.target] = c.target
+                m.extra[c.target] = c.kind
+            else:
+                m.extra_missing.append(c.target)
+        elif c.kind == "bone":
+            if arm is not None and c.bone in arm.pose.bones:
+                m.name_map[c.target] = c.bone
+                m.extra[c.target] = c.kind
+            else:
+                m.extra_missing.append(c.target)
+    return m
 
 
 def _category(ctrl) -> str:
@@ -90,9 +138,13 @@ def describe(m) -> List[str]:
             lines.append(f"{sum(1 for n in names if n in m.name_map)} of {len(names)} {cat} matched")
     else:
         lines.append(m.summary())
-    if m.missing:
-        more = f" (+{len(m.missing) - 6} more)" if len(m.missing) > 6 else ""
-        lines.append("Missing: " + ", ".join(m.missing[:6]) + more)
+    n_other = len([c for c in t.controls if c.kind != "shape_key"])
+    if n_other:
+        lines.append(f"{len(getattr(m, 'extra', {}))} of {n_other} property/bone controls matched")
+    missing = list(m.missing) + list(getattr(m, "extra_missing", []))
+    if missing:
+        more = f" (+{len(missing) - 6} more)" if len(missing) > 6 else ""
+        lines.append("Missing: " + ", ".join(missing[:6]) + more)
     return lines
 
 
@@ -218,9 +270,9 @@ def prepare(scene, obj, settings: Settings, strip_name: Optional[str] = None,
     if obj.type != 'MESH':
         raise LipSyncError(f"Target '{obj.name}' is a {obj.type.lower()}, not a mesh: pick the face mesh")
     m = resolve(obj, settings.template)
-    if controller_of(obj) is not None and not m.template.constant:
-        settings.use_drivers = True         # a rig with our controller is keyed through it
-    if m.matched == 0:
+    if (controller_of(obj) is not None or getattr(m, "extra", None)) and not m.template.constant:
+        settings.use_drivers = True         # properties/bones, and rigs with our controller: drivers
+    if m.matched == 0 and not getattr(m, "extra", None):
         raise LipSyncError(
             f"'{obj.name}' has no shape keys of the {m.template.label} template; missing: "
             f"{', '.join(m.missing[:12])}{' ...' if len(m.missing) > 12 else ''}. Add them (or run "
@@ -390,16 +442,18 @@ def _driven_by(fc, ctrl) -> bool:
 
 
 def remove_drivers(obj):
-    """Our drivers on the face's shape keys (those reading our controller)."""
-    key = obj.data.shape_keys
+    """Our drivers (those reading our controller) on the face's shape keys, the face and its armature."""
     ctrl = controller_of(obj)
-    if key is None or key.animation_data is None or ctrl is None:
+    if ctrl is None:
         return 0
     n = 0
-    for fc in list(key.animation_data.drivers):
-        if _driven_by(fc, ctrl):
-            key.animation_data.drivers.remove(fc)
-            n += 1
+    for idd in (obj.data.shape_keys, obj, rig_armature(obj)):
+        if idd is None or idd.animation_data is None:
+            continue
+        for fc in list(idd.animation_data.drivers):
+            if _driven_by(fc, ctrl):
+                idd.animation_data.drivers.remove(fc)
+                n += 1
     return n
 
 
@@ -407,12 +461,22 @@ def ensure_drivers(obj, ctrl, m):
     """Shape key value = clamp(base * strength [* gain * field / neutral]) as simple expressions."""
     t = m.template
     key = obj.data.shape_keys
+    arm = rig_armature(obj)
     for c in t.controls:
         if c.target not in m.name_map:
             continue
-        kb = key.key_blocks[m.name_map[c.target]]
-        kb.driver_remove("value")
-        fc = kb.driver_add("value")
+        if c.kind == "shape_key":
+            kb = key.key_blocks[m.name_map[c.target]]
+            kb.driver_remove("value")
+            fc = kb.driver_add("value")
+        elif c.kind == "custom_property":
+            path = f'["{c.target}"]'
+            obj.driver_remove(path)
+            fc = obj.driver_add(path)
+        else:                                   # bone transform channel
+            pb = arm.pose.bones[c.bone]
+            pb.driver_remove(c.prop, c.index)
+            fc = pb.driver_add(c.prop, c.index)
         d = fc.driver
         d.type = 'SCRIPTED'
         for vname, prop in (("c", c.target), ("s", "strength")) + (
@@ -427,6 +491,8 @@ def ensure_drivers(obj, ctrl, m):
         prod = "c * s" + (f" * g * f / {t.style_neutral!r}" if c.style else "")
         lo, hi = c.clamp
         d.expression = f"min({hi!r}, max({lo!r}, {prod}))"
+        if c.kind == "bone" and c.scale != 1.0:
+            d.expression += f" * {c.scale!r}"      # control value -> radians / metres
     return key
 
 

@@ -524,3 +524,55 @@ def test_ui_button_runs_in_a_worker_thread(tmp_path):
     assert log["invoke"] == ["RUNNING_MODAL"] and log["seen_running"]
     assert log["progress"] == sorted(log["progress"]) and log["progress"][-1] > 0.5
     assert log["action"] == "LipSync_hello" and log["keys"] > 29
+
+
+def test_custom_template_property_and_bone_targets(scene, addon, speech, tmp_path, monkeypatch):
+    """A user template (from $VISEMENET_RIG_TEMPLATES) with a custom-property and a bone target:
+    both are driven from the keyed controller, the bone with the template's scale."""
+    import json
+    tdir = tmp_path / "templates"
+    tdir.mkdir()
+    (tdir / "my_rig.json").write_text(json.dumps({
+        "format": "visemenet.rig_template/1", "name": "my_rig", "label": "My rig",
+        "controls": [
+            {"target": "MBP", "from": {"MBP": 1.0}},
+            {"target": "mouth_open", "kind": "custom_property", "from": {"Ah": 1.0, "Oh": 0.6}, "style": "jaw"},
+            {"target": "jaw_rot", "kind": "bone", "bone": "jaw", "property": "rotation_euler",
+             "index": 0, "scale": -0.35, "from": {"Ah": 0.8, "Oh": 0.5, "U": 0.2}}]}))
+    monkeypatch.setenv("VISEMENET_RIG_TEMPLATES", str(tdir))
+    addon.keying.reload_templates()
+    try:
+        ob, strip = setup(scene, addon, speech)
+        arm = bpy.data.objects.new("Rig", bpy.data.armatures.new("Rig"))
+        scene.collection.objects.link(arm)
+        bpy.context.view_layer.objects.active = arm
+        bpy.ops.object.mode_set(mode='EDIT')
+        b = arm.data.edit_bones.new("jaw")
+        b.head, b.tail = (0, 0.4, 0.1), (0, 0.0, -0.1)
+        bpy.ops.object.mode_set(mode='OBJECT')
+        ob.parent = arm
+        ob["mouth_open"] = 0.0
+        scene.lipsync.template = "my_rig"
+        m = addon.keying.resolve(ob, "my_rig")
+        assert addon.keying.describe(m)[:2] == ["1 of 1 My rig controls matched",
+                                                "2 of 2 property/bone controls matched"]
+        assert bpy.ops.lipsync.generate() == {'FINISHED'}
+        ctrl = addon.keying.controller_of(ob)
+        assert {fc.data_path for fc in fcurves(addon, ctrl)} >= {'["MBP"]', '["mouth_open"]', '["jaw_rot"]'}
+        pb = arm.pose.bones["jaw"]
+        job, res = job_and_result(addon, scene)
+        t = job.match.template
+        names = [c.target for c in t.controls]
+        frames = np.arange(int(strip.frame_final_start), int(strip.frame_final_end), 4)
+        base_exp = expected_at(t.base(res.dense), res.key_start, frames, 24, 1)
+        for i, f in enumerate(frames):
+            scene.frame_set(int(f))
+            b = np.array([ctrl[n] for n in names])
+            assert np.abs(b - base_exp[i]).max() <= TOL + 1e-4             # keyed controls
+            want = rigmap.finish(t, b[None], np.array([ctrl["JA"]]), np.array([ctrl["LI"]]))[0]
+            got = [ob.data.shape_keys.key_blocks["MBP"].value, ob["mouth_open"], pb.rotation_euler[0] / -0.35]
+            assert np.abs(np.array(got) - want).max() < 1e-4               # drivers, bone scale
+        assert base_exp[:, names.index("jaw_rot")].max() > 0.3             # the jaw really moves
+    finally:
+        monkeypatch.delenv("VISEMENET_RIG_TEMPLATES")
+        addon.keying.reload_templates()
