@@ -13,6 +13,7 @@ from typing import Callable, Dict, List, Optional, Tuple
 
 import bpy
 import numpy as np
+from mathutils import Vector
 
 from . import compat
 from .core import animation, keyreduce, module, rigmap, schema
@@ -417,8 +418,7 @@ def ensure_controller(scene, obj, template, settings: Optional[Settings] = None)
         ctrl[MARK] = obj.name
         ctrl.empty_display_type = 'CIRCLE'
         ctrl.empty_display_size = 0.05
-        ctrl.location = obj.matrix_world.translation + obj.matrix_world.to_3x3() @ \
-            __import__("mathutils").Vector((0, -0.3, 0))
+        ctrl.location = obj.matrix_world.translation + obj.matrix_world.to_3x3() @ Vector((0, -0.3, 0))
         (obj.users_collection[0] if obj.users_collection else scene.collection).objects.link(ctrl)
     for c in template.controls:
         if c.target not in ctrl:
@@ -502,6 +502,7 @@ def write(scene, job: Job, res: Result) -> Dict:
     key = obj.data.shape_keys
     s = job.settings
     warning = None
+    nla = False
     if job.filepath:
         top = compat.strips_top(scene)
         chan = 1 + max((st.channel for st in compat.strips(scene)), default=0)
@@ -534,8 +535,6 @@ def write(scene, job: Job, res: Result) -> Dict:
         else:
             # the animator's own action stays active; ours plays from an NLA track under it
             nla = True
-            if not hasattr(act, "slots") or not len(getattr(act, "slots", [])):
-                pass
             _ensure_slot_for(act, key)
         owner = key
     n_keys = 0
