@@ -103,7 +103,7 @@ def test_a_few_training_steps_lower_the_loss(speech):
     mean, std = train.norm_stats(data.feats)
     data.feats = (data.feats - mean) / std
     cfg = train.TrainConfig(pretrain_steps=15, joint_steps=25, batch=8, crop=100, lr=3e-3,
-                            log_every=1000, net=NetConfig(hidden=48, viseme_hidden=32, fc=32, layers=2,
+                            log_every=1000, threads=1, net=NetConfig(hidden=48, viseme_hidden=32, fc=32, layers=2,
                                                           viseme_layers=2))
     torch.manual_seed(0)
     net = VisemeNet(cfg.net)
@@ -128,7 +128,7 @@ def test_training_resumes_from_its_checkpoint(tmp_path, speech):
     data = train.stack_utterances([(f, a.phoneme_groups, a.dense, a.activations,
                                     landmarks.rig_to_landmarks(a.dense), "u")])
     net = NetConfig(hidden=16, viseme_hidden=8, fc=8, layers=1, viseme_layers=1)
-    cfg = train.TrainConfig(pretrain_steps=4, joint_steps=4, batch=2, crop=50, ckpt_every=2,
+    cfg = train.TrainConfig(pretrain_steps=4, joint_steps=4, batch=2, crop=50, ckpt_every=2, threads=1,
                             log_every=1, net=net)
     train.train(data, cfg, str(tmp_path))
     first = torch.load(tmp_path / "ckpt.pt", weights_only=False)

@@ -202,7 +202,8 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         opt.step()
         step += 1
         for k, v in L.items():
-            run[k] = 0.9 * run.get(k, float(v)) + 0.1 * float(v)
+            fv = float(v.detach())
+            run[k] = 0.9 * run.get(k, fv) + 0.1 * fv
         if step % cfg.log_every == 0:
             fps = step * cfg.batch * cfg.crop / max(time.time() - t0, 1e-6)
             _log(log, f"step {step}/{total_steps} {'joint' if joint else 'pre'} lr {lr:.2e} "
