@@ -29,7 +29,7 @@ JALI_POSES: Dict[str, P] = {
     "S": {"jaw": .05, "spread": .4, "part": .12}, "ShChZh": {"jaw": .1, "round": .6, "part": .15},
     "Th": {"jaw": .15, "tongue_out": 1.0}, "JY": {"jaw": .15, "spread": .5},
     "LNTD": {"jaw": .2, "tongue_tip": 1.0}, "GK": {"jaw": .25, "tongue_back": 1.0},
-    "MBP": {"close": 1.0, "press": .5}, "FV": {"tuck": 1.0}, "WA_PEDAL": {"jaw": .1, "round": 1.0},
+    "MBP": {"close": 1.0, "press": .5}, "FV": {"tuck": 1.0, "upper": .4, "jaw": .05}, "WA_PEDAL": {"jaw": .1, "round": 1.0},
     "tongue_LNTD": {"tongue_tip": 1.0}, "tongue_GK": {"tongue_back": 1.0},
     "tongue_Th": {"tongue_out": 1.0}, "lips_MMM": {"close": 1.0, "press": 1.0},
     "lips_FFF": {"tuck": 1.0}, "lips_WA_PEDAL": {"round": .8}, "lips_YA_PEDAL": {"spread": .7},

@@ -576,3 +576,37 @@ def test_custom_template_property_and_bone_targets(scene, addon, speech, tmp_pat
     finally:
         monkeypatch.delenv("VISEMENET_RIG_TEMPLATES")
         addon.keying.reload_templates()
+
+
+def test_demo_meshes_deterministic_and_named(scene, addon):
+    def coords(ob):
+        out = []
+        for kb in ob.data.shape_keys.key_blocks:
+            co = np.zeros(len(kb.data) * 3, np.float32)
+            kb.data.foreach_get("co", co)
+            out.append(co)
+        return np.stack(out)
+    a = addon.demo_face.build(scene, controller=False)
+    b = addon.demo_face.build(scene, controller=False)
+    assert np.array_equal(coords(a), coords(b))
+    # every viseme really moves the mouth, and differently from the others
+    c = coords(a)
+    moved = np.abs(c[1:] - c[0]).max(axis=1)
+    assert (moved > 0.005).all()
+    assert len({tuple(np.round(x, 4)) for x in c[1:]}) == len(c) - 1
+    ak = addon.demo_face.build(scene, naming="arkit52")
+    assert set(addon.keying.shape_key_names(ak)) == set(addon.keying.templates()["arkit52"].names)
+    oc = addon.demo_face.build(scene, naming="oculus15", vrc=True)
+    m = addon.keying.resolve(oc, "AUTO")
+    assert m.template.name == "oculus15" and m.name_set == "vrc" and not m.missing
+
+
+def test_cancel_writes_nothing(scene, addon, speech):
+    """Esc in the UI sets the cancel flag the worker polls: compute stops, nothing is written."""
+    ob, strip = setup(scene, addon, speech)
+    s = scene.lipsync
+    job = addon.keying.prepare(scene, ob, s.to_settings(), strip_name=s.strip_name)
+    before = snapshot(addon)
+    with pytest.raises(InterruptedError):
+        addon.keying.compute(job, cancel=lambda: True)
+    assert snapshot(addon) == before
