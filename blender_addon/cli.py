@@ -5,7 +5,9 @@ Inside Blender:
       --object Face --audio voice.wav --template auto -o out.blend
 With the bpy module (pip install bpy):
   python -m blender_addon.cli --blend scene.blend --object Face --audio voice.wav --template auto -o out.blend
-Either form takes --strip NAME (an existing sound strip) instead of --audio.
+Either form takes --strip NAME (an existing sound strip) instead of --audio, and --demo-face
+(add the demo face first; no .blend needed):
+  python -m blender_addon.cli --demo-face --audio examples/hello.wav -o hello.blend
 Exit 0 on success; otherwise 1 with one line "visemenet-blender: error: ..." on stderr.
 """
 import argparse
@@ -18,7 +20,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def build_parser():
     p = argparse.ArgumentParser(prog="visemenet-blender", description="Generate lip-sync keys in a .blend file")
     p.add_argument("--blend", help="the .blend to open (bpy module form; blender -b opens it itself)")
-    p.add_argument("--object", required=True, help="the face mesh")
+    p.add_argument("--object", help="the face mesh (default with --demo-face: Face)")
+    p.add_argument("--demo-face", action="store_true",
+                   help="first add the demo face (JALI shape keys + controller) to the scene")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--audio", help="a dialogue recording, added as a sound strip at --frame")
     src.add_argument("--strip", help="an existing sound strip")
@@ -53,12 +57,17 @@ def run(argv) -> int:
             raise SystemExit(_fail(f"blend file not found: {args.blend}"))
         bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.blend))
     _addon()
-    from importlib import import_module
     keying = None
     for name in list(sys.modules):
         if name.endswith(".keying") and hasattr(sys.modules[name], "LipSyncError"):
             keying = sys.modules[name]
     scene = bpy.context.scene
+    if args.demo_face:
+        from importlib import import_module
+        demo = import_module(keying.__name__.rsplit(".", 1)[0] + ".demo_face")   # the same package
+        args.object = args.object or demo.build(scene).name
+    if not args.object:
+        return _fail("--object is required (or --demo-face)")
     ob = bpy.data.objects.get(args.object)
     if ob is None:
         return _fail(f"no object named '{args.object}' in the file "
