@@ -414,6 +414,14 @@ def test_cli_forms_give_the_same_keys(scene, addon, speech, tmp_path):
         outs[form] = {fc.data_path: keys_of(fc) for fc in fcurves(addon, key)}
     assert outs["audio"].keys() == outs["strip"].keys()
     assert all(np.array_equal(outs["audio"][k], outs["strip"][k]) for k in outs["audio"])
+    # without a scene: --demo-face builds the same face, so the keys are the same again
+    r = _run_cli(["--demo-face", "--audio", speech["wav"], "--animation", speech["anim_path"],
+                  "-o", str(tmp_path / "demo.blend")])
+    assert r.returncode == 0, r.stderr
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "demo.blend"))
+    key = bpy.data.objects["Face"].data.shape_keys
+    ctrl = bpy.data.objects["Face_LipSync"]                 # the demo face is keyed via its controller
+    assert len(fcurves(addon, ctrl)) == 31 and len(key.animation_data.drivers) == 29
     # and a failure is one line with a non-zero exit
     r = _run_cli(["--blend", scene_path, "--object", "Face", "--strip", "nope", "-o", str(tmp_path / "x.blend")])
     assert r.returncode == 1
