@@ -414,7 +414,7 @@ def test_cli_forms_give_the_same_keys(scene, addon, speech, tmp_path):
         outs[form] = {fc.data_path: keys_of(fc) for fc in fcurves(addon, key)}
     assert outs["audio"].keys() == outs["strip"].keys()
     assert all(np.array_equal(outs["audio"][k], outs["strip"][k]) for k in outs["audio"])
-    # without a scene: --demo-face builds the same face, so the keys are the same again
+    # without a scene: --demo-face builds the demo rig first
     r = _run_cli(["--demo-face", "--audio", speech["wav"], "--animation", speech["anim_path"],
                   "-o", str(tmp_path / "demo.blend")])
     assert r.returncode == 0, r.stderr
