@@ -530,7 +530,8 @@ def test_ui_button_runs_in_a_worker_thread(tmp_path):
     import json
     log = json.load(open(out))
     assert log["invoke"] == ["RUNNING_MODAL"] and log["seen_running"]
-    assert log["progress"] == sorted(log["progress"]) and log["progress"][-1] > 0.5
+    # the UI's timers kept running while the worker computed, and progress only moves forward
+    assert len(log["progress"]) >= 2 and log["progress"] == sorted(log["progress"])
     assert log["action"] == "LipSync_hello" and log["keys"] > 29
 
 

@@ -30,6 +30,7 @@ def start():
     with bpy.context.temp_override(**ctx()):
         log["invoke"] = sorted(bpy.ops.lipsync.generate('INVOKE_DEFAULT'))
     log["t0"] = time.time()
+    bpy.app.timers.register(watch, first_interval=0.01)
     return None
 
 
@@ -51,4 +52,3 @@ def watch():
 
 
 bpy.app.timers.register(start, first_interval=2.0)
-bpy.app.timers.register(watch, first_interval=2.2)
