@@ -75,9 +75,11 @@ def stage(dest: str, wheels=()) -> str:
 
 def fetch_soundfile_wheels(dest: str):
     os.makedirs(dest, exist_ok=True)
-    subprocess.run([sys.executable, "-m", "pip", "download", "-q", "--only-binary=:all:",
+    # --no-deps: soundfile would pull numpy 2, which must never shadow Blender's own numpy
+    subprocess.run([sys.executable, "-m", "pip", "download", "-q", "--only-binary=:all:", "--no-deps",
                     "--python-version", "3.11", "--platform", "manylinux_2_28_x86_64",
-                    "--platform", "manylinux2014_x86_64", "-d", dest, "soundfile"], check=True)
+                    "--platform", "manylinux2014_x86_64", "-d", dest,
+                    "soundfile", "cffi", "pycparser"], check=True)
     return sorted(glob.glob(os.path.join(dest, "*.whl")))
 
 
