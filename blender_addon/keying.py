@@ -292,7 +292,11 @@ def prepare(scene, obj, settings: Settings, strip_name: Optional[str] = None,
             raise LipSyncError(f"No sound strip named '{strip_name}' in scene '{scene.name}': pick one "
                                f"in the Sequencer or choose a sound file")
         path = _strip_file(strip)
-        samples, rate = read_audio(path)
+        try:
+            samples, rate = read_audio(path)
+        finally:
+            if strip.sound is not None and strip.sound.packed_file is not None:
+                os.remove(path)             # the temporary copy of a packed sound
         dur = len(samples) / rate
         rate_f = fps / base
         frame_start = float(strip.frame_start)
