@@ -509,26 +509,32 @@ def test_blender_b_form_matches_bpy_module_form(addon, speech, tmp_path):
     assert r.returncode == 1 and "visemenet-blender: error: no object named 'Nope'" in r.stderr
 
 
-@pytest.mark.skipif(BLENDER is None or not __import__("shutil").which("xvfb-run") or not _have_model(),
-                    reason="needs a `blender` binary, xvfb-run and a trained model")
-def test_ui_button_runs_in_a_worker_thread(tmp_path):
-    """In a real Blender UI the button's invoke returns at once (RUNNING_MODAL), the progress
-    moves while the engine runs off the main thread, and the keys arrive at the end."""
+def _ui_run(tmp_path, wav, esc=False):
     blend = str(tmp_path / "ui.blend")
     prep = ("import sys; sys.path.insert(0, %r); import bpy, blender_addon; blender_addon.register(); "
             "from blender_addon import demo_face; sc = bpy.context.scene; "
             "[bpy.data.objects.remove(o) for o in list(bpy.data.objects)]; ob = demo_face.build(sc); "
             "s = sc.lipsync; s.target, s.source, s.filepath = ob, 'FILE', %r; "
-            "bpy.ops.wm.save_as_mainfile(filepath=%r)") % (ROOT, os.path.join(ROOT, "examples", "hello.wav"), blend)
+            "bpy.ops.wm.save_as_mainfile(filepath=%r)") % (ROOT, wav, blend)
     r = subprocess.run([BLENDER, "-b", "--factory-startup", "--python-exit-code", "1", "--python-expr", prep],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     out = str(tmp_path / "ui.json")
     r = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1200x800x24", BLENDER, blend, "--python",
-                        os.path.join(ROOT, "tests", "blender", "ui_modal_check.py"), "--", out],
-                       capture_output=True, text=True, timeout=240)
+                        os.path.join(ROOT, "tests", "blender", "ui_modal_check.py"), "--", out]
+                       + (["esc"] if esc else []), capture_output=True, text=True, timeout=240)
     import json
-    log = json.load(open(out))
+    return json.load(open(out))
+
+
+UI_OK = BLENDER is not None and __import__("shutil").which("xvfb-run") and _have_model()
+
+
+@pytest.mark.skipif(not UI_OK, reason="needs a `blender` binary, xvfb-run and a trained model")
+def test_ui_button_runs_in_a_worker_thread(tmp_path):
+    """In a real Blender UI the button's invoke returns at once (RUNNING_MODAL), the progress
+    moves while the engine runs off the main thread, and the keys arrive at the end."""
+    log = _ui_run(tmp_path, os.path.join(ROOT, "examples", "hello.wav"))
     assert log["invoke"] == ["RUNNING_MODAL"] and log["seen_running"]
     # the UI's timers kept running while the worker computed, and progress only moves forward
     assert len(log["progress"]) >= 2 and log["progress"] == sorted(log["progress"])
@@ -619,3 +625,19 @@ def test_cancel_writes_nothing(scene, addon, speech):
     with pytest.raises(InterruptedError):
         addon.keying.compute(job, cancel=lambda: True)
     assert snapshot(addon) == before
+
+
+@pytest.mark.skipif(not (UI_OK and __import__("shutil").which("xdotool")),
+                    reason="needs a `blender` binary, xvfb-run, xdotool and a trained model")
+def test_ui_escape_cancels(tmp_path):
+    """Escape pressed while the engine runs: the operator cancels and writes nothing."""
+    import wave
+    with wave.open(os.path.join(ROOT, "examples", "hello.wav"), "rb") as w:
+        params, frames = w.getparams(), w.readframes(w.getnframes())
+    long_wav = str(tmp_path / "long.wav")
+    with wave.open(long_wav, "wb") as w:            # ~30 s: the engine is still busy at the key press
+        w.setparams(params)
+        w.writeframes(frames * 5)
+    log = _ui_run(tmp_path, long_wav, esc=True)
+    assert log["invoke"] == ["RUNNING_MODAL"] and "esc_at" in log
+    assert log["actions"] == [] and not log["running"] and log["keys"] is None

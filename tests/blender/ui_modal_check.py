@@ -1,6 +1,7 @@
-"""Run inside a Blender UI (xvfb-run blender FILE --python this -- OUT.json): clicks Generate the
-way the button does ('INVOKE_DEFAULT': worker thread + modal timer), watches the progress, then
-checks that keys were written on the main thread and that Esc cancels a second run cleanly."""
+"""Run inside a Blender UI (xvfb-run blender FILE --python this -- OUT.json [esc]): clicks Generate
+the way the button does ('INVOKE_DEFAULT': worker thread + modal timer), records the progress
+while it runs and what was written at the end. With "esc", presses Escape (a real X key press via
+xdotool) 1.5 s after the click."""
 import json
 import os
 import sys
@@ -12,7 +13,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 sys.path.insert(0, ROOT)
 import blender_addon  # noqa: E402
 
-OUT = sys.argv[sys.argv.index("--") + 1]
+ARGS = sys.argv[sys.argv.index("--") + 1:]
+OUT = ARGS[0]
+ESC = "esc" in ARGS[1:]
 if not hasattr(bpy.types.Scene, "lipsync"):
     blender_addon.register()
 from blender_addon import keying  # noqa: E402
@@ -31,6 +34,15 @@ def start():
         log["invoke"] = sorted(bpy.ops.lipsync.generate('INVOKE_DEFAULT'))
     log["t0"] = time.time()
     bpy.app.timers.register(watch, first_interval=0.01)
+    if ESC:
+        bpy.app.timers.register(press_esc, first_interval=1.5)
+    return None
+
+
+def press_esc():
+    import subprocess
+    subprocess.Popen(["xdotool", "mousemove", "600", "400", "key", "Escape"])
+    log["esc_at"] = round(time.time() - log["t0"], 2)
     return None
 
 
@@ -45,6 +57,8 @@ def watch():
     log["action"] = act.name if act else None
     log["keys"] = keying.LAST.get("keys")
     log["seconds"] = round(time.time() - log["t0"], 2)
+    log["actions"] = [a.name for a in bpy.data.actions]
+    log["running"] = st.running
     json.dump(log, open(OUT, "w"))
     print("UI CHECK DONE", log)
     sys.stdout.flush()
