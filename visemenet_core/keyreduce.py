@@ -8,12 +8,13 @@ reproduces that in numpy so the reducer, and the tests, can measure the real dev
 Reduction (per channel):
   1. Candidate key times: the dense samples (fps_in), or the scene's frames when scene_fps is given
      (times where frame_start + t * scene_fps / fps_base is a whole frame), so keys land on frames.
-  2. Feature keys an animator expects: first and last sample, onsets (last rest sample before a
-     rise) and releases (first rest sample after a fall), apexes and dips whose prominence is at
-     least the tolerance (closures are apexes of the closure channels; their holds are kept by 3).
+  2. Feature keys an animator expects: onsets (last rest sample before a rise) and releases
+     (first rest sample after a fall), apexes and dips whose prominence is at least the tolerance,
+     both ends of their holds (a closure's contact), and the first/last sample unless the curve
+     is flat there.
   3. Greedy refinement: evaluate the Bezier curve through the keys and, in every key interval whose
      max deviation from the reference exceeds the tolerance, add a key at the worst sample.
-  4. Pruning: drop non-feature keys whose removal keeps both neighbouring intervals in tolerance.
+  4. Pruning: drop non-feature keys whose removal keeps the curve within tolerance.
 The max deviation is measured on the candidate grid (the frames Blender shows).
 """
 from __future__ import annotations
@@ -163,17 +164,17 @@ def scene_grid(duration_s: float, fps: float, fps_base: float = 1.0, frame_start
 
 # --- reduction ------------------------------------------------------------------------------------
 def _feature_indices(v: np.ndarray, tol: float) -> np.ndarray:
-    """First and last sample, plus every apex and dip whose prominence is at least `tol`, as the
-    two ends of its plateau (samples within tol/4 of the extreme): for a dip at rest these ends
-    are the release of the previous shape and the onset of the next; for an apex, the start and
-    end of the hold (a lip closure's contact)."""
+    """Every apex and dip whose prominence is at least `tol`, as the two ends of its plateau
+    (samples within tol/4 of the extreme): for a dip at rest these ends are the release of the
+    previous shape and the onset of the next; for an apex, the start and end of the hold (a lip
+    closure's contact). Plus the first and last sample, unless the curve is flat up to (from) the
+    first (last) feature."""
     n = len(v)
     feats = {0, n - 1}
     d = np.diff(v)
     nz = np.flatnonzero(d != 0)
     if len(nz) < 2:
-        f = np.array(sorted(feats), np.int64)
-        return f, f
+        return np.array(sorted(feats), np.int64)
     sgn = np.sign(d[nz])
     turn = np.flatnonzero(sgn[1:] != sgn[:-1])
     cand = nz[turn] + 1          # where the slope flips (the first sample of a flat top/bottom)
@@ -216,8 +217,7 @@ def _feature_indices(v: np.ndarray, tol: float) -> np.ndarray:
         f = f[1:]
     if len(f) > 2 and np.all(np.abs(v[f[-2]:] - v[f[-2]]) <= band):
         f = f[:-1]
-    f = np.array(f, np.int64)
-    return f, f
+    return np.array(f, np.int64)
 
 
 def _errors(gt: np.ndarray, gv: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -235,8 +235,8 @@ def _reduce_grid(gt: np.ndarray, gv: np.ndarray, tol: float) -> np.ndarray:
         return np.arange(n)
     if gv.max() <= tol and gv.min() >= 0:
         return np.array([int(np.argmin(gv))], np.int64)  # never leaves rest by more than tol
-    feats, pivots = _feature_indices(gv, tol)
-    keyset = np.array(feats)
+    feats = _feature_indices(gv, tol)
+    keyset = feats.copy()
     for _ in range(n):
         err = _errors(gt, gv, keyset)
         starts = keyset[:-1]

@@ -641,3 +641,31 @@ def test_ui_escape_cancels(tmp_path):
     log = _ui_run(tmp_path, long_wav, esc=True)
     assert log["invoke"] == ["RUNNING_MODAL"] and "esc_at" in log
     assert log["actions"] == [] and not log["running"] and log["keys"] is None
+
+
+def test_numpy_evaluator_matches_blender_fcurves(scene, addon):
+    """keyreduce.evaluate (what the reducer and these tests measure deviation with) is Blender's
+    own F-Curve evaluation of AUTO_CLAMPED Bezier keys, incl. extrema, uneven spacing (the 5x
+    handle limit) and sub-frame keys."""
+    rng = np.random.default_rng(7)
+    ob = bpy.data.objects.new("probe", None)
+    scene.collection.objects.link(ob)
+    worst = 0.0
+    for trial in range(12):
+        n = int(rng.integers(2, 14))
+        fr = np.sort(rng.choice(np.arange(1, 240), n, replace=False)).astype(float)
+        if trial % 3 == 0:
+            fr = fr + rng.random(n) * 0.5
+        v = rng.random(n)
+        if trial % 2 == 0:
+            v[::2] = 0.0                                     # rest between shapes
+        prop = f"p{trial}"
+        ob[prop] = 0.0
+        ob.keyframe_insert(f'["{prop}"]', frame=1)           # creates the action/slot/F-Curve
+        fc = next(f for f in fcurves(addon, ob) if f.data_path == f'["{prop}"]')
+        addon.compat.write_keys(fc, fr, v)
+        q = np.linspace(fr[0] - 2, fr[-1] + 2, 400)
+        got = np.array([fc.evaluate(x) for x in q])
+        keys = np.stack([fr.astype(np.float32), v.astype(np.float32)], 1).astype(float)
+        worst = max(worst, float(np.abs(got - keyreduce.evaluate(keys, q)).max()))
+    assert worst < 1e-4, worst
