@@ -161,10 +161,5 @@ def strips_all_attr(se):
     return "strips_all" if hasattr(se, "strips_all") else "sequences_all"
 
 
-def sequencer_scene(context):
-    """5.0: the Sequencer shows workspace.sequencer_scene, which may differ from context.scene."""
-    return getattr(context, "sequencer_scene", None) or context.scene
-
-
 def has_progress_widget():
     return hasattr(bpy.types.UILayout, "progress")
