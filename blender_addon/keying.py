@@ -334,8 +334,9 @@ def run_engine(job: Job, progress=None, cancel=None):
         raise LipSyncError(f"The VisemeNet engine is missing from the add-on ({ex}): reinstall the "
                            f"extension") from None
     try:
+        # keys=False: the add-on reduces keys itself, on the scene's own frames
         return pipeline.animate(job.samples, job.rate, model=s.model, tolerance=s.tolerance,
-                                progress=progress, cancel=cancel)
+                                keys=False, progress=progress, cancel=cancel)
     except model_io.ModelError as ex:
         raise LipSyncError(f"The lip-sync model is missing or corrupt ({ex}). Reinstall the "
                            f"VisemeNet extension to restore it") from None

@@ -138,3 +138,20 @@ def test_training_resumes_from_its_checkpoint(tmp_path, speech):
     log = (tmp_path / "train.log").read_text()
     assert "resumed at step 8" in log and "step 12/12" in log
     assert torch.load(tmp_path / "ckpt.pt", weights_only=False)["step"] == 12
+
+
+def test_progress_is_fine_grained_and_cancel_is_prompt(model_file):
+    _, path, feats, *_ = model_file
+    eng = engine.Engine(model_io.load(path))
+    long = np.concatenate([feats] * 4)
+    seen = []
+    eng.run(long, progress=seen.append)
+    assert len(seen) > 20 and seen[-1] == 1.0 and all(a <= b for a, b in zip(seen, seen[1:]))
+    calls = []
+
+    def cancel():
+        calls.append(1)
+        return len(calls) > 3
+    with pytest.raises(InterruptedError):
+        eng.run(long, cancel=cancel)
+    assert len(calls) == 4          # stopped at the first check that said cancel

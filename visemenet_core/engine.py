@@ -21,6 +21,7 @@ from .model_io import Model
 CHUNK = 400
 WARMUP = 100
 BATCH = 16
+TICK = 25           # LSTM steps between progress/cancel checks
 
 
 def _sigmoid(x):
@@ -82,8 +83,9 @@ class _LSTM:
             xp = np.matmul(x.reshape(S, B * T, D), wih).reshape(S, B, T, 4 * H)
         return xp + b[:, None, None, :]
 
-    def run(self, x: np.ndarray) -> np.ndarray:
-        """x (B, T, D) -> top layer h (S, B, T, H), from zero state."""
+    def run(self, x: np.ndarray, tick: Optional[Callable[[int], None]] = None) -> np.ndarray:
+        """x (B, T, D) -> top layer h (S, B, T, H), from zero state. tick(n) is called every
+        TICK time steps with the steps done since the last call (progress, cancel)."""
         B, T = x.shape[:2]
         h_seq = x
         for li, (_, whh, _, H) in enumerate(self.layers):
@@ -96,6 +98,8 @@ class _LSTM:
                 g += xp[:, :, t]
                 h, c = self._cell(g, c, H)
                 out[:, :, t] = h
+                if tick is not None and t % TICK == TICK - 1:
+                    tick(TICK)
             h_seq = out
         return h_seq
 
@@ -145,11 +149,11 @@ class Engine:
     def _viseme_in(self, z, q, x):
         return np.concatenate([t for k, t in (("z", z), ("q", q), ("x", x)) if k in self.inputs], -1)
 
-    def _forward(self, xw: np.ndarray, x: np.ndarray) -> Dict[str, np.ndarray]:
+    def _forward(self, xw: np.ndarray, x: np.ndarray, tick=None) -> Dict[str, np.ndarray]:
         """(B, T, 1560), (B, T, 65) normalised -> outputs, each (B, T, n)."""
-        h = self.shared.run(xw)[0]
+        h = self.shared.run(xw, tick)[0]
         z, q = self.group_dec(h), self.lmk_dec(h)
-        ha, hv, hj = self.viseme.run(self._viseme_in(z, q, x))
+        ha, hv, hj = self.viseme.run(self._viseme_in(z, q, x), tick)
         return {"z": z, "q": q, "a": _sigmoid(self.act_dec(ha)), "v": self.val_dec(hv),
                 "j": self.jali_dec(hj)}
 
@@ -169,6 +173,17 @@ class Engine:
         starts = list(range(0, T, chunk))
         outs: Dict[str, np.ndarray] = {}
         L = chunk + warmup
+        n_batches = -(-len(starts) // batch)
+        total = n_batches * L * (len(self.shared.layers) + len(self.viseme.layers))
+        done = [0]
+
+        def tick(n: int) -> None:
+            # called from inside the recurrent loops: fine-grained progress and a prompt cancel
+            done[0] += n
+            if cancel is not None and cancel():
+                raise InterruptedError("cancelled")
+            if progress is not None:
+                progress(min(1.0, done[0] / total))
         for bi in range(0, len(starts), batch):
             if cancel is not None and cancel():
                 raise InterruptedError("cancelled")
@@ -182,14 +197,14 @@ class Engine:
                 xb[r, :b - a] = x[a:b]
                 xwb[r, :b - a] = win
                 keep.append((r, s - a, min(chunk, T - s), s))
-            out = self._forward(xwb, xb)
+            out = self._forward(xwb, xb, tick if (progress or cancel) else None)
             for k, v in out.items():
                 if k not in outs:
                     outs[k] = np.empty((T, v.shape[-1]), np.float32)
                 for r, off, n, s in keep:
                     outs[k][s:s + n] = v[r, off:off + n]
-            if progress is not None:
-                progress(min(1.0, (bi + len(group)) / len(starts)))
+        if progress is not None:
+            progress(1.0)
         return outs
 
     def _edge_window(self, x: np.ndarray, a: int, b: int) -> np.ndarray:

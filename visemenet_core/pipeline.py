@@ -29,15 +29,16 @@ def get_engine(model: Optional[str] = None):
 
 
 def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
-            model: Optional[str] = None, tolerance: float = 0.03,
+            model: Optional[str] = None, tolerance: float = 0.03, keys: bool = True,
             progress: Optional[Callable[[float], None]] = None,
             cancel: Optional[Callable[[], bool]] = None) -> Animation:
     """source: a path, an Audio, or a mono/multi-channel array with `rate`.
+    keys=False skips the 100 fps key reduction (the add-on reduces on the scene's frames itself).
     Raises audio.AudioError (bad audio), model_io.ModelError (missing/corrupt model),
     InterruptedError (cancel() returned True)."""
     a = audio_mod.as_audio(source, rate)
     if text:
-        return animate_transcript(a, text, tolerance=tolerance)
+        return animate_transcript(a, text, tolerance=tolerance, keys=keys)
     eng = get_engine(model)
     feats = features.compute(a.samples)
     if progress:
@@ -49,14 +50,15 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
                      duration=a.duration, activations=out["a"],
                      phoneme_groups=np.argmax(out["z"], axis=1),
                      meta={"mode": "network", "model": eng.model.meta.get("name", "visemenet")})
-    anim.with_keys(tolerance)
+    if keys:
+        anim.with_keys(tolerance)
     if progress:
         progress(1.0)
     return anim
 
 
 def animate_transcript(source, text: str, rate: Optional[int] = None,
-                       tolerance: float = 0.03) -> Animation:
+                       tolerance: float = 0.03, keys: bool = True) -> Animation:
     """Transcript mode: pocketsphinx forced alignment of `text`, then the procedural animator."""
     from . import align, animator
     a = audio_mod.as_audio(source, rate)
@@ -66,4 +68,4 @@ def animate_transcript(source, text: str, rate: Optional[int] = None,
     anim = animator.animate(phones, a.samples, a.rate, source=a.source)
     anim.meta = {"mode": "transcript", "text": text,
                  "phones": [[p.label, round(p.start, 3), round(p.end, 3)] for p in phones]}
-    return anim.with_keys(tolerance)
+    return anim.with_keys(tolerance) if keys else anim
