@@ -92,3 +92,20 @@ def test_bad_input_errors_name_the_problem():
         tts.synthesize(tts.Voice("mbrola", "x"), "hello")
     with pytest.raises(tts.TTSError, match="empty"):
         tts.synthesize(tts.Voice("espeak", "en-us"), "   ")
+
+
+def test_espeak_pauses_are_silent_and_no_phone_is_lost():
+    # espeak-ng reports ~40 ms pause phonemes at word joins where the audio goes on ("is the"),
+    # and gives /l/ before a fricative the next phone's time ("bells"): both are repaired
+    r = tts.synthesize(tts.Voice("espeak", "en-us"), "This is the Indian theory of existence. "
+                       "The church bells rang, and then stopped.")
+    labels = [p.label for p in r.phones]
+    i = labels.index("ɛ", labels.index("b"))
+    assert labels[i + 1] == "l"
+    x = r.samples.astype(np.float64)
+    speech = np.mean(x[np.abs(x) > 0.01] ** 2)
+    inner = [p for p in r.phones[1:-1] if p.label == "sil"]
+    assert inner, "the comma pause is gone"
+    for p in inner:
+        seg = x[int(p.start * 16000):int(p.end * 16000)]
+        assert 10 * np.log10(np.mean(seg ** 2) / speech) < -25, (p.start, p.end)

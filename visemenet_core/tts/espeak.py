@@ -207,7 +207,48 @@ def synthesize(text: str, voice: str = "en-us", rate_wpm: int = DEFAULT_RATE_WPM
     wav, events = res
     x = wav.astype(np.float32) / 32768.0
     lang = voice.split("+")[0].split("-")[0]
-    return x, sr, _events_to_phones(events, len(x) / sr, text, lang)
+    return x, sr, absorb_sounding_pauses(_events_to_phones(events, len(x) / sr, text, lang), x, sr)
+
+
+SOUNDING_PAUSE_DB = -25.0     # a "pause" this close to the speech level is not a pause
+
+
+def absorb_sounding_pauses(phones: List[Phone], x: np.ndarray, sr: int) -> List[Phone]:
+    """Remove internal pauses the audio does not have.
+
+    espeak-ng emits short pause phonemes ("_", ~40 ms) at many word boundaries where the audio
+    goes on at full level (measured: 18% of espeak silence frames were within 10 dB of the vowel
+    level, against 1-2% for festival/flite). An internal pause whose RMS is within 25 dB of the
+    utterance's speech level is split between its neighbours at its midpoint.
+    """
+    if len(phones) < 3 or len(x) == 0:
+        return phones
+    n = max(1, int(0.02 * sr))
+    m = len(x) // n
+    if m == 0:
+        return phones
+    p = np.mean(x[:m * n].astype(np.float64).reshape(m, n) ** 2, axis=1)
+    speech = p[p > p.max() * 1e-4]
+    ref = float(np.mean(speech)) if len(speech) else 0.0
+    if ref <= 0:
+        return phones
+    out = list(phones)
+    k = 1
+    while k < len(out) - 1:
+        ph = out[k]
+        if ph.label == "sil" and out[k - 1].label != "sil" and out[k + 1].label != "sil":
+            a, b = int(ph.start * sr), int(ph.end * sr)
+            seg = x[a:b].astype(np.float64)
+            level = 10 * np.log10(np.mean(seg ** 2) / ref + 1e-12) if len(seg) else -99.0
+            if level > SOUNDING_PAUSE_DB:
+                mid = 0.5 * (ph.start + ph.end)
+                prev, nxt = out[k - 1], out[k + 1]
+                out[k - 1] = Phone(prev.label, prev.start, mid, prev.phone_set, prev.word)
+                out[k + 1] = Phone(nxt.label, mid, nxt.end, nxt.phone_set, nxt.word)
+                del out[k]
+                continue
+        k += 1
+    return out
 
 
 def _modifier_only(label: str) -> bool:
@@ -242,6 +283,13 @@ def _events_to_phones(events, total_s: float, text: str = "", language: str = ""
                 marks[-1] = (marks[-1][0], marks[-1][1] + label, marks[-1][2])
             continue
         marks.append((pos / 1000.0, label, word))
+    # A phone whose event has the same time as the next one (espeak-ng: /l/ before a fricative,
+    # "bells") is realised in the transition out of the phone before: give it that phone's last
+    # third instead of dropping it.
+    for k in range(1, len(marks) - 1):
+        (s0, l0, _), (s1, l1, w1), (s2, _, _) = marks[k - 1], marks[k], marks[k + 1]
+        if s2 - s1 <= 0 and s1 > s0 and l0 != "sil" and l1 != "sil":
+            marks[k] = (s0 + (s1 - s0) * 2.0 / 3.0, l1, w1)
     phones: List[Phone] = []
     t0 = 0.0
     for k, (start, label, w) in enumerate(marks):
