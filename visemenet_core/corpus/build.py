@@ -487,9 +487,11 @@ def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = No
           tiny: bool = False, nice: int = 0, log=print, max_shards: Optional[int] = None) -> Dict:
     """Build (or resume) the corpus in out_dir. Returns the summary dict."""
     t0 = time.time()
+    plan = make_plan(seed, hours, tiny)          # bad options fail before anything is written
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise CorpusError(f"{out_dir}: exists and is not a folder")
     os.makedirs(os.path.join(out_dir, "shards"), exist_ok=True)
     plan_path = os.path.join(out_dir, "plan.json")
-    plan = make_plan(seed, hours, tiny)
     if os.path.exists(plan_path):
         with open(plan_path, encoding="utf-8") as f:
             old = json.load(f)
