@@ -80,3 +80,12 @@ def test_failures_raise_alignment_error(aligner):
         aligner.align(np.zeros(32000, np.float32), "hello world")
     with pytest.raises(align.AlignmentError, match="NaN"):
         aligner.align(np.full(16000, np.nan, np.float32), "hello")
+
+
+def test_possessive_of_unknown_word(aligner):
+    # festival's lexicon has no possessives: "waldo's" is built from "waldo" + Z
+    text = "Waldo's premier provider of perfect products."
+    r = tts.synthesize(tts.Voice("festival", "kal_diphone"), text)
+    ph = aligner.align(r.samples, text)
+    w = [p for p in ph if p.word == "waldo's"]
+    assert w and w[-1].label == "Z"

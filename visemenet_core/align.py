@@ -130,6 +130,13 @@ class Aligner:
         if not missing:
             return
         prons = festival_pronunciations(missing)
+        for w in missing:
+            # festival's lexicon has no possessives: "waldo's" = "waldo" + Z
+            if w not in prons and w.endswith("'s"):
+                base = w[:-2]
+                pron = d.lookup_word(base) or festival_pronunciations([base]).get(base)
+                if pron:
+                    prons[w] = pron + " Z"
         unknown = [w for w in missing if w not in prons]
         if unknown:
             raise AlignmentError(f"no pronunciation for {', '.join(unknown)} (not in the CMU "
