@@ -3,7 +3,7 @@
     .venv/bin/python bench/run.py [--quick] [--corpus corpus/full] [--skip-baseline]
 Writes docs/bench.json and docs/bench.md. Every speed figure is the median of several runs on
 this machine (stated in the output); the machine is shared and its VM pauses at times, so p99s
-are noisy. Peak memory is measured in a fresh subprocess (ru_maxrss) per clip length.
+are noisy. Peak memory is measured in a fresh subprocess (VmHWM) per clip length.
 """
 from __future__ import annotations
 
@@ -135,6 +135,16 @@ def bench_streaming(seconds: float = 20.0):
     return res
 
 
+def _peak_rss_mb() -> float:
+    """Peak resident memory of this process image (VmHWM; ru_maxrss would include the parent's
+    peak from before exec on Linux)."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def _memory_child(seconds: float) -> None:
     import tempfile
 
@@ -148,13 +158,13 @@ def _memory_child(seconds: float) -> None:
     del x
     from visemenet_core import pipeline
     pipeline.get_engine()
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    base = _peak_rss_mb()
     t = time.perf_counter()
     anim = pipeline.animate(path)
     el = time.perf_counter() - t
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = _peak_rss_mb()
     print(json.dumps({"seconds": reps * 60.0 if seconds >= 60 else seconds, "time_s": el,
-                      "peak_rss_mb": peak / 1024, "rss_before_mb": base / 1024,
+                      "peak_rss_mb": peak, "rss_before_mb": base,
                       "frames": anim.n_frames}))
 
 
@@ -235,10 +245,14 @@ def main():
     res["pipeline"] = bench_pipeline([10, 60] if args.quick else [10, 60, 600], reps)
     res["torch"] = bench_torch(60, reps)
     res["streaming"] = bench_streaming(10 if args.quick else 30)
-    res["scaling"] = bench_scaling([10, 60, 600] if args.quick else [10, 60, 600, 3600])
+    res["scaling"] = bench_scaling([10, 60, 600, 3600])
+    baseline_json = os.path.join(DOCS, "baseline.json")
     if not args.skip_baseline and os.path.isdir(args.corpus):
         from bench.baseline import run_baseline
         res["baseline"] = run_baseline(args.corpus)
+    elif os.path.exists(baseline_json):     # from an earlier `python bench/baseline.py`
+        with open(baseline_json) as f:
+            res["baseline"] = json.load(f)
     write_report(res)
     print("wrote docs/bench.md and docs/bench.json")
 

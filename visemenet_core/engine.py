@@ -165,9 +165,11 @@ class Engine:
 
     def run(self, feats: np.ndarray, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH,
             progress: Optional[Callable[[float], None]] = None,
-            cancel: Optional[Callable[[], bool]] = None) -> Dict[str, np.ndarray]:
+            cancel: Optional[Callable[[], bool]] = None,
+            outputs=("z", "q", "a", "v", "j")) -> Dict[str, np.ndarray]:
         """Offline, chunked: (T, 65) raw features -> dict of (T, n) outputs
-        (z logits, q landmarks, a activation probabilities, v rig values, j JA/LI)."""
+        (z logits, q landmarks, a activation probabilities, v rig values, j JA/LI); `outputs` names
+        the outputs to return (an hour of landmarks alone is 110 MB)."""
         x = self.normalise(feats)
         T = len(x)
         starts = list(range(0, T, chunk))
@@ -199,6 +201,8 @@ class Engine:
                 keep.append((r, s - a, min(chunk, T - s), s))
             out = self._forward(xwb, xb, tick if (progress or cancel) else None)
             for k, v in out.items():
+                if k not in outputs:
+                    continue
                 if k not in outs:
                     outs[k] = np.empty((T, v.shape[-1]), np.float32)
                 for r, off, n, s in keep:

@@ -14,7 +14,7 @@ Torch is only needed for training; torch is imported here, never by the engine.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 import torch
 from torch import nn
@@ -33,6 +33,7 @@ class NetConfig:
     fc: int = 256                # width of the decoders' hidden FC layer
     cell: str = "lstm"           # "lstm" (paper), "gru" or "mlp" (sliding-window ablation)
     viseme_inputs: str = "zqx"   # z: group logits, q: landmarks, x: current features
+    forget_bias: Optional[float] = None   # LSTM forget-gate bias at init (None: torch's default)
     context_before: int = CONTEXT_BEFORE
     context_after: int = CONTEXT_AFTER
 
@@ -73,7 +74,15 @@ def _rnn(cfg: NetConfig, n_in: int, hidden: int, layers: int) -> nn.Module:
     if cfg.cell == "mlp":
         return FrameMLP(n_in, hidden, layers)
     cls = {"lstm": nn.LSTM, "gru": nn.GRU}[cfg.cell]
-    return cls(n_in, hidden, layers, batch_first=True)
+    rnn = cls(n_in, hidden, layers, batch_first=True)
+    if cfg.cell == "lstm" and cfg.forget_bias is not None:
+        # a positive forget-gate bias makes the cells remember from the start, which speeds up
+        # learning of timing (Jozefowicz et al. 2015); torch's gate order is i, f, g, o
+        with torch.no_grad():
+            for k in range(layers):
+                getattr(rnn, f"bias_ih_l{k}")[hidden:2 * hidden] = cfg.forget_bias
+                getattr(rnn, f"bias_hh_l{k}")[hidden:2 * hidden] = 0.0
+    return rnn
 
 
 class VisemeNet(nn.Module):

@@ -41,13 +41,16 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
         return animate_transcript(a, text, tolerance=tolerance, keys=keys)
     eng = get_engine(model)
     feats = features.compute(a.samples)
+    source_name, duration = a.source, a.duration
+    del a                       # the samples are no longer needed (an hour is 230 MB)
     if progress:
         progress(0.05)
     out = eng.run(feats, progress=(lambda f: progress(0.05 + 0.9 * f)) if progress else None,
-                  cancel=cancel)
+                  cancel=cancel, outputs=("z", "a", "v", "j"))
+    del feats
     dense = postprocess.to_dense(out, eng.model.thresholds)
-    anim = Animation(dense=dense, channels=CHANNELS, fps=DENSE_FPS, source=a.source,
-                     duration=a.duration, activations=out["a"],
+    anim = Animation(dense=dense, channels=CHANNELS, fps=DENSE_FPS, source=source_name,
+                     duration=duration, activations=out["a"],
                      phoneme_groups=np.argmax(out["z"], axis=1),
                      meta={"mode": "network", "model": eng.model.meta.get("name", "visemenet")})
     if keys:

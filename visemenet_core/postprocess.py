@@ -31,10 +31,10 @@ def _hann(y: np.ndarray, n: int) -> np.ndarray:
     """Hann smoothing along axis 0 with edge padding; y (T, C)."""
     if n <= 1 or len(y) == 0:
         return y
-    w = np.hanning(n + 2)[1:-1]
+    w = (np.hanning(n + 2)[1:-1]).astype(np.float32)
     w = w / w.sum()
-    yp = np.pad(y, ((n // 2, n - 1 - n // 2), (0, 0)), mode="edge")
-    out = np.zeros_like(y, dtype=np.float64)
+    yp = np.pad(np.asarray(y, np.float32), ((n // 2, n - 1 - n // 2), (0, 0)), mode="edge")
+    out = np.zeros(y.shape, np.float32)      # float32: an hour of curves stays ~45 MB a copy
     for k in range(n):
         out += w[k] * yp[k:k + len(y)]
     return out
@@ -78,8 +78,9 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray) -> np.ndarray:
     active = _drop_short_runs(_median5(prob > thresholds[None, :]), MIN_RUN)
     vals = np.clip(val, 0.0, 1.0)
     gated = vals * active
-    dense = np.zeros((len(prob), N_CHANNELS), np.float64)
-    dense[:, :N_RIG] = _hann(vals, VALUE_SMOOTH) * _hann(active.astype(np.float64), MASK_SMOOTH)
+    dense = np.zeros((len(prob), N_CHANNELS), np.float32)
+    dense[:, :N_RIG] = _hann(vals, VALUE_SMOOTH)
+    dense[:, :N_RIG] *= _hann(active.astype(np.float32), MASK_SMOOTH)
     for c in CLOSURE_CHANNELS:
         dense[:, c] = _snap_closures(np.maximum(dense[:, c], gated[:, c]))
     dense[:, N_RIG:] = _hann(np.clip(jl, 0.0, 1.0), JALI_SMOOTH)

@@ -38,6 +38,7 @@ def add_parser(sub) -> None:
     p.add_argument("--viseme-layers", type=int, default=3)
     p.add_argument("--cell", choices=("lstm", "gru", "mlp"), default="lstm")
     p.add_argument("--fc", type=int, default=256, help="decoder hidden width")
+    p.add_argument("--forget-bias", type=float, default=None, help="LSTM forget-gate bias at init")
     p.add_argument("--viseme-inputs", default="zqx", help="ablations: zqx (full), x, zx, qx")
     p.add_argument("--context", type=int, nargs=2, default=(12, 11), metavar=("BEFORE", "AFTER"))
     p.add_argument("--threads", type=int, default=2)
@@ -98,6 +99,7 @@ def cmd_train(args) -> int:
     data.feats = (data.feats - mean) / std
     net = NetConfig(hidden=args.hidden, layers=args.layers, viseme_hidden=args.viseme_hidden,
                     viseme_layers=args.viseme_layers, cell=args.cell, fc=args.fc,
+                    forget_bias=args.forget_bias,
                     viseme_inputs=args.viseme_inputs, context_before=args.context[0],
                     context_after=args.context[1])
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
