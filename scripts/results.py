@@ -36,6 +36,9 @@ def main():
     if os.path.exists(main_eval):
         res["main"] = json.load(open(main_eval))
         res["main_model"] = json.load(open(os.path.join(args.main, "model.json"))).get("training", {})
+    fb = os.path.join(ROOT, "runs", "main_fb", "eval.json")
+    if os.path.exists(fb):
+        res["main_fb"] = json.load(open(fb))
     for d in sorted(glob.glob(os.path.join(ROOT, "runs", "abl_*"))):
         f = os.path.join(d, "eval.json")
         if os.path.exists(f):
@@ -53,18 +56,37 @@ def main():
     for split in SPLITS:
         rows = []
         if "main" in res:
-            rows.append(_row("**packaged model**", res["main"], split))
+            rows.append(_row("**packaged model** (55 min)", res["main"], split))
+        if "main_fb" in res:
+            rows.append(_row("same, forget-gate bias 1, 31 min", res["main_fb"], split))
         for k, label in ABLATIONS.items():
             if k in res:
                 rows.append(_row(label, res[k], split))
         rows = [r for r in rows if r]
         if rows:
             L += [f"## {split}", ""] + hdr + rows + [""]
+    base = os.path.join(ROOT, "docs", "baseline.json")
+    if os.path.exists(base):
+        b = json.load(open(base))
+        res["baseline"] = b
+        n = next(iter(b.values())).get("utterances", "")
+        L += ["## The paper's ASR baseline (bench/baseline.py)", "",
+              f"English utterances of the held-out voices split ({n}, re-rendered from the manifest):",
+              "pocketsphinx phone recognition (allphone) or word recognition + forced alignment, then",
+              "the procedural animator; the transcript mode (forced alignment with the true text) as",
+              "the upper reference.", "",
+              "| method | precision % | recall % | curve diff % | group acc % |", "|---|---|---|---|---|"]
+        for k, e in b.items():
+            L.append(f"| {k} | {100 * e['precision']:.1f} | {100 * e['recall']:.1f} | "
+                     f"{100 * e['curve_difference']:.1f} | {100 * (e['group_accuracy'] or 0):.1f} |")
+        L.append("")
     if "main_model" in res:
         L += ["## Packaged model training", "", "```", json.dumps(res["main_model"], indent=1), "```", ""]
-    L += ["Ablations: scripts/ablations.sh (each 400 pre-training + 800 joint steps, hidden 128, one",
-          "thread, on corpus/small: 0.5 h TTS + 0.5 h real speech). Packaged model: see the training",
-          "block above. Regenerate: .venv/bin/python scripts/results.py"]
+    L += ["Ablations: scripts/ablations.sh (each 400 pre-training + 800 joint steps, hidden 128, fc 128,",
+          "one thread, on corpus/small: 0.5 h TTS + 0.5 h real speech); their rows are scored on",
+          "corpus/small's own splits (fewer, different utterances than the packaged model's rows), so",
+          "compare ablations with each other, not with the packaged model. Packaged model: see the",
+          "training block above. Regenerate: .venv/bin/python scripts/results.py"]
     with open(os.path.join(ROOT, "docs", "results.md"), "w") as f:
         f.write("\n".join(L) + "\n")
     with open(os.path.join(ROOT, "docs", "results.json"), "w") as f:
