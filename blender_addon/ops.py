@@ -148,11 +148,4 @@ class LIPSYNC_OT_demo_face(bpy.types.Operator):
 classes = (LIPSYNC_OT_generate, LIPSYNC_OT_demo_face)
 
 
-def register():
-    for c in classes:
-        bpy.utils.register_class(c)
-
-
-def unregister():
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(classes)

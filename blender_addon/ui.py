@@ -90,11 +90,4 @@ class SEQUENCER_PT_lipsync(bpy.types.Panel):
 classes = (VIEW3D_PT_lipsync, SEQUENCER_PT_lipsync)
 
 
-def register():
-    for c in classes:
-        bpy.utils.register_class(c)
-
-
-def unregister():
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(classes)
