@@ -14,7 +14,7 @@ import io
 import json
 import os
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, Optional, Sequence
 
 import numpy as np
 
@@ -152,11 +152,3 @@ class Animation:
         from .keyreduce import reduce_animation
         self.keys = reduce_animation(self.dense, self.channels, self.fps, tolerance)
         return self
-
-
-def empty(n_frames: int, source: Optional[str] = None) -> Animation:
-    return Animation(np.zeros((n_frames, len(CHANNELS)), np.float32), source=source)
-
-
-def channel_list() -> List[str]:
-    return list(CHANNELS)

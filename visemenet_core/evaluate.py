@@ -19,7 +19,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .animation import Animation
-from .schema import ACTIVE_THRESHOLD, CHANNELS, N_RIG, PHONEME_GROUPS
+from .schema import ACTIVE_THRESHOLD, CHANNELS, N_RIG
 
 
 @dataclass
@@ -151,6 +151,3 @@ def write_json(s: Scores, rows, path: str) -> None:
     with open(path, "w") as f:
         json.dump({"overall": s.to_dict(), "clips": {n: r.to_dict() for n, r in rows}}, f, indent=1,
                   default=float)
-
-
-GROUP_NAMES = PHONEME_GROUPS

@@ -103,11 +103,6 @@ def compute(samples: np.ndarray, rate: int = SAMPLE_RATE) -> np.ndarray:
     return out
 
 
-def preemphasis_frame_count(n_samples: int) -> int:
-    """Samples the zero-padded pre-emphasised signal has for n_samples of audio."""
-    return (n_frames(n_samples) - 1) * HOP + WIN
-
-
 def compute_frames(frames: np.ndarray) -> np.ndarray:
     """(n, 400) pre-emphasised windows -> (n, 65) features (the per-frame core of `compute`;
     the streaming engine calls it one frame at a time)."""
@@ -132,8 +127,3 @@ def context_window(feat: np.ndarray, before: int = CONTEXT_BEFORE, after: int = 
     padded = np.concatenate([np.repeat(feat[:1], before, 0), feat, np.repeat(feat[-1:], after, 0)])
     win = np.lib.stride_tricks.sliding_window_view(padded, (before + 1 + after, D))[:, 0]
     return np.ascontiguousarray(win.reshape(T, (before + 1 + after) * D))
-
-
-def frame_times(n: int) -> np.ndarray:
-    """Time in seconds of dense frame t (= 0.01 t, the start of its analysis window)."""
-    return np.arange(n) / 100.0

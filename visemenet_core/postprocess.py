@@ -85,8 +85,3 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray) -> np.ndarray:
         dense[:, c] = _snap_closures(np.maximum(dense[:, c], gated[:, c]))
     dense[:, N_RIG:] = _hann(np.clip(jl, 0.0, 1.0), JALI_SMOOTH)
     return np.clip(dense, 0.0, 1.0).astype(np.float32)
-
-
-def active_from_dense(dense: np.ndarray) -> np.ndarray:
-    from .schema import ACTIVE_THRESHOLD
-    return dense[:, :N_RIG] > ACTIVE_THRESHOLD
