@@ -91,7 +91,7 @@ def bench_torch(seconds: float, repeats: int):
     from visemenet_core import features, model_io, pipeline
     from visemenet_core.nets import NetConfig, VisemeNet, window
     m = model_io.load()
-    net = VisemeNet(NetConfig(**m.config)).eval()
+    net = VisemeNet(NetConfig.from_dict(m.config)).eval()
     net.load_state_dict({k: torch.from_numpy(v) for k, v in m.weights.items()})
     x = speech_clip(seconds)
     f = (features.compute(x) - m.norm_mean) / m.norm_std

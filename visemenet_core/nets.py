@@ -49,6 +49,11 @@ class NetConfig:
     def to_dict(self) -> Dict:
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, d: Dict) -> "NetConfig":
+        """Inverse of to_dict; ignores keys this version does not know (older/newer model files)."""
+        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
+
 
 class Decoder(nn.Sequential):
     def __init__(self, n_in: int, n_hidden: int, n_out: int):

@@ -43,6 +43,9 @@ def add_parser(sub) -> None:
     p.add_argument("--context", type=int, nargs=2, default=(12, 11), metavar=("BEFORE", "AFTER"))
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--max-utts", type=int, default=0, help="cap training utterances (0 = all)")
+    p.add_argument("--init", default=None, metavar="MODEL.json",
+                   help="warm start: weights, config and feature normalisation from a model file "
+                        "(e.g. the packaged one); use with --pretrain-steps 0 to train jointly only")
     p.add_argument("--install", action="store_true", help="copy into the package if it beats it")
     p.set_defaults(func=cmd_train)
 
@@ -95,19 +98,30 @@ def cmd_train(args) -> int:
     hold = [u for u in utts if _holdout(u[5])]
     fit = [u for u in utts if not _holdout(u[5])] or utts
     data = stack_utterances(fit)
-    mean, std = norm_stats(data.feats)
+    init_model = None
+    if args.init:
+        # the warm start keeps the model's own normalisation: its first layer was fitted to it
+        init = model_io.load(args.init)
+        mean, std = init.norm_mean, init.norm_std
+        net = NetConfig.from_dict(init.config)
+        from .nets import VisemeNet
+        init_model = VisemeNet(net)
+        init_model.load_state_dict({k: torch.from_numpy(np.asarray(v, np.float32))
+                                    for k, v in init.weights.items()})
+    else:
+        mean, std = norm_stats(data.feats)
+        net = NetConfig(hidden=args.hidden, layers=args.layers, viseme_hidden=args.viseme_hidden,
+                        viseme_layers=args.viseme_layers, cell=args.cell, fc=args.fc,
+                        forget_bias=args.forget_bias,
+                        viseme_inputs=args.viseme_inputs, context_before=args.context[0],
+                        context_after=args.context[1])
     data.feats = (data.feats - mean) / std
-    net = NetConfig(hidden=args.hidden, layers=args.layers, viseme_hidden=args.viseme_hidden,
-                    viseme_layers=args.viseme_layers, cell=args.cell, fc=args.fc,
-                    forget_bias=args.forget_bias,
-                    viseme_inputs=args.viseme_inputs, context_before=args.context[0],
-                    context_after=args.context[1])
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
                       batch=args.batch, crop=args.crop, lr=args.lr, threads=args.threads,
                       max_minutes=args.minutes, net=net)
     print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
-    model = train(data, cfg, args.run)
+    model = train(data, cfg, args.run, model=init_model)
     torch.set_num_threads(args.threads)
     # thresholds on the hold-out
     probs, truth = [], []
@@ -127,6 +141,7 @@ def cmd_train(args) -> int:
             "training": {"corpus": os.path.basename(os.path.normpath(args.corpus)),
                          "utterances": len(fit), "hours": round(data.n_frames / 360000, 3),
                          "train_config": {k: v for k, v in asdict(cfg).items() if k != "net"},
+                         "init": args.init,
                          "wall_minutes": round((time.time() - t0) / 60, 1),
                          "corpus_summary": {k: corpus_summary[k] for k in corpus_summary
                                             if k in ("hours", "voices", "languages", "seed")}},
