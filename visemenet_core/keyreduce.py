@@ -119,30 +119,86 @@ def evaluate(keys: np.ndarray, times: np.ndarray, interpolation: str = "BEZIER")
     if interpolation == "CONSTANT":
         out = kv[np.clip(np.searchsorted(kt, times, side="right") - 1, 0, n - 1)]
         return np.where(times < kt[0], kv[0], out)
-    t0, t1 = kt[seg], kt[seg + 1]
-    v0, v1 = kv[seg], kv[seg + 1]
+    v0 = kv[seg]
     if interpolation == "LINEAR":
+        t0, t1, v1 = kt[seg], kt[seg + 1], kv[seg + 1]
         u = np.clip((times - t0) / np.where(t1 > t0, t1 - t0, 1), 0, 1)
         out = v0 + (v1 - v0) * u
     else:
         lt, lv, rt, rv = auto_clamped_handles(kt, kv)
         # control points of the segment's cubic; x(s) is monotonic (handles < 1/2.56 of the gap)
-        x0, x1, x2, x3 = t0, rt[seg], lt[seg + 1], t1
-        y0, y1, y2, y3 = v0, rv[seg], lv[seg + 1], v1
-        xq = np.clip(times, t0, t1)
-        # Newton on x(s) = xq from the linear guess: x(s) is strictly increasing (every control
-        # point lies inside the segment), so it converges in a few steps to float64 precision
-        span = np.where(x3 > x0, x3 - x0, 1.0)
-        s = np.clip((xq - x0) / span, 0.0, 1.0)
-        for _ in range(8):
+        # segments whose four control values are equal are flat (a rest between two shapes):
+        # their value needs no solve, and in speech curves they hold most of the samples
+        seg_flat = (kv[:-1] == kv[1:]) & (rv[:-1] == kv[:-1]) & (lv[1:] == kv[1:])
+        out = v0.copy()
+        w = np.flatnonzero(~seg_flat[seg])
+        if len(w):
+            sw = seg[w]
+            x0, x1, x2, x3 = kt[sw], rt[sw], lt[sw + 1], kt[sw + 1]
+            y0, y1, y2, y3 = kv[sw], rv[sw], lv[sw + 1], kv[sw + 1]
+            s = _solve_bezier_x(x0, x1, x2, x3, np.clip(times[w], x0, x3))
             m = 1 - s
-            x = m * m * m * x0 + 3 * m * m * s * x1 + 3 * m * s * s * x2 + s * s * s * x3
-            dx = 3 * m * m * (x1 - x0) + 6 * m * s * (x2 - x1) + 3 * s * s * (x3 - x2)
-            s = np.clip(s - (x - xq) / np.where(dx > 0, dx, 1.0), 0.0, 1.0)
-        m = 1 - s
-        out = m * m * m * y0 + 3 * m * m * s * y1 + 3 * m * s * s * y2 + s * s * s * y3
+            out[w] = m * m * m * y0 + 3 * m * m * s * y1 + 3 * m * s * s * y2 + s * s * s * y3
     out = np.where(times <= kt[0], kv[0], out)
     return np.where(times >= kt[-1], kv[-1], out)
+
+
+_HMAX = 1.0 / HANDLE_DIV     # the longest handle, as a fraction of its segment
+_NH, _NU = 12, 257           # table resolution: handle fractions, normalised time
+
+
+def _inverse_tables():
+    """s(u) for x(s) = 3(1-s)^2 s a + 3(1-s) s^2 (1-b) + s^3 (a segment normalised to [0, 1], with
+    handle fractions a, b in [0, 1/HANDLE_DIV]), tabulated for _NH x _NH pairs (a, b)."""
+    hs = np.linspace(0.0, _HMAX, _NH)
+    s = np.linspace(0.0, 1.0, 8 * _NU)
+    m = 1 - s
+    grid = np.linspace(0.0, 1.0, _NU)
+    tab = np.empty((_NH, _NH, _NU))
+    for i, a in enumerate(hs):
+        for j, b in enumerate(hs):
+            u = 3 * m * m * s * a + 3 * m * s * s * (1 - b) + s ** 3
+            tab[i, j] = np.interp(grid, u, s)
+    return tab.reshape(_NH * _NH, _NU)
+
+
+_S_TABLE = _inverse_tables()
+
+
+def _solve_bezier_x(x0, x1, x2, x3, xq):
+    """s in [0, 1] with x(s) = xq for the cubic with control x's x0..x3 (strictly increasing).
+
+    The guess comes from the table of the nearest handle fractions; Newton steps then converge
+    in two or three steps (a plain linear guess needs up to ten on segments with short handles)."""
+    span = np.where(x3 > x0, x3 - x0, 1.0)
+    k = (_NH - 1) / _HMAX
+    ia = np.clip(np.rint((x1 - x0) / span * k), 0, _NH - 1).astype(np.int64)
+    ib = np.clip(np.rint((x3 - x2) / span * k), 0, _NH - 1).astype(np.int64)
+    pos = np.clip((xq - x0) / span, 0.0, 1.0) * (_NU - 1)
+    j = np.minimum(pos.astype(np.int64), _NU - 2)
+    f = pos - j
+    flat = (ia * _NH + ib) * _NU + j
+    tab = _S_TABLE.ravel()
+    s = tab[flat] * (1 - f) + tab[flat + 1] * f
+    idx = None
+    for _ in range(12):
+        a0, a1, a2, a3 = (x0, x1, x2, x3) if idx is None else (x0[idx], x1[idx], x2[idx], x3[idx])
+        q = xq if idx is None else xq[idx]
+        ss = s if idx is None else s[idx]
+        m = 1 - ss
+        x = m * m * m * a0 + 3 * m * m * ss * a1 + 3 * m * ss * ss * a2 + ss * ss * ss * a3
+        dx = 3 * m * m * (a1 - a0) + 6 * m * ss * (a2 - a1) + 3 * ss * ss * (a3 - a2)
+        step = (x - q) / np.where(dx > 0, dx, 1.0)
+        new = np.clip(ss - step, 0.0, 1.0)
+        if idx is None:
+            s = new
+            idx = np.flatnonzero(np.abs(step) > 1e-11)
+        else:
+            s[idx] = new
+            idx = idx[np.abs(step) > 1e-11]
+        if len(idx) == 0:
+            break
+    return s
 
 
 # --- frame grids ------------------------------------------------------------------------------
