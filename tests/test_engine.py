@@ -155,3 +155,19 @@ def test_progress_is_fine_grained_and_cancel_is_prompt(model_file):
     with pytest.raises(InterruptedError):
         eng.run(long, cancel=cancel)
     assert len(calls) == 4          # stopped at the first check that said cancel
+
+
+def test_torch_backend_matches_numpy_engine(model_file):
+    """The optional torch backend (pipelines) runs the same chunking: fp32 equals the numpy
+    engine; bf16 autocast stays close (its rounding, not a different computation)."""
+    from visemenet_core.torch_engine import TorchEngine
+    net, path, feats, mean, std = model_file
+    m = model_io.load(path)
+    ref = engine.Engine(m).run(feats, chunk=80, warmup=40)
+    fp32 = TorchEngine(m, bf16=False).run(feats, chunk=80, warmup=40)
+    for k in ("z", "q", "a", "v", "j"):
+        assert np.abs(fp32[k] - ref[k]).max() <= 1e-4, k
+    bf16 = TorchEngine(m).run(feats, chunk=80, warmup=40, outputs=("a", "v"))
+    assert set(bf16) == {"a", "v"}
+    for k in ("a", "v"):
+        assert np.abs(bf16[k] - ref[k]).mean() <= 0.02, k

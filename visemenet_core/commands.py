@@ -23,6 +23,9 @@ def add_parser(sub) -> None:
     p.add_argument("--text", help="transcript: use the transcript mode (forced alignment) instead")
     p.add_argument("--tolerance", type=float, default=0.03, help="key reduction tolerance (0-1)")
     p.add_argument("--model", help="model .json (default: the packaged model)")
+    p.add_argument("--engine", choices=("numpy", "torch"), default="numpy",
+                   help="numpy (default; what Blender runs) or torch (bf16, needs PyTorch; faster "
+                        "on CPUs with AMX)")
     p.set_defaults(func=cmd_infer)
 
     p = sub.add_parser("align", help="transcript mode: audio + text -> Animation (pocketsphinx)")
@@ -81,7 +84,8 @@ def cmd_infer(args) -> int:
     if args.out and len(files) > 1:
         raise ValueError("-o takes one input; use --out-dir for several")
     for f in files:
-        anim = pipeline.animate(f, text=args.text, model=args.model, tolerance=args.tolerance)
+        anim = pipeline.animate(f, text=args.text, model=args.model, tolerance=args.tolerance,
+                                engine=args.engine)
         out = _out_path(f, args, args.format)
         anim.save(out, args.format)
         n_keys = sum(len(k) for k in anim.keys.values())

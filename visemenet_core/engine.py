@@ -71,30 +71,40 @@ class _LSTM:
         c += s[..., :H] * t[..., 3 * H:]
         return s[..., 2 * H:] * np.tanh(c), c
 
-    def _project(self, x, li):
-        """Input projections of layer li for all steps: x (B,T,D) shared or (S,B,T,D)."""
-        wih, _, b, H = self.layers[li]
-        if x.ndim == 3:          # same input for every stack: one GEMM
-            B, T, D = x.shape
-            cat = wih.transpose(1, 0, 2).reshape(D, self.S * 4 * H)
-            xp = (x.reshape(B * T, D) @ cat).reshape(B, T, self.S, 4 * H).transpose(2, 0, 1, 3)
-        else:
-            S, B, T, D = x.shape
-            xp = np.matmul(x.reshape(S, B * T, D), wih).reshape(S, B, T, 4 * H)
-        return xp + b[:, None, None, :]
+    def project0(self, x: np.ndarray) -> np.ndarray:
+        """Layer-0 input projections (bias included) of (N, D) rows -> (N, S, 4H), one GEMM."""
+        wih, _, b, H = self.layers[0]
+        N, D = x.shape
+        return (x @ self._wih0_cat).reshape(N, self.S, 4 * H) + b[None]
 
-    def run(self, x: np.ndarray, tick: Optional[Callable[[int], None]] = None) -> np.ndarray:
-        """x (B, T, D) -> top layer h (S, B, T, H), from zero state. tick(n) is called every
-        TICK time steps with the steps done since the last call (progress, cancel)."""
-        B, T = x.shape[:2]
-        h_seq = x
-        for li, (_, whh, _, H) in enumerate(self.layers):
-            xp = self._project(h_seq, li)
+    @property
+    def _wih0_cat(self) -> np.ndarray:
+        if not hasattr(self, "_w0"):
+            wih, _, _, H = self.layers[0]
+            self._w0 = np.ascontiguousarray(wih.transpose(1, 0, 2).reshape(wih.shape[1], -1))
+        return self._w0
+
+    def run(self, xp0: np.ndarray, tick: Optional[Callable[[int], None]] = None) -> np.ndarray:
+        """xp0 (B, T, S, 4H) layer-0 projections (project0) -> top layer h (S, B, T, H), from zero
+        state. tick(n) is called every TICK time steps with the steps done since the last call.
+
+        Layer by layer: each layer's input projections for all steps are one GEMM; only the
+        recurrent product runs per step. (A wavefront over the layers, one batched GEMM per step
+        for all layers, was measured slower here: it moves the input projections of layers >= 1
+        into the small per-step GEMMs.)"""
+        B, T = xp0.shape[:2]
+        xp = xp0.transpose(2, 0, 1, 3)                  # (S, B, T, 4H), a view
+        h_seq = None
+        for li, (wih, whh, b, H) in enumerate(self.layers):
+            if li > 0:
+                xp = np.matmul(h_seq.reshape(self.S, B * T, -1), wih).reshape(self.S, B, T, 4 * H)
+                xp += b[:, None, None, :]
             h = np.zeros((self.S, B, H), np.float32)
             c = np.zeros((self.S, B, H), np.float32)
             out = np.empty((self.S, B, T, H), np.float32)
+            g = np.empty((self.S, B, 4 * H), np.float32)
             for t in range(T):
-                g = np.matmul(h, whh)
+                np.matmul(h, whh, out=g)
                 g += xp[:, :, t]
                 h, c = self._cell(g, c, H)
                 out[:, :, t] = h
@@ -149,19 +159,27 @@ class Engine:
     def _viseme_in(self, z, q, x):
         return np.concatenate([t for k, t in (("z", z), ("q", q), ("x", x)) if k in self.inputs], -1)
 
-    def _forward(self, xw: np.ndarray, x: np.ndarray, tick=None) -> Dict[str, np.ndarray]:
-        """(B, T, 1560), (B, T, 65) normalised -> outputs, each (B, T, n)."""
-        h = self.shared.run(xw, tick)[0]
+    def _forward(self, p0: np.ndarray, x: np.ndarray, keep, tick=None) -> Dict[str, np.ndarray]:
+        """p0 (B, T, 1, 4H) shared layer-0 projections, x (B, T, 65) normalised features;
+        keep: per row (offset, count) of the frames to return -> outputs (sum of counts, n),
+        rows in order. The shared decoders run on every frame (the viseme stage reads them); the
+        viseme decoders only on the kept frames."""
+        h = self.shared.run(p0, tick)[0]
         z, q = self.group_dec(h), self.lmk_dec(h)
-        ha, hv, hj = self.viseme.run(self._viseme_in(z, q, x), tick)
-        return {"z": z, "q": q, "a": _sigmoid(self.act_dec(ha)), "v": self.val_dec(hv),
-                "j": self.jali_dec(hj)}
+        vin = self._viseme_in(z, q, x)
+        B, T, D = vin.shape
+        vp0 = self.viseme.project0(vin.reshape(B * T, D)).reshape(B, T, self.viseme.S, -1)
+        ha, hv, hj = self.viseme.run(vp0, tick)
+
+        def kept(y):
+            return np.concatenate([y[r, off:off + n] for r, (off, n) in enumerate(keep)])
+        return {"z": kept(z), "q": kept(q), "a": _sigmoid(self.act_dec(kept(ha))),
+                "v": self.val_dec(kept(hv)), "j": self.jali_dec(kept(hj))}
 
     def run_sequence(self, feats: np.ndarray) -> Dict[str, np.ndarray]:
         """One long sequence, no chunking (the reference for the chunked mode)."""
-        x = self.normalise(feats)
-        xw = F.context_window(x, self.before, self.after)
-        return {k: v[0] for k, v in self._forward(xw[None], x[None]).items()}
+        T = len(feats)
+        return self.run(feats, chunk=max(T, 1), warmup=0, batch=1)
 
     def run(self, feats: np.ndarray, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH,
             progress: Optional[Callable[[float], None]] = None,
@@ -190,23 +208,27 @@ class Engine:
             if cancel is not None and cancel():
                 raise InterruptedError("cancelled")
             group = starts[bi:bi + batch]
-            xb = np.zeros((len(group), L, x.shape[1]), np.float32)
-            xwb = np.zeros((len(group), L, x.shape[1] * (self.before + 1 + self.after)), np.float32)
-            keep = []
+            # the batch's chunks cover one contiguous range of frames: project its windows once
+            # (warm-up frames overlap the previous chunk and are not projected twice)
+            A, E = max(0, group[0] - warmup), min(T, group[-1] + chunk)
+            p_all = self.shared.project0(self._edge_window(x, A, E))
+            rows = min(L, E - A)
+            p0 = np.zeros((len(group), rows) + p_all.shape[1:], np.float32)
+            xb = np.zeros((len(group), rows, x.shape[1]), np.float32)
+            keep, where = [], []
             for r, s in enumerate(group):
                 a, b = max(0, s - warmup), min(T, s + chunk)
-                win = self._edge_window(x, a, b)    # global indices: edges only at clip ends
+                p0[r, :b - a] = p_all[a - A:b - A]
                 xb[r, :b - a] = x[a:b]
-                xwb[r, :b - a] = win
-                keep.append((r, s - a, min(chunk, T - s), s))
-            out = self._forward(xwb, xb, tick if (progress or cancel) else None)
+                keep.append((s - a, b - s))
+                where.append((s, b))
+            out = self._forward(p0, xb, keep, tick if (progress or cancel) else None)
             for k, v in out.items():
                 if k not in outputs:
                     continue
                 if k not in outs:
                     outs[k] = np.empty((T, v.shape[-1]), np.float32)
-                for r, off, n, s in keep:
-                    outs[k][s:s + n] = v[r, off:off + n]
+                outs[k][group[0]:where[-1][1]] = v      # kept rows are consecutive frames
         if progress is not None:
             progress(1.0)
         return outs

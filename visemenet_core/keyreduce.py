@@ -128,17 +128,19 @@ def evaluate(keys: np.ndarray, times: np.ndarray, interpolation: str = "BEZIER")
         lt, lv, rt, rv = auto_clamped_handles(kt, kv)
         # control points of the segment's cubic; x(s) is monotonic (handles < 1/2.56 of the gap)
         # segments whose four control values are equal are flat (a rest between two shapes):
-        # their value needs no solve, and in speech curves they hold most of the samples
+        # their value needs no solve
         seg_flat = (kv[:-1] == kv[1:]) & (rv[:-1] == kv[:-1]) & (lv[1:] == kv[1:])
         out = v0.copy()
         w = np.flatnonzero(~seg_flat[seg])
         if len(w):
+            # per segment: power-basis coefficients of x(s) and y(s), and the table row of its
+            # handle fractions; per sample only gathers and Horner steps
+            cx = _power_basis(kt[:-1], rt[:-1], lt[1:], kt[1:])
+            cy = _power_basis(kv[:-1], rv[:-1], lv[1:], kv[1:])
             sw = seg[w]
-            x0, x1, x2, x3 = kt[sw], rt[sw], lt[sw + 1], kt[sw + 1]
-            y0, y1, y2, y3 = kv[sw], rv[sw], lv[sw + 1], kv[sw + 1]
-            s = _solve_bezier_x(x0, x1, x2, x3, np.clip(times[w], x0, x3))
-            m = 1 - s
-            out[w] = m * m * m * y0 + 3 * m * m * s * y1 + 3 * m * s * s * y2 + s * s * s * y3
+            s = _solve_x(cx[:, sw], _table_row(kt, rt, lt)[sw], times[w])
+            c3, c2, c1, c0 = cy[:, sw]
+            out[w] = ((c3 * s + c2) * s + c1) * s + c0
     out = np.where(times <= kt[0], kv[0], out)
     return np.where(times >= kt[-1], kv[-1], out)
 
@@ -165,39 +167,51 @@ def _inverse_tables():
 _S_TABLE = _inverse_tables()
 
 
-def _solve_bezier_x(x0, x1, x2, x3, xq):
-    """s in [0, 1] with x(s) = xq for the cubic with control x's x0..x3 (strictly increasing).
+def _power_basis(p0, p1, p2, p3) -> np.ndarray:
+    """Bezier control values -> (4, n) coefficients (c3, c2, c1, c0) of c3 s^3 + c2 s^2 + c1 s + c0."""
+    return np.stack([p3 - p0 + 3 * (p1 - p2), 3 * (p0 - 2 * p1 + p2), 3 * (p1 - p0), p0])
 
-    The guess comes from the table of the nearest handle fractions; Newton steps then converge
-    in two or three steps (a plain linear guess needs up to ten on segments with short handles)."""
-    span = np.where(x3 > x0, x3 - x0, 1.0)
+
+def _table_row(kt, rt, lt) -> np.ndarray:
+    """Per segment: the row of _S_TABLE for its handle fractions (nearest tabulated pair)."""
+    span = np.diff(kt)
+    span = np.where(span > 0, span, 1.0)
     k = (_NH - 1) / _HMAX
-    ia = np.clip(np.rint((x1 - x0) / span * k), 0, _NH - 1).astype(np.int64)
-    ib = np.clip(np.rint((x3 - x2) / span * k), 0, _NH - 1).astype(np.int64)
-    pos = np.clip((xq - x0) / span, 0.0, 1.0) * (_NU - 1)
+    ia = np.clip(np.rint((rt[:-1] - kt[:-1]) / span * k), 0, _NH - 1).astype(np.int64)
+    ib = np.clip(np.rint((kt[1:] - lt[1:]) / span * k), 0, _NH - 1).astype(np.int64)
+    return ia * _NH + ib
+
+
+def _solve_x(cx: np.ndarray, row: np.ndarray, xq: np.ndarray) -> np.ndarray:
+    """s in [0, 1] with x(s) = xq, x(s) a strictly increasing cubic with power-basis coefficients
+    cx (4, n) (x(0) = c0, x(1) = sum). The guess comes from the table of the nearest handle
+    fractions; two Newton steps then reach ~1e-12 on almost every sample (a plain linear guess needs
+    up to ten); the rare rest get more steps."""
+    c3, c2, c1, c0 = cx
+    span = c3 + c2 + c1
+    span = np.where(span > 0, span, 1.0)
+    pos = np.clip((xq - c0) / span, 0.0, 1.0) * (_NU - 1)
     j = np.minimum(pos.astype(np.int64), _NU - 2)
     f = pos - j
-    flat = (ia * _NH + ib) * _NU + j
+    flat = row * _NU + j
     tab = _S_TABLE.ravel()
     s = tab[flat] * (1 - f) + tab[flat + 1] * f
-    idx = None
-    for _ in range(12):
-        a0, a1, a2, a3 = (x0, x1, x2, x3) if idx is None else (x0[idx], x1[idx], x2[idx], x3[idx])
-        q = xq if idx is None else xq[idx]
-        ss = s if idx is None else s[idx]
-        m = 1 - ss
-        x = m * m * m * a0 + 3 * m * m * ss * a1 + 3 * m * ss * ss * a2 + ss * ss * ss * a3
-        dx = 3 * m * m * (a1 - a0) + 6 * m * ss * (a2 - a1) + 3 * ss * ss * (a3 - a2)
-        step = (x - q) / np.where(dx > 0, dx, 1.0)
-        new = np.clip(ss - step, 0.0, 1.0)
-        if idx is None:
-            s = new
-            idx = np.flatnonzero(np.abs(step) > 1e-11)
-        else:
-            s[idx] = new
-            idx = idx[np.abs(step) > 1e-11]
-        if len(idx) == 0:
+    for _ in range(2):
+        x = ((c3 * s + c2) * s + c1) * s + c0
+        dx = (3 * c3 * s + 2 * c2) * s + c1
+        s = np.clip(s - (x - xq) / np.where(dx > 0, dx, 1.0), 0.0, 1.0)
+    x = ((c3 * s + c2) * s + c1) * s + c0
+    bad = np.flatnonzero(np.abs(x - xq) > 1e-10 * span)
+    for _ in range(20):
+        if len(bad) == 0:
             break
+        b3, b2, b1, b0, q, sb = c3[bad], c2[bad], c1[bad], c0[bad], xq[bad], s[bad]
+        x = ((b3 * sb + b2) * sb + b1) * sb + b0
+        dx = (3 * b3 * sb + 2 * b2) * sb + b1
+        sb = np.clip(sb - (x - q) / np.where(dx > 0, dx, 1.0), 0.0, 1.0)
+        s[bad] = sb
+        x = ((b3 * sb + b2) * sb + b1) * sb + b0
+        bad = bad[np.abs(x - q) > 1e-10 * span[bad]]
     return s
 
 

@@ -17,19 +17,32 @@ from .animation import Animation
 from .schema import CHANNELS, DENSE_FPS
 
 
-@lru_cache(maxsize=2)
-def _engine(path: Optional[str]):
+ENGINES = ("numpy", "torch")
+
+
+@lru_cache(maxsize=4)
+def _engine(path: Optional[str], backend: str):
+    if backend == "torch":
+        try:
+            from .torch_engine import TorchEngine
+        except ImportError as ex:      # pragma: no cover - torch is optional
+            raise ValueError(f"engine 'torch' needs PyTorch ({ex}); use the numpy engine") from None
+        return TorchEngine(model_io.load(path))
+    if backend != "numpy":
+        raise ValueError(f"unknown engine {backend!r}: choose one of {', '.join(ENGINES)}")
     from .engine import Engine
     return Engine(model_io.load(path))
 
 
-def get_engine(model: Optional[str] = None):
-    """The numpy engine for a model file (default: the packaged model); cached."""
-    return _engine(model)
+def get_engine(model: Optional[str] = None, engine: str = "numpy"):
+    """The inference engine for a model file (default: the packaged model); cached.
+    engine: "numpy" (fp32, what Blender runs) or "torch" (bf16 autocast, faster on AMX CPUs)."""
+    return _engine(model, engine)
 
 
 def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
             model: Optional[str] = None, tolerance: float = 0.03, keys: bool = True,
+            engine: str = "numpy",
             progress: Optional[Callable[[float], None]] = None,
             cancel: Optional[Callable[[], bool]] = None) -> Animation:
     """source: a path, an Audio, or a mono/multi-channel array with `rate`.
@@ -39,7 +52,7 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
     a = audio_mod.as_audio(source, rate)
     if text:
         return animate_transcript(a, text, tolerance=tolerance, keys=keys)
-    eng = get_engine(model)
+    eng = get_engine(model, engine)
     feats = features.compute(a.samples)
     source_name, duration = a.source, a.duration
     del a                       # the samples are no longer needed (an hour is 230 MB)

@@ -1,0 +1,77 @@
+"""Optional torch backend for offline inference (pipelines, batch farms; never inside Blender).
+
+Same interface and chunking as engine.Engine.run (chunks of CHUNK frames after WARMUP frames of
+warm-up, BATCH chunks per batch, so memory stays bounded), but the network runs in torch with
+bf16 autocast: on a CPU with AMX bf16 the GEMMs are several times faster than numpy's fp32.
+Outputs differ from the fp32 numpy engine by bf16 rounding (measured in docs/bench.md);
+the numpy engine stays the default so that the CLI and the add-on give the same keys.
+
+    pipeline.animate(path, engine="torch")      visemenet infer --engine torch ...
+"""
+from __future__ import annotations
+
+from typing import Callable, Dict, Optional
+
+import numpy as np
+
+from . import features as F
+from .engine import BATCH, CHUNK, WARMUP
+from .model_io import Model
+
+
+class TorchEngine:
+    def __init__(self, model: Model, bf16: bool = True, threads: Optional[int] = None):
+        import torch
+        from .nets import NetConfig, VisemeNet
+        self.torch = torch
+        self.model = model
+        self.bf16 = bf16
+        if threads:
+            torch.set_num_threads(threads)
+        cfg = NetConfig.from_dict(model.config)
+        self.before, self.after = cfg.context_before, cfg.context_after
+        self.net = VisemeNet(cfg).eval()
+        self.net.load_state_dict({k: torch.from_numpy(np.asarray(v, np.float32))
+                                  for k, v in model.weights.items()})
+
+    def run(self, feats: np.ndarray, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH,
+            progress: Optional[Callable[[float], None]] = None,
+            cancel: Optional[Callable[[], bool]] = None,
+            outputs=("z", "q", "a", "v", "j")) -> Dict[str, np.ndarray]:
+        """(T, 65) raw features -> dict of (T, n) outputs, as engine.Engine.run."""
+        torch = self.torch
+        x = ((feats - self.model.norm_mean) / self.model.norm_std).astype(np.float32)
+        T = len(x)
+        # windows over the whole clip: edges replicated only at the clip's ends, as the numpy engine
+        idx_all = np.clip(np.arange(-self.before, T + self.after), 0, max(T - 1, 0))
+        starts = list(range(0, T, chunk))
+        outs: Dict[str, np.ndarray] = {}
+        L = chunk + warmup
+        K = self.before + 1 + self.after
+        for bi in range(0, len(starts), batch):
+            if cancel is not None and cancel():
+                raise InterruptedError("cancelled")
+            group = starts[bi:bi + batch]
+            xb = np.zeros((len(group), L, x.shape[1]), np.float32)
+            xwb = np.zeros((len(group), L, x.shape[1] * K), np.float32)
+            keep = []
+            for r, s in enumerate(group):
+                a, b = max(0, s - warmup), min(T, s + chunk)
+                xb[r, :b - a] = x[a:b]
+                # frames a..b-1 of the padded index: rows a .. b-1+K-1 of x[idx_all]
+                win = np.lib.stride_tricks.sliding_window_view(x[idx_all[a:b + K - 1]], K, axis=0)
+                xwb[r, :b - a] = win.transpose(0, 2, 1).reshape(b - a, -1)
+                keep.append((r, s - a, b - s, s))
+            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
+                out = self.net(torch.from_numpy(xwb), torch.from_numpy(xb))
+            for k in outputs:
+                v = out[k].float().numpy()
+                if k == "a":
+                    v = 1.0 / (1.0 + np.exp(-v))
+                if k not in outs:
+                    outs[k] = np.empty((T, v.shape[-1]), np.float32)
+                for r, off, n, s in keep:
+                    outs[k][s:s + n] = v[r, off:off + n]
+            if progress is not None:
+                progress(min(1.0, (bi + len(group)) / len(starts)))
+        return outs
