@@ -2,10 +2,14 @@
 
 1. Activation: a control is on where its activation probability exceeds its threshold (found by
    grid search on the hold-out at training time); a 5-frame median removes flicker and active
-   runs shorter than MIN_RUN (6) frames are dropped.
+   runs shorter than MIN_RUN (10) frames are dropped (6 on the MBP/FV closure channels: a real lip
+   contact can be that short).
 2. Values: rig values clipped to [0, 1], smoothed with a 15-frame Hann window (150 ms), and gated
-   by the activation mask softened with an 11-frame Hann window (ramps instead of steps: fewer keys
+   by the activation mask softened with a 21-frame Hann window (ramps instead of steps: fewer keys
    and no pops).
+   MIN_RUN and MASK_SMOOTH come from a grid on the training hold-out (200 utterances, packaged
+   model): 6/11 -> 10 (closures 6)/21 raised activation F1 from 72.5% to 73.7%, lowered the curve
+   difference from 22.6% to 21.8% and the keys at 24 fps from 166 to 151 per second.
 3. Closures: on MBP/FV and their co-articulation controls the unsmoothed gated value wins where it
    is larger, and a closure whose peak reaches 0.7 is snapped to full contact, so short lip
    closures are never smoothed away.
@@ -21,9 +25,10 @@ from .schema import CHANNEL_INDEX, N_CHANNELS, N_RIG
 
 CLOSURE_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "FV", "lips_MMM", "lips_FFF")]
 SNAP_PEAK = 0.7
-MIN_RUN = 6          # frames: shorter activations are flicker
+MIN_RUN = 10         # frames: shorter activations are flicker ...
+MIN_RUN_CLOSURE = 6  # ... except on the closure channels: a real M/B/P contact can last 60 ms
 VALUE_SMOOTH = 15    # Hann window (frames) on rig values
-MASK_SMOOTH = 11     # Hann window (frames) softening the activation mask
+MASK_SMOOTH = 21     # Hann window (frames) softening the activation mask
 JALI_SMOOTH = 25     # Hann window (frames) on JA/LI
 
 
@@ -47,13 +52,15 @@ def _median5(b: np.ndarray) -> np.ndarray:
     return s >= 3
 
 
-def _drop_short_runs(b: np.ndarray, n: int) -> np.ndarray:
-    """Remove True runs shorter than n frames, per column of a boolean (T, C) array."""
+def _drop_short_runs(b: np.ndarray, n) -> np.ndarray:
+    """Remove True runs shorter than n frames (an int, or one per column) per column of a
+    boolean (T, C) array."""
     out = b.copy()
+    n = np.broadcast_to(np.asarray(n), (b.shape[1],))
     for c in range(b.shape[1]):
         edges = np.flatnonzero(np.diff(np.r_[0, b[:, c].astype(np.int8), 0]))
         for a, e in zip(edges[::2], edges[1::2]):
-            if e - a < n:
+            if e - a < n[c]:
                 out[a:e, c] = False
     return out
 
@@ -75,7 +82,9 @@ def _snap_closures(v: np.ndarray) -> np.ndarray:
 def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray) -> np.ndarray:
     """Engine outputs (a: (T,29) probabilities, v: (T,29), j: (T,2)) -> dense (T, 31) in [0, 1]."""
     prob, val, jl = out["a"], out["v"], out["j"]
-    active = _drop_short_runs(_median5(prob > thresholds[None, :]), MIN_RUN)
+    min_run = np.full(N_RIG, MIN_RUN)
+    min_run[CLOSURE_CHANNELS] = MIN_RUN_CLOSURE
+    active = _drop_short_runs(_median5(prob > thresholds[None, :]), min_run)
     vals = np.clip(val, 0.0, 1.0)
     gated = vals * active
     dense = np.zeros((len(prob), N_CHANNELS), np.float32)
