@@ -20,7 +20,9 @@ from .model_io import Model
 
 CHUNK = 400
 WARMUP = 100
-BATCH = 16
+BATCH = 64          # chunks per batch: a recurrent GEMM costs about the same for 16 or 64 rows
+PROJ_BLOCK = 100    # time steps whose input projections are computed together
+WINDOW_BLOCK = 4096  # frames whose 1560-wide windows are built and projected together
 TICK = 25           # LSTM steps between progress/cancel checks
 
 
@@ -93,23 +95,28 @@ class _LSTM:
         for all layers, was measured slower here: it moves the input projections of layers >= 1
         into the small per-step GEMMs.)"""
         B, T = xp0.shape[:2]
-        xp = xp0.transpose(2, 0, 1, 3)                  # (S, B, T, 4H), a view
         h_seq = None
         for li, (wih, whh, b, H) in enumerate(self.layers):
-            if li > 0:
-                xp = np.matmul(h_seq.reshape(self.S, B * T, -1), wih).reshape(self.S, B, T, 4 * H)
-                xp += b[:, None, None, :]
             h = np.zeros((self.S, B, H), np.float32)
             c = np.zeros((self.S, B, H), np.float32)
             out = np.empty((self.S, B, T, H), np.float32)
             g = np.empty((self.S, B, 4 * H), np.float32)
-            for t in range(T):
-                np.matmul(h, whh, out=g)
-                g += xp[:, :, t]
-                h, c = self._cell(g, c, H)
-                out[:, :, t] = h
-                if tick is not None and t % TICK == TICK - 1:
-                    tick(TICK)
+            for t0 in range(0, T, PROJ_BLOCK):
+                t1 = min(T, t0 + PROJ_BLOCK)
+                # input projections for a block of steps: one GEMM, memory bounded by the block
+                if li == 0:
+                    xp = xp0[:, t0:t1].transpose(2, 0, 1, 3)        # (S, B, n, 4H), a view
+                else:
+                    xp = np.matmul(h_seq[:, :, t0:t1].reshape(self.S, B * (t1 - t0), -1), wih)
+                    xp = xp.reshape(self.S, B, t1 - t0, 4 * H)
+                    xp += b[:, None, None, :]
+                for t in range(t0, t1):
+                    np.matmul(h, whh, out=g)
+                    g += xp[:, :, t - t0]
+                    h, c = self._cell(g, c, H)
+                    out[:, :, t] = h
+                    if tick is not None and t % TICK == TICK - 1:
+                        tick(TICK)
             h_seq = out
         return h_seq
 
@@ -194,6 +201,7 @@ class Engine:
         outs: Dict[str, np.ndarray] = {}
         L = chunk + warmup
         n_batches = -(-len(starts) // batch)
+        per = -(-len(starts) // n_batches) if starts else 1     # balanced: 75 chunks -> 38 + 37
         total = n_batches * L * (len(self.shared.layers) + len(self.viseme.layers))
         done = [0]
 
@@ -204,14 +212,15 @@ class Engine:
                 raise InterruptedError("cancelled")
             if progress is not None:
                 progress(min(1.0, done[0] / total))
-        for bi in range(0, len(starts), batch):
+        for bi in range(0, len(starts), per):
             if cancel is not None and cancel():
                 raise InterruptedError("cancelled")
-            group = starts[bi:bi + batch]
+            group = starts[bi:bi + per]
             # the batch's chunks cover one contiguous range of frames: project its windows once
             # (warm-up frames overlap the previous chunk and are not projected twice)
             A, E = max(0, group[0] - warmup), min(T, group[-1] + chunk)
-            p_all = self.shared.project0(self._edge_window(x, A, E))
+            p_all = np.concatenate([self.shared.project0(self._edge_window(x, a, min(E, a + WINDOW_BLOCK)))
+                                    for a in range(A, E, WINDOW_BLOCK)])
             rows = min(L, E - A)
             p0 = np.zeros((len(group), rows) + p_all.shape[1:], np.float32)
             xb = np.zeros((len(group), rows, x.shape[1]), np.float32)

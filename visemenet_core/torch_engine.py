@@ -15,7 +15,9 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from . import features as F
-from .engine import BATCH, CHUNK, WARMUP
+from .engine import CHUNK, WARMUP
+
+BATCH = 16          # chunks per batch (torch runs the recurrence efficiently at any batch)
 from .model_io import Model
 
 
