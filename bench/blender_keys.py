@@ -1,10 +1,14 @@
 """Benchmark: key writing for a 5-minute dialogue clip in Blender (goal: <= 0.2 s), plus the key
 reduction time and the key density (goal: <= 40 keys per second of audio over all curves).
 
-    .venv/bin/python bench/blender_keys.py [--minutes 5]
+    .venv/bin/python bench/blender_keys.py [--minutes 5]             # key writing
+    .venv/bin/python bench/blender_keys.py --network [--minutes 5]   # audio -> keys (goal <= 3 s)
 
-The clip is one flite sentence repeated; its curves come from the procedural JALI animator on
-flite's phone timings (exact, so the numbers do not depend on a trained model).
+Default: the clip is one flite sentence repeated; its curves come from the procedural JALI
+animator on flite's phone timings (exact, so the numbers do not depend on a trained model).
+--network: TTS speech of several voices (bench/run.py's clip) through the whole add-on path with
+the packaged model (numpy engine, as inside Blender): read audio, engine, template, key
+reduction on the scene's frames, key writing.
 """
 import argparse
 import os
@@ -23,6 +27,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=5.0)
     ap.add_argument("--fps", type=float, default=24.0)
+    ap.add_argument("--network", action="store_true", help="audio -> keys with the packaged model")
     a = ap.parse_args()
     import bpy
     import blender_addon
@@ -31,6 +36,8 @@ def main():
     from visemenet_core import animator, keyreduce
     from visemenet_core.animation import Animation
     from visemenet_core.tts import flite
+    if a.network:
+        return network(a)
     text = "I turn a voice recording into lip sync, so watch my mouth move"   # one utterance
     x, sr, phones = flite.synthesize(text)
     base = animator.animate(phones, x, sr)
@@ -65,6 +72,42 @@ def main():
           f"{settings.tolerance}")
     k31 = keyreduce.reduce_animation(dense, base.channels, 100, settings.tolerance, scene_fps=a.fps)
     print(f"all 31 JALI channels: {keyreduce.key_count(k31) / secs:.1f} keys/s")
+    sys.stdout.flush()
+    os._exit(0)
+
+
+def network(a):
+    """Audio -> keys through the add-on's own code path, timed by stage."""
+    import bpy
+    import blender_addon
+    from blender_addon import keying, demo_face
+    sys.path.insert(0, os.path.join(ROOT, "bench"))
+    from run import speech_clip
+    secs = a.minutes * 60
+    x = speech_clip(secs)
+    wav = os.path.join(tempfile.mkdtemp(), "long.wav")
+    with wave.open(wav, "wb") as w:
+        w.setnchannels(1), w.setsampwidth(2), w.setframerate(16000)
+        w.writeframes((np.clip(x, -1, 1) * 32767).astype("<i2").tobytes())
+    scene = bpy.context.scene
+    scene.render.fps = int(a.fps)
+    ob = demo_face.build(scene, controller=False)
+    from blender_addon.core import module
+    module("pipeline").get_engine()        # model load, not timed
+    times = []
+    for rep in range(2):
+        t0 = time.perf_counter()
+        job = keying.prepare(scene, ob, keying.Settings(), filepath=wav, file_frame=1)
+        t1 = time.perf_counter()
+        res = keying.compute(job)
+        t2 = time.perf_counter()
+        info = keying.write(scene, job, res)
+        t3 = time.perf_counter()
+        times.append((t1 - t0, t2 - t1, t3 - t2, t3 - t0))
+    p, c, w_, tot = min(times, key=lambda r: r[3])
+    print(f"network path, clip {secs:.0f} s at {a.fps:g} fps: read audio {p:.2f} s | engine + template "
+          f"+ key reduction {c:.2f} s | write keys {w_:.3f} s | audio -> keys {tot:.2f} s (goal <= 3 s) "
+          f"= {secs / tot:.0f}x real time; {info['keys'] / secs:.1f} keys/s")
     sys.stdout.flush()
     os._exit(0)
 
