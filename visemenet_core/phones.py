@@ -39,6 +39,25 @@ class Segment:
         return self.end - self.start
 
 
+def from_end_times(ends: Iterable[tuple], engine: str, total_s: Optional[float] = None,
+                   pause: str = "pau") -> List[Phone]:
+    """(label, end_time_s) pairs in order, each phone starting where the previous ended -> Phones.
+
+    TTS engines report phone end times; times past the audio (total_s) are clipped, zero-length
+    phones dropped, and a final pause added when the audio runs on after the last phone."""
+    phones: List[Phone] = []
+    t0 = 0.0
+    for label, end in ends:
+        if total_s is not None:
+            end = min(end, total_s)
+        if end > t0:
+            phones.append(Phone(label, t0, end, engine))
+            t0 = end
+    if total_s is not None and phones and phones[-1].end < total_s:
+        phones.append(Phone(pause, phones[-1].end, total_s, engine))
+    return phones
+
+
 def segments(phones: Iterable[Phone]) -> List[Segment]:
     """Phones -> phoneme-group segments. Two-part phones (diphthongs) split 60/40 in time."""
     out: List[Segment] = []

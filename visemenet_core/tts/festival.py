@@ -16,7 +16,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..phones import Phone
+from ..phones import Phone, from_end_times
 
 VOICES = ("kal_diphone", "ked_diphone", "cmu_us_slt_arctic_hts")
 # voices whose synthesis honours Duration_Stretch
@@ -86,23 +86,14 @@ def synthesize_batch(texts: Sequence[str], voice: str, duration_stretch=1.0,
 
 def read_segs(path: str, total_s: Optional[float] = None) -> List[Phone]:
     """Parse a festival .segs file (header up to '#', then 'end_time 100 phone')."""
-    phones: List[Phone] = []
-    t0 = 0.0
-    body = False
-    with open(path, encoding="latin-1") as f:
-        for line in f:
-            if not body:
-                body = line.strip() == "#"
-                continue
-            parts = line.split()
-            if len(parts) < 3:
-                continue
-            end, label = float(parts[0]), parts[2]
-            if total_s is not None:
-                end = min(end, total_s)
-            if end > t0:
-                phones.append(Phone(label, t0, end, "festival"))
-                t0 = end
-    if total_s is not None and phones and phones[-1].end < total_s:
-        phones.append(Phone("pau", phones[-1].end, total_s, "festival"))
-    return phones
+    def ends():
+        body = False
+        with open(path, encoding="latin-1") as f:
+            for line in f:
+                if not body:
+                    body = line.strip() == "#"
+                    continue
+                parts = line.split()
+                if len(parts) >= 3:
+                    yield parts[2], float(parts[0])
+    return from_end_times(ends(), "festival", total_s)

@@ -15,7 +15,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from ..phones import Phone
+from ..phones import Phone, from_end_times
 
 VOICES = ("kal", "kal16", "awb", "rms", "slt")
 F0_VOICES = frozenset({"kal16"})     # voices whose int_f0_target_mean works
@@ -100,23 +100,18 @@ def parse_psdur(out: str, total_s: Optional[float] = None) -> List[Phone]:
     so offsetting the times drifts (measured: ~0.1 s after 20 sentences). A time that goes
     backwards raises _MultiUtterance, and synthesize() then speaks sentence by sentence.
     """
-    phones: List[Phone] = []
-    t0 = 0.0
-    for tok in out.split():
-        if ":" not in tok:
-            continue
-        label, _, end = tok.rpartition(":")
-        try:
-            e = float(end)
-        except ValueError:
-            continue
-        if e < t0 - 1e-6:
-            raise _MultiUtterance(f"time {e:.3f} s after {t0:.3f} s")
-        if total_s is not None:
-            e = min(e, total_s)
-        if e > t0:
-            phones.append(Phone(label, t0, e, "flite"))
-            t0 = e
-    if total_s is not None and phones and phones[-1].end < total_s:
-        phones.append(Phone("pau", phones[-1].end, total_s, "flite"))
-    return phones
+    def ends():
+        t0 = 0.0
+        for tok in out.split():
+            if ":" not in tok:
+                continue
+            label, _, end = tok.rpartition(":")
+            try:
+                e = float(end)
+            except ValueError:
+                continue
+            if e < t0 - 1e-6:
+                raise _MultiUtterance(f"time {e:.3f} s after {t0:.3f} s")
+            t0 = max(t0, e)
+            yield label, e
+    return from_end_times(ends(), "flite", total_s)
