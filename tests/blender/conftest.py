@@ -72,7 +72,8 @@ def addon(built_zip):
 @pytest.fixture(scope="session")
 def speech(tmp_path_factory):
     """A flite speech clip and the procedural animation of its exact phone timings (an Animation
-    JSON, as `visemenet align` writes): the engine input the tests use while no model ships."""
+    JSON, as `visemenet align` writes): the key and curve checks then do not depend on the
+    trained model; the tests of the network path run on the wav itself."""
     from visemenet_core import animator
     from visemenet_core.tts import flite
     import wave

@@ -146,8 +146,9 @@ def test_key_density(scene, addon, speech):
     print(f"\nkey density: {n} keys, {per_s:.1f} keys/s of audio over 29 curves at tolerance {TOL}")
 
 
-@pytest.mark.xfail(strict=True, reason="goal of <=40 keys/s not met: the procedural animator's "
-                   "raised-cosine ramps need ~2 keys per side with auto-clamped handles (measured ~100/s at 24 fps: ramps of 3-4 frames, bench/blender_keys.py)")
+@pytest.mark.xfail(strict=True, reason="goal of <=40 keys/s at 0.03 not met: speech curves need "
+                   "~145-150 keys/s at 24 fps (network and procedural targets alike; ~17 events/s "
+                   "over 31 channels, ramps of 2-5 frames), see docs/keys.md")
 def test_key_density_goal(scene, addon, speech):
     ob, _ = setup(scene, addon, speech)
     bpy.ops.lipsync.generate()
