@@ -159,3 +159,36 @@ def test_bad_options_are_errors(tmp_path):
         dataset.read_manifest(str(tmp_path))
     with pytest.raises(ValueError, match="unknown split"):
         dataset.read_manifest(str(tmp_path), "nope")
+
+
+def test_score_and_install_only_when_better(tiny, tmp_path):
+    """`visemenet score` scores a model file on corpus splits through the numpy engine; install
+    copies a model only when it beats the installed one on the same corpus's held-out voices."""
+    torch = pytest.importorskip("torch")
+    from visemenet_core import cli, model_io, train, train_cli
+    from visemenet_core.nets import NetConfig, VisemeNet
+    out, _ = tiny
+    feats = np.concatenate([u[0] for u in dataset.iter_split(out, "train")])
+    mean, std = train.norm_stats(feats)
+    cfg = NetConfig(hidden=16, viseme_hidden=8, fc=8, layers=1, viseme_layers=1)
+    paths = []
+    for seed in (0, 1):
+        torch.manual_seed(seed)
+        p = str(tmp_path / f"m{seed}.json")
+        train.save_model(VisemeNet(cfg).eval(), p, np.full(29, 0.5), mean, std, {"name": f"m{seed}"})
+        paths.append(p)
+    res = train_cli.score_model(paths[0], out, ("test_voices",))
+    assert set(res) == {"test_voices"}
+    with pytest.raises(ValueError, match="unknown split 'no_such_split'"):
+        train_cli.score_model(paths[0], out, ("no_such_split",))
+    e = res["test_voices"]
+    assert e["utterances"] == len(dataset.read_manifest(out, "test_voices")) > 0
+    assert 0 <= e["precision"] <= 1 and 0 <= e["recall"] <= 1 and e["frames"] > 0
+    dst = str(tmp_path / "installed" / "visemenet_default.json")
+    os.makedirs(os.path.dirname(dst))
+    assert train_cli.install_if_better(paths[0], out, dst)          # nothing installed yet
+    assert model_io.load(dst).meta["evaluation"]["test_voices"]["utterances"] == e["utterances"]
+    assert not train_cli.install_if_better(paths[0], out, dst)      # not better than itself
+    j = str(tmp_path / "scores.json")
+    assert cli.main(["score", paths[1], "--corpus", out, "--splits", "test_voices", "--json", j]) == 0
+    assert set(json.load(open(j))) == {"test_voices"}

@@ -15,7 +15,7 @@ import os
 import shutil
 import time
 from dataclasses import asdict
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -49,6 +49,15 @@ def add_parser(sub) -> None:
     p.add_argument("--install", action="store_true", help="copy into the package if it beats it")
     p.set_defaults(func=cmd_train)
 
+    p = sub.add_parser("score", help="score a model file on corpus splits (numpy engine, as shipped)")
+    p.add_argument("model", nargs="?", default=None, help="model .json (default: the packaged one)")
+    p.add_argument("--corpus", required=True)
+    p.add_argument("--splits", nargs="+", default=list(EVAL_SPLITS))
+    p.add_argument("--json", dest="json_out", help="write the scores (with per-control rows) here")
+    p.add_argument("--install", action="store_true",
+                   help="copy the model into the package if it beats the packaged one here")
+    p.set_defaults(func=cmd_score)
+
 
 def _holdout(uid: str) -> bool:
     return int(hashlib.md5(uid.encode()).hexdigest(), 16) % 10 == 0
@@ -80,6 +89,53 @@ def evaluate_split(model, utts, thresholds, mean, std) -> Dict:
     return {"precision": s.precision, "recall": s.recall, "curve_difference": s.curve_difference,
             "group_accuracy": s.group_accuracy, "frames": s.frames, "utterances": len(utts),
             "per_control": s.per_control}
+
+
+def score_model(model_json: Optional[str], corpus: str, splits=EVAL_SPLITS) -> Dict:
+    """Paper measures of a model file on corpus splits, through what ships: the numpy engine
+    (chunked) and the current post-processing. Both models of an --install comparison are scored
+    this way, on the same corpus."""
+    from . import evaluate, model_io, postprocess
+    from .corpus.dataset import iter_split
+    from .engine import Engine
+    eng = Engine(model_io.load(model_json))
+    res = {}
+    for split in splits:
+        total, n = evaluate.Counts(), 0
+        try:
+            for feats, groups, rig, act, lmk, uid in iter_split(corpus, split):
+                out = eng.run(feats, outputs=("z", "a", "v", "j"))
+                dense = postprocess.to_dense(out, eng.model.thresholds)
+                total.add(evaluate.counts(dense, rig.astype(np.float32), true_active=act,
+                                          pred_groups=out["z"].argmax(1), true_groups=groups))
+                n += 1
+        except (KeyError, FileNotFoundError):
+            continue
+        if n:
+            sc = evaluate.scores(total)
+            res[split] = {"precision": sc.precision, "recall": sc.recall,
+                          "curve_difference": sc.curve_difference,
+                          "group_accuracy": sc.group_accuracy, "frames": sc.frames,
+                          "utterances": n, "per_control": sc.per_control}
+    return res
+
+
+def cmd_score(args) -> int:
+    res = score_model(args.model, args.corpus, args.splits)
+    if not res:
+        raise ValueError(f"{args.corpus}: none of the splits {', '.join(args.splits)} found")
+    for k, v in res.items():
+        print(f"{k}: precision {v['precision']:.3f} recall {v['recall']:.3f} "
+              f"curve diff {v['curve_difference']:.3f} group acc {v['group_accuracy']:.3f} "
+              f"({v['utterances']} utterances)")
+    if args.json_out:
+        with open(args.json_out, "w") as f:
+            json.dump(res, f, indent=1, default=float)
+    if args.install:
+        if not args.model:
+            raise ValueError("--install needs the model file to install")
+        install_if_better(args.model, args.corpus)
+    return 0
 
 
 def cmd_train(args) -> int:
@@ -154,26 +210,39 @@ def cmd_train(args) -> int:
         print(f"{k}: precision {v['precision']:.3f} recall {v['recall']:.3f} "
               f"curve diff {v['curve_difference']:.3f} group acc {v['group_accuracy']}")
     if args.install:
-        install_if_better(out_json)
+        install_if_better(out_json, args.corpus)
     return 0
 
 
-def _score(meta: Dict) -> tuple:
-    e = meta.get("evaluation", {}).get("test_voices") or meta.get("evaluation", {}).get("holdout", {})
+def _score(e: Dict) -> tuple:
+    """Ranking of one split's scores: F1 of the activations (3 decimals), then curve difference."""
     p, r = e.get("precision", 0) or 0, e.get("recall", 0) or 0
     f1 = 2 * p * r / (p + r) if p + r > 0 else 0
     return (round(f1, 3), -(e.get("curve_difference") or 1))
 
 
-def install_if_better(model_json: str) -> bool:
+def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None) -> bool:
+    """Copy the model into the package (or to `dst`) when it beats the model there on the held-out
+    voices of `corpus`, both scored now by score_model (same data, engine and post-processing)."""
     from . import model_io
     new = json.load(open(model_json))
-    dst = model_io.default_path()
+    dst = dst or model_io.default_path()
+    new_sc = score_model(model_json, corpus, ("test_voices",)).get("test_voices")
+    if not new_sc:
+        print(f"not installed: {corpus} has no test_voices split to compare on")
+        return False
     if os.path.exists(dst):
-        old = json.load(open(dst))
-        if _score(new) <= _score(old):
-            print(f"not installed: {_score(new)} does not beat the packaged model's {_score(old)}")
+        old_sc = score_model(dst, corpus, ("test_voices",))["test_voices"]
+        if _score(new_sc) <= _score(old_sc):
+            print(f"not installed: {_score(new_sc)} does not beat the packaged model's "
+                  f"{_score(old_sc)} on {corpus} test_voices")
             return False
+        print(f"{model_json} {_score(new_sc)} beats the packaged model's {_score(old_sc)}")
+    # the recorded held-out-voices score is the one just measured (engine + post-processing as
+    # shipped), so the next comparison starts from it
+    new.setdefault("evaluation", {})["test_voices"] = {k: v for k, v in new_sc.items()
+                                                       if k != "per_control"}
+    new["evaluation"]["test_voices"]["corpus"] = os.path.basename(os.path.normpath(corpus))
     src_npz = os.path.splitext(model_json)[0] + ".npz"
     dst_npz = os.path.splitext(dst)[0] + ".npz"
     shutil.copy(src_npz, dst_npz)
