@@ -53,32 +53,51 @@ def median_time(fn, repeats: int = 5):
     return float(np.median(ts))
 
 
+PIPELINE_VARIANTS = (("numpy", None), ("numpy", 24), ("torch", 24))   # (engine, key grid fps)
+
+
 def bench_pipeline(seconds_list, repeats):
-    """Whole pipeline and per stage, numpy engine, 2 threads (BLAS default)."""
+    """Whole pipeline and per stage (features, network, post-processing, key reduction), for the
+    numpy engine (what Blender runs) and the torch bf16 backend, keys on the 100 fps dense samples
+    (the CLI's JSON) or on 24 fps scene frames (what the add-on writes). BLAS/torch threads:
+    their defaults (2)."""
     from visemenet_core import features, keyreduce, pipeline, postprocess
-    from visemenet_core.animation import Animation
-    eng = pipeline.get_engine()
+    from visemenet_core.schema import CHANNELS
     rows = []
     for sec in seconds_list:
         x = speech_clip(sec)
         reps = repeats if sec <= 60 else 1
-        feats = features.compute(x)
-        out = eng.run(feats)
-        dense = postprocess.to_dense(out, eng.model.thresholds)
-        st = {
-            "features": median_time(lambda: features.compute(x), reps),
-            "network": median_time(lambda: eng.run(feats), reps),
-            "postprocess": median_time(lambda: postprocess.to_dense(out, eng.model.thresholds), reps),
-            "keyreduce": median_time(lambda: Animation(dense).with_keys(0.03), reps),
-        }
-        total = median_time(lambda: pipeline.animate(x, 16000), reps)
-        anim = pipeline.animate(x, 16000)
-        n_keys = sum(len(k) for k in anim.keys.values())
-        rows.append({"seconds": sec, "total_s": total, "x_realtime": sec / total, "stages_s": st,
-                     "keys_per_second": n_keys / sec})
-        print(f"pipeline {sec:>6.0f} s audio: {total:.3f} s = {sec / total:.0f}x real time; "
-              + ", ".join(f"{k} {v * 1000:.0f} ms" for k, v in st.items()) + f"; {n_keys / sec:.1f} keys/s",
-              flush=True)
+        for engine, grid in PIPELINE_VARIANTS:
+            try:
+                eng = pipeline.get_engine(engine=engine)
+            except ValueError:
+                continue                        # torch not installed
+            feats = features.compute(x)
+            out = eng.run(feats, outputs=("z", "a", "v", "j"))
+            dense = postprocess.to_dense(out, eng.model.thresholds)
+
+            def keys():
+                return keyreduce.reduce_animation(dense, CHANNELS, 100, 0.03, scene_fps=grid)
+
+            def whole():
+                o = eng.run(features.compute(x), outputs=("z", "a", "v", "j"))
+                d = postprocess.to_dense(o, eng.model.thresholds)
+                return keyreduce.reduce_animation(d, CHANNELS, 100, 0.03, scene_fps=grid)
+            st = {
+                "features": median_time(lambda: features.compute(x), reps),
+                "network": median_time(lambda: eng.run(feats, outputs=("z", "a", "v", "j")), reps),
+                "postprocess": median_time(lambda: postprocess.to_dense(out, eng.model.thresholds), reps),
+                "keyreduce": median_time(keys, reps),
+            }
+            total = median_time(whole, reps)
+            n_keys = keyreduce.key_count(keys())
+            rows.append({"seconds": sec, "engine": engine, "key_grid_fps": grid or 100,
+                         "total_s": total, "x_realtime": sec / total, "stages_s": st,
+                         "keys_per_second": n_keys / sec})
+            print(f"pipeline {sec:>6.0f} s audio, {engine}, keys at {grid or 100} fps: {total:.3f} s = "
+                  f"{sec / total:.0f}x real time; "
+                  + ", ".join(f"{k} {v * 1000:.0f} ms" for k, v in st.items())
+                  + f"; {n_keys / sec:.1f} keys/s", flush=True)
     return rows
 
 
@@ -190,11 +209,15 @@ def write_report(res):
     L = [f"# Benchmarks\n", f"Machine: {res['machine']}. Command: `.venv/bin/python bench/run.py`.\n"]
     if res.get("pipeline"):
         L += ["## Whole pipeline (load excluded: features + network + post-processing + key reduction)\n",
-              "| audio | total | x real time | features | network | post | keys | keys/s |",
-              "|---|---|---|---|---|---|---|---|"]
+              "numpy: the fp32 engine Blender runs; torch: the optional bf16 backend "
+              "(`visemenet infer --engine torch`). Keys on the 100 fps dense samples (the CLI's "
+              "JSON) or on 24 fps frames (what the add-on writes).\n",
+              "| audio | engine | key grid | total | x real time | features | network | post | keys | keys/s |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
         for r in res["pipeline"]:
             s = r["stages_s"]
-            L.append(f"| {r['seconds']:.0f} s | {r['total_s']:.3f} s | {r['x_realtime']:.0f}x | "
+            L.append(f"| {r['seconds']:.0f} s | {r.get('engine', 'numpy')} | {r.get('key_grid_fps', 100)} fps | "
+                     f"{r['total_s']:.3f} s | {r['x_realtime']:.0f}x | "
                      f"{s['features'] * 1000:.0f} ms | {s['network'] * 1000:.0f} ms | "
                      f"{s['postprocess'] * 1000:.0f} ms | {s['keyreduce'] * 1000:.0f} ms | "
                      f"{r['keys_per_second']:.1f} |")

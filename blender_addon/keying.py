@@ -381,16 +381,18 @@ def compute(job: Job, progress: Optional[Callable[[float], None]] = None,
         res.values = vals
         series = [("KEY", f'key_blocks["{job.match.name_map[t.controls[j].target]}"].value',
                    GROUPS[_category(t.controls[j])], vals[:, j]) for j in cols]
-    for i, (kind, path, group, v) in enumerate(series):
-        if cancel and cancel():
-            raise InterruptedError("cancelled")
-        keys = keyreduce.reduce_curve(v, schema.DENSE_FPS, s.tolerance, scene_fps=job.fps,
-                                      fps_base=job.fps_base, frame_start=key_start,
-                                      constant=t.constant)
+    if cancel and cancel():
+        raise InterruptedError("cancelled")
+    # all curves reduced together (one numpy pass per step for every control)
+    all_keys = keyreduce.reduce_curves(np.stack([v for *_, v in series], 1) if series else
+                                       np.zeros((len(dense), 0)), schema.DENSE_FPS, s.tolerance,
+                                       scene_fps=job.fps, fps_base=job.fps_base,
+                                       frame_start=key_start, constant=t.constant)
+    for (kind, path, group, v), keys in zip(series, all_keys):
         frames = keyreduce.to_scene_frames(keys[:, 0], job.fps, job.fps_base, key_start)
         res.curves.append((kind, path, group, np.round(frames, 4), keys[:, 1], interp))
-        if progress:
-            progress(0.9 + 0.1 * (i + 1) / len(series))
+    if progress:
+        progress(1.0)
     return res
 
 

@@ -19,7 +19,7 @@ The max deviation is measured on the candidate grid (the frames Blender shows).
 """
 from __future__ import annotations
 
-from typing import Dict, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -30,12 +30,24 @@ DEFAULT_TOLERANCE = 0.03
 
 
 # --- Blender F-Curve Bezier (AUTO_CLAMPED) in numpy ---------------------------------------------
-def auto_clamped_handles(t: np.ndarray, v: np.ndarray):
+def _end_masks(n: int, first=None, last=None):
+    if first is None:
+        first = np.zeros(n, bool)
+        first[:1] = True
+    if last is None:
+        last = np.zeros(n, bool)
+        last[-1:] = True
+    return first, last
+
+
+def auto_clamped_handles(t: np.ndarray, v: np.ndarray, first=None, last=None):
     """Handles Blender computes for AUTO_CLAMPED keys of an F-Curve (auto smoothing 'NONE').
 
     Returns (left_t, left_v, right_t, right_v). First/last keys get flat handles (constant
     extrapolation); interior extrema get flat handles; others get the average of the adjacent
     slopes, clamped so a handle never passes the neighbouring key's value.
+    first/last: boolean masks of the keys that begin/end a curve, for several curves laid end to
+    end (default: one curve, keys 0 and n-1).
     """
     t = np.asarray(t, np.float64)
     v = np.asarray(v, np.float64)
@@ -44,23 +56,24 @@ def auto_clamped_handles(t: np.ndarray, v: np.ndarray):
     lv, rv = v.copy(), v.copy()
     if n < 2:
         return lt, lv, rt, rv
+    first, last = _end_masks(n, first, last)
     dt = np.diff(t)
-    la = np.empty(n)
-    lb = np.empty(n)
+    la = np.ones(n)
+    lb = np.ones(n)
     la[1:] = dt
     lb[:-1] = dt
-    la[0] = lb[0]          # end keys mirror their one neighbour
-    lb[-1] = la[-1]
+    la = np.where(first, lb, la)          # end keys mirror their one neighbour
+    lb = np.where(last, la, lb)
     la = np.where(la == 0, 1.0, la)
     lb = np.where(lb == 0, 1.0, lb)
     # slope of the tangent: mean of the two adjacent slopes (tvec / 2 in Blender's terms)
-    sa = np.empty(n)
-    sb = np.empty(n)
     dv = np.diff(v)
+    sa = np.zeros(n)
+    sb = np.zeros(n)
     sa[1:] = dv / la[1:]
     sb[:-1] = dv / lb[:-1]
-    sa[0] = sb[0]
-    sb[-1] = sa[-1]
+    sa = np.where(first, sb, sa)
+    sb = np.where(last, sa, sb)
     slope = 0.5 * (sa + sb)
     la_c = np.minimum(la, 5.0 * lb)       # handle lengths limited to 5x the other side
     lb_c = np.minimum(lb, 5.0 * la)
@@ -71,18 +84,14 @@ def auto_clamped_handles(t: np.ndarray, v: np.ndarray):
     lv = v - slope * hl
     rv = v + slope * hr
     # clamping of interior keys
-    y1 = np.empty(n)
-    y2 = np.empty(n)
-    y1[1:] = v[:-1] - v[1:]        # prev - this
-    y2[:-1] = v[1:] - v[:-1]       # next - this
-    inner = np.zeros(n, bool)
-    inner[1:-1] = True
+    prev_v = np.r_[v[:1], v[:-1]]
+    next_v = np.r_[v[1:], v[-1:]]
+    prev_v = np.where(first, v, prev_v)
+    next_v = np.where(last, v, next_v)
+    y1 = prev_v - v
+    y2 = next_v - v
+    inner = ~first & ~last
     extremum = inner & (((y1 <= 0) & (y2 <= 0)) | ((y1 >= 0) & (y2 >= 0)))
-    prev_v = np.empty(n)
-    next_v = np.empty(n)
-    prev_v[1:] = v[:-1]
-    next_v[:-1] = v[1:]
-    prev_v[0], next_v[-1] = v[0], v[-1]
     rising = y1 <= 0               # prev below (or equal): the curve rises through this key
     left_over = inner & ~extremum & np.where(rising, prev_v > lv, prev_v < lv)
     right_over = inner & ~extremum & np.where(rising, next_v < rv, next_v > rv)
@@ -96,8 +105,9 @@ def auto_clamped_handles(t: np.ndarray, v: np.ndarray):
     rv = np.where(fix_r, v + ((v - lv) / np.where(h1x == 0, 1, h1x)) * h2x, rv)
     lv = np.where(fix_l, v + ((v - rv) / np.where(h2x == 0, 1, h2x)) * h1x, lv)
     # end keys: flat (constant extrapolation)
-    for i in (0, n - 1):
-        lv[i] = rv[i] = v[i]
+    ends = first | last
+    lv = np.where(ends, v, lv)
+    rv = np.where(ends, v, rv)
     return lt, lv, rt, rv
 
 
@@ -115,34 +125,79 @@ def evaluate(keys: np.ndarray, times: np.ndarray, interpolation: str = "BEZIER")
     kt, kv = keys[:, 0], keys[:, 1]
     if n == 1:
         return np.full_like(times, kv[0])
-    seg = np.clip(np.searchsorted(kt, times, side="right") - 1, 0, n - 2)
     if interpolation == "CONSTANT":
         out = kv[np.clip(np.searchsorted(kt, times, side="right") - 1, 0, n - 1)]
         return np.where(times < kt[0], kv[0], out)
-    v0 = kv[seg]
     if interpolation == "LINEAR":
-        t0, t1, v1 = kt[seg], kt[seg + 1], kv[seg + 1]
+        seg = np.clip(np.searchsorted(kt, times, side="right") - 1, 0, n - 2)
+        t0, t1, v0, v1 = kt[seg], kt[seg + 1], kv[seg], kv[seg + 1]
         u = np.clip((times - t0) / np.where(t1 > t0, t1 - t0, 1), 0, 1)
         out = v0 + (v1 - v0) * u
-    else:
-        lt, lv, rt, rv = auto_clamped_handles(kt, kv)
-        # control points of the segment's cubic; x(s) is monotonic (handles < 1/2.56 of the gap)
-        # segments whose four control values are equal are flat (a rest between two shapes):
-        # their value needs no solve
-        seg_flat = (kv[:-1] == kv[1:]) & (rv[:-1] == kv[:-1]) & (lv[1:] == kv[1:])
-        out = v0.copy()
-        w = np.flatnonzero(~seg_flat[seg])
-        if len(w):
-            # per segment: power-basis coefficients of x(s) and y(s), and the table row of its
-            # handle fractions; per sample only gathers and Horner steps
-            cx = _power_basis(kt[:-1], rt[:-1], lt[1:], kt[1:])
-            cy = _power_basis(kv[:-1], rv[:-1], lv[1:], kv[1:])
-            sw = seg[w]
-            s = _solve_x(cx[:, sw], _table_row(kt, rt, lt)[sw], times[w])
-            c3, c2, c1, c0 = cy[:, sw]
-            out[w] = ((c3 * s + c2) * s + c1) * s + c0
+        out = np.where(times <= kt[0], kv[0], out)
+        return np.where(times >= kt[-1], kv[-1], out)
+    return _evaluate_bezier(kt, kv, times)
+
+
+def _evaluate_bezier(kt, kv, times, key_curve=None, time_curve=None, ref=None,
+                     tol: float = 0.0) -> np.ndarray:
+    """Auto-clamped Bezier through keys (kt, kv) at `times`. Several curves may be laid end to end
+    on one time axis (each in its own time range): key_curve/time_curve give the curve of every
+    key/time; a time outside its curve's keys holds that curve's first/last value.
+
+    With `ref` (the wanted values at `times`) it returns |curve - ref| instead, and a segment whose
+    error is provably at most tol/2 (its control values and its ref values lie in a band that
+    narrow; a Bezier stays inside its control values) gets that bound instead of a solve: the
+    reducer only compares errors with tol and picks the worst sample of segments above it."""
+    n = len(kt)
+    first = last = None
+    if key_curve is not None:
+        first = np.r_[True, key_curve[1:] != key_curve[:-1]]
+        last = np.r_[key_curve[1:] != key_curve[:-1], True]
+    first, last = _end_masks(n, first, last)
+    seg = np.clip(np.searchsorted(kt, times, side="right") - 1, 0, n - 2)
+    lt, lv, rt, rv = auto_clamped_handles(kt, kv, first, last)
+    out = kv[seg].copy()
+    # segments whose four control values are equal are flat (a rest between two shapes): their
+    # value needs no solve; a segment from one curve's last key to the next curve's first is no
+    # segment at all
+    seg_flat = ((kv[:-1] == kv[1:]) & (rv[:-1] == kv[:-1]) & (lv[1:] == kv[1:])) | last[:-1]
+    skip = seg_flat[seg]
+    bound = None
+    if ref is not None and len(times):
+        ylo = np.minimum(np.minimum(kv[:-1], kv[1:]), np.minimum(rv[:-1], lv[1:]))
+        yhi = np.maximum(np.maximum(kv[:-1], kv[1:]), np.maximum(rv[:-1], lv[1:]))
+        starts = np.r_[0, np.flatnonzero(np.diff(seg)) + 1]
+        useg = seg[starts]
+        rlo = np.minimum.reduceat(ref, starts)
+        rhi = np.maximum.reduceat(ref, starts)
+        b = np.maximum(yhi[useg] - rlo, rhi - ylo[useg])
+        quiet = (b <= 0.5 * tol) & ~last[:-1][useg]
+        bound = np.repeat(np.where(quiet, b, np.nan), np.diff(np.r_[starts, len(times)]))
+        skip = skip | ~np.isnan(bound)
+    w = np.flatnonzero(~skip)
+    if len(w):
+        # per segment: power-basis coefficients of x(s) and y(s), and the table row of its
+        # handle fractions; per sample only gathers and Horner steps
+        cx = _power_basis(kt[:-1], rt[:-1], lt[1:], kt[1:])
+        cy = _power_basis(kv[:-1], rv[:-1], lv[1:], kv[1:])
+        sw = seg[w]
+        xq = np.clip(times[w], kt[sw], kt[sw + 1])
+        s = _solve_x(cx[:, sw], _table_row(kt, rt, lt)[sw], xq)
+        c3, c2, c1, c0 = cy[:, sw]
+        out[w] = ((c3 * s + c2) * s + c1) * s + c0
+    if key_curve is not None:
+        # between two curves: the time's own curve holds (its last value, or its next curve's first)
+        cross = np.flatnonzero(last[:-1][seg])
+        nxt = time_curve[cross] != key_curve[seg[cross]]
+        out[cross] = np.where(nxt, kv[seg[cross] + 1], kv[seg[cross]])
     out = np.where(times <= kt[0], kv[0], out)
-    return np.where(times >= kt[-1], kv[-1], out)
+    out = np.where(times >= kt[-1], kv[-1], out)
+    if ref is None:
+        return out
+    err = np.abs(out - ref)
+    q = ~np.isnan(bound) & (times > kt[0]) & (times < kt[-1])
+    err[q] = bound[q]
+    return err
 
 
 _HMAX = 1.0 / HANDLE_DIV     # the longest handle, as a fraction of its segment
@@ -233,6 +288,25 @@ def scene_grid(duration_s: float, fps: float, fps_base: float = 1.0, frame_start
 
 
 # --- reduction ------------------------------------------------------------------------------------
+def _plateau_end(v: np.ndarray, p: int, band: float, step: int) -> int:
+    """The last index from p in direction step (-1/+1) whose run of samples stays within band of
+    v[p] (windows growing x4, so a long rest costs a few numpy calls)."""
+    n, w = len(v), 16
+    while True:
+        if step < 0:
+            lo = max(0, p - w)
+            seg = v[lo:p][::-1]
+        else:
+            hi = min(n, p + 1 + w)
+            seg = v[p + 1:hi]
+        out = np.flatnonzero(np.abs(seg - v[p]) > band)
+        if len(out):
+            return int(p + step * out[0])
+        if (step < 0 and lo == 0) or (step > 0 and hi == n):
+            return 0 if step < 0 else n - 1
+        w *= 4
+
+
 def _feature_indices(v: np.ndarray, tol: float) -> np.ndarray:
     """Every apex and dip whose prominence is at least `tol`, as the two ends of its plateau
     (samples within tol/4 of the extreme): for a dip at rest these ends are the release of the
@@ -271,13 +345,7 @@ def _feature_indices(v: np.ndarray, tol: float) -> np.ndarray:
         pivots.append(piv_i)
     band = 0.25 * tol
     for p in pivots:
-        a = p
-        while a > 0 and abs(v[a - 1] - v[p]) <= band:
-            a -= 1
-        b = p
-        while b < n - 1 and abs(v[b + 1] - v[p]) <= band:
-            b += 1
-        feats.update((int(a), int(b)))
+        feats.update((_plateau_end(v, p, band, -1), _plateau_end(v, p, band, 1)))
     f = sorted(feats)
     # a curve that starts (ends) flat needs no key at its first (last) sample: the onset (release)
     # key holds the value outwards, and a key one frame away would shorten its Bezier handles
@@ -290,44 +358,85 @@ def _feature_indices(v: np.ndarray, tol: float) -> np.ndarray:
     return np.array(f, np.int64)
 
 
-def _errors(gt: np.ndarray, gv: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    keys = np.stack([gt[idx], gv[idx]], 1)
-    return np.abs(evaluate(keys, gt) - gv)
+def _reduce_grids(gt: np.ndarray, gv: np.ndarray, tol: float) -> List[np.ndarray]:
+    """Key indices into the grid gt for each column of gv (n, C), all columns reduced together.
+
+    The curves are laid end to end on one time axis (each shifted past the previous one) and
+    evaluated as one array with breaks between them, so every step of the reduction is one numpy
+    evaluation for all channels instead of one per channel (31 channels: ~5x faster)."""
+    n, C = gv.shape
+    out: List[Optional[np.ndarray]] = [None] * C
+    joint = []
+    for j in range(C):
+        v = gv[:, j]
+        if n == 0:
+            out[j] = np.zeros(0, np.int64)
+        elif float(np.ptp(v)) <= 1e-7:
+            out[j] = np.array([0], np.int64)                 # a flat curve: one key holds it
+        elif n <= 2:
+            out[j] = np.arange(n)
+        elif v.max() <= tol and v.min() >= 0:
+            out[j] = np.array([int(np.argmin(v))], np.int64)  # never leaves rest by more than tol
+        else:
+            joint.append(j)
+    if not joint:
+        return out
+    m = len(joint)
+    shift = 2.0 * (gt[-1] - gt[0]) + 1.0
+    T = (gt[None, :] + shift * np.arange(m)[:, None]).ravel()
+    V = np.ascontiguousarray(gv[:, joint].T).ravel()
+    curve = np.repeat(np.arange(m), n)
+    feats = np.concatenate([_feature_indices(V[k * n:(k + 1) * n], tol) + k * n for k in range(m)])
+
+    def err_of(idx: np.ndarray, at: Optional[np.ndarray] = None) -> np.ndarray:
+        """|curve through keys idx - V|, at all samples or at the samples `at`."""
+        if at is None:
+            return _evaluate_bezier(T[idx], V[idx], T, curve[idx], curve, V, tol)
+        return _evaluate_bezier(T[idx], V[idx], T[at], curve[idx], curve[at], V[at], tol)
+    keys = _refine(err_of, feats, tol, len(V))
+    keys = _prune(err_of, keys, feats, tol)
+    cut = np.searchsorted(keys, np.arange(m + 1) * n)
+    for k, j in enumerate(joint):
+        out[j] = keys[cut[k]:cut[k + 1]] - k * n
+    return out
 
 
-def _reduce_grid(gt: np.ndarray, gv: np.ndarray, tol: float) -> np.ndarray:
-    n = len(gv)
-    if n == 0:
-        return np.zeros(0, np.int64)
-    if float(np.ptp(gv)) <= 1e-7:
-        return np.array([0], np.int64)          # a flat curve: one key holds it
-    if n <= 2:
-        return np.arange(n)
-    if gv.max() <= tol and gv.min() >= 0:
-        return np.array([int(np.argmin(gv))], np.int64)  # never leaves rest by more than tol
-    feats = _feature_indices(gv, tol)
-    keyset = feats.copy()
+def _refine(err_of, keyset: np.ndarray, tol: float, n: int) -> np.ndarray:
+    """Greedy: in every key interval whose max deviation exceeds tol, add a key at the worst sample.
+    A new key changes the curve only between its second neighbours, so after the first pass only
+    those samples are evaluated again."""
+    err = err_of(keyset)
     for _ in range(n):
-        err = _errors(gt, gv, keyset)
-        starts = keyset[:-1]
-        seg_max = np.maximum.reduceat(err, starts) if len(starts) else np.zeros(0)
+        seg_max = np.maximum.reduceat(err, keyset[:-1]) if len(keyset) > 1 else np.zeros(0)
         bad = np.flatnonzero(seg_max > tol)
         if len(bad) == 0:
             break
-        new = []
-        for b in bad:
-            a, c = keyset[b], keyset[b + 1]
-            j = a + int(np.argmax(err[a:c + 1]))      # the worst sample
-            if a < j < c:
-                new.append(j)
-        if not new:
+        # the worst sample of every bad interval (its first maximum), found for all at once
+        lo_b, hi_b = keyset[bad], keyset[bad + 1]
+        mark = np.zeros(n + 1, np.int32)
+        np.add.at(mark, lo_b, 1)
+        np.add.at(mark, hi_b, -1)
+        inside = np.flatnonzero(np.cumsum(mark[:-1]) > 0)
+        owner = np.searchsorted(keyset, inside, side="right") - 1
+        top = inside[err[inside] == seg_max[owner]]
+        _, first_top = np.unique(np.searchsorted(keyset, top, side="right") - 1, return_index=True)
+        new = top[first_top]
+        new = new[~np.isin(new, keyset)]
+        if len(new) == 0:
             break
         keyset = np.union1d(keyset, new)
-    # prune keys that turned out redundant (never a feature key)
-    return _prune(gt, gv, keyset, feats, tol)
+        pos = np.searchsorted(keyset, new)
+        lo = keyset[np.maximum(pos - 2, 0)]
+        hi = keyset[np.minimum(pos + 2, len(keyset) - 1)]
+        mark = np.zeros(n + 1, np.int32)
+        np.add.at(mark, lo, 1)
+        np.add.at(mark, hi + 1, -1)
+        at = np.flatnonzero(np.cumsum(mark[:-1]) > 0)
+        err[at] = err_of(keyset, at)
+    return keyset
 
 
-def _prune(gt, gv, keys, protected, tol, passes: int = 2):
+def _prune(err_of, keys, protected, tol, passes: int = 2):
     """Drop keys whose removal keeps the curve within tol. Removing key i changes the handles of
     i-1 and i+1, so the error can change only between keys i-2 and i+2: candidates 4 keys apart
     are independent and are tried together with one evaluation of the whole curve."""
@@ -342,7 +451,7 @@ def _prune(gt, gv, keys, protected, tol, passes: int = 2):
             if len(cand) == 0:
                 continue
             trial = np.delete(keys, cand)
-            err = np.abs(evaluate(np.stack([gt[trial], gv[trial]], 1), gt) - gv)
+            err = err_of(trial)
             lo = keys[np.maximum(cand - 2, 0)]
             hi = keys[np.minimum(cand + 2, n - 1)]
             bounds = np.stack([lo, hi], 1).ravel()          # non-decreasing: spans only touch
@@ -377,30 +486,57 @@ def _on_grid(v: np.ndarray, fps_in: float, gt: np.ndarray, hold: bool) -> np.nda
     return np.interp(gt, np.arange(len(v)) / float(fps_in), v)
 
 
-def reduce_curve(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_TOLERANCE, *,
-                 scene_fps: Optional[float] = None, fps_base: float = 1.0, frame_start: float = 0.0,
-                 constant: bool = False) -> np.ndarray:
-    """One dense curve (sampled at fps_in, sample i at i / fps_in seconds) -> (n, 2) keys of
-    (time_seconds, value) whose auto-clamped Bezier (or hold, with constant=True) stays within
-    `tolerance` of the curve on the candidate grid.
+def _grid(n: int, fps_in: float, scene_fps: Optional[float], fps_base: float, frame_start: float):
+    """Candidate key times (seconds): the dense samples, or the scene's whole frames."""
+    if not scene_fps:
+        return np.arange(n) / float(fps_in)
+    gt = scene_grid((n - 1) / float(fps_in), scene_fps, fps_base, frame_start)
+    return gt if len(gt) else np.array([0.0])
+
+
+def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_TOLERANCE, *,
+                  scene_fps: Optional[float] = None, fps_base: float = 1.0,
+                  frame_start: float = 0.0, constant=False) -> List[np.ndarray]:
+    """Dense curves (T, C) sampled at fps_in (sample i at i / fps_in seconds) -> one (n, 2) key
+    array of (time_seconds, value) per column, whose auto-clamped Bezier (or hold, for columns
+    with constant=True; a bool or one per column) stays within `tolerance` of the curve on the
+    candidate grid.
 
     scene_fps/fps_base/frame_start: put keys on whole scene frames of a sound strip starting at
     `frame_start`; without scene_fps keys are on dense samples.
     """
+    d = np.asarray(values, np.float64)
+    if d.ndim == 1:
+        d = d[:, None]
+    T, C = d.shape
+    const = np.broadcast_to(np.asarray(constant, bool), (C,))
+    if T == 0:
+        return [np.zeros((0, 2)) for _ in range(C)]
+    gt = _grid(T, fps_in, scene_fps, fps_base, frame_start)
+    idx: List[Optional[np.ndarray]] = [None] * C
+    smooth = [j for j in range(C) if not const[j]]
+    if smooth:
+        gv = np.stack([_on_grid(d[:, j], fps_in, gt, False) for j in smooth], 1)
+        for j, k in zip(smooth, _reduce_grids(gt, gv, tolerance)):
+            idx[j] = k
+    out = []
+    for j in range(C):
+        gv_j = _on_grid(d[:, j], fps_in, gt, bool(const[j]))
+        if const[j]:
+            idx[j] = _reduce_constant(gv_j, tolerance)
+        out.append(np.stack([gt[idx[j]], gv_j[idx[j]]], 1))
+    return out
+
+
+def reduce_curve(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_TOLERANCE, *,
+                 scene_fps: Optional[float] = None, fps_base: float = 1.0, frame_start: float = 0.0,
+                 constant: bool = False) -> np.ndarray:
+    """One dense curve -> (n, 2) keys (time_seconds, value); see reduce_curves."""
     v = np.asarray(values, np.float64).ravel()
     if v.size == 0:
         return np.zeros((0, 2))
-    dur = (len(v) - 1) / float(fps_in)
-    t_dense = np.arange(len(v)) / float(fps_in)
-    if scene_fps:
-        gt = scene_grid(dur, scene_fps, fps_base, frame_start)
-        if len(gt) == 0:
-            gt = np.array([0.0])
-        gv = _on_grid(v, fps_in, gt, constant)
-    else:
-        gt, gv = t_dense, v
-    idx = _reduce_constant(gv, tolerance) if constant else _reduce_grid(gt, gv, tolerance)
-    return np.stack([gt[idx], gv[idx]], 1)
+    return reduce_curves(v[:, None], fps_in, tolerance, scene_fps=scene_fps, fps_base=fps_base,
+                         frame_start=frame_start, constant=constant)[0]
 
 
 def reduce_animation(dense, channels: Sequence[str], fps: float = DENSE_FPS,
@@ -414,9 +550,9 @@ def reduce_animation(dense, channels: Sequence[str], fps: float = DENSE_FPS,
     if dense.ndim != 2 or dense.shape[1] != len(channels):
         raise ValueError(f"dense must be (frames, {len(channels)}), got {dense.shape}")
     const = set(constant)
-    return {c: reduce_curve(dense[:, j], fps, tolerance, scene_fps=scene_fps, fps_base=fps_base,
-                            frame_start=frame_start, constant=c in const)
-            for j, c in enumerate(channels)}
+    keys = reduce_curves(dense, fps, tolerance, scene_fps=scene_fps, fps_base=fps_base,
+                         frame_start=frame_start, constant=[c in const for c in channels])
+    return dict(zip(channels, keys))
 
 
 def max_deviation(keys: np.ndarray, values, fps_in: float = DENSE_FPS, *,
