@@ -288,23 +288,28 @@ def scene_grid(duration_s: float, fps: float, fps_base: float = 1.0, frame_start
 
 
 # --- reduction ------------------------------------------------------------------------------------
-def _plateau_end(v: np.ndarray, p: int, band: float, step: int) -> int:
-    """The last index from p in direction step (-1/+1) whose run of samples stays within band of
-    v[p] (windows growing x4, so a long rest costs a few numpy calls)."""
-    n, w = len(v), 16
-    while True:
-        if step < 0:
-            lo = max(0, p - w)
-            seg = v[lo:p][::-1]
-        else:
-            hi = min(n, p + 1 + w)
-            seg = v[p + 1:hi]
-        out = np.flatnonzero(np.abs(seg - v[p]) > band)
-        if len(out):
-            return int(p + step * out[0])
-        if (step < 0 and lo == 0) or (step > 0 and hi == n):
-            return 0 if step < 0 else n - 1
+def _plateau_ends(v: np.ndarray, pivots: np.ndarray, band: float, step: int) -> np.ndarray:
+    """For each pivot p: the last index from p in direction step (-1/+1) whose run of samples
+    stays within band of v[p]. All pivots at once, in windows growing x4 (a long rest is a few
+    numpy calls, not a Python loop over its samples)."""
+    n = len(v)
+    p = np.asarray(pivots, np.int64)
+    out = np.where(step < 0, 0, n - 1) * np.ones(len(p), np.int64)
+    todo = np.arange(len(p))
+    done_k = 0                                   # offsets 1..done_k already checked
+    w = 16
+    while len(todo):
+        k = np.arange(done_k + 1, done_k + w + 1)
+        idx = p[todo, None] + step * k[None, :]
+        valid = (idx >= 0) & (idx < n)
+        far = valid & (np.abs(v[np.clip(idx, 0, n - 1)] - v[p[todo], None]) > band)
+        hit = far.any(1)
+        first = np.argmax(far, 1)
+        out[todo[hit]] = p[todo[hit]] + step * (k[first[hit]] - 1)
+        todo = todo[~hit & valid[:, -1]]         # rows that left the array keep the array's end
+        done_k += w
         w *= 4
+    return out
 
 
 def _feature_indices(v: np.ndarray, tol: float) -> np.ndarray:
@@ -344,8 +349,9 @@ def _feature_indices(v: np.ndarray, tol: float) -> np.ndarray:
     if direction != 0 and abs(v[-1] - piv_v) >= tol:
         pivots.append(piv_i)
     band = 0.25 * tol
-    for p in pivots:
-        feats.update((_plateau_end(v, p, band, -1), _plateau_end(v, p, band, 1)))
+    if pivots:
+        feats.update(_plateau_ends(v, pivots, band, -1).tolist())
+        feats.update(_plateau_ends(v, pivots, band, 1).tolist())
     f = sorted(feats)
     # a curve that starts (ends) flat needs no key at its first (last) sample: the onset (release)
     # key holds the value outwards, and a key one frame away would shorten its Bezier handles
