@@ -1,9 +1,11 @@
 """Collect evaluation results into docs/results.md and docs/results.json.
 
-Rows: the packaged model (runs/main, or --main RUN) and the ablations (runs/abl_*), each on the
-held-out voices, held-out texts and real-speech dev splits: the paper's Table 1/2 measures
-(activation precision, recall, motion-curve difference) and phoneme-group accuracy.
-    .venv/bin/python scripts/results.py [--main runs/main]
+Rows: the packaged model (--main RUN: its RUN/score.json from `visemenet score`, else the
+training-time RUN/eval.json), the model it replaced (--previous, a `visemenet score` JSON) and the
+ablations (runs/abl_*), each on the held-out voices, held-out texts and real-speech dev splits:
+the paper's Table 1/2 measures (activation precision, recall, motion-curve difference) and
+phoneme-group accuracy.
+    .venv/bin/python scripts/results.py [--main runs/main3] [--previous runs/packaged_on_v2.json]
 """
 import argparse
 import glob
@@ -29,16 +31,21 @@ def _row(name, ev, split):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--main", default=os.path.join(ROOT, "runs", "main"))
+    ap.add_argument("--main", default=os.path.join(ROOT, "runs", "main3"))
+    ap.add_argument("--previous", default=os.path.join(ROOT, "runs", "packaged_on_v2.json"),
+                    help="`visemenet score` JSON of the model the packaged one replaced")
+    ap.add_argument("--previous-label", default="previous packaged model (55 min, corpus/full)")
     args = ap.parse_args()
     res = {}
-    main_eval = os.path.join(args.main, "eval.json")
-    if os.path.exists(main_eval):
-        res["main"] = json.load(open(main_eval))
-        res["main_model"] = json.load(open(os.path.join(args.main, "model.json"))).get("training", {})
-    fb = os.path.join(ROOT, "runs", "main_fb", "eval.json")
-    if os.path.exists(fb):
-        res["main_fb"] = json.load(open(fb))
+    for name in ("score.json", "eval.json"):
+        main_eval = os.path.join(args.main, name)
+        if os.path.exists(main_eval):
+            res["main"] = json.load(open(main_eval))
+            res["main_source"] = name
+            res["main_model"] = json.load(open(os.path.join(args.main, "model.json"))).get("training", {})
+            break
+    if args.previous and os.path.exists(args.previous):
+        res["previous"] = json.load(open(args.previous))
     for d in sorted(glob.glob(os.path.join(ROOT, "runs", "abl_*"))):
         f = os.path.join(d, "eval.json")
         if os.path.exists(f):
@@ -51,14 +58,20 @@ def main():
          "texts) or on pocketsphinx forced alignments (real speech: Debian's asterisk prompts).",
          "Goal on held-out voices: precision >= 90%, recall >= 92%, curve difference <= 8%",
          "(paper, BIWI: 89.5%, 92.2%, 7.8%).", ""]
+    if res.get("main_source") == "score.json":
+        L += ["Packaged-model rows: `visemenet score MODEL --corpus corpus/full_v2` (the numpy engine and",
+              "the post-processing as shipped), the previous packaged model scored the same way.", ""]
     hdr = ["| model | precision % | recall % | curve diff % | group acc % | utterances |",
            "|---|---|---|---|---|---|"]
     for split in SPLITS:
         rows = []
         if "main" in res:
-            rows.append(_row("**packaged model** (55 min)", res["main"], split))
-        if "main_fb" in res:
-            rows.append(_row("same, forget-gate bias 1, 31 min", res["main_fb"], split))
+            t = res.get("main_model", {})
+            label = (f"**packaged model** ({t.get('wall_minutes', '?')} min"
+                     + (", warm start from the previous" if t.get("init") else "") + ")")
+            rows.append(_row(label, res["main"], split))
+        if "previous" in res:
+            rows.append(_row(args.previous_label, res["previous"], split))
         for k, label in ABLATIONS.items():
             if k in res:
                 rows.append(_row(label, res[k], split))
