@@ -202,6 +202,24 @@ def bench_scaling(seconds_list):
     return rows
 
 
+def bench_blender(minutes: float = 5.0):
+    """Key writing and audio -> keys in the bpy module (bench/blender_keys.py, fresh processes)."""
+    lines = []
+    for extra in ([], ["--network"]):
+        try:
+            r = subprocess.run([sys.executable, os.path.join(ROOT, "bench", "blender_keys.py"),
+                                "--minutes", str(minutes)] + extra, capture_output=True, text=True,
+                               timeout=900)
+        except (OSError, subprocess.TimeoutExpired) as ex:
+            lines.append(f"(bench/blender_keys.py {' '.join(extra)} failed: {ex})")
+            continue
+        out = [ln for ln in r.stdout.splitlines() if ln.strip()]
+        lines += out[-4:] if r.returncode == 0 else [f"(failed: {r.stderr.strip()[-300:]})"]
+    for ln in lines:
+        print("blender:", ln, flush=True)
+    return lines
+
+
 def write_report(res):
     os.makedirs(DOCS, exist_ok=True)
     with open(os.path.join(DOCS, "bench.json"), "w") as f:
@@ -240,6 +258,10 @@ def write_report(res):
             L.append(f"| {r['seconds']:.0f} s | {r['time_s']:.2f} s | {r['seconds'] / r['time_s']:.0f}x | "
                      f"{r['peak_rss_mb']:.0f} MB |")
         L.append("\nGoal: a one-hour clip under 1 GB peak memory.\n")
+    if res.get("blender"):
+        L += ["## Blender (bpy module, 5-minute clip, 24 fps, demo face; bench/blender_keys.py)\n",
+              "Goals: audio -> keys at most 3 s; key writing alone at most 0.2 s.\n", "```"]
+        L += res["blender"] + ["```", ""]
     if res.get("baseline"):
         L += ["## Quality: network vs the paper's ASR baseline vs transcript mode\n",
               "| method | precision | recall | curve difference | group accuracy |", "|---|---|---|---|---|"]
@@ -269,6 +291,7 @@ def main():
     res["torch"] = bench_torch(60, reps)
     res["streaming"] = bench_streaming(10 if args.quick else 30)
     res["scaling"] = bench_scaling([10, 60, 600, 3600])
+    res["blender"] = bench_blender(5.0)
     baseline_json = os.path.join(DOCS, "baseline.json")
     if not args.skip_baseline and os.path.isdir(args.corpus):
         from bench.baseline import run_baseline
