@@ -134,7 +134,7 @@ def cmd_score(args) -> int:
     if args.install:
         if not args.model:
             raise ValueError("--install needs the model file to install")
-        install_if_better(args.model, args.corpus)
+        install_if_better(args.model, args.corpus, new_scores=res.get("test_voices"))
     return 0
 
 
@@ -221,13 +221,15 @@ def _score(e: Dict) -> tuple:
     return (round(f1, 3), -(e.get("curve_difference") or 1))
 
 
-def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None) -> bool:
+def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
+                      new_scores: Optional[Dict] = None) -> bool:
     """Copy the model into the package (or to `dst`) when it beats the model there on the held-out
-    voices of `corpus`, both scored now by score_model (same data, engine and post-processing)."""
+    voices of `corpus`, both scored now by score_model (same data, engine and post-processing;
+    new_scores: the new model's test_voices scores when already measured)."""
     from . import model_io
     new = json.load(open(model_json))
     dst = dst or model_io.default_path()
-    new_sc = score_model(model_json, corpus, ("test_voices",)).get("test_voices")
+    new_sc = new_scores or score_model(model_json, corpus, ("test_voices",)).get("test_voices")
     if not new_sc:
         print(f"not installed: {corpus} has no test_voices split to compare on")
         return False
