@@ -103,3 +103,32 @@ def test_evaluator_is_blender_like():
     assert np.allclose(kr.evaluate(keys, keys[:, 0]), keys[:, 1])
     eps = 1e-4
     assert abs(kr.evaluate(keys, [1 - eps])[0] - kr.evaluate(keys, [1 + eps])[0]) < 1e-6
+
+
+def test_curves_laid_end_to_end_evaluate_as_separate_curves():
+    """The joint reducer evaluates all channels as one array with breaks: each curve's values
+    must equal evaluating it alone (handles never see the neighbouring curve)."""
+    rng = np.random.default_rng(4)
+    parts, kt, kv, kc, times, tc = [], [], [], [], [], []
+    for c in range(3):
+        k = np.c_[np.sort(rng.uniform(0, 2, 6)) + 10 * c, rng.uniform(0, 1, 6)]
+        t = np.linspace(-0.5, 2.5, 301) + 10 * c
+        parts.append(kr.evaluate(k, t))
+        kt += list(k[:, 0]); kv += list(k[:, 1]); kc += [c] * 6
+        times += list(t); tc += [c] * len(t)
+    joint = kr._evaluate_bezier(np.array(kt), np.array(kv), np.array(times), np.array(kc), np.array(tc))
+    assert np.abs(joint - np.concatenate(parts)).max() < 1e-12
+
+
+def test_reduce_curves_together_keeps_every_curves_tolerance():
+    d = synthetic_dense(5.0, seed=2)
+    const = np.zeros(d.shape[1], bool)
+    const[3] = True
+    d[:, 3] = (d[:, 3] > 0.5).astype(float)             # a one-hot style column, keyed as holds
+    keys = kr.reduce_curves(d, 100, 0.03, scene_fps=24, constant=const)
+    alone = [kr.reduce_curve(d[:, j], 100, 0.03, scene_fps=24, constant=bool(const[j]))
+             for j in range(d.shape[1])]
+    for j, k in enumerate(keys):
+        interp = "CONSTANT" if const[j] else "BEZIER"
+        assert kr.max_deviation(k, d[:, j], 100, scene_fps=24, interpolation=interp) <= 0.03 + 1e-9
+        assert abs(len(k) - len(alone[j])) <= max(2, 0.1 * len(alone[j]))
