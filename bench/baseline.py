@@ -100,7 +100,7 @@ def run_baseline(corpus: str, max_utts: int = 60) -> Dict[str, Dict]:
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("--corpus", default=os.path.join(ROOT, "corpus", "full"))
+    ap.add_argument("--corpus", default=os.path.join(ROOT, "corpus", "full_v2"))
     ap.add_argument("--max-utts", type=int, default=60)
     args = ap.parse_args()
     res = run_baseline(args.corpus, args.max_utts)

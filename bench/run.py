@@ -276,7 +276,7 @@ def write_report(res):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--corpus", default=os.path.join(ROOT, "corpus", "full"))
+    ap.add_argument("--corpus", default=os.path.join(ROOT, "corpus", "full_v2"))
     ap.add_argument("--skip-baseline", action="store_true")
     ap.add_argument("--memory-child", type=float)
     args = ap.parse_args()
