@@ -388,6 +388,8 @@ def compute(job: Job, progress: Optional[Callable[[float], None]] = None,
                                        np.zeros((len(dense), 0)), schema.DENSE_FPS, s.tolerance,
                                        scene_fps=job.fps, fps_base=job.fps_base,
                                        frame_start=key_start, constant=t.constant)
+    if cancel and cancel():
+        raise InterruptedError("cancelled")
     for (kind, path, group, v), keys in zip(series, all_keys):
         frames = keyreduce.to_scene_frames(keys[:, 0], job.fps, job.fps_base, key_start)
         res.curves.append((kind, path, group, np.round(frames, 4), keys[:, 1], interp))

@@ -86,15 +86,17 @@ class _LSTM:
             self._w0 = np.ascontiguousarray(wih.transpose(1, 0, 2).reshape(wih.shape[1], -1))
         return self._w0
 
-    def run(self, xp0: np.ndarray, tick: Optional[Callable[[int], None]] = None) -> np.ndarray:
-        """xp0 (B, T, S, 4H) layer-0 projections (project0) -> top layer h (S, B, T, H), from zero
-        state. tick(n) is called every TICK time steps with the steps done since the last call.
+    def run(self, layer0: Callable[[int, int], np.ndarray], B: int, T: int,
+            tick: Optional[Callable[[int], None]] = None) -> np.ndarray:
+        """layer0(t0, t1) -> (B, t1 - t0, S, 4H) layer-0 input projections of steps t0..t1-1 (bias
+        included; see project0) -> top layer h (S, B, T, H), from zero state. tick(n) is called
+        every TICK time steps with the steps done since the last call. Projections are made one
+        block of PROJ_BLOCK steps at a time, so a batch of 64 chunks never holds all of them.
 
         Layer by layer: each layer's input projections for all steps are one GEMM; only the
         recurrent product runs per step. (A wavefront over the layers, one batched GEMM per step
         for all layers, was measured slower here: it moves the input projections of layers >= 1
         into the small per-step GEMMs.)"""
-        B, T = xp0.shape[:2]
         h_seq = None
         for li, (wih, whh, b, H) in enumerate(self.layers):
             h = np.zeros((self.S, B, H), np.float32)
@@ -105,7 +107,7 @@ class _LSTM:
                 t1 = min(T, t0 + PROJ_BLOCK)
                 # input projections for a block of steps: one GEMM, memory bounded by the block
                 if li == 0:
-                    xp = xp0[:, t0:t1].transpose(2, 0, 1, 3)        # (S, B, n, 4H), a view
+                    xp = layer0(t0, t1).transpose(2, 0, 1, 3)       # (S, B, n, 4H), a view
                 else:
                     xp = np.matmul(h_seq[:, :, t0:t1].reshape(self.S, B * (t1 - t0), -1), wih)
                     xp = xp.reshape(self.S, B, t1 - t0, 4 * H)
@@ -166,17 +168,29 @@ class Engine:
     def _viseme_in(self, z, q, x):
         return np.concatenate([t for k, t in (("z", z), ("q", q), ("x", x)) if k in self.inputs], -1)
 
-    def _forward(self, p0: np.ndarray, x: np.ndarray, keep, tick=None) -> Dict[str, np.ndarray]:
-        """p0 (B, T, 1, 4H) shared layer-0 projections, x (B, T, 65) normalised features;
-        keep: per row (offset, count) of the frames to return -> outputs (sum of counts, n),
-        rows in order. The shared decoders run on every frame (the viseme stage reads them); the
-        viseme decoders only on the kept frames."""
-        h = self.shared.run(p0, tick)[0]
+    def _forward(self, p_all: np.ndarray, rows: np.ndarray, x: np.ndarray, keep,
+                 tick=None) -> Dict[str, np.ndarray]:
+        """p_all (N, 1, 4H) shared layer-0 projections of the batch's frames; rows (B, T) the row
+        of p_all for each chunk step (-1: padding after a short last chunk); x (B, T, 65)
+        normalised features; keep: per chunk (offset, count) of the frames to return -> outputs
+        (sum of counts, n), chunks in order. The shared decoders run on every frame (the viseme
+        stage reads them); the viseme decoders only on the kept frames."""
+        B, T = rows.shape
+        pad = np.concatenate([p_all, np.zeros((1,) + p_all.shape[1:], np.float32)])
+
+        def shared0(t0, t1):
+            return pad[rows[:, t0:t1]]            # row -1 is the zero row at the end
+
+        h = self.shared.run(shared0, B, T, tick)[0]
         z, q = self.group_dec(h), self.lmk_dec(h)
         vin = self._viseme_in(z, q, x)
-        B, T, D = vin.shape
-        vp0 = self.viseme.project0(vin.reshape(B * T, D)).reshape(B, T, self.viseme.S, -1)
-        ha, hv, hj = self.viseme.run(vp0, tick)
+        S = self.viseme.S
+
+        def viseme0(t0, t1):
+            v = vin[:, t0:t1]
+            return self.viseme.project0(v.reshape(-1, v.shape[-1])).reshape(B, t1 - t0, S, -1)
+
+        ha, hv, hj = self.viseme.run(viseme0, B, T, tick)
 
         def kept(y):
             return np.concatenate([y[r, off:off + n] for r, (off, n) in enumerate(keep)])
@@ -221,17 +235,17 @@ class Engine:
             A, E = max(0, group[0] - warmup), min(T, group[-1] + chunk)
             p_all = np.concatenate([self.shared.project0(self._edge_window(x, a, min(E, a + WINDOW_BLOCK)))
                                     for a in range(A, E, WINDOW_BLOCK)])
-            rows = min(L, E - A)
-            p0 = np.zeros((len(group), rows) + p_all.shape[1:], np.float32)
-            xb = np.zeros((len(group), rows, x.shape[1]), np.float32)
+            n_steps = min(L, E - A)
+            rows = np.full((len(group), n_steps), -1, np.int64)
+            xb = np.zeros((len(group), n_steps, x.shape[1]), np.float32)
             keep, where = [], []
             for r, s in enumerate(group):
                 a, b = max(0, s - warmup), min(T, s + chunk)
-                p0[r, :b - a] = p_all[a - A:b - A]
+                rows[r, :b - a] = np.arange(a - A, b - A)
                 xb[r, :b - a] = x[a:b]
                 keep.append((s - a, b - s))
                 where.append((s, b))
-            out = self._forward(p0, xb, keep, tick if (progress or cancel) else None)
+            out = self._forward(p_all, rows, xb, keep, tick if (progress or cancel) else None)
             for k, v in out.items():
                 if k not in outputs:
                     continue

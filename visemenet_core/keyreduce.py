@@ -195,8 +195,9 @@ def _evaluate_bezier(kt, kv, times, key_curve=None, time_curve=None, ref=None,
     if ref is None:
         return out
     err = np.abs(out - ref)
-    q = ~np.isnan(bound) & (times > kt[0]) & (times < kt[-1])
-    err[q] = bound[q]
+    if bound is not None:
+        q = ~np.isnan(bound) & (times > kt[0]) & (times < kt[-1])
+        err[q] = bound[q]
     return err
 
 

@@ -96,21 +96,20 @@ def score_model(model_json: Optional[str], corpus: str, splits=EVAL_SPLITS) -> D
     (chunked) and the current post-processing. Both models of an --install comparison are scored
     this way, on the same corpus."""
     from . import evaluate, model_io, postprocess
-    from .corpus.dataset import iter_split
+    from .corpus.dataset import iter_split, read_manifest
     from .engine import Engine
     eng = Engine(model_io.load(model_json))
     res = {}
     for split in splits:
         total, n = evaluate.Counts(), 0
-        try:
-            for feats, groups, rig, act, lmk, uid in iter_split(corpus, split):
-                out = eng.run(feats, outputs=("z", "a", "v", "j"))
-                dense = postprocess.to_dense(out, eng.model.thresholds)
-                total.add(evaluate.counts(dense, rig.astype(np.float32), true_active=act,
-                                          pred_groups=out["z"].argmax(1), true_groups=groups))
-                n += 1
-        except (KeyError, FileNotFoundError):
-            continue
+        if not read_manifest(corpus, split):      # unknown split names raise ValueError
+            continue                              # a split this corpus does not have
+        for feats, groups, rig, act, lmk, uid in iter_split(corpus, split):
+            out = eng.run(feats, outputs=("z", "a", "v", "j"))
+            dense = postprocess.to_dense(out, eng.model.thresholds)
+            total.add(evaluate.counts(dense, rig.astype(np.float32), true_active=act,
+                                      pred_groups=out["z"].argmax(1), true_groups=groups))
+            n += 1
         if n:
             sc = evaluate.scores(total)
             res[split] = {"precision": sc.precision, "recall": sc.recall,
@@ -234,12 +233,13 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
         print(f"not installed: {corpus} has no test_voices split to compare on")
         return False
     if os.path.exists(dst):
-        old_sc = score_model(dst, corpus, ("test_voices",))["test_voices"]
-        if _score(new_sc) <= _score(old_sc):
+        old_sc = score_model(dst, corpus, ("test_voices",)).get("test_voices")
+        if old_sc and _score(new_sc) <= _score(old_sc):
             print(f"not installed: {_score(new_sc)} does not beat the packaged model's "
                   f"{_score(old_sc)} on {corpus} test_voices")
             return False
-        print(f"{model_json} {_score(new_sc)} beats the packaged model's {_score(old_sc)}")
+        if old_sc:
+            print(f"{model_json} {_score(new_sc)} beats the packaged model's {_score(old_sc)}")
     # the recorded held-out-voices score is the one just measured (engine + post-processing as
     # shipped), so the next comparison starts from it
     new.setdefault("evaluation", {})["test_voices"] = {k: v for k, v in new_sc.items()
