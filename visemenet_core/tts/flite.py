@@ -112,6 +112,6 @@ def parse_psdur(out: str, total_s: Optional[float] = None) -> List[Phone]:
                 continue
             if e < t0 - 1e-6:
                 raise _MultiUtterance(f"time {e:.3f} s after {t0:.3f} s")
-            t0 = max(t0, e)
+            t0 = max(t0, e if total_s is None else min(e, total_s))   # as from_end_times clips
             yield label, e
     return from_end_times(ends(), "flite", total_s)
