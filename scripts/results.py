@@ -34,7 +34,7 @@ def main():
     ap.add_argument("--main", default=os.path.join(ROOT, "runs", "main3"))
     ap.add_argument("--previous", default=os.path.join(ROOT, "runs", "packaged_on_v2.json"),
                     help="`visemenet score` JSON of the model the packaged one replaced")
-    ap.add_argument("--previous-label", default="previous packaged model (55 min, corpus/full)")
+    ap.add_argument("--previous-label", default="previous packaged model (55 min, trained on corpus/full)")
     args = ap.parse_args()
     res = {}
     for name in ("score.json", "eval.json"):

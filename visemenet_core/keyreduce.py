@@ -27,6 +27,7 @@ from .schema import DENSE_FPS
 
 HANDLE_DIV = 2.5614          # Blender's handle length divisor for auto handles (curve.cc)
 DEFAULT_TOLERANCE = 0.03
+JOINT_SAMPLES = 1 << 20      # grid samples reduced together (memory bound of the joint reducer)
 
 
 # --- Blender F-Curve Bezier (AUTO_CLAMPED) in numpy ---------------------------------------------
@@ -522,9 +523,14 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
     gt = _grid(T, fps_in, scene_fps, fps_base, frame_start)
     idx: List[Optional[np.ndarray]] = [None] * C
     smooth = [j for j in range(C) if not const[j]]
-    if smooth:
-        gv = np.stack([_on_grid(d[:, j], fps_in, gt, False) for j in smooth], 1)
-        for j, k in zip(smooth, _reduce_grids(gt, gv, tolerance)):
+    # channels are reduced together in groups of at most JOINT_SAMPLES grid samples: one
+    # numpy pass per step for the group, with temporaries bounded for long clips (an hour at
+    # 100 fps is 360k samples a channel: 2 channels a group)
+    per = max(1, JOINT_SAMPLES // max(len(gt), 1))
+    for g0 in range(0, len(smooth), per):
+        cols = smooth[g0:g0 + per]
+        gv = np.stack([_on_grid(d[:, j], fps_in, gt, False) for j in cols], 1)
+        for j, k in zip(cols, _reduce_grids(gt, gv, tolerance)):
             idx[j] = k
     out = []
     for j in range(C):
