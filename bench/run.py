@@ -108,10 +108,9 @@ def bench_torch(seconds: float, repeats: int):
     except ImportError:
         return None
     from visemenet_core import features, model_io, pipeline
-    from visemenet_core.nets import NetConfig, VisemeNet, window
+    from visemenet_core.nets import from_model, window
     m = model_io.load()
-    net = VisemeNet(NetConfig.from_dict(m.config)).eval()
-    net.load_state_dict({k: torch.from_numpy(v) for k, v in m.weights.items()})
+    net = from_model(m)
     x = speech_clip(seconds)
     f = (features.compute(x) - m.norm_mean) / m.norm_std
     xt = torch.from_numpy(f)[None]

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Dict, Optional, Tuple
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -124,6 +125,14 @@ class VisemeNet(nn.Module):
         z, q = self.shared_stage(xw)
         a, v, j = self.viseme_stage(z, q, x)
         return {"z": z, "q": q, "a": a, "v": v, "j": j}
+
+
+def from_model(model) -> VisemeNet:
+    """The torch network of a loaded model file (model_io.Model), weights in fp32, eval mode."""
+    net = VisemeNet(NetConfig.from_dict(model.config))
+    net.load_state_dict({k: torch.from_numpy(np.asarray(v, np.float32))
+                         for k, v in model.weights.items()})
+    return net.eval()
 
 
 def window(x: torch.Tensor, before: int = CONTEXT_BEFORE, after: int = CONTEXT_AFTER) -> torch.Tensor:

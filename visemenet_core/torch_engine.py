@@ -14,27 +14,23 @@ from typing import Callable, Dict, Optional
 
 import numpy as np
 
-from . import features as F
 from .engine import CHUNK, WARMUP
+from .model_io import Model
 
 BATCH = 16          # chunks per batch (torch runs the recurrence efficiently at any batch)
-from .model_io import Model
 
 
 class TorchEngine:
     def __init__(self, model: Model, bf16: bool = True, threads: Optional[int] = None):
         import torch
-        from .nets import NetConfig, VisemeNet
+        from .nets import from_model
         self.torch = torch
         self.model = model
         self.bf16 = bf16
         if threads:
             torch.set_num_threads(threads)
-        cfg = NetConfig.from_dict(model.config)
-        self.before, self.after = cfg.context_before, cfg.context_after
-        self.net = VisemeNet(cfg).eval()
-        self.net.load_state_dict({k: torch.from_numpy(np.asarray(v, np.float32))
-                                  for k, v in model.weights.items()})
+        self.net = from_model(model)
+        self.before, self.after = self.net.cfg.context_before, self.net.cfg.context_after
 
     def run(self, feats: np.ndarray, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH,
             progress: Optional[Callable[[float], None]] = None,

@@ -74,48 +74,47 @@ def load_utterances(corpus: str, splits) -> List[tuple]:
     return out
 
 
-def evaluate_split(model, utts, thresholds, mean, std) -> Dict:
-    """Paper measures of the torch model + post-processing on a list of utterances."""
+def _scores(run, utts, thresholds) -> Dict:
+    """Paper measures over utterances; run(feats) -> outputs with "a" as probabilities."""
     from . import evaluate, postprocess
-    from .train import predict
-    total = evaluate.Counts()
+    total, n = evaluate.Counts(), 0
     for feats, groups, rig, act, lmk, uid in utts:
-        out = predict(model, (feats - mean) / std)
-        out["a"] = 1 / (1 + np.exp(-out["a"]))
+        out = run(feats)
         dense = postprocess.to_dense(out, thresholds)
         total.add(evaluate.counts(dense, rig.astype(np.float32), true_active=act,
                                   pred_groups=out["z"].argmax(1), true_groups=groups))
+        n += 1
     s = evaluate.scores(total)
     return {"precision": s.precision, "recall": s.recall, "curve_difference": s.curve_difference,
-            "group_accuracy": s.group_accuracy, "frames": s.frames, "utterances": len(utts),
+            "group_accuracy": s.group_accuracy, "frames": s.frames, "utterances": n,
             "per_control": s.per_control}
+
+
+def evaluate_split(model, utts, thresholds, mean, std) -> Dict:
+    """Paper measures of the torch model + post-processing on a list of utterances."""
+    from .train import predict
+
+    def run(feats):
+        out = predict(model, (feats - mean) / std)
+        out["a"] = 1 / (1 + np.exp(-out["a"]))
+        return out
+    return _scores(run, utts, thresholds)
 
 
 def score_model(model_json: Optional[str], corpus: str, splits=EVAL_SPLITS) -> Dict:
     """Paper measures of a model file on corpus splits, through what ships: the numpy engine
     (chunked) and the current post-processing. Both models of an --install comparison are scored
     this way, on the same corpus."""
-    from . import evaluate, model_io, postprocess
+    from . import model_io
     from .corpus.dataset import iter_split, read_manifest
     from .engine import Engine
     eng = Engine(model_io.load(model_json))
     res = {}
     for split in splits:
-        total, n = evaluate.Counts(), 0
         if not read_manifest(corpus, split):      # unknown split names raise ValueError
             continue                              # a split this corpus does not have
-        for feats, groups, rig, act, lmk, uid in iter_split(corpus, split):
-            out = eng.run(feats, outputs=("z", "a", "v", "j"))
-            dense = postprocess.to_dense(out, eng.model.thresholds)
-            total.add(evaluate.counts(dense, rig.astype(np.float32), true_active=act,
-                                      pred_groups=out["z"].argmax(1), true_groups=groups))
-            n += 1
-        if n:
-            sc = evaluate.scores(total)
-            res[split] = {"precision": sc.precision, "recall": sc.recall,
-                          "curve_difference": sc.curve_difference,
-                          "group_accuracy": sc.group_accuracy, "frames": sc.frames,
-                          "utterances": n, "per_control": sc.per_control}
+        res[split] = _scores(lambda f: eng.run(f, outputs=("z", "a", "v", "j")),
+                             iter_split(corpus, split), eng.model.thresholds)
     return res
 
 
@@ -156,13 +155,11 @@ def cmd_train(args) -> int:
     init_model = None
     if args.init:
         # the warm start keeps the model's own normalisation: its first layer was fitted to it
+        from .nets import from_model
         init = model_io.load(args.init)
         mean, std = init.norm_mean, init.norm_std
-        net = NetConfig.from_dict(init.config)
-        from .nets import VisemeNet
-        init_model = VisemeNet(net)
-        init_model.load_state_dict({k: torch.from_numpy(np.asarray(v, np.float32))
-                                    for k, v in init.weights.items()})
+        init_model = from_model(init)
+        net = init_model.cfg
     else:
         mean, std = norm_stats(data.feats)
         net = NetConfig(hidden=args.hidden, layers=args.layers, viseme_hidden=args.viseme_hidden,
