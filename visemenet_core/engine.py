@@ -93,8 +93,8 @@ class _LSTM:
         every TICK time steps with the steps done since the last call. Projections are made one
         block of PROJ_BLOCK steps at a time, so a batch of 64 chunks never holds all of them.
 
-        Layer by layer: each layer's input projections for all steps are one GEMM; only the
-        recurrent product runs per step. (A wavefront over the layers, one batched GEMM per step
+        Layer by layer: each layer's input projections for a block of steps are one GEMM; only
+        the recurrent product runs per step. (A wavefront over the layers, one batched GEMM per step
         for all layers, was measured slower here: it moves the input projections of layers >= 1
         into the small per-step GEMMs.)"""
         h_seq = None
@@ -238,20 +238,19 @@ class Engine:
             n_steps = min(L, E - A)
             rows = np.full((len(group), n_steps), -1, np.int64)
             xb = np.zeros((len(group), n_steps, x.shape[1]), np.float32)
-            keep, where = [], []
+            keep = []
             for r, s in enumerate(group):
                 a, b = max(0, s - warmup), min(T, s + chunk)
                 rows[r, :b - a] = np.arange(a - A, b - A)
                 xb[r, :b - a] = x[a:b]
                 keep.append((s - a, b - s))
-                where.append((s, b))
             out = self._forward(p_all, rows, xb, keep, tick if (progress or cancel) else None)
             for k, v in out.items():
                 if k not in outputs:
                     continue
                 if k not in outs:
                     outs[k] = np.empty((T, v.shape[-1]), np.float32)
-                outs[k][group[0]:where[-1][1]] = v      # kept rows are consecutive frames
+                outs[k][group[0]:E] = v      # the kept rows are the frames group[0] .. E-1
         if progress is not None:
             progress(1.0)
         return outs

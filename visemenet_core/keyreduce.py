@@ -409,6 +409,14 @@ def _reduce_grids(gt: np.ndarray, gv: np.ndarray, tol: float) -> List[np.ndarray
     return out
 
 
+def _covered(lo: np.ndarray, hi: np.ndarray, n: int) -> np.ndarray:
+    """Sorted sample indices in the union of the spans [lo, hi) (n samples in all)."""
+    mark = np.zeros(n + 1, np.int32)
+    np.add.at(mark, lo, 1)
+    np.add.at(mark, hi, -1)
+    return np.flatnonzero(np.cumsum(mark[:-1]) > 0)
+
+
 def _refine(err_of, keyset: np.ndarray, tol: float, n: int) -> np.ndarray:
     """Greedy: in every key interval whose max deviation exceeds tol, add a key at the worst sample.
     A new key changes the curve only between its second neighbours, so after the first pass only
@@ -420,11 +428,7 @@ def _refine(err_of, keyset: np.ndarray, tol: float, n: int) -> np.ndarray:
         if len(bad) == 0:
             break
         # the worst sample of every bad interval (its first maximum), found for all at once
-        lo_b, hi_b = keyset[bad], keyset[bad + 1]
-        mark = np.zeros(n + 1, np.int32)
-        np.add.at(mark, lo_b, 1)
-        np.add.at(mark, hi_b, -1)
-        inside = np.flatnonzero(np.cumsum(mark[:-1]) > 0)
+        inside = _covered(keyset[bad], keyset[bad + 1], n)
         owner = np.searchsorted(keyset, inside, side="right") - 1
         top = inside[err[inside] == seg_max[owner]]
         _, first_top = np.unique(np.searchsorted(keyset, top, side="right") - 1, return_index=True)
@@ -436,10 +440,7 @@ def _refine(err_of, keyset: np.ndarray, tol: float, n: int) -> np.ndarray:
         pos = np.searchsorted(keyset, new)
         lo = keyset[np.maximum(pos - 2, 0)]
         hi = keyset[np.minimum(pos + 2, len(keyset) - 1)]
-        mark = np.zeros(n + 1, np.int32)
-        np.add.at(mark, lo, 1)
-        np.add.at(mark, hi + 1, -1)
-        at = np.flatnonzero(np.cumsum(mark[:-1]) > 0)
+        at = _covered(lo, hi + 1, n)
         err[at] = err_of(keyset, at)
     return keyset
 
@@ -521,6 +522,7 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
     if T == 0:
         return [np.zeros((0, 2)) for _ in range(C)]
     gt = _grid(T, fps_in, scene_fps, fps_base, frame_start)
+    gvs = [_on_grid(d[:, j], fps_in, gt, bool(const[j])) for j in range(C)]
     idx: List[Optional[np.ndarray]] = [None] * C
     smooth = [j for j in range(C) if not const[j]]
     # channels are reduced together in groups of at most JOINT_SAMPLES grid samples: one
@@ -529,16 +531,12 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
     per = max(1, JOINT_SAMPLES // max(len(gt), 1))
     for g0 in range(0, len(smooth), per):
         cols = smooth[g0:g0 + per]
-        gv = np.stack([_on_grid(d[:, j], fps_in, gt, False) for j in cols], 1)
-        for j, k in zip(cols, _reduce_grids(gt, gv, tolerance)):
+        for j, k in zip(cols, _reduce_grids(gt, np.stack([gvs[j] for j in cols], 1), tolerance)):
             idx[j] = k
-    out = []
     for j in range(C):
-        gv_j = _on_grid(d[:, j], fps_in, gt, bool(const[j]))
         if const[j]:
-            idx[j] = _reduce_constant(gv_j, tolerance)
-        out.append(np.stack([gt[idx[j]], gv_j[idx[j]]], 1))
-    return out
+            idx[j] = _reduce_constant(gvs[j], tolerance)
+    return [np.stack([gt[idx[j]], gvs[j][idx[j]]], 1) for j in range(C)]
 
 
 def reduce_curve(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_TOLERANCE, *,
@@ -573,13 +571,11 @@ def max_deviation(keys: np.ndarray, values, fps_in: float = DENSE_FPS, *,
                   frame_start: float = 0.0, interpolation: str = "BEZIER") -> float:
     """Max |curve through keys - dense curve| on the same grid reduce_curve checks."""
     v = np.asarray(values, np.float64).ravel()
-    t_dense = np.arange(len(v)) / float(fps_in)
-    if scene_fps:
-        gt = scene_grid((len(v) - 1) / float(fps_in), scene_fps, fps_base, frame_start)
-        gv = _on_grid(v, fps_in, gt, interpolation == "CONSTANT")
-    else:
-        gt, gv = t_dense, v
-    return float(np.max(np.abs(evaluate(keys, gt, interpolation) - gv))) if len(gv) else 0.0
+    if len(v) == 0:
+        return 0.0
+    gt = _grid(len(v), fps_in, scene_fps, fps_base, frame_start)
+    gv = _on_grid(v, fps_in, gt, interpolation == "CONSTANT")
+    return float(np.max(np.abs(evaluate(keys, gt, interpolation) - gv)))
 
 
 def key_count(keys: Dict[str, np.ndarray]) -> int:
