@@ -49,6 +49,8 @@ class TrainConfig:
     log_every: int = 25
     seed: int = 0
     max_minutes: float = 1e9     # wall-clock budget; when set, the schedule follows time, not steps
+    warp: float = 0.0            # voicewarp: max |alpha - 1| of the per-crop spectral warp (0: off)
+    tilt: float = 0.0            # voicewarp: max spectral tilt and gain, log units
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -62,6 +64,8 @@ class Data:
     lmk: np.ndarray      # (N, 76)
     offsets: np.ndarray  # (n_utts+1,)
     ids: List[str]
+    norm_mean: Optional[np.ndarray] = None   # the normalisation feats carry (voicewarp undoes it)
+    norm_std: Optional[np.ndarray] = None
 
     @property
     def n_frames(self) -> int:
@@ -121,11 +125,16 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool) -> 
 
 
 class Sampler:
-    """Random fixed-length crops of the concatenated training stream (seeded)."""
+    """Random fixed-length crops of the concatenated training stream (seeded), optionally each
+    with its own voicewarp (needs data.norm_mean/norm_std)."""
 
-    def __init__(self, data: Data, crop: int, batch: int, seed: int):
+    def __init__(self, data: Data, crop: int, batch: int, seed: int, warp: float = 0.0,
+                 tilt: float = 0.0):
         self.d, self.crop, self.batch = data, crop, batch
         self.rng = np.random.default_rng(seed)
+        self.warp, self.tilt = warp, tilt
+        if (warp or tilt) and data.norm_mean is None:
+            raise ValueError("voicewarp needs the data's normalisation (Data.norm_mean/norm_std)")
 
     def __call__(self):
         n = self.d.n_frames - self.crop
@@ -133,7 +142,12 @@ class Sampler:
         idx = starts[:, None] + np.arange(self.crop)[None, :]
         idx = np.minimum(idx, self.d.n_frames - 1)
         t = lambda a, dt: torch.from_numpy(np.ascontiguousarray(a[idx])).to(dt)
-        return (t(self.d.feats, torch.float32), t(self.d.groups, torch.long),
+        feats = self.d.feats[idx]
+        if self.warp or self.tilt:
+            from .voicewarp import random_warp
+            feats = random_warp(feats, self.rng, self.warp, self.tilt, self.d.norm_mean,
+                                self.d.norm_std)
+        return (torch.from_numpy(np.ascontiguousarray(feats, np.float32)), t(self.d.groups, torch.long),
                 t(self.d.rig, torch.float32), t(self.d.act, torch.float32),
                 t(self.d.lmk, torch.float32))
 
@@ -165,7 +179,7 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         opt.load_state_dict(st["opt"])
         step, elapsed = st["step"], st.get("elapsed", 0.0)
         _log(log, f"resumed at step {step}")
-    sampler = Sampler(data, cfg.crop, cfg.batch, cfg.seed + step)
+    sampler = Sampler(data, cfg.crop, cfg.batch, cfg.seed + step, cfg.warp, cfg.tilt)
     t0 = time.time() - elapsed
     model.train()
     run = {}

@@ -46,6 +46,11 @@ def add_parser(sub) -> None:
     p.add_argument("--init", default=None, metavar="MODEL.json",
                    help="warm start: weights, config and feature normalisation from a model file "
                         "(e.g. the packaged one); use with --pretrain-steps 0 to train jointly only")
+    p.add_argument("--warp", type=float, default=0.0,
+                   help="voicewarp: each crop's spectral envelope stretched by a random factor in "
+                        "[1-W, 1+W] (vocal-tract-length variation; e.g. 0.12)")
+    p.add_argument("--tilt", type=float, default=0.0,
+                   help="voicewarp: random spectral tilt and gain up to this many log units")
     p.add_argument("--install", action="store_true", help="copy into the package if it beats it")
     p.set_defaults(func=cmd_train)
 
@@ -168,9 +173,10 @@ def cmd_train(args) -> int:
                         viseme_inputs=args.viseme_inputs, context_before=args.context[0],
                         context_after=args.context[1])
     data.feats = (data.feats - mean) / std
+    data.norm_mean, data.norm_std = mean, std
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
                       batch=args.batch, crop=args.crop, lr=args.lr, threads=args.threads,
-                      max_minutes=args.minutes, net=net)
+                      max_minutes=args.minutes, warp=args.warp, tilt=args.tilt, net=net)
     print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
     model = train(data, cfg, args.run, model=init_model)
