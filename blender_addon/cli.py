@@ -31,7 +31,10 @@ def build_parser():
     p.add_argument("--strength", type=float, default=1.0)
     p.add_argument("--ja", type=float, default=1.0, help="jaw style gain")
     p.add_argument("--li", type=float, default=1.0, help="lip style gain")
-    p.add_argument("--density", choices=("SPARSE", "NORMAL", "DENSE"), default="NORMAL")
+    # the names of keyreduce.DENSITIES (this parser is built before the core is importable)
+    p.add_argument("--density", choices=("POSES", "SPARSE", "NORMAL", "DENSE"), default="POSES",
+                   help="POSES: onset, apex and release keys of each mouth shape; SPARSE/NORMAL/"
+                        "DENSE: keys within 0.06/0.03/0.015 of the engine's curves")
     p.add_argument("--offset", type=int, default=0, help="frame offset of the keys")
     p.add_argument("--drivers", action="store_true", help="key a controller and drive the shape keys")
     p.add_argument("--animation", default="", help="precomputed animation JSON instead of the engine")

@@ -26,7 +26,6 @@ STYLE_PROPS = ("strength", "ja_gain", "li_gain")
 GROUPS = {"viseme": "Visemes", "coartic": "Co-articulation", "field": "JA/LI"}
 SAMPLE_RATE = 16000
 LAST: Dict = {}                      # summary of the last write (for the batch CLI)
-DENSITY_TOLERANCE = {"SPARSE": 0.06, "NORMAL": 0.03, "DENSE": 0.015}
 
 
 class LipSyncError(Exception):
@@ -39,7 +38,8 @@ class Settings:
     strength: float = 1.0
     ja_gain: float = 1.0
     li_gain: float = 1.0
-    tolerance: float = 0.03
+    tolerance: float = keyreduce.POSE_TOLERANCE   # max deviation of the keys from the curves
+    poses: bool = True               # pose keys (onset, apex, release) instead of tolerance keys
     frame_offset: int = 0
     use_drivers: bool = False        # key a controller's custom properties, drive the shape keys
     animation_path: str = ""         # precomputed Animation JSON instead of the neural engine
@@ -335,8 +335,8 @@ def run_engine(job: Job, progress=None, cancel=None):
                            f"extension") from None
     try:
         # keys=False: the add-on reduces keys itself, on the scene's own frames
-        return pipeline.animate(job.samples, job.rate, model=s.model, tolerance=s.tolerance,
-                                keys=False, progress=progress, cancel=cancel)
+        return pipeline.animate(job.samples, job.rate, model=s.model, keys=False,
+                                progress=progress, cancel=cancel)
     except model_io.ModelError as ex:
         raise LipSyncError(f"The lip-sync model is missing or corrupt ({ex}). Reinstall the "
                            f"VisemeNet extension to restore it") from None
@@ -387,7 +387,8 @@ def compute(job: Job, progress: Optional[Callable[[float], None]] = None,
     all_keys = keyreduce.reduce_curves(np.stack([v for *_, v in series], 1) if series else
                                        np.zeros((len(dense), 0)), schema.DENSE_FPS, s.tolerance,
                                        scene_fps=job.fps, fps_base=job.fps_base,
-                                       frame_start=key_start, constant=t.constant)
+                                       frame_start=key_start, constant=t.constant,
+                                       poses=s.poses)
     if cancel and cancel():
         raise InterruptedError("cancelled")
     for (kind, path, group, v), keys in zip(series, all_keys):

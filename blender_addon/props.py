@@ -41,9 +41,11 @@ class LipSyncSettings(bpy.types.PropertyGroup):
     li_gain: FloatProperty(name="Lip (LI)", default=1.0, min=0.0, soft_max=2.0,
                            description="Lip style gain: more or less lip articulation")
     density: EnumProperty(name="Key Density", items=[
-        ("SPARSE", "Sparse", "Fewest keys (max deviation 0.06)"),
+        ("POSES", "Poses", "An animator's keys: onset, apex and release of each mouth shape "
+                           "(about 3 a shape; Blender's ease in between)"),
+        ("SPARSE", "Sparse", "Max deviation 0.06 from the engine's curves"),
         ("NORMAL", "Normal", "Max deviation 0.03 from the engine's curves"),
-        ("DENSE", "Dense", "Closest to the engine's curves (max deviation 0.015)")], default="NORMAL")
+        ("DENSE", "Dense", "Closest to the engine's curves (max deviation 0.015)")], default="POSES")
     frame_offset: IntProperty(name="Frame Offset", default=0, soft_min=-12, soft_max=12,
                               description="Shift the keys (negative: mouth leads the sound)")
     use_drivers: BoolProperty(name="Style Drivers", default=False,
@@ -57,7 +59,9 @@ class LipSyncSettings(bpy.types.PropertyGroup):
 
     def to_settings(self) -> keying.Settings:
         return keying.Settings(template=self.template, strength=self.strength, ja_gain=self.ja_gain,
-                               li_gain=self.li_gain, tolerance=keying.DENSITY_TOLERANCE[self.density],
+                               li_gain=self.li_gain,
+                               tolerance=keying.keyreduce.DENSITIES[self.density].tolerance,
+                               poses=keying.keyreduce.DENSITIES[self.density].poses,
                                frame_offset=self.frame_offset, use_drivers=self.use_drivers,
                                animation_path=self.animation_path,
                                model=bpy.path.abspath(self.model_path) if self.model_path else None)

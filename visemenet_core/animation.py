@@ -147,8 +147,17 @@ class Animation:
         else:
             raise ValueError(f"unknown format {fmt!r} (json or csv)")
 
-    def with_keys(self, tolerance: float = 0.03) -> "Animation":
-        """Fill `keys` from the dense curves with the shared key reducer."""
-        from .keyreduce import reduce_animation
-        self.keys = reduce_animation(self.dense, self.channels, self.fps, tolerance)
+    def with_keys(self, density: str = "POSES", tolerance: Optional[float] = None) -> "Animation":
+        """Fill `keys` from the dense curves with the shared key reducer: a keyreduce.DENSITIES
+        preset (POSES: onset/apex/release keys), its tolerance optionally overridden. The choice
+        is recorded in meta["keys"]."""
+        from .keyreduce import DENSITIES, reduce_animation
+        if density not in DENSITIES:
+            raise ValueError(f"unknown key density {density!r} (one of {', '.join(DENSITIES)})")
+        d = DENSITIES[density]
+        tol = d.tolerance if tolerance is None else float(tolerance)
+        if not 0 < tol <= 1:
+            raise ValueError(f"key tolerance must be in (0, 1], got {tol}")
+        self.keys = reduce_animation(self.dense, self.channels, self.fps, tol, poses=d.poses)
+        self.meta = {**self.meta, "keys": {"density": density, "tolerance": tol}}
         return self

@@ -21,7 +21,11 @@ def add_parser(sub) -> None:
     g.add_argument("--out-dir", help="output folder (one file per input)")
     p.add_argument("--format", choices=("json", "csv"), default="json")
     p.add_argument("--text", help="transcript: use the transcript mode (forced alignment) instead")
-    p.add_argument("--tolerance", type=float, default=0.03, help="key reduction tolerance (0-1)")
+    p.add_argument("--density", choices=("POSES", "SPARSE", "NORMAL", "DENSE"), default="POSES",
+                   help="keys: POSES (onset, apex, release of each mouth shape; default) or "
+                        "keys within 0.06/0.03/0.015 of the curves (keyreduce.DENSITIES)")
+    p.add_argument("--tolerance", type=float, default=None,
+                   help="override the density's key tolerance (0-1)")
     p.add_argument("--model", help="model .json (default: the packaged model)")
     p.add_argument("--engine", choices=("numpy", "torch"), default="numpy",
                    help="numpy (default; what Blender runs) or torch (bf16, needs PyTorch; faster "
@@ -84,7 +88,8 @@ def cmd_infer(args) -> int:
     if args.out and len(files) > 1:
         raise ValueError("-o takes one input; use --out-dir for several")
     for f in files:
-        anim = pipeline.animate(f, text=args.text, model=args.model, tolerance=args.tolerance,
+        anim = pipeline.animate(f, text=args.text, model=args.model, density=args.density,
+                                tolerance=args.tolerance,
                                 engine=args.engine)
         out = _out_path(f, args, args.format)
         anim.save(out, args.format)

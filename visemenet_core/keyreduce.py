@@ -19,14 +19,33 @@ The max deviation is measured on the candidate grid (the frames Blender shows).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from . import posekeys
 from .schema import DENSE_FPS
 
 HANDLE_DIV = 2.5614          # Blender's handle length divisor for auto handles (curve.cc)
 DEFAULT_TOLERANCE = 0.03
+POSE_TOLERANCE = 0.25        # poses: a key is added only where the ease misses by more
+
+
+@dataclass(frozen=True)
+class Density:
+    """A key-density preset: pose keys or tolerance keys, and the tolerance (0-1 of the range)."""
+    poses: bool
+    tolerance: float
+
+
+# the presets the add-on's Key Density menu and the CLI's --density offer (docs/keys.md)
+DENSITIES: Dict[str, Density] = {
+    "POSES": Density(True, POSE_TOLERANCE),
+    "SPARSE": Density(False, 0.06),
+    "NORMAL": Density(False, DEFAULT_TOLERANCE),
+    "DENSE": Density(False, 0.015),
+}
 JOINT_SAMPLES = 1 << 20      # grid samples reduced together (memory bound of the joint reducer)
 
 
@@ -366,8 +385,10 @@ def _feature_indices(v: np.ndarray, tol: float) -> np.ndarray:
     return np.array(f, np.int64)
 
 
-def _reduce_grids(gt: np.ndarray, gv: np.ndarray, tol: float) -> List[np.ndarray]:
+def _reduce_grids(gt: np.ndarray, gv: np.ndarray, tol: float, poses: bool = False) -> List[np.ndarray]:
     """Key indices into the grid gt for each column of gv (n, C), all columns reduced together.
+    poses: start from posekeys' pose keys instead of the tolerance features (then tol only
+    bounds how far Blender's ease between them may miss the curve).
 
     The curves are laid end to end on one time axis (each shifted past the previous one) and
     evaluated as one array with breaks between them, so every step of the reduction is one numpy
@@ -375,6 +396,7 @@ def _reduce_grids(gt: np.ndarray, gv: np.ndarray, tol: float) -> List[np.ndarray
     n, C = gv.shape
     out: List[Optional[np.ndarray]] = [None] * C
     joint = []
+    quiet = min(tol, posekeys.REST) if poses else tol
     for j in range(C):
         v = gv[:, j]
         if n == 0:
@@ -383,8 +405,8 @@ def _reduce_grids(gt: np.ndarray, gv: np.ndarray, tol: float) -> List[np.ndarray
             out[j] = np.array([0], np.int64)                 # a flat curve: one key holds it
         elif n <= 2:
             out[j] = np.arange(n)
-        elif v.max() <= tol and v.min() >= 0:
-            out[j] = np.array([int(np.argmin(v))], np.int64)  # never leaves rest by more than tol
+        elif v.max() <= quiet and v.min() >= 0:
+            out[j] = np.array([int(np.argmin(v))], np.int64)  # never leaves rest
         else:
             joint.append(j)
     if not joint:
@@ -394,7 +416,12 @@ def _reduce_grids(gt: np.ndarray, gv: np.ndarray, tol: float) -> List[np.ndarray
     T = (gt[None, :] + shift * np.arange(m)[:, None]).ravel()
     V = np.ascontiguousarray(gv[:, joint].T).ravel()
     curve = np.repeat(np.arange(m), n)
-    feats = np.concatenate([_feature_indices(V[k * n:(k + 1) * n], tol) + k * n for k in range(m)])
+    if poses:
+        step = float(gt[1] - gt[0])
+        feats = [posekeys.pose_indices(V[k * n:(k + 1) * n], step) for k in range(m)]
+    else:
+        feats = [_feature_indices(V[k * n:(k + 1) * n], tol) for k in range(m)]
+    feats = np.concatenate([f + k * n for k, f in enumerate(feats)])
 
     def err_of(idx: np.ndarray, at: Optional[np.ndarray] = None) -> np.ndarray:
         """|curve through keys idx - V|, at all samples or at the samples `at`."""
@@ -505,11 +532,15 @@ def _grid(n: int, fps_in: float, scene_fps: Optional[float], fps_base: float, fr
 
 def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_TOLERANCE, *,
                   scene_fps: Optional[float] = None, fps_base: float = 1.0,
-                  frame_start: float = 0.0, constant=False) -> List[np.ndarray]:
+                  frame_start: float = 0.0, constant=False, poses: bool = False) -> List[np.ndarray]:
     """Dense curves (T, C) sampled at fps_in (sample i at i / fps_in seconds) -> one (n, 2) key
     array of (time_seconds, value) per column, whose auto-clamped Bezier (or hold, for columns
     with constant=True; a bool or one per column) stays within `tolerance` of the curve on the
     candidate grid.
+
+    poses: key each shape at its onset, apex (hold) and release (posekeys) and add keys only
+    where Blender's ease between them misses the curve by more than `tolerance` (use
+    POSE_TOLERANCE): 2-3x fewer keys, each an animator's pose.
 
     scene_fps/fps_base/frame_start: put keys on whole scene frames of a sound strip starting at
     `frame_start`; without scene_fps keys are on dense samples.
@@ -531,7 +562,8 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
     per = max(1, JOINT_SAMPLES // max(len(gt), 1))
     for g0 in range(0, len(smooth), per):
         cols = smooth[g0:g0 + per]
-        for j, k in zip(cols, _reduce_grids(gt, np.stack([gvs[j] for j in cols], 1), tolerance)):
+        for j, k in zip(cols, _reduce_grids(gt, np.stack([gvs[j] for j in cols], 1), tolerance,
+                                            poses)):
             idx[j] = k
     for j in range(C):
         if const[j]:
@@ -541,28 +573,29 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
 
 def reduce_curve(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_TOLERANCE, *,
                  scene_fps: Optional[float] = None, fps_base: float = 1.0, frame_start: float = 0.0,
-                 constant: bool = False) -> np.ndarray:
+                 constant: bool = False, poses: bool = False) -> np.ndarray:
     """One dense curve -> (n, 2) keys (time_seconds, value); see reduce_curves."""
     v = np.asarray(values, np.float64).ravel()
     if v.size == 0:
         return np.zeros((0, 2))
     return reduce_curves(v[:, None], fps_in, tolerance, scene_fps=scene_fps, fps_base=fps_base,
-                         frame_start=frame_start, constant=constant)[0]
+                         frame_start=frame_start, constant=constant, poses=poses)[0]
 
 
 def reduce_animation(dense, channels: Sequence[str], fps: float = DENSE_FPS,
                      tolerance: float = DEFAULT_TOLERANCE, *, scene_fps: Optional[float] = None,
                      fps_base: float = 1.0, frame_start: float = 0.0,
-                     constant: Sequence[str] = ()) -> Dict[str, np.ndarray]:
+                     constant: Sequence[str] = (), poses: bool = False) -> Dict[str, np.ndarray]:
     """(T, C) dense curves at `fps` -> {channel: (n, 2) keys (time_seconds, value)}.
 
-    constant: names of channels keyed as holds (2D mouth shapes)."""
+    constant: names of channels keyed as holds (2D mouth shapes); poses: see reduce_curves."""
     dense = np.asarray(dense, np.float64)
     if dense.ndim != 2 or dense.shape[1] != len(channels):
         raise ValueError(f"dense must be (frames, {len(channels)}), got {dense.shape}")
     const = set(constant)
     keys = reduce_curves(dense, fps, tolerance, scene_fps=scene_fps, fps_base=fps_base,
-                         frame_start=frame_start, constant=[c in const for c in channels])
+                         frame_start=frame_start, constant=[c in const for c in channels],
+                         poses=poses)
     return dict(zip(channels, keys))
 
 

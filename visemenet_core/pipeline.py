@@ -41,17 +41,19 @@ def get_engine(model: Optional[str] = None, engine: str = "numpy"):
 
 
 def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
-            model: Optional[str] = None, tolerance: float = 0.03, keys: bool = True,
+            model: Optional[str] = None, density: str = "POSES",
+            tolerance: Optional[float] = None, keys: bool = True,
             engine: str = "numpy",
             progress: Optional[Callable[[float], None]] = None,
             cancel: Optional[Callable[[], bool]] = None) -> Animation:
     """source: a path, an Audio, or a mono/multi-channel array with `rate`.
+    density/tolerance: the keys' keyreduce.DENSITIES preset and an optional tolerance override;
     keys=False skips the 100 fps key reduction (the add-on reduces on the scene's frames itself).
     Raises audio.AudioError (bad audio), model_io.ModelError (missing/corrupt model),
     InterruptedError (cancel() returned True)."""
     a = audio_mod.as_audio(source, rate)
     if text:
-        return animate_transcript(a, text, tolerance=tolerance, keys=keys)
+        return animate_transcript(a, text, density=density, tolerance=tolerance, keys=keys)
     eng = get_engine(model, engine)
     feats = features.compute(a.samples)
     source_name, duration = a.source, a.duration
@@ -67,14 +69,15 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
                      phoneme_groups=np.argmax(out["z"], axis=1),
                      meta={"mode": "network", "model": eng.model.meta.get("name", "visemenet")})
     if keys:
-        anim.with_keys(tolerance)
+        anim.with_keys(density, tolerance)
     if progress:
         progress(1.0)
     return anim
 
 
 def animate_transcript(source, text: str, rate: Optional[int] = None,
-                       tolerance: float = 0.03, keys: bool = True) -> Animation:
+                       density: str = "POSES", tolerance: Optional[float] = None,
+                       keys: bool = True) -> Animation:
     """Transcript mode: pocketsphinx forced alignment of `text`, then the procedural animator."""
     from . import align, animator
     a = audio_mod.as_audio(source, rate)
@@ -84,4 +87,4 @@ def animate_transcript(source, text: str, rate: Optional[int] = None,
     anim = animator.animate(phones, a.samples, a.rate, source=a.source)
     anim.meta = {"mode": "transcript", "text": text,
                  "phones": [[p.label, round(p.start, 3), round(p.end, 3)] for p in phones]}
-    return anim.with_keys(tolerance) if keys else anim
+    return anim.with_keys(density, tolerance) if keys else anim

@@ -13,7 +13,7 @@ from visemenet_core import keyreduce, rigmap  # noqa: E402
 from visemenet_core.schema import COARTIC, VISEMES  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-TOL = 0.03
+TOL = 0.03          # the NORMAL density
 
 
 # --- helpers ---------------------------------------------------------------------------------
@@ -65,6 +65,11 @@ def expected_at(values, key_start, frames, fps, fps_base):
     return np.stack([np.interp(t, grid, values[:, j]) for j in range(values.shape[1])], 1)
 
 
+def tol_of(scene):
+    """The max deviation the scene's Key Density promises."""
+    return keyreduce.DENSITIES[scene.lipsync.density].tolerance
+
+
 def job_and_result(addon, scene):
     s = scene.lipsync
     job = addon.keying.prepare(scene, s.target, s.to_settings(), strip_name=s.strip_name)
@@ -98,9 +103,12 @@ def test_panel_reports_what_will_be_keyed(scene, addon):
     assert lines[0] == "19 of 20 visemes matched" and lines[-1] == "Missing: Eh"
 
 
-@pytest.mark.parametrize("fps,fps_base", [(24, 1.0), (24, 1.001)])
-def test_keys_land_and_match_dense(scene, addon, speech, fps, fps_base):
+@pytest.mark.parametrize("fps,fps_base,density", [(24, 1.0, "NORMAL"), (24, 1.001, "NORMAL"),
+                                                (24, 1.0, "POSES"), (30, 1.001, "POSES")])
+def test_keys_land_and_match_dense(scene, addon, speech, fps, fps_base, density):
     ob, strip = setup(scene, addon, speech, fps=fps, fps_base=fps_base, frame=11)
+    scene.lipsync.density = density
+    tol = keyreduce.DENSITIES[density].tolerance
     assert bpy.ops.lipsync.generate() == {'FINISHED'}
     key = ob.data.shape_keys
     act = key.animation_data.action
@@ -129,7 +137,13 @@ def test_keys_land_and_match_dense(scene, addon, speech, fps, fps_base):
         scene.frame_set(int(f))
         got[i] = [key.key_blocks[n].value for n in names]
     err = np.abs(got - exp).max()
-    assert err <= TOL + 1e-4, f"max deviation {err:.4f} at tolerance {TOL}"
+    assert err <= tol + 1e-4, f"max deviation {err:.4f} at tolerance {tol}"
+    # Blender draws exactly the curve the core's evaluator computes from the keys it wrote
+    for (kind, path, group, kf, kv, interp) in res.curves:
+        fc = next(fc for fc in fcs if fc.data_path == path)
+        for f in frames[::7]:
+            assert fc.evaluate(float(f)) == pytest.approx(
+                float(keyreduce.evaluate(np.stack([kf, kv], 1), np.array([float(f)]))[0]), abs=1e-3)
     # the closure really closes: MBP reaches >= 0.8 somewhere, where the dense curve does
     j = names.index("MBP")
     assert got[:, j].max() > 0.8 and exp[:, j].max() > 0.8
@@ -137,18 +151,23 @@ def test_keys_land_and_match_dense(scene, addon, speech, fps, fps_base):
 
 def test_key_density(scene, addon, speech):
     ob, strip = setup(scene, addon, speech)
+    assert scene.lipsync.density == "POSES"                    # the default
     bpy.ops.lipsync.generate()
     n = sum(len(fc.keyframe_points) for fc in fcurves(addon, ob.data.shape_keys))
-    per_s = n / speech["seconds"]
+    scene.lipsync.density = "NORMAL"
+    bpy.ops.lipsync.generate()
+    n_normal = sum(len(fc.keyframe_points) for fc in fcurves(addon, ob.data.shape_keys))
     frames = (strip.frame_final_end - strip.frame_final_start)
-    # far sparser than per-frame baking (29 curves x every frame)
-    assert n < 0.25 * 29 * frames, (n, frames)
-    print(f"\nkey density: {n} keys, {per_s:.1f} keys/s of audio over 29 curves at tolerance {TOL}")
+    # far sparser than per-frame baking (29 curves x every frame); poses well under tolerance keys
+    assert n_normal < 0.25 * 29 * frames, (n_normal, frames)
+    assert n < 0.6 * n_normal, (n, n_normal)
+    print(f"\nkey density: poses {n / speech['seconds']:.1f}, tolerance {TOL}: "
+          f"{n_normal / speech['seconds']:.1f} keys/s of audio over 29 curves")
 
 
-@pytest.mark.xfail(strict=True, reason="goal of <=40 keys/s at 0.03 not met: speech curves need "
-                   "~145-150 keys/s at 24 fps (network and procedural targets alike; ~17 events/s "
-                   "over 31 channels, ramps of 2-5 frames), see docs/keys.md")
+@pytest.mark.xfail(strict=True, reason="goal of <=40 keys/s at 0.03 not met: at 0.03 speech curves "
+                   "need ~145 keys/s at 24 fps; pose keys (the default) need ~55-62, near the floor "
+                   "of ~3 keys (onset, apex, release) per shape at ~15 shapes/s, see docs/keys.md")
 def test_key_density_goal(scene, addon, speech):
     ob, _ = setup(scene, addon, speech)
     bpy.ops.lipsync.generate()
@@ -175,7 +194,7 @@ def test_drivers_follow_controller(scene, addon, speech):
     for i, f in enumerate(frames):
         scene.frame_set(int(f))
         b = np.array([ctrl[n] for n in names])
-        assert np.abs(b - base_exp[i]).max() <= TOL + 1e-4
+        assert np.abs(b - base_exp[i]).max() <= tol_of(scene) + 1e-4
         ja, li = ctrl["JA"], ctrl["LI"]
         want = rigmap.finish(t, b[None], np.array([ja]), np.array([li]), ctrl["strength"],
                              ctrl["ja_gain"], ctrl["li_gain"])[0]
@@ -245,7 +264,7 @@ def test_animators_action_untouched(scene, addon, speech):
     for i, f in enumerate(frames):
         scene.frame_set(int(f))
         got = np.array([key.key_blocks[n].value for n in names])
-        assert np.abs(got - exp[i]).max() <= TOL + 1e-4
+        assert np.abs(got - exp[i]).max() <= tol_of(scene) + 1e-4
     scene.frame_set(30)
     assert key.key_blocks["Blink"].value == pytest.approx(1.0)
 
@@ -415,6 +434,10 @@ def test_cli_forms_give_the_same_keys(scene, addon, speech, tmp_path):
         outs[form] = {fc.data_path: keys_of(fc) for fc in fcurves(addon, key)}
     assert outs["audio"].keys() == outs["strip"].keys()
     assert all(np.array_equal(outs["audio"][k], outs["strip"][k]) for k in outs["audio"])
+    # the CLI offers exactly the core's density presets, POSES by default
+    from blender_addon import cli
+    act = next(a for a in cli.build_parser()._actions if a.dest == "density")
+    assert tuple(act.choices) == tuple(keyreduce.DENSITIES) and act.default == "POSES"
     # without a scene: --demo-face builds the demo rig first
     r = _run_cli(["--demo-face", "--audio", speech["wav"], "--animation", speech["anim_path"],
                   "-o", str(tmp_path / "demo.blend")])
@@ -455,7 +478,7 @@ def test_end_to_end_neural_engine(scene, addon):
     for i, f in enumerate(frames):
         scene.frame_set(int(f))
         got = np.array([key.key_blocks[n].value for n in names])
-        assert np.abs(got - exp[i]).max() <= TOL + 1e-4
+        assert np.abs(got - exp[i]).max() <= tol_of(scene) + 1e-4
 
 
 def _blender_binary():
@@ -584,7 +607,7 @@ def test_custom_template_property_and_bone_targets(scene, addon, speech, tmp_pat
         for i, f in enumerate(frames):
             scene.frame_set(int(f))
             b = np.array([ctrl[n] for n in names])
-            assert np.abs(b - base_exp[i]).max() <= TOL + 1e-4             # keyed controls
+            assert np.abs(b - base_exp[i]).max() <= tol_of(scene) + 1e-4             # keyed controls
             want = rigmap.finish(t, b[None], np.array([ctrl["JA"]]), np.array([ctrl["LI"]]))[0]
             got = [ob.data.shape_keys.key_blocks["MBP"].value, ob["mouth_open"], pb.rotation_euler[0] / -0.35]
             assert np.abs(np.array(got) - want).max() < 1e-4               # drivers, bone scale

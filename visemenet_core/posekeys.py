@@ -1,0 +1,112 @@
+"""Pose keys: the keys an animator sets by hand for lip sync (JALI style), found on a dense curve.
+
+For each shape (a run of a curve above rest):
+  - onset: the last rest sample before it rises,
+  - apex: its highest sample; a hold (the apex stays within HOLD_BAND for at least MIN_HOLD_S)
+    is keyed at both ends (a lip closure's contact),
+  - further apexes and dips inside the shape where the curve turns by at least PROMINENCE,
+  - release: the first rest sample after it falls.
+Two shapes on one channel one rest sample apart share that sample as release and onset.
+A curve that never rests (the JA/LI style field) is keyed at its ends and at its turns of at
+least FREE_PROMINENCE.
+
+Between these keys Blender's auto-clamped Bezier draws the ease in and out (every pose key is an
+extremum, so its handles are flat). The result is 3-4 keys a shape instead of the 7-10 a
+tolerance of 0.03 needs on a 24 fps grid (docs/keys.md), each on a frame an animator would pick.
+The shape between keys is Blender's ease, not the network's exact ramp; docs/keys.md measures
+what that costs against the ground truth (activation F1, curve difference).
+
+All functions take one curve sampled on a key grid (seconds between samples: step_s) and return
+sample indices.
+"""
+from __future__ import annotations
+
+from typing import List
+
+import numpy as np
+
+from .schema import ACTIVE_THRESHOLD
+
+REST = ACTIVE_THRESHOLD   # at or below: the control is at rest (the activation measure's level)
+PROMINENCE = 0.2          # a turn inside a shape that gets its own key
+FREE_PROMINENCE = 0.1     # a turn of a curve that never rests (JA/LI)
+HOLD_BAND = 0.02          # samples this close to the apex belong to its hold
+MIN_HOLD_S = 0.25         # a hold at least this long is keyed at both ends
+
+
+def _turns(v: np.ndarray) -> np.ndarray:
+    """Indices of local extrema (a flat top or bottom counts once, at its middle), plus the
+    first and last sample."""
+    n = len(v)
+    d = np.diff(v)
+    nz = np.flatnonzero(d != 0)
+    if len(nz) < 2:
+        return np.array([0, n - 1])
+    sgn = np.sign(d[nz])
+    flip = np.flatnonzero(sgn[1:] != sgn[:-1])
+    # the extreme's plateau runs from nz[flip] + 1 to nz[flip + 1]
+    mid = (nz[flip] + 1 + nz[flip + 1]) // 2
+    return np.unique(np.r_[0, mid, n - 1])
+
+
+def zigzag(v: np.ndarray, prominence: float) -> List[int]:
+    """Alternating extrema of v where the curve turns by at least `prominence` (the classic
+    zigzag filter), as sample indices; measured from v[0]."""
+    piv: List[int] = []
+    cand = _turns(v)
+    direction, best = 0, 0
+    for i in cand[1:]:
+        x = v[i]
+        if direction == 0:
+            if abs(x - v[0]) >= prominence:
+                direction, best = (1 if x > v[0] else -1), i
+            continue
+        if (direction > 0 and x >= v[best]) or (direction < 0 and x <= v[best]):
+            best = i
+        elif abs(x - v[best]) >= prominence:
+            piv.append(int(best))
+            direction, best = -direction, i
+    if direction != 0:
+        piv.append(int(best))
+    return piv
+
+
+def _hold(v: np.ndarray, p: int, band: float) -> tuple:
+    """First and last index of the run of samples around p within band of v[p]."""
+    near = np.abs(v - v[p]) <= band
+    left, right = near[p::-1], near[p:]
+    lo = p - (len(left) if left.all() else int(np.argmin(left))) + 1
+    hi = p + (len(right) if right.all() else int(np.argmin(right))) - 1
+    return lo, hi
+
+
+def pose_indices(v: np.ndarray, step_s: float, prominence: float = PROMINENCE,
+                 rest: float = REST) -> np.ndarray:
+    """Pose-key sample indices of one curve on a grid step_s seconds apart (see module doc)."""
+    v = np.asarray(v, np.float64)
+    n = len(v)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    if n <= 2 or float(np.ptp(v)) <= 1e-7:
+        return np.arange(1 if n and float(np.ptp(v)) <= 1e-7 else n)
+    at_rest = v <= rest
+    if not at_rest.any():
+        return np.unique(np.r_[0, n - 1, zigzag(v, FREE_PROMINENCE)]).astype(np.int64)
+    keys = set()
+    edges = np.flatnonzero(np.diff(np.r_[1, at_rest.astype(np.int8), 1]))
+    min_hold = max(int(round(MIN_HOLD_S / step_s)), 2)
+    for a, b in zip(edges[::2], edges[1::2]):          # shape = samples [a, b) above rest
+        lo, hi = max(a - 1, 0), min(b, n - 1)          # onset and release (rest samples)
+        keys.update((lo, hi))
+        seg = v[lo:hi + 1]
+        apexes = set(zigzag(seg, prominence))
+        apexes.add(int(np.argmax(seg)))                # every shape keeps its apex
+        for p in sorted(apexes):
+            if p in (0, len(seg) - 1) and at_rest[lo + p]:
+                continue                               # a rest end, keyed already
+            h0, h1 = _hold(seg, p, HOLD_BAND)
+            if h1 - h0 + 1 >= min_hold:
+                keys.update((lo + h0, lo + h1))
+            else:
+                keys.add(lo + (h0 + h1) // 2)
+    return np.array(sorted(keys), np.int64)
