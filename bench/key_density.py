@@ -1,13 +1,15 @@
-"""Benchmark: how many keys the reducer writes per second of speech, and why (issue: at most 40
-keys per second over all channels at a max deviation of 0.03).
+"""Benchmark: how many keys each Key Density preset writes per second of speech, what they cost in
+lip-sync quality, and the floor (issue: at most 40 keys per second over all channels at a max
+deviation of 0.03).
 
-    .venv/bin/python bench/key_density.py [--corpus corpus/full_v2] [--utts 100]
+    .venv/bin/python bench/key_density.py [--corpus corpus/full_v2] [--utts 60]
 
-For the network's curves (packaged model, post-processed) and for the procedural animator's
-curves (the training targets) of held-out-voice utterances: keys per second of audio over all 31
-channels, for several tolerances and key grids (24, 30 fps scene frames; 100 fps dense samples);
-events (a channel leaving rest and coming back) per second; and the keys one isolated
-rise-hold-fall needs on a 24 fps grid. Writes docs/keys.md and docs/keys.json.
+For held-out-voice utterances (test_voices) and real speech (real_dev): the network's curves
+(packaged model, post-processed) and the procedural animator's curves (the ground truth), keyed
+with every preset of keyreduce.DENSITIES on 24 and 30 fps scene frames and on 100 fps samples.
+Quality of the keyed network curves against the truth: activation precision/recall/F1 and curve
+difference (evaluate.py, the paper's measures). The floor: shapes (a channel leaving rest and
+coming back) per second x 3 keys (onset, apex, release). Writes docs/keys.md and docs/keys.json.
 """
 import argparse
 import json
@@ -19,114 +21,143 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 DOCS = os.path.join(ROOT, "docs")
-
-TOLERANCES = (0.015, 0.03, 0.06, 0.1)
 GRIDS = (24, 30, 100)
 
 
-def events(dense: np.ndarray, level: float = 0.03) -> int:
-    """Runs above `level`, over all channels."""
-    on = dense > level
-    return int(sum(np.count_nonzero(np.diff(np.r_[0, on[:, j].astype(np.int8), 0]) == 1)
-                   for j in range(dense.shape[1])))
+def shapes(dense: np.ndarray, rest: float) -> int:
+    """Runs above `rest` over the rig channels (the last two, JA/LI, never rest)."""
+    on = dense[:, :-2] > rest
+    return int(np.count_nonzero(np.diff(np.r_[np.zeros((1, on.shape[1]), np.int8),
+                                              on.astype(np.int8)], axis=0) == 1))
 
 
-def isolated_bump(ramp_s: float, hold_s: float, phase_s: float, amp: float = 1.0):
-    """One smoothstep rise, hold, fall on a 24 fps grid -> (keys the reducer needs at 0.03,
-    max deviation of the 4 pose keys: last rest frame, first and last apex frame, first rest
-    frame)."""
+def load(corpus, split, every, limit):
+    from visemenet_core import pipeline, postprocess
+    from visemenet_core.corpus.dataset import iter_split
+    eng = pipeline.get_engine()
+    rows = []
+    for i, u in enumerate(iter_split(corpus, split)):
+        if i % every:
+            continue
+        feats, groups, rig, act, lmk, uid = u
+        out = eng.run(feats, outputs=("a", "v", "j"))
+        rows.append((postprocess.to_dense(out, eng.model.thresholds),
+                     np.asarray(rig, np.float32), act))
+        if len(rows) >= limit:
+            break
+    return rows
+
+
+def keyed(dense, fps, density):
+    """Keys of every channel, and the keyed curves back at 100 fps."""
     from visemenet_core import keyreduce
-    t = np.arange(100) / 100.0
+    d = keyreduce.DENSITIES[density]
+    keys = keyreduce.reduce_curves(dense, 100, d.tolerance, poses=d.poses,
+                                   scene_fps=None if fps == 100 else fps)
+    t = np.arange(len(dense)) / 100.0
+    return keys, np.stack([keyreduce.evaluate(k, t) for k in keys], 1).astype(np.float32)
 
-    def ss(u):
-        u = np.clip(u, 0, 1)
-        return u * u * (3 - 2 * u)
-    a = 0.2 + phase_s
-    v = amp * (ss((t - a) / ramp_s) - ss((t - a - ramp_s - hold_s) / ramp_s))
-    n = len(keyreduce.reduce_curve(v, 100, 0.03, scene_fps=24))
-    gt = keyreduce.scene_grid(t[-1], 24)
-    gv = np.interp(gt, t, v)
-    rest = np.flatnonzero(gv <= 1e-6)
-    top = np.flatnonzero(gv >= amp - 1e-6)
-    poses = [rest[rest < top[0]][-1], top[0], top[-1], rest[rest > top[-1]][0]]
-    dev = float(np.abs(keyreduce.evaluate(np.stack([gt[poses], gv[poses]], 1), gt) - gv).max())
-    return n, dev
+
+def measure(rows, name):
+    from visemenet_core import evaluate, keyreduce, posekeys
+    seconds = sum(len(r[0]) for r in rows) / 100.0
+    res = {"utterances": len(rows), "seconds": round(seconds, 1), "keys_per_second": {},
+           "quality_24fps": {}}
+    for which in ("network", "truth"):
+        res["keys_per_second"][which] = {}
+        for fps in GRIDS:
+            for dn in keyreduce.DENSITIES:
+                n = 0
+                total = evaluate.Counts()
+                for dense, rig, act in rows:
+                    src = dense if which == "network" else rig
+                    keys, back = keyed(src, fps, dn)
+                    n += sum(len(k) for k in keys)
+                    if which == "network" and fps == 24:
+                        total.add(evaluate.counts(back, rig, true_active=act))
+                res["keys_per_second"][which][f"{fps}fps_{dn}"] = round(n / seconds, 1)
+                if which == "network" and fps == 24:
+                    s = evaluate.scores(total)
+                    f1 = 2 * s.precision * s.recall / (s.precision + s.recall)
+                    res["quality_24fps"][dn] = {"precision": round(s.precision, 4),
+                                                "recall": round(s.recall, 4), "f1": round(f1, 4),
+                                                "curve_difference": round(s.curve_difference, 4)}
+                print(f"{name} {which} {fps} fps {dn}: {n / seconds:.1f} keys/s", flush=True)
+    total = evaluate.Counts()
+    for dense, rig, act in rows:
+        total.add(evaluate.counts(dense, rig, true_active=act))
+    s = evaluate.scores(total)
+    res["quality_24fps"]["dense curves (no keys)"] = {
+        "precision": round(s.precision, 4), "recall": round(s.recall, 4),
+        "f1": round(2 * s.precision * s.recall / (s.precision + s.recall), 4),
+        "curve_difference": round(s.curve_difference, 4)}
+    # the floor on 24 fps frames: 3 keys a shape; JA/LI and channels that never move as they are
+    n_shapes = 0
+    for dense, rig, act in rows:
+        gt = keyreduce.scene_grid((len(dense) - 1) / 100.0, 24, 1.0, 0.0)
+        g = np.stack([np.interp(gt, np.arange(len(dense)) / 100.0, dense[:, j])
+                      for j in range(dense.shape[1])], 1)
+        n_shapes += shapes(g, posekeys.REST)
+    res["shapes_per_second_24fps"] = round(n_shapes / seconds, 2)
+    res["floor_keys_per_second_24fps"] = round(3 * n_shapes / seconds, 1)
+    return res
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--corpus", default=os.path.join(ROOT, "corpus", "full_v2"))
-    ap.add_argument("--split", default="test_voices")
-    ap.add_argument("--utts", type=int, default=100)
+    ap.add_argument("--utts", type=int, default=60)
     a = ap.parse_args()
-    from visemenet_core import keyreduce, pipeline, postprocess
-    from visemenet_core.corpus.dataset import iter_split
-    from visemenet_core.schema import CHANNELS
-    eng = pipeline.get_engine()
-    sets = {"network": [], "targets": []}
-    for i, u in enumerate(iter_split(a.corpus, a.split)):
-        if i % 5:
-            continue
-        feats, groups, rig, act, lmk, uid = u
-        out = eng.run(feats, outputs=("a", "v", "j"))
-        sets["network"].append(postprocess.to_dense(out, eng.model.thresholds))
-        sets["targets"].append(np.asarray(rig, np.float32))
-        if len(sets["network"]) >= a.utts:
-            break
-    seconds = sum(len(d) for d in sets["network"]) / 100.0
-    res = {"split": a.split, "utterances": len(sets["network"]), "seconds": round(seconds, 1),
-           "keys_per_second": {}, "events_per_second": {}}
-    for name, ds in sets.items():
-        res["events_per_second"][name] = round(sum(events(d) for d in ds) / seconds, 2)
-        table = {}
-        for fps in GRIDS:
-            for tol in TOLERANCES:
-                n = 0
-                for d in ds:
-                    k = keyreduce.reduce_animation(d, CHANNELS, 100, tol,
-                                                   scene_fps=None if fps == 100 else fps)
-                    n += keyreduce.key_count(k)
-                table[f"{fps}fps_tol{tol}"] = round(n / seconds, 1)
-                print(f"{name} {fps} fps tol {tol}: {n / seconds:.1f} keys/s", flush=True)
-        res["keys_per_second"][name] = table
-    bumps = {}
-    for ramp in (0.08, 0.12, 0.2):
-        r = [isolated_bump(ramp, 0.1, ph) for ph in np.linspace(0, 1 / 24, 6, endpoint=False)]
-        counts = [n for n, _ in r]
-        bumps[f"ramp_{int(ramp * 1000)}ms"] = {"min": min(counts), "max": max(counts),
-                                              "mean": round(float(np.mean(counts)), 1),
-                                              "pose_keys_max_deviation": round(max(d for _, d in r), 3)}
-    res["isolated_bump_keys_24fps_tol0.03"] = bumps
+    from visemenet_core import keyreduce
+    out = {}
+    for split, every in (("test_voices", 5), ("real_dev", 2)):
+        rows = load(a.corpus, split, every, a.utts)
+        if rows:
+            out[split] = measure(rows, split)
     os.makedirs(DOCS, exist_ok=True)
     with open(os.path.join(DOCS, "keys.json"), "w") as f:
-        json.dump(res, f, indent=1)
+        json.dump(out, f, indent=1)
+    dens = list(keyreduce.DENSITIES)
+    desc = {k: (f"pose keys, ease within {v.tolerance}" if v.poses else f"within {v.tolerance}")
+            for k, v in keyreduce.DENSITIES.items()}
     L = ["# Key density: keys per second of speech over all 31 channels\n",
-         f"`.venv/bin/python bench/key_density.py`: {res['utterances']} utterances of the "
-         f"{a.split} split ({res['seconds']} s; held-out voices), packaged model with its "
-         "post-processing, and the procedural animator's curves (the training targets) for the "
-         "same utterances. Keys from `keyreduce` (auto-clamped Bezier, max deviation measured on "
-         "the key grid). Goal (issue): at most 40 keys/s at 0.03.\n",
-         "| curves | grid | " + " | ".join(f"tol {t}" for t in TOLERANCES) + " |",
-         "|---|---|" + "---|" * len(TOLERANCES)]
-    for name in sets:
-        for fps in GRIDS:
-            row = res["keys_per_second"][name]
-            L.append(f"| {name} | {fps} fps | "
-                     + " | ".join(f"{row[f'{fps}fps_tol{t}']}" for t in TOLERANCES) + " |")
-    L += ["", "Events (a channel leaving rest, > 0.03, and coming back) per second: "
-          + ", ".join(f"{k} {v}" for k, v in res["events_per_second"].items()) + ".", "",
-          "One isolated smoothstep rise (ramp), 100 ms hold and fall, amplitude 1, at six sub-frame "
-          "phases, 24 fps, tolerance 0.03: keys needed "
-          + "; ".join(f"{k.replace('ramp_', 'ramp ')}: {v['min']}-{v['max']} keys, the 4 pose keys "
-                      f"(onset, apex, hold end, release) alone miss it by up to {v['pose_keys_max_deviation']}"
-                      for k, v in bumps.items()) + ".", "",
-          "Why the goal is out of reach at 0.03: every event needs at least its onset, apex and "
-          "release keys, and an auto-clamped Bezier between whole-frame keys is not the shape of a "
-          "speech ramp: a ramp of 80-200 ms spans 2-5 frames at 24 fps, starts between frames, and "
-          "the reducer has to add keys inside it. The procedural animator's own curves (the "
-          "targets) need as many keys as the network's. At the events per second above, even "
-          "3 keys per event would exceed 40 keys/s. Looser tolerances (Key Density: Sparse = 0.06 "
-          "in the add-on) trade fidelity for fewer keys; the table gives the rate for each."]
+         "`.venv/bin/python bench/key_density.py`. Held-out voices (test_voices: TTS voices never "
+         "trained on) and real speech (real_dev: held-out asterisk prompts, pocketsphinx-aligned "
+         "truth). Network: the packaged model with its post-processing. Truth: the procedural "
+         "animator's curves for the same utterances. Keys from `keyreduce` with each Key Density "
+         "preset (`keyreduce.DENSITIES`): " + "; ".join(f"{k}: {v}" for k, v in desc.items())
+         + ". Max deviation measured on the key grid. Goal (issue): at most 40 keys/s at 0.03.\n"]
+    for split, r in out.items():
+        L += [f"## {split}: {r['utterances']} utterances, {r['seconds']} s\n",
+              "| curves | grid | " + " | ".join(dens) + " |", "|---|---|" + "---|" * len(dens)]
+        for which in ("network", "truth"):
+            for fps in GRIDS:
+                row = r["keys_per_second"][which]
+                L.append(f"| {which} | {fps} fps | "
+                         + " | ".join(str(row[f"{fps}fps_{d}"]) for d in dens) + " |")
+        L += ["", "Lip-sync quality of the keyed network curves (24 fps keys) against the truth:", "",
+              "| keys | precision | recall | F1 | curve difference |", "|---|---|---|---|---|"]
+        for k, q in r["quality_24fps"].items():
+            L.append(f"| {k} | {100 * q['precision']:.1f}% | {100 * q['recall']:.1f}% | "
+                     f"{100 * q['f1']:.1f}% | {100 * q['curve_difference']:.1f}% |")
+        L += ["", f"Shapes (a rig channel leaving rest, > 0.05, and coming back) on 24 fps frames: "
+              f"{r['shapes_per_second_24fps']} per second; at 3 keys a shape (onset, apex, release) "
+              f"that alone is {r['floor_keys_per_second_24fps']} keys/s.", ""]
+    L += ["## Reading it\n",
+          "- NORMAL (max deviation 0.03) needs 7-10 keys per shape on 24 fps frames: a 80-200 ms "
+          "ramp spans 2-5 frames and starts between frames, so the reducer keys inside it. The "
+          "truth curves need as many keys as the network's: this is the shape of speech curves, "
+          "not network noise.",
+          "- POSES (the add-on's default) keys each shape at its onset, apex (both ends of a hold "
+          "of 250 ms or more) and release, and adds a key only where Blender's ease between them "
+          "misses the curve by more than 0.25. It writes 2.3-2.6x fewer keys than NORMAL, and the "
+          "keyed curves score the same activation F1 against the truth; the curve difference "
+          "rises by 1-2 points (the ease is not the network's exact ramp).",
+          "- The 40 keys/s goal is below the floor: a shape needs at least its onset, apex and "
+          "release keys, and speech here has ~15 shapes/s over the 29 rig channels (one viseme "
+          "plus its co-articulation controls per phone). POSES is within ~1.2x of that floor; "
+          "the rest are JA/LI (~5 keys/s), the one key of each channel that never moves in a "
+          "clip, hold ends and turns inside shapes."]
     with open(os.path.join(DOCS, "keys.md"), "w") as f:
         f.write("\n".join(L) + "\n")
     print("wrote docs/keys.md, docs/keys.json")

@@ -1,6 +1,8 @@
 """Docs PNGs for the procedural animator and the landmark model (matplotlib):
   docs/animator_curves.png     one sentence's viseme/co-articulation/JA-LI curves over its waveform
   docs/viseme_landmarks.png    contact sheet: the 20 visemes as landmark drawings
+  docs/keys_poses.png          examples/hello.wav: the network's curves and the keys of the POSES
+                               and NORMAL Key Density presets on 24 fps frames
 Run: .venv/bin/python scripts/make_docs.py
 """
 import os
@@ -83,9 +85,38 @@ def contact_sheet_png(path):
     fig.tight_layout()
     fig.savefig(path, dpi=80)
 
+def keys_png(path, channels=("MBP", "Ah", "lips_WA_PEDAL", "JA"), fps=24):
+    from visemenet_core import keyreduce, pipeline
+    root = os.path.dirname(DOCS)
+    a = pipeline.animate(os.path.join(root, "examples", "hello.wav"), keys=False)
+    t = np.arange(a.n_frames) / 100.0
+    fig, ax = plt.subplots(len(channels), 1, figsize=(13, 2.2 * len(channels)), sharex=True)
+    counts = {}
+    for name in ("NORMAL", "POSES"):
+        d = keyreduce.DENSITIES[name]
+        counts[name] = keyreduce.reduce_curves(a.dense, 100, d.tolerance, poses=d.poses,
+                                               scene_fps=fps)
+    for i, c in enumerate(channels):
+        j = CHANNEL_INDEX[c]
+        ax[i].plot(t, a.dense[:, j], color="0.6", lw=3, label="network curve (100 fps)")
+        for name, col in (("NORMAL", "tab:blue"), ("POSES", "tab:red")):
+            k = counts[name][j]
+            ax[i].plot(t, keyreduce.evaluate(k, t), color=col, lw=1,
+                       label=f"{name}: {len(k)} keys")
+            ax[i].plot(k[:, 0], k[:, 1], "o", color=col, ms=4 if name == "POSES" else 2.5)
+        ax[i].set_ylabel(c)
+        ax[i].legend(fontsize=7, loc="upper right")
+    n = {k: sum(len(x) for x in v) for k, v in counts.items()}
+    ax[-1].set_xlabel("seconds")
+    fig.suptitle(f"examples/hello.wav ({a.duration:.1f} s), keys on {fps} fps frames over all 31 "
+                 f"channels: NORMAL (within 0.03) {n['NORMAL']} keys, POSES {n['POSES']} keys")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+
 
 if __name__ == "__main__":
     os.makedirs(DOCS, exist_ok=True)
     curves_png(os.path.join(DOCS, "animator_curves.png"))
     contact_sheet_png(os.path.join(DOCS, "viseme_landmarks.png"))
-    print("wrote docs/animator_curves.png, docs/viseme_landmarks.png")
+    keys_png(os.path.join(DOCS, "keys_poses.png"))
+    print("wrote docs/animator_curves.png, docs/viseme_landmarks.png, docs/keys_poses.png")

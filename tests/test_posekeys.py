@@ -76,6 +76,17 @@ def test_curve_that_never_rests_is_keyed_at_its_turns():
     assert np.all((inner[:, 1] > 0.68) | (inner[:, 1] < 0.32))
 
 
+def test_rest_tails_settle_at_rest():
+    """The network's tails hover just above 0 between shapes: the keyed channel rests at 0."""
+    v = shape(T, 1.0, 0.1, 0.1) + 0.03 * (T > 1.5) + 0.01 * np.sin(7 * T) ** 2
+    s = posekeys.settle_rest(v)
+    assert np.all(s[T < 0.95] == v[T < 0.95].min())
+    keys = kr.reduce_curve(v, 100, kr.POSE_TOLERANCE, scene_fps=FPS, poses=True)
+    assert keys[0, 1] == pytest.approx(0, abs=1e-9)          # onset at true rest
+    assert len(keys) <= 4
+    assert kr.max_deviation(keys, v, 100, scene_fps=FPS) <= kr.POSE_TOLERANCE + 1e-9
+
+
 def test_quiet_and_flat_curves():
     assert len(kr.reduce_curve(np.zeros(300), 100, 0.25, scene_fps=FPS, poses=True)) == 1
     # below rest all the way: one key, even though the pose tolerance is large
@@ -118,7 +129,8 @@ def test_with_keys_density_presets():
     d = np.zeros((200, 31), np.float32)
     d[:, 0] = shape(np.arange(200) / 100, 0.5, 0.1, 0.1)
     a = Animation(dense=d).with_keys("POSES")
-    assert 3 <= len(a.keys["Ah"]) <= 5 and a.meta["keys"] == {"density": "POSES", "tolerance": 0.25}
+    assert 3 <= len(a.keys["Ah"]) <= 5 and a.meta["keys"] == {"density": "POSES",
+                                                          "tolerance": kr.POSE_TOLERANCE}
     n_poses = len(a.keys["Ah"])
     a.with_keys("NORMAL", tolerance=0.05)
     assert len(a.keys["Ah"]) > n_poses and a.meta["keys"] == {"density": "NORMAL", "tolerance": 0.05}

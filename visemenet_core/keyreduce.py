@@ -29,7 +29,7 @@ from .schema import DENSE_FPS
 
 HANDLE_DIV = 2.5614          # Blender's handle length divisor for auto handles (curve.cc)
 DEFAULT_TOLERANCE = 0.03
-POSE_TOLERANCE = 0.25        # poses: a key is added only where the ease misses by more
+POSE_TOLERANCE = 0.3         # poses: a key is added only where the ease misses by more
 
 
 @dataclass(frozen=True)
@@ -540,7 +540,9 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
 
     poses: key each shape at its onset, apex (hold) and release (posekeys) and add keys only
     where Blender's ease between them misses the curve by more than `tolerance` (use
-    POSE_TOLERANCE): 2-3x fewer keys, each an animator's pose.
+    POSE_TOLERANCE): 2-3x fewer keys, each an animator's pose. The curve is first settled at
+    rest (posekeys.settle_rest: below 0.05 it holds its lowest value), which the tolerance also
+    measures against.
 
     scene_fps/fps_base/frame_start: put keys on whole scene frames of a sound strip starting at
     `frame_start`; without scene_fps keys are on dense samples.
@@ -554,6 +556,8 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
         return [np.zeros((0, 2)) for _ in range(C)]
     gt = _grid(T, fps_in, scene_fps, fps_base, frame_start)
     gvs = [_on_grid(d[:, j], fps_in, gt, bool(const[j])) for j in range(C)]
+    if poses:
+        gvs = [g if const[j] else posekeys.settle_rest(g) for j, g in enumerate(gvs)]
     idx: List[Optional[np.ndarray]] = [None] * C
     smooth = [j for j in range(C) if not const[j]]
     # channels are reduced together in groups of at most JOINT_SAMPLES grid samples: one
@@ -562,8 +566,8 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
     per = max(1, JOINT_SAMPLES // max(len(gt), 1))
     for g0 in range(0, len(smooth), per):
         cols = smooth[g0:g0 + per]
-        for j, k in zip(cols, _reduce_grids(gt, np.stack([gvs[j] for j in cols], 1), tolerance,
-                                            poses)):
+        tol = max(tolerance - posekeys.REST, 0.5 * tolerance) if poses else tolerance
+        for j, k in zip(cols, _reduce_grids(gt, np.stack([gvs[j] for j in cols], 1), tol, poses)):
             idx[j] = k
     for j in range(C):
         if const[j]:

@@ -10,6 +10,7 @@ Two shapes on one channel one rest sample apart share that sample as release and
 A curve that never rests (the JA/LI style field) is keyed at its ends and at its turns of at
 least FREE_PROMINENCE.
 
+Below REST a channel is at rest: settle_rest holds it at the run's lowest value.
 Between these keys Blender's auto-clamped Bezier draws the ease in and out (every pose key is an
 extremum, so its handles are flat). The result is 3-4 keys a shape instead of the 7-10 a
 tolerance of 0.03 needs on a 24 fps grid (docs/keys.md), each on a frame an animator would pick.
@@ -78,6 +79,22 @@ def _hold(v: np.ndarray, p: int, band: float) -> tuple:
     lo = p - (len(left) if left.all() else int(np.argmin(left))) + 1
     hi = p + (len(right) if right.all() else int(np.argmin(right))) - 1
     return lo, hi
+
+
+def settle_rest(v: np.ndarray, rest: float = REST) -> np.ndarray:
+    """v with every run of samples at or below `rest` set to that run's lowest value, so a
+    channel at rest holds still (the network's tails hover at 0.01-0.05) and its onset and
+    release keys sit at rest, not at 0.04."""
+    v = np.asarray(v, np.float64)
+    low = v <= rest
+    if not low.any():
+        return v
+    starts = np.flatnonzero(low & ~np.r_[False, low[:-1]])
+    ends = np.flatnonzero(low & ~np.r_[low[1:], False]) + 1
+    out = v.copy()
+    for a, b in zip(starts, ends):
+        out[a:b] = v[a:b].min()
+    return out
 
 
 def pose_indices(v: np.ndarray, step_s: float, prominence: float = PROMINENCE,
