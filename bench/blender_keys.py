@@ -28,6 +28,8 @@ def main():
     ap.add_argument("--minutes", type=float, default=5.0)
     ap.add_argument("--fps", type=float, default=24.0)
     ap.add_argument("--network", action="store_true", help="audio -> keys with the packaged model")
+    ap.add_argument("--density", default="POSES", help="a keyreduce.DENSITIES preset (the add-on's "
+                                                       "Key Density; default POSES, as shipped)")
     a = ap.parse_args()
     import bpy
     import blender_addon
@@ -56,7 +58,8 @@ def main():
     scene = bpy.context.scene
     scene.render.fps = int(a.fps)
     ob = demo_face.build(scene, controller=False)
-    settings = keying.Settings(animation_path=anim_path)
+    d = keyreduce.DENSITIES[a.density]
+    settings = keying.Settings(animation_path=anim_path, tolerance=d.tolerance, poses=d.poses)
     t0 = time.perf_counter()
     job = keying.prepare(scene, ob, settings, filepath=wav, file_frame=1)
     t1 = time.perf_counter()
@@ -68,9 +71,10 @@ def main():
     print(f"clip {secs:.0f} s at {a.fps:g} fps, {info['curves']} curves")
     print(f"prepare (read audio) {t1 - t0:.2f} s | compute (template + key reduction) {t2 - t1:.2f} s | "
           f"write keys {t3 - t2:.3f} s (goal <= 0.2 s)")
-    print(f"keys {info['keys']} = {info['keys'] / secs:.1f} keys/s of audio (goal <= 40) at tolerance "
-          f"{settings.tolerance}")
-    k31 = keyreduce.reduce_animation(dense, base.channels, 100, settings.tolerance, scene_fps=a.fps)
+    print(f"keys {info['keys']} = {info['keys'] / secs:.1f} keys/s of audio (goal <= 40), density "
+          f"{a.density}")
+    k31 = keyreduce.reduce_animation(dense, base.channels, 100, d.tolerance, scene_fps=a.fps,
+                                     poses=d.poses)
     print(f"all 31 JALI channels: {keyreduce.key_count(k31) / secs:.1f} keys/s")
     sys.stdout.flush()
     os._exit(0)
@@ -94,10 +98,12 @@ def network(a):
     ob = demo_face.build(scene, controller=False)
     from blender_addon.core import module
     module("pipeline").get_engine()        # model load, not timed
+    d = module("keyreduce").DENSITIES[a.density]
     times = []
     for rep in range(2):
         t0 = time.perf_counter()
-        job = keying.prepare(scene, ob, keying.Settings(), filepath=wav, file_frame=1)
+        job = keying.prepare(scene, ob, keying.Settings(tolerance=d.tolerance, poses=d.poses),
+                             filepath=wav, file_frame=1)
         t1 = time.perf_counter()
         res = keying.compute(job)
         t2 = time.perf_counter()
@@ -107,7 +113,7 @@ def network(a):
     p, c, w_, tot = min(times, key=lambda r: r[3])
     print(f"network path, clip {secs:.0f} s at {a.fps:g} fps: read audio {p:.2f} s | engine + template "
           f"+ key reduction {c:.2f} s | write keys {w_:.3f} s | audio -> keys {tot:.2f} s (goal <= 3 s) "
-          f"= {secs / tot:.0f}x real time; {info['keys'] / secs:.1f} keys/s")
+          f"= {secs / tot:.0f}x real time; {info['keys'] / secs:.1f} keys/s ({a.density})")
     sys.stdout.flush()
     os._exit(0)
 

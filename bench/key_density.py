@@ -143,21 +143,26 @@ def main():
         L += ["", f"Shapes (a rig channel leaving rest, > 0.05, and coming back) on 24 fps frames: "
               f"{r['shapes_per_second_24fps']} per second; at 3 keys a shape (onset, apex, release) "
               f"that alone is {r['floor_keys_per_second_24fps']} keys/s.", ""]
+    ratios = [r["keys_per_second"]["network"]["24fps_NORMAL"] / r["keys_per_second"]["network"]["24fps_POSES"]
+              for r in out.values()]
+    floors = [r["keys_per_second"]["network"]["24fps_POSES"] / r["floor_keys_per_second_24fps"]
+              for r in out.values()]
     L += ["## Reading it\n",
           "- NORMAL (max deviation 0.03) needs 7-10 keys per shape on 24 fps frames: a 80-200 ms "
           "ramp spans 2-5 frames and starts between frames, so the reducer keys inside it. The "
           "truth curves need as many keys as the network's: this is the shape of speech curves, "
           "not network noise.",
           "- POSES (the add-on's default) keys each shape at its onset, apex (both ends of a hold "
-          "of 250 ms or more) and release, and adds a key only where Blender's ease between them "
-          "misses the curve by more than 0.25. It writes 2.3-2.6x fewer keys than NORMAL, and the "
-          "keyed curves score the same activation F1 against the truth; the curve difference "
-          "rises by 1-2 points (the ease is not the network's exact ramp).",
+          "of 250 ms or more) and release, holds a channel still below 0.05, and adds a key only "
+          f"where Blender's ease misses the engine's curve by more than {keyreduce.POSE_TOLERANCE}. "
+          f"It writes {min(ratios):.1f}-{max(ratios):.1f}x fewer keys than NORMAL; the keyed "
+          "curves score the same activation F1 against the truth, and the curve difference "
+          "rises by 1-2 points (Blender's ease is not the network's exact ramp).",
           "- The 40 keys/s goal is below the floor: a shape needs at least its onset, apex and "
-          "release keys, and speech here has ~15 shapes/s over the 29 rig channels (one viseme "
-          "plus its co-articulation controls per phone). POSES is within ~1.2x of that floor; "
-          "the rest are JA/LI (~5 keys/s), the one key of each channel that never moves in a "
-          "clip, hold ends and turns inside shapes."]
+          "release keys, and speech here has 13-16 shapes/s over the 29 rig channels (one viseme "
+          f"plus its co-articulation controls per phone). POSES is {min(floors):.2f}-"
+          f"{max(floors):.2f}x that floor; the rest are JA/LI, the one key of each channel that "
+          "never moves in a clip, hold ends and turns inside shapes."]
     with open(os.path.join(DOCS, "keys.md"), "w") as f:
         f.write("\n".join(L) + "\n")
     print("wrote docs/keys.md, docs/keys.json")
