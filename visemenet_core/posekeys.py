@@ -50,17 +50,19 @@ def _turns(v: np.ndarray) -> np.ndarray:
     return np.unique(np.r_[0, mid, n - 1])
 
 
-def zigzag(v: np.ndarray, prominence: float) -> List[int]:
+def zigzag(v: np.ndarray, prominence: float, cand=None) -> List[int]:
     """Alternating extrema of v where the curve turns by at least `prominence` (the classic
-    zigzag filter), as sample indices; measured from v[0]."""
+    zigzag filter), as sample indices; measured from v[cand[0]]. cand: the samples to consider
+    (default: every turn of v, _turns)."""
     piv: List[int] = []
-    cand = _turns(v)
-    direction, best = 0, 0
+    cand = _turns(v) if cand is None else cand
+    v0 = v[cand[0]]
+    direction, best = 0, cand[0]
     for i in cand[1:]:
         x = v[i]
         if direction == 0:
-            if abs(x - v[0]) >= prominence:
-                direction, best = (1 if x > v[0] else -1), i
+            if abs(x - v0) >= prominence:
+                direction, best = (1 if x > v0 else -1), i
             continue
         if (direction > 0 and x >= v[best]) or (direction < 0 and x <= v[best]):
             best = i
@@ -72,13 +74,15 @@ def zigzag(v: np.ndarray, prominence: float) -> List[int]:
     return piv
 
 
-def _hold(v: np.ndarray, p: int, band: float) -> tuple:
-    """First and last index of the run of samples around p within band of v[p]."""
-    near = np.abs(v - v[p]) <= band
-    left, right = near[p::-1], near[p:]
-    lo = p - (len(left) if left.all() else int(np.argmin(left))) + 1
-    hi = p + (len(right) if right.all() else int(np.argmin(right))) - 1
-    return lo, hi
+def _hold(v, p: int, band: float, lo: int, hi: int) -> tuple:
+    """First and last index in [lo, hi] of the run of samples around p within band of v[p]
+    (a plain loop: holds are a few samples, and numpy calls on them cost more)."""
+    a = b = p
+    while a > lo and abs(v[a - 1] - v[p]) <= band:
+        a -= 1
+    while b < hi and abs(v[b + 1] - v[p]) <= band:
+        b += 1
+    return a, b
 
 
 def settle_rest(v: np.ndarray, rest: float = REST) -> np.ndarray:
@@ -112,18 +116,20 @@ def pose_indices(v: np.ndarray, step_s: float, prominence: float = PROMINENCE,
     keys = set()
     edges = np.flatnonzero(np.diff(np.r_[1, at_rest.astype(np.int8), 1]))
     min_hold = max(int(round(MIN_HOLD_S / step_s)), 2)
-    for a, b in zip(edges[::2], edges[1::2]):          # shape = samples [a, b) above rest
+    turns = _turns(v)                                  # once for the curve, then per shape
+    vl = v.tolist()
+    for a, b in zip(edges[::2].tolist(), edges[1::2].tolist()):   # shape = samples [a, b)
         lo, hi = max(a - 1, 0), min(b, n - 1)          # onset and release (rest samples)
         keys.update((lo, hi))
-        seg = v[lo:hi + 1]
-        apexes = set(zigzag(seg, prominence))
-        apexes.add(int(np.argmax(seg)))                # every shape keeps its apex
+        inner = turns[np.searchsorted(turns, lo, "right"):np.searchsorted(turns, hi, "left")]
+        apexes = set(zigzag(v, prominence, [lo] + inner.tolist() + [hi]))
+        apexes.add(lo + int(np.argmax(v[lo:hi + 1])))  # every shape keeps its apex
         for p in sorted(apexes):
-            if p in (0, len(seg) - 1) and at_rest[lo + p]:
+            if p in (lo, hi) and at_rest[p]:
                 continue                               # a rest end, keyed already
-            h0, h1 = _hold(seg, p, HOLD_BAND)
+            h0, h1 = _hold(vl, p, HOLD_BAND, lo, hi)
             if h1 - h0 + 1 >= min_hold:
-                keys.update((lo + h0, lo + h1))
+                keys.update((h0, h1))
             else:
-                keys.add(lo + (h0 + h1) // 2)
+                keys.add((h0 + h1) // 2)
     return np.array(sorted(keys), np.int64)
