@@ -65,6 +65,13 @@ def test_infer_writes_animation_json_and_csv(tmp_path, flite_sentence):
     assert d["schema"] == "visemenet.animation/1" and d["source"] == "a.wav"
     assert len(d["dense"]) == len(f) and set(d["keys"]) <= set(d["channels"])
     assert (tmp_path / "out" / "b.json").exists()
+    assert d["meta"]["keys"]["density"] == "POSES"                # the default
+    r = run("infer", str(audio_dir / "a.wav"), "-o", str(tmp_path / "n.json"), "--model", model,
+            "--density", "NORMAL", "--tolerance", "0.02")
+    assert r.returncode == 0, r.stderr
+    n = json.loads((tmp_path / "n.json").read_text())
+    assert n["meta"]["keys"] == {"density": "NORMAL", "tolerance": 0.02}
+    assert n["dense"] == d["dense"]                                 # keys differ, curves do not
     r = run("infer", str(audio_dir / "a.wav"), "-o", str(tmp_path / "a.csv"), "--format", "csv",
             "--model", model)
     assert r.returncode == 0, r.stderr

@@ -60,11 +60,13 @@ def test_long_hold_is_keyed_at_both_ends():
     assert top[1, 0] - top[0, 0] >= posekeys.MIN_HOLD_S
 
 
-def test_shapes_one_rest_frame_apart_share_it():
+def test_close_shapes_share_a_dip_key():
     touching = np.array([0, 0, 0.5, 1, 0.5, 0, 0.6, 0.9, 0.4, 0, 0])
     assert posekeys.pose_indices(touching, 1 / FPS).tolist() == [1, 3, 5, 7, 9]
-    apart = np.array([0, 0, 0.5, 1, 0.5, 0, 0, 0, 0.6, 0.9, 0.4, 0, 0])
-    assert posekeys.pose_indices(apart, 1 / FPS).tolist() == [1, 3, 5, 7, 9, 11]
+    close = np.array([0, 0, 0.5, 1, 0.5, 0, 0, 0, 0.6, 0.9, 0.4, 0, 0])     # 3 rest frames
+    assert posekeys.pose_indices(close, 1 / FPS).tolist() == [1, 3, 6, 9, 11]
+    apart = np.r_[0, 0, 0.5, 1, 0.5, np.zeros(6), 0.6, 0.9, 0.4, 0, 0]       # 6 rest frames
+    assert posekeys.pose_indices(apart, 1 / FPS).tolist() == [1, 3, 5, 10, 12, 14]
 
 
 def test_curve_that_never_rests_is_keyed_at_its_turns():

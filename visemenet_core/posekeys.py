@@ -6,7 +6,8 @@ For each shape (a run of a curve above rest):
     is keyed at both ends (a lip closure's contact),
   - further apexes and dips inside the shape where the curve turns by at least PROMINENCE,
   - release: the first rest sample after it falls.
-Two shapes on one channel one rest sample apart share that sample as release and onset.
+Two shapes on one channel at most GAP_S apart share one dip key instead of a release and an
+onset (JALI merges such repeats too); the mouth then does not fully relax for those 1-3 frames.
 A curve that never rests (the JA/LI style field) is keyed at its ends and at its turns of at
 least FREE_PROMINENCE.
 
@@ -33,6 +34,7 @@ PROMINENCE = 0.2          # a turn inside a shape that gets its own key
 FREE_PROMINENCE = 0.1     # a turn of a curve that never rests (JA/LI)
 HOLD_BAND = 0.02          # samples this close to the apex belong to its hold
 MIN_HOLD_S = 0.25         # a hold at least this long is keyed at both ends
+GAP_S = 0.13              # shapes on one channel this close share one dip key (3 frames at 24 fps)
 
 
 def _turns(v: np.ndarray) -> np.ndarray:
@@ -118,7 +120,14 @@ def pose_indices(v: np.ndarray, step_s: float, prominence: float = PROMINENCE,
     min_hold = max(int(round(MIN_HOLD_S / step_s)), 2)
     turns = _turns(v)                                  # once for the curve, then per shape
     vl = v.tolist()
+    runs: List[list] = []
+    gap = int(round(GAP_S / step_s))
     for a, b in zip(edges[::2].tolist(), edges[1::2].tolist()):   # shape = samples [a, b)
+        if runs and a - runs[-1][1] <= gap:
+            runs[-1][1] = b                            # a short rest: one shape with a dip
+        else:
+            runs.append([a, b])
+    for a, b in runs:
         lo, hi = max(a - 1, 0), min(b, n - 1)          # onset and release (rest samples)
         keys.update((lo, hi))
         inner = turns[np.searchsorted(turns, lo, "right"):np.searchsorted(turns, hi, "left")]
