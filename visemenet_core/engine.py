@@ -11,6 +11,7 @@ one sigmoid covers three gates.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional
 
 import numpy as np
@@ -24,6 +25,27 @@ BATCH = 64          # chunks per batch: a recurrent GEMM costs about the same fo
 PROJ_BLOCK = 100    # time steps whose input projections are computed together
 WINDOW_BLOCK = 4096  # frames whose 1560-wide windows are built and projected together
 TICK = 25           # LSTM steps between progress/cancel checks
+
+
+@dataclass(frozen=True)
+class Span:
+    """One chunk of a clip: frames [a, b) go through the network, [start, b) are kept
+    (a .. start is the warm-up that the previous chunk already output)."""
+    a: int
+    start: int
+    b: int
+
+
+def plan(n_frames: int, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH) -> List[List[Span]]:
+    """The chunks of an n_frames clip, in batches of at most `batch`, balanced (75 chunks at
+    batch 64 -> 38 + 37, not 64 + 11). Shared by this engine and torch_engine."""
+    starts = list(range(0, n_frames, chunk))
+    if not starts:
+        return []
+    n_batches = -(-len(starts) // batch)
+    per = -(-len(starts) // n_batches)
+    return [[Span(max(0, s - warmup), s, min(n_frames, s + chunk)) for s in starts[i:i + per]]
+            for i in range(0, len(starts), per)]
 
 
 def _sigmoid(x):
@@ -211,12 +233,10 @@ class Engine:
         the outputs to return (an hour of landmarks alone is 110 MB)."""
         x = self.normalise(feats)
         T = len(x)
-        starts = list(range(0, T, chunk))
+        batches = plan(T, chunk, warmup, batch)
         outs: Dict[str, np.ndarray] = {}
         L = chunk + warmup
-        n_batches = -(-len(starts) // batch)
-        per = -(-len(starts) // n_batches) if starts else 1     # balanced: 75 chunks -> 38 + 37
-        total = n_batches * L * (len(self.shared.layers) + len(self.viseme.layers))
+        total = len(batches) * L * (len(self.shared.layers) + len(self.viseme.layers))
         done = [0]
 
         def tick(n: int) -> None:
@@ -226,31 +246,29 @@ class Engine:
                 raise InterruptedError("cancelled")
             if progress is not None:
                 progress(min(1.0, done[0] / total))
-        for bi in range(0, len(starts), per):
+        for group in batches:
             if cancel is not None and cancel():
                 raise InterruptedError("cancelled")
-            group = starts[bi:bi + per]
             # the batch's chunks cover one contiguous range of frames: project its windows once
             # (warm-up frames overlap the previous chunk and are not projected twice)
-            A, E = max(0, group[0] - warmup), min(T, group[-1] + chunk)
+            A, E = group[0].a, group[-1].b
             p_all = np.concatenate([self.shared.project0(self._edge_window(x, a, min(E, a + WINDOW_BLOCK)))
                                     for a in range(A, E, WINDOW_BLOCK)])
             n_steps = min(L, E - A)
             rows = np.full((len(group), n_steps), -1, np.int64)
             xb = np.zeros((len(group), n_steps, x.shape[1]), np.float32)
             keep = []
-            for r, s in enumerate(group):
-                a, b = max(0, s - warmup), min(T, s + chunk)
-                rows[r, :b - a] = np.arange(a - A, b - A)
-                xb[r, :b - a] = x[a:b]
-                keep.append((s - a, b - s))
+            for r, c in enumerate(group):
+                rows[r, :c.b - c.a] = np.arange(c.a - A, c.b - A)
+                xb[r, :c.b - c.a] = x[c.a:c.b]
+                keep.append((c.start - c.a, c.b - c.start))
             out = self._forward(p_all, rows, xb, keep, tick if (progress or cancel) else None)
             for k, v in out.items():
                 if k not in outputs:
                     continue
                 if k not in outs:
                     outs[k] = np.empty((T, v.shape[-1]), np.float32)
-                outs[k][group[0]:E] = v      # the kept rows are the frames group[0] .. E-1
+                outs[k][group[0].start:E] = v    # the kept rows are the frames start .. E-1
         if progress is not None:
             progress(1.0)
         return outs

@@ -1,7 +1,7 @@
 """Optional torch backend for offline inference (pipelines, batch farms; never inside Blender).
 
-Same interface and chunking as engine.Engine.run (chunks of CHUNK frames after WARMUP frames of
-warm-up, BATCH chunks per batch, so memory stays bounded), but the network runs in torch with
+Same interface and chunking as engine.Engine.run (engine.plan: chunks of CHUNK frames after
+WARMUP frames of warm-up, at most BATCH chunks per batch, so memory stays bounded), but the network runs in torch with
 bf16 autocast: on a CPU with AMX bf16 the GEMMs are several times faster than numpy's fp32.
 Outputs differ from the fp32 numpy engine by bf16 rounding (measured in docs/bench.md);
 the numpy engine stays the default so that the CLI and the add-on give the same keys.
@@ -14,7 +14,7 @@ from typing import Callable, Dict, Optional
 
 import numpy as np
 
-from .engine import CHUNK, WARMUP
+from .engine import CHUNK, WARMUP, plan
 from .model_io import Model
 
 BATCH = 16          # chunks per batch (torch runs the recurrence efficiently at any batch)
@@ -42,24 +42,20 @@ class TorchEngine:
         T = len(x)
         # windows over the whole clip: edges replicated only at the clip's ends, as the numpy engine
         idx_all = np.clip(np.arange(-self.before, T + self.after), 0, max(T - 1, 0))
-        starts = list(range(0, T, chunk))
+        batches = plan(T, chunk, warmup, batch)
         outs: Dict[str, np.ndarray] = {}
         L = chunk + warmup
         K = self.before + 1 + self.after
-        for bi in range(0, len(starts), batch):
+        for bi, group in enumerate(batches):
             if cancel is not None and cancel():
                 raise InterruptedError("cancelled")
-            group = starts[bi:bi + batch]
             xb = np.zeros((len(group), L, x.shape[1]), np.float32)
             xwb = np.zeros((len(group), L, x.shape[1] * K), np.float32)
-            keep = []
-            for r, s in enumerate(group):
-                a, b = max(0, s - warmup), min(T, s + chunk)
-                xb[r, :b - a] = x[a:b]
+            for r, c in enumerate(group):
+                xb[r, :c.b - c.a] = x[c.a:c.b]
                 # frames a..b-1 of the padded index: rows a .. b-1+K-1 of x[idx_all]
-                win = np.lib.stride_tricks.sliding_window_view(x[idx_all[a:b + K - 1]], K, axis=0)
-                xwb[r, :b - a] = win.transpose(0, 2, 1).reshape(b - a, -1)
-                keep.append((r, s - a, b - s, s))
+                win = np.lib.stride_tricks.sliding_window_view(x[idx_all[c.a:c.b + K - 1]], K, axis=0)
+                xwb[r, :c.b - c.a] = win.transpose(0, 2, 1).reshape(c.b - c.a, -1)
             with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
                 out = self.net(torch.from_numpy(xwb), torch.from_numpy(xb))
             for k in outputs:
@@ -68,8 +64,8 @@ class TorchEngine:
                     v = 1.0 / (1.0 + np.exp(-v))
                 if k not in outs:
                     outs[k] = np.empty((T, v.shape[-1]), np.float32)
-                for r, off, n, s in keep:
-                    outs[k][s:s + n] = v[r, off:off + n]
+                for r, c in enumerate(group):
+                    outs[k][c.start:c.b] = v[r, c.start - c.a:c.b - c.a]
             if progress is not None:
-                progress(min(1.0, (bi + len(group)) / len(starts)))
+                progress(min(1.0, (bi + 1) / len(batches)))
         return outs
