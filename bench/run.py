@@ -58,8 +58,8 @@ PIPELINE_VARIANTS = (("numpy", None), ("numpy", 24), ("torch", 24))   # (engine,
 
 def bench_pipeline(seconds_list, repeats):
     """Whole pipeline and per stage (features, network, post-processing, key reduction), for the
-    numpy engine (what Blender runs) and the torch bf16 backend, keys on the 100 fps dense samples
-    (the CLI's JSON) or on 24 fps scene frames (what the add-on writes). BLAS/torch threads:
+    numpy engine (what Blender runs) and the torch bf16 backend, keys (the default density) on the
+    100 fps dense samples (the CLI's JSON) or on 24 fps scene frames (what the add-on writes). BLAS/torch threads:
     their defaults (2)."""
     from visemenet_core import features, keyreduce, pipeline, postprocess
     from visemenet_core.schema import CHANNELS
@@ -76,13 +76,17 @@ def bench_pipeline(seconds_list, repeats):
             out = eng.run(feats, outputs=("z", "a", "v", "j"))
             dense = postprocess.to_dense(out, eng.model.thresholds)
 
+            dn = keyreduce.DENSITIES[keyreduce.DEFAULT_DENSITY]     # what the CLI and add-on write
+
             def keys():
-                return keyreduce.reduce_animation(dense, CHANNELS, 100, 0.03, scene_fps=grid)
+                return keyreduce.reduce_animation(dense, CHANNELS, 100, dn.tolerance, scene_fps=grid,
+                                                  poses=dn.poses)
 
             def whole():
                 o = eng.run(features.compute(x), outputs=("z", "a", "v", "j"))
                 d = postprocess.to_dense(o, eng.model.thresholds)
-                return keyreduce.reduce_animation(d, CHANNELS, 100, 0.03, scene_fps=grid)
+                return keyreduce.reduce_animation(d, CHANNELS, 100, dn.tolerance, scene_fps=grid,
+                                                  poses=dn.poses)
             st = {
                 "features": median_time(lambda: features.compute(x), reps),
                 "network": median_time(lambda: eng.run(feats, outputs=("z", "a", "v", "j")), reps),
@@ -227,8 +231,9 @@ def write_report(res):
     if res.get("pipeline"):
         L += ["## Whole pipeline (load excluded: features + network + post-processing + key reduction)\n",
               "numpy: the fp32 engine Blender runs; torch: the optional bf16 backend "
-              "(`visemenet infer --engine torch`). Keys on the 100 fps dense samples (the CLI's "
-              "JSON) or on 24 fps frames (what the add-on writes).\n",
+              "(`visemenet infer --engine torch`). Keys with the default Key Density (POSES, "
+              "docs/keys.md) on the 100 fps dense samples (the CLI's JSON) or on 24 fps frames "
+              "(what the add-on writes).\n",
               "| audio | engine | key grid | total | x real time | features | network | post | keys | keys/s |",
               "|---|---|---|---|---|---|---|---|---|---|"]
         for r in res["pipeline"]:

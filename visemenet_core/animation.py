@@ -147,11 +147,12 @@ class Animation:
         else:
             raise ValueError(f"unknown format {fmt!r} (json or csv)")
 
-    def with_keys(self, density: str = "POSES", tolerance: Optional[float] = None) -> "Animation":
+    def with_keys(self, density: Optional[str] = None, tolerance: Optional[float] = None) -> "Animation":
         """Fill `keys` from the dense curves with the shared key reducer: a keyreduce.DENSITIES
-        preset (POSES: onset/apex/release keys), its tolerance optionally overridden. The choice
+        preset (default POSES: onset/apex/release keys), its tolerance optionally overridden. The choice
         is recorded in meta["keys"]."""
-        from .keyreduce import DENSITIES, reduce_animation
+        from .keyreduce import DEFAULT_DENSITY, DENSITIES, reduce_animation
+        density = density or DEFAULT_DENSITY
         if density not in DENSITIES:
             raise ValueError(f"unknown key density {density!r} (one of {', '.join(DENSITIES)})")
         d = DENSITIES[density]

@@ -6,6 +6,8 @@ import os
 import sys
 from typing import List
 
+from .keyreduce import DEFAULT_DENSITY, DENSITIES
+
 AUDIO_EXT = (".wav", ".flac", ".ogg", ".oga", ".mp3", ".aif", ".aiff")
 
 
@@ -21,7 +23,7 @@ def add_parser(sub) -> None:
     g.add_argument("--out-dir", help="output folder (one file per input)")
     p.add_argument("--format", choices=("json", "csv"), default="json")
     p.add_argument("--text", help="transcript: use the transcript mode (forced alignment) instead")
-    p.add_argument("--density", choices=("POSES", "SPARSE", "NORMAL", "DENSE"), default="POSES",
+    p.add_argument("--density", choices=tuple(DENSITIES), default=DEFAULT_DENSITY,
                    help="keys: POSES (onset, apex, release of each mouth shape; default) or "
                         "keys within 0.06/0.03/0.015 of the curves (keyreduce.DENSITIES)")
     p.add_argument("--tolerance", type=float, default=None,

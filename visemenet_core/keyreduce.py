@@ -46,6 +46,7 @@ DENSITIES: Dict[str, Density] = {
     "NORMAL": Density(False, DEFAULT_TOLERANCE),
     "DENSE": Density(False, 0.015),
 }
+DEFAULT_DENSITY = "POSES"
 JOINT_SAMPLES = 1 << 20      # grid samples reduced together (memory bound of the joint reducer)
 
 

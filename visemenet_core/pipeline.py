@@ -41,7 +41,7 @@ def get_engine(model: Optional[str] = None, engine: str = "numpy"):
 
 
 def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
-            model: Optional[str] = None, density: str = "POSES",
+            model: Optional[str] = None, density: Optional[str] = None,
             tolerance: Optional[float] = None, keys: bool = True,
             engine: str = "numpy",
             progress: Optional[Callable[[float], None]] = None,
@@ -76,7 +76,7 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
 
 
 def animate_transcript(source, text: str, rate: Optional[int] = None,
-                       density: str = "POSES", tolerance: Optional[float] = None,
+                       density: Optional[str] = None, tolerance: Optional[float] = None,
                        keys: bool = True) -> Animation:
     """Transcript mode: pocketsphinx forced alignment of `text`, then the procedural animator."""
     from . import align, animator
