@@ -38,8 +38,9 @@ class Settings:
     strength: float = 1.0
     ja_gain: float = 1.0
     li_gain: float = 1.0
-    tolerance: float = keyreduce.POSE_TOLERANCE   # max deviation of the keys from the curves
-    poses: bool = True               # pose keys (onset, apex, release) instead of tolerance keys
+    # the default Key Density: pose keys (onset, apex, release), and their max deviation
+    tolerance: float = keyreduce.DENSITIES[keyreduce.DEFAULT_DENSITY].tolerance
+    poses: bool = keyreduce.DENSITIES[keyreduce.DEFAULT_DENSITY].poses
     frame_offset: int = 0
     use_drivers: bool = False        # key a controller's custom properties, drive the shape keys
     animation_path: str = ""         # precomputed Animation JSON instead of the neural engine

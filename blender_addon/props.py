@@ -45,7 +45,8 @@ class LipSyncSettings(bpy.types.PropertyGroup):
                            "(about 3 a shape; Blender's ease in between)"),
         ("SPARSE", "Sparse", "Max deviation 0.06 from the engine's curves"),
         ("NORMAL", "Normal", "Max deviation 0.03 from the engine's curves"),
-        ("DENSE", "Dense", "Closest to the engine's curves (max deviation 0.015)")], default="POSES")
+        ("DENSE", "Dense", "Closest to the engine's curves (max deviation 0.015)")],
+        default=keying.keyreduce.DEFAULT_DENSITY)
     frame_offset: IntProperty(name="Frame Offset", default=0, soft_min=-12, soft_max=12,
                               description="Shift the keys (negative: mouth leads the sound)")
     use_drivers: BoolProperty(name="Style Drivers", default=False,
