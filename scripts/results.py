@@ -5,7 +5,7 @@ training-time RUN/eval.json), the model it replaced (--previous, a `visemenet sc
 ablations (runs/abl_*), each on the held-out voices, held-out texts and real-speech dev splits:
 the paper's Table 1/2 measures (activation precision, recall, motion-curve difference) and
 phoneme-group accuracy.
-    .venv/bin/python scripts/results.py [--main runs/main3] [--previous runs/packaged_on_v2.json]
+    .venv/bin/python scripts/results.py [--main runs/main6] [--previous runs/main3/score.json]
 """
 import argparse
 import glob
@@ -31,10 +31,10 @@ def _row(name, ev, split):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--main", default=os.path.join(ROOT, "runs", "main3"))
-    ap.add_argument("--previous", default=os.path.join(ROOT, "runs", "packaged_on_v2.json"),
+    ap.add_argument("--main", default=os.path.join(ROOT, "runs", "main6"))
+    ap.add_argument("--previous", default=os.path.join(ROOT, "runs", "main3", "score.json"),
                     help="`visemenet score` JSON of the model the packaged one replaced")
-    ap.add_argument("--previous-label", default="previous packaged model (55 min, trained on corpus/full)")
+    ap.add_argument("--previous-label", default="previous packaged model (main3: 55 + 105 min, no voicewarp)")
     args = ap.parse_args()
     res = {}
     for name in ("score.json", "eval.json"):
