@@ -49,13 +49,24 @@ def frame_span(t: int) -> tuple:
     return HOP * t, HOP * t + WIN
 
 
+def hz_to_mel(hz):
+    return 2595 * np.log10(1 + np.asarray(hz) / 700.0)
+
+
+def mel_to_hz(mel):
+    return 700 * (10 ** (np.asarray(mel) / 2595.0) - 1)
+
+
+def mel_points(n_filt: int = N_FILT, rate: int = SAMPLE_RATE) -> np.ndarray:
+    """The n_filt + 2 mel-spaced points (mels) from 0 Hz to Nyquist: filter j rises from point j,
+    peaks at point j + 1 (its centre) and falls to point j + 2."""
+    return np.linspace(hz_to_mel(0), hz_to_mel(rate / 2), n_filt + 2)
+
+
 @lru_cache(maxsize=4)
 def mel_filterbank(n_filt: int = N_FILT, nfft: int = NFFT, rate: int = SAMPLE_RATE) -> np.ndarray:
     """Triangular mel filters (n_filt, nfft//2+1), python_speech_features' bin rounding."""
-    hz2mel = lambda hz: 2595 * np.log10(1 + hz / 700.0)
-    mel2hz = lambda mel: 700 * (10 ** (mel / 2595.0) - 1)
-    mel = np.linspace(hz2mel(0), hz2mel(rate / 2), n_filt + 2)
-    bins = np.floor((nfft + 1) * mel2hz(mel) / rate)
+    bins = np.floor((nfft + 1) * mel_to_hz(mel_points(n_filt, rate)) / rate)
     fb = np.zeros((n_filt, nfft // 2 + 1))
     for j in range(n_filt):
         a, b, c = int(bins[j]), int(bins[j + 1]), int(bins[j + 2])

@@ -21,24 +21,14 @@ import numpy as np
 from . import features as F
 
 
-def _band_centres_mel() -> np.ndarray:
-    """Mel centre of each of the 26 filters."""
-    hz2mel = lambda hz: 2595 * np.log10(1 + hz / 700.0)
-    mel = np.linspace(hz2mel(0), hz2mel(F.SAMPLE_RATE / 2), F.N_FILT + 2)
-    return mel[1:-1]
-
-
-def _band_centres_hz() -> np.ndarray:
-    return 700 * (10 ** (_band_centres_mel() / 2595.0) - 1)
+LOGMEL = slice(F.N_CEP, F.N_CEP + F.N_FILT)          # feature columns (features.py layout)
+SSC = slice(F.N_CEP + F.N_FILT, F.N_FEAT)
 
 
 def _positions(alpha: float) -> np.ndarray:
     """Fractional band index (0..25) whose centre frequency is f_k / alpha, for each band k."""
-    hz2mel = lambda hz: 2595 * np.log10(1 + hz / 700.0)
-    mel2hz = lambda mel: 700 * (10 ** (mel / 2595.0) - 1)
-    c = _band_centres_mel()
-    src = hz2mel(mel2hz(c) / alpha)
-    return np.interp(src, c, np.arange(F.N_FILT))
+    c = F.mel_points()[1:-1]
+    return np.interp(F.hz_to_mel(F.mel_to_hz(c) / alpha), c, np.arange(F.N_FILT))
 
 
 def warp(feats: np.ndarray, alpha: float, tilt: float = 0.0, gain: float = 0.0) -> np.ndarray:
@@ -49,13 +39,13 @@ def warp(feats: np.ndarray, alpha: float, tilt: float = 0.0, gain: float = 0.0) 
     pos = _positions(alpha)
     i0 = np.clip(np.floor(pos).astype(int), 0, F.N_FILT - 2)
     w = (pos - i0)[None, :]
-    logfe = x[:, 13:39]
-    ssc = x[:, 39:65]
+    logfe = x[:, LOGMEL]
     new_logfe = logfe[:, i0] * (1 - w) + logfe[:, i0 + 1] * w
     new_logfe = new_logfe + gain + tilt * (np.arange(F.N_FILT) / (F.N_FILT - 1) - 0.5)[None, :]
-    off = ssc - _band_centres_hz()[None, :]
-    new_ssc = _band_centres_hz()[None, :] + alpha * (off[:, i0] * (1 - w) + off[:, i0 + 1] * w)
-    new_ssc = np.clip(new_ssc, 0.0, F.SAMPLE_RATE / 2)
+    centres = F.mel_to_hz(F.mel_points()[1:-1])[None, :]
+    off = x[:, SSC] - centres
+    new_ssc = np.clip(centres + alpha * (off[:, i0] * (1 - w) + off[:, i0 + 1] * w),
+                      0.0, F.SAMPLE_RATE / 2)
     mf = new_logfe @ F._dct_lifter_matrix()
     mf[:, 0] = x[:, 0] + gain
     return np.concatenate([mf, new_logfe, new_ssc], axis=1).astype(np.float32)
