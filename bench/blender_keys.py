@@ -58,8 +58,7 @@ def main():
     scene = bpy.context.scene
     scene.render.fps = int(a.fps)
     ob = demo_face.build(scene, controller=False)
-    d = keyreduce.DENSITIES[a.density]
-    settings = keying.Settings(animation_path=anim_path, tolerance=d.tolerance, poses=d.poses)
+    settings = keying.Settings.for_density(a.density, animation_path=anim_path)
     t0 = time.perf_counter()
     job = keying.prepare(scene, ob, settings, filepath=wav, file_frame=1)
     t1 = time.perf_counter()
@@ -73,8 +72,8 @@ def main():
           f"write keys {t3 - t2:.3f} s (goal <= 0.2 s)")
     print(f"keys {info['keys']} = {info['keys'] / secs:.1f} keys/s of audio (goal <= 40), density "
           f"{a.density}")
-    k31 = keyreduce.reduce_animation(dense, base.channels, 100, d.tolerance, scene_fps=a.fps,
-                                     poses=d.poses)
+    k31 = keyreduce.reduce_animation(dense, base.channels, 100, settings.tolerance, scene_fps=a.fps,
+                                     poses=settings.poses)
     print(f"all 31 JALI channels: {keyreduce.key_count(k31) / secs:.1f} keys/s")
     sys.stdout.flush()
     os._exit(0)
@@ -98,12 +97,11 @@ def network(a):
     ob = demo_face.build(scene, controller=False)
     from blender_addon.core import module
     module("pipeline").get_engine()        # model load, not timed
-    d = module("keyreduce").DENSITIES[a.density]
     times = []
     for rep in range(2):
         t0 = time.perf_counter()
-        job = keying.prepare(scene, ob, keying.Settings(tolerance=d.tolerance, poses=d.poses),
-                             filepath=wav, file_frame=1)
+        job = keying.prepare(scene, ob, keying.Settings.for_density(a.density), filepath=wav,
+                             file_frame=1)
         t1 = time.perf_counter()
         res = keying.compute(job)
         t2 = time.perf_counter()

@@ -46,6 +46,12 @@ class Settings:
     animation_path: str = ""         # precomputed Animation JSON instead of the neural engine
     model: Optional[str] = None
 
+    @classmethod
+    def for_density(cls, density: str, **kw) -> "Settings":
+        """Settings with the tolerance and key mode of a keyreduce.DENSITIES preset."""
+        d = keyreduce.DENSITIES[density]
+        return cls(tolerance=d.tolerance, poses=d.poses, **kw)
+
 
 # --- templates and matching -------------------------------------------------------------------
 _templates = None

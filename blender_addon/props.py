@@ -59,13 +59,11 @@ class LipSyncSettings(bpy.types.PropertyGroup):
                                description="Optional: another trained model (.json) than the bundled one")
 
     def to_settings(self) -> keying.Settings:
-        return keying.Settings(template=self.template, strength=self.strength, ja_gain=self.ja_gain,
-                               li_gain=self.li_gain,
-                               tolerance=keying.keyreduce.DENSITIES[self.density].tolerance,
-                               poses=keying.keyreduce.DENSITIES[self.density].poses,
-                               frame_offset=self.frame_offset, use_drivers=self.use_drivers,
-                               animation_path=self.animation_path,
-                               model=bpy.path.abspath(self.model_path) if self.model_path else None)
+        return keying.Settings.for_density(
+            self.density, template=self.template, strength=self.strength, ja_gain=self.ja_gain,
+            li_gain=self.li_gain, frame_offset=self.frame_offset, use_drivers=self.use_drivers,
+            animation_path=self.animation_path,
+            model=bpy.path.abspath(self.model_path) if self.model_path else None)
 
 
 class LipSyncState(bpy.types.PropertyGroup):

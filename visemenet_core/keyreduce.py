@@ -565,9 +565,9 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
     # numpy pass per step for the group, with temporaries bounded for long clips (an hour at
     # 100 fps is 360k samples a channel: 2 channels a group)
     per = max(1, JOINT_SAMPLES // max(len(gt), 1))
+    tol = max(tolerance - posekeys.REST, 0.5 * tolerance) if poses else tolerance
     for g0 in range(0, len(smooth), per):
         cols = smooth[g0:g0 + per]
-        tol = max(tolerance - posekeys.REST, 0.5 * tolerance) if poses else tolerance
         for j, k in zip(cols, _reduce_grids(gt, np.stack([gvs[j] for j in cols], 1), tol, poses)):
             idx[j] = k
     for j in range(C):
