@@ -59,8 +59,8 @@ PIPELINE_VARIANTS = (("numpy", None), ("numpy", 24), ("torch", 24))   # (engine,
 def bench_pipeline(seconds_list, repeats):
     """Whole pipeline and per stage (features, network, post-processing, key reduction), for the
     numpy engine (what Blender runs) and the torch bf16 backend, keys (the default density) on the
-    100 fps dense samples (the CLI's JSON) or on 24 fps scene frames (what the add-on writes). BLAS/torch threads:
-    their defaults (2)."""
+    100 fps dense samples (the CLI's JSON) or on 24 fps scene frames (what the add-on writes).
+    BLAS/torch threads: their defaults (2)."""
     from visemenet_core import features, keyreduce, pipeline, postprocess
     from visemenet_core.schema import CHANNELS
     rows = []

@@ -85,6 +85,7 @@ def contact_sheet_png(path):
     fig.tight_layout()
     fig.savefig(path, dpi=80)
 
+
 def keys_png(path, channels=("MBP", "Ah", "lips_WA_PEDAL", "JA"), fps=24):
     from visemenet_core import keyreduce, pipeline
     root = os.path.dirname(DOCS)

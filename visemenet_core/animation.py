@@ -149,8 +149,8 @@ class Animation:
 
     def with_keys(self, density: Optional[str] = None, tolerance: Optional[float] = None) -> "Animation":
         """Fill `keys` from the dense curves with the shared key reducer: a keyreduce.DENSITIES
-        preset (default POSES: onset/apex/release keys), its tolerance optionally overridden. The choice
-        is recorded in meta["keys"]."""
+        preset (default POSES: onset/apex/release keys), its tolerance optionally overridden.
+        The choice is recorded in meta["keys"]."""
         from .keyreduce import DEFAULT_DENSITY, DENSITIES, reduce_animation
         density = density or DEFAULT_DENSITY
         if density not in DENSITIES:

@@ -1,8 +1,8 @@
 """Optional torch backend for offline inference (pipelines, batch farms; never inside Blender).
 
 Same interface and chunking as engine.Engine.run (engine.plan: chunks of CHUNK frames after
-WARMUP frames of warm-up, at most BATCH chunks per batch, so memory stays bounded), but the network runs in torch with
-bf16 autocast: on a CPU with AMX bf16 the GEMMs are several times faster than numpy's fp32.
+WARMUP frames of warm-up, at most BATCH chunks per batch, so memory stays bounded), but the
+network runs in torch with bf16 autocast: on a CPU with AMX bf16 the GEMMs are several times faster than numpy's fp32.
 Outputs differ from the fp32 numpy engine by bf16 rounding (measured in docs/bench.md);
 the numpy engine stays the default so that the CLI and the add-on give the same keys.
 

@@ -147,8 +147,8 @@ class Sampler:
             from .voicewarp import random_warp
             feats = random_warp(feats, self.rng, self.warp, self.tilt, self.d.norm_mean,
                                 self.d.norm_std)
-        return (torch.from_numpy(np.ascontiguousarray(feats, np.float32)), t(self.d.groups, torch.long),
-                t(self.d.rig, torch.float32), t(self.d.act, torch.float32),
+        return (torch.from_numpy(np.ascontiguousarray(feats, np.float32)),
+                t(self.d.groups, torch.long), t(self.d.rig, torch.float32), t(self.d.act, torch.float32),
                 t(self.d.lmk, torch.float32))
 
 

@@ -11,8 +11,8 @@ A warp by alpha moves spectral content from f to alpha * f: the log mel energy o
 the old envelope at mel band position of f_k / alpha (interpolated); MFCC 1..12 are recomputed
 from the warped log mel with the same DCT + lifter as features.py; a centroid is kept as its
 offset from its band's centre, taken from that position and scaled by alpha (a band past the
-voice's spectrum keeps a centroid near its own centre, as in real audio). Tilt adds a slope across the bands (dB-like, in log units per
-band span); gain shifts every log energy.
+voice's spectrum keeps a centroid near its own centre, as in real audio). Tilt adds a slope
+across the bands (log units from the lowest to the highest band); gain shifts every log energy.
 """
 from __future__ import annotations
 
