@@ -16,6 +16,12 @@ def add_parser(subparsers) -> None:
                    help="a few utterances per engine and split (CI); --hours is ignored")
     b.add_argument("--nice", type=int, default=0, help="niceness of the worker processes")
     b.set_defaults(func=_build)
+    r = sub.add_parser("label-real", help="phone labels for the shared real speech (forced "
+                       "alignment, or recognition then alignment); resumable")
+    r.add_argument("--out", required=True, help="output folder (labels.jsonl)")
+    r.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    r.add_argument("--root", default=None, help="the realspeech folder (default: shared/data/realspeech)")
+    r.set_defaults(func=_label_real)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
 
@@ -28,3 +34,12 @@ def _build(args) -> int:
           f"{s['train_voice_configurations']} training voice configurations, "
           f"{s['failures']} failed utterances, {s['build_wall_seconds']} s")
     return 0 if s["complete"] else 1
+
+
+def _label_real(args) -> int:
+    from . import realspeech
+    log = lambda msg: print(msg, file=sys.stderr, flush=True)
+    lines = realspeech.label_all(args.out, args.workers, args.root or realspeech.REALSPEECH_DIR, log)
+    ok = sum(1 for ln in lines if ln["phones"])
+    print(f"{args.out}/labels.jsonl: {ok} of {len(lines)} utterances labelled")
+    return 0
