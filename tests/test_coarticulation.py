@@ -30,9 +30,11 @@ def test_lip_heavy_starts_early_ends_late_and_takes_over_neighbours():
     ph = seq(("a", 0.2), ("s", 0.1), ("u", 0.15), ("s", 0.1), ("a", 0.2))
     d = curves(ph)
     s1, u = ph[1], ph[2]
-    assert d[at(s1.start + 0.05), V["U"]] > 0.5            # U already well on during the S
-    plain = curves(seq(("a", 0.2), ("s", 0.1), ("ɪ", 0.15), ("s", 0.1), ("a", 0.2)))
-    assert d[at(s1.start + 0.05), V["S"]] < plain[at(s1.start + 0.05), V["S"]]   # S lips damped
+    mid_s = at(s1.start + 0.05)
+    assert d[mid_s, V["U"]] > 0.2                           # U already on during the S ...
+    assert d[mid_s, C["lips_WA_PEDAL"]] > 0.5               # ... its rounding well on ...
+    assert np.argmax(d[mid_s, :20]) == V["S"]               # ... but the S's own mouth shows
+    assert d[mid_s, V["S"]] <= co.NEIGHBOUR_LIP_AMP + 1e-6  # the S's own lip shape damped
     ev = co.place_apex(co.events_from_segments(segments(ph)))
     lh = co.lip_heavy(ev)
     assert lh[2].onset > ev[2].onset and lh[2].decay > ev[2].decay     # early and late
@@ -51,10 +53,13 @@ def test_tongue_only_leaves_lips_to_neighbours_and_drives_tongue():
     ph = seq(("a", 0.2), ("l", 0.1), ("a", 0.2))
     d = curves(ph)
     mid_l = at(ph[1].start + 0.05)
-    # one merged-looking Ah through the L, and the tongue control fully on
-    assert d[mid_l, V["Ah"]] > 0.8
+    # the Ah holds on through the L (no dip to rest), the tongue control is fully on, and at the
+    # L's middle its own mouth shows (the kit: L shows H, B or C, never Ah's open D)
+    assert d[mid_l - 3:mid_l + 4, V["Ah"]].min() > 0.3
     assert d[mid_l, C["tongue_LNTD"]] == pytest.approx(1.0, abs=0.02)
     assert d[mid_l, V["LNTD"]] <= co.TONGUE_ONLY_AMP + 1e-6
+    assert np.argmax(d[mid_l, :20]) == V["LNTD"]
+    assert d[at(ph[0].start + 0.1), V["Ah"]] == pytest.approx(1.0)   # vowels keep full shape
 
 
 @pytest.mark.parametrize("dur", [0.015, 0.03, 0.06, 0.2])
@@ -96,11 +101,22 @@ def test_pauses_return_to_rest_and_nothing_stays_on_through_silence():
     d = curves(ph)
     mid = at((ph[1].end + ph[2].start) / 2)
     assert np.all(d[mid, :29] == 0.0)
-    # natural decay, not a cut: the closure is still partly on just after the M
-    assert 0.0 < d[at(ph[1].end + 0.05), V["MBP"]] < 1.0
+    # natural decay, not a cut: the closure is still partly on just after the M ...
+    assert 0.0 < d[at(ph[1].end + 0.02), V["MBP"]] < 1.0
+    # ... and 80 ms into the pause the face is at rest (the kit scores rest from 100 ms in)
+    assert np.all(d[at(ph[1].end + 0.08):at(ph[2].start - 0.08), :29] == 0.0)
     ev = co.pause_rest(co.lip_heavy(co.place_apex(co.events_from_segments(segments(ph)))),
                        co.pauses(segments(ph), 2.0))
-    assert ev[1].right <= mid / 100 + 1e-9 and ev[2].left >= mid / 100 - 1e-9
+    assert ev[1].right <= ph[1].end + 0.08 + 1e-9 and ev[2].left >= ph[2].start - 0.08 - 1e-9
+
+
+def test_no_rule_reaches_across_a_pause():
+    # "is <pause> a": before the fix the vowel after the pause held from the middle of the Z
+    # through the whole pause (tongue-only neighbours were found across silence)
+    ph = seq(("i", 0.2), ("z", 0.2)) + seq(("ʌ", 0.1), ("n", 0.05), start=1.0)
+    d = curves(ph)
+    assert np.all(d[at(0.7 + 0.08):at(1.0 - 0.08), :29] == 0.0)
+    assert d[at(0.6), V["S"]] > 0.3          # the Z itself is still shown
 
 
 def test_animator_range_shapes_and_determinism(flite_sentence):

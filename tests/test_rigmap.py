@@ -85,13 +85,23 @@ def test_oculus_rest_and_vowel(T):
 
 def test_rhubarb_one_shape_at_a_time(T):
     rh = T["rhubarb"]
+    assert rh.select["min_hold_s"] == pytest.approx(0.04)
     d = anim_with(Ah=0.9)
-    d[40:45, CHANNELS.index("FV")] = 1.0          # 50 ms: shorter than the 60 ms minimum hold
+    d[40:43, CHANNELS.index("FV")] = 1.0          # 30 ms: shorter than the 40 ms minimum hold
+    d[20:23, CHANNELS.index("MBP")] = 1.0         # 30 ms too, but a closure always shows
     out = rh.apply(d)
     assert np.all(out.sum(axis=1) == 1)
     seq = rigmap.shape_sequence(rh, d)
-    # the 50 ms G and the 50 ms rest after it are both too short: D holds to the end
-    assert [s for _, s in seq] == ["X", "D"] and seq[1][0] == pytest.approx(0.10)
+    # the G merges into the D before it; the short A stays; rest from frame 43
+    assert seq == [(0.0, "X"), (pytest.approx(0.10), "D"), (pytest.approx(0.20), "A"),
+                   (pytest.approx(0.23), "D"), (pytest.approx(0.43), "X")]
+
+
+def test_rhubarb_shape_is_the_strongest_input_not_the_sum(T):
+    # B is fed by many tongue visemes; their sum must not outvote one clear C (Eh)
+    rh = T["rhubarb"]
+    d = anim_with(Eh=0.6, S=0.4, LNTD=0.4, GK=0.4)
+    assert rigmap.shape_sequence(rh, d)[1] == (pytest.approx(0.10), "C")
 
 
 def test_detect_each_ecosystem(T):

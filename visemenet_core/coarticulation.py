@@ -30,8 +30,14 @@ MERGE_GAP_S = 0.02        # identical visemes closer than this merge into one
 SHORT_S = 0.08            # obstruents/nasals shorter than this move the jaw less
 JAW_CLOSE = 0.5           # how far a consonant closes the jaw the vowels opened ...
 JAW_CLOSE_SHORT = 0.15    # ... and a very short obstruent or nasal
-NEIGHBOUR_LIP_AMP = 0.3   # a consonant's own lip shape when a lip-heavy neighbour takes over
+NEIGHBOUR_LIP_AMP = 0.5   # a consonant's own lip shape when a lip-heavy neighbour takes over
 TONGUE_ONLY_AMP = 0.5     # tongue-only visemes keep only a hint of their own viseme shape
+CLOSURE_ONSET_S = 0.07    # lips close and open fast: a bilabial/labiodental ramps over 70 ms
+PAUSE_SETTLE_S = 0.08     # in a pause the face is at rest this soon after the last phone ...
+                          # ... and leaves rest no earlier than this before the next one
+FOCUS = 0.6               # at a consonant's middle the other visemes give way by this much, so
+                          # the consonant's own mouth shows there (vowels still lead on the lips
+                          # around it; co-articulation controls are untouched)
 
 
 @dataclass(frozen=True)
@@ -115,6 +121,11 @@ def place_apex(events: List[Event]) -> List[Event]:
     return out
 
 
+def _touch(a: Event, b: Event) -> bool:
+    """a and b (in time order) are neighbours: no pause between them (rules never cross a pause)."""
+    return b.start - a.end < PAUSE_S
+
+
 def _is_consonant(e: Event) -> bool:
     return e.name not in VOWELS
 
@@ -130,7 +141,7 @@ def lip_heavy(events: List[Event]) -> List[Event]:
         left_t = e.apex_start - LIP_HEAVY_ONSET_S
         right_t = e.apex_end + LIP_HEAVY_DECAY_S
         for j in (i - 1, i + 1):
-            if 0 <= j < len(events):
+            if 0 <= j < len(events) and _touch(*sorted((e, events[j]), key=lambda v: v.start)):
                 n = events[j]
                 if _is_consonant(n) and n.name not in CLOSURE and n.name not in LIP_HEAVY:
                     out[j] = replace(out[j], amp=min(out[j].amp, NEIGHBOUR_LIP_AMP))
@@ -152,8 +163,8 @@ def tongue_only(events: List[Event]) -> List[Event]:
         if e.name not in TONGUE_ONLY:
             continue
         out[i] = replace(out[i], amp=min(out[i].amp, TONGUE_ONLY_AMP), coartic_amp=1.0)
-        prev_v = i > 0 and events[i - 1].name in VOWELS
-        next_v = i + 1 < len(events) and events[i + 1].name in VOWELS
+        prev_v = i > 0 and events[i - 1].name in VOWELS and _touch(events[i - 1], e)
+        next_v = i + 1 < len(events) and events[i + 1].name in VOWELS and _touch(e, events[i + 1])
         mid = 0.5 * (e.start + e.end)
         if prev_v:
             p = out[i - 1]
@@ -175,7 +186,8 @@ def closures(events: List[Event]) -> List[Event]:
             if a1 - a0 < 0.011:
                 mid = 0.5 * (e.start + e.end)
                 a0, a1 = mid - 0.0055, mid + 0.0055
-            e = replace(e, amp=1.0, coartic_amp=1.0, apex_start=a0, apex_end=a1)
+            e = replace(e, amp=1.0, coartic_amp=1.0, apex_start=a0, apex_end=a1,
+                        onset=min(e.onset, CLOSURE_ONSET_S), decay=min(e.decay, CLOSURE_ONSET_S))
         out.append(e)
     return out
 
@@ -187,17 +199,18 @@ def short_obstruent_jaw(events: List[Event]) -> List[Event]:
 
 
 def pause_rest(events: List[Event], pause_spans: Sequence[tuple]) -> List[Event]:
-    """At a pause every viseme decays to rest before its middle and the next one starts after it:
-    no viseme stays on through silence."""
+    """At a pause every viseme is at rest PAUSE_SETTLE_S after the last phone (or at the pause's
+    middle, if sooner) and the next one starts no earlier than PAUSE_SETTLE_S before its phone:
+    the mouth rests through silence instead of drifting."""
     out = []
     for e in events:
         onset, decay = e.onset, e.decay
         for a, b in pause_spans:
             mid = 0.5 * (a + b)
             if b <= e.start + 1e-9:            # pause before the event
-                onset = min(onset, max(e.apex_start - mid, 0.0))
+                onset = min(onset, max(e.apex_start - max(mid, b - PAUSE_SETTLE_S), 0.0))
             if a >= e.end - 1e-9:              # pause after the event
-                decay = min(decay, max(mid - e.apex_end, 0.0))
+                decay = min(decay, max(min(mid, a + PAUSE_SETTLE_S) - e.apex_end, 0.0))
         out.append(replace(e, onset=onset, decay=decay))
     return out
 
@@ -228,6 +241,26 @@ def profile(e: Event, t: np.ndarray) -> np.ndarray:
     return np.where(t < e.apex_start, up, np.where(t > e.apex_end, down, 1.0))
 
 
+def _focus_consonants(rig: np.ndarray, events: Sequence[Event], n_frames: int, fps: float) -> None:
+    """At each consonant's middle the other visemes give way by FOCUS (in place): its own mouth
+    shows there, inside the phone, while the neighbours' shapes still lead around it."""
+    n_vis = len(VISEMES)
+    keep = np.ones((n_frames, n_vis))
+    for e in events:
+        if e.name in VOWELS or e.name in CLOSURE:
+            continue
+        a = max(int(np.floor(e.start * fps)), 0)
+        b = min(int(np.ceil(e.end * fps)) + 1, n_frames)
+        if b <= a:
+            continue
+        t = np.arange(a, b) / fps
+        half = 0.5 * e.duration
+        w = FOCUS * _smoothstep((half - np.abs(t - 0.5 * (e.start + e.end))) / max(0.5 * half, 1e-3))
+        others = [i for i in range(n_vis) if i != e.viseme]
+        keep[a:b, others] = np.minimum(keep[a:b, others], 1.0 - w[:, None])
+    rig[:, :n_vis] *= keep
+
+
 def render(events: Sequence[Event], n_frames: int, fps: float = 100.0):
     """Events -> (rig (n_frames, 31) with JA/LI columns left 0, jaw envelope (n_frames,)).
     Jaw envelope = vowel opening * (1 - consonant closing)."""
@@ -253,5 +286,6 @@ def render(events: Sequence[Event], n_frames: int, fps: float = 100.0):
     closure = np.maximum(rig[:, VISEMES.index("MBP")], rig[:, VISEMES.index("FV")])
     for v in VOWELS:
         rig[:, VISEMES.index(v)] *= 1.0 - 0.8 * closure
+    _focus_consonants(rig, events, n_frames, fps)
     jaw = jaw_open * (1.0 - jaw_close)
     return np.clip(rig, 0.0, 1.0), np.clip(jaw, 0.0, 1.0)

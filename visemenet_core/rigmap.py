@@ -14,7 +14,9 @@ compute from keyed "base" controls (min/max/product: a simple expression), so bo
 
 Templates with "interpolation": "constant" (2D mouth charts) instead pick one shape per frame
 ("select"): the control with the highest base value wins if it is at least `threshold`,
-otherwise the rest shape; a choice is held at least `min_hold_s`. The result is one-hot (0/1).
+otherwise the rest shape; a choice is held at least `min_hold_s`, except the shapes listed in
+`keep_short` (a lip closure can be shorter than the hold and must still show). The result is
+one-hot (0/1).
 
 Validation errors name the file and the field (RigTemplateError).
 """
@@ -195,6 +197,11 @@ def parse(d, where: str = "template") -> Template:
             _err(where, f"select.rest {select.get('rest')!r} is not a control target")
         _num(select.get("threshold", 0.15), where, "select.threshold")
         _num(select.get("min_hold_s", 0.06), where, "select.min_hold_s")
+        if select.get("combine", "sum") not in ("sum", "max"):
+            _err(where, f"select.combine must be 'sum' or 'max', got {select.get('combine')!r}")
+        keep = select.get("keep_short", [])
+        if not isinstance(keep, list) or any(k not in seen for k in keep):
+            _err(where, f"select.keep_short {keep!r} must be a list of control targets")
     neutral = _num(d.get("style_neutral", 0.5), where, "'style_neutral'")
     if neutral <= 0:
         _err(where, "'style_neutral' must be > 0")
@@ -262,18 +269,24 @@ def _rest(dense, idx) -> np.ndarray:
 
 
 def base_values(t: Template, dense, channels: Sequence[str] = CHANNELS) -> np.ndarray:
-    """(T, len(controls)) base control values: gamma(clamp(weighted sum)), before style/strength."""
+    """(T, len(controls)) base control values: gamma(clamp(weighted sum)), before style/strength.
+    A constant template with select.combine = "max" takes its strongest weighted input instead of
+    the sum (one shape at a time: a shape fed by many channels must not win by adding them up)."""
     dense, idx = _channel_matrix(dense, channels)
     out = np.zeros((dense.shape[0], len(t.controls)))
     rest = None
+    use_max = (t.select or {}).get("combine", "sum") == "max"
     for j, c in enumerate(t.controls):
         acc = np.zeros(dense.shape[0])
         for ch, w in c.inputs:
             if ch == REST:
                 rest = _rest(dense, idx) if rest is None else rest
-                acc += w * rest
+                v = w * rest
             elif ch in idx:
-                acc += w * dense[:, idx[ch]]
+                v = w * dense[:, idx[ch]]
+            else:
+                continue
+            acc = np.maximum(acc, v) if use_max else acc + v
         lo, hi = c.clamp
         acc = np.clip(acc, lo, hi)
         if c.gamma != 1.0:
@@ -321,6 +334,7 @@ def select_shapes(t: Template, base: np.ndarray, fps: float = DENSE_FPS) -> np.n
     rest = t.targets.index(sel["rest"])
     thr = float(sel.get("threshold", 0.15))
     hold = max(1, int(round(float(sel.get("min_hold_s", 0.06)) * fps)))
+    keep = {t.targets.index(k) for k in sel.get("keep_short", [])}
     T = base.shape[0]
     choice = np.where(base.max(axis=1) >= thr, np.argmax(base, axis=1), rest) if T else np.zeros(0, int)
     # runs shorter than the minimum hold merge into the previous shape (first run: into the next)
@@ -330,7 +344,7 @@ def select_shapes(t: Template, base: np.ndarray, fps: float = DENSE_FPS) -> np.n
         out = choice.copy()
         prev_val = None
         for a, b in zip(starts, ends):
-            if b - a < hold and prev_val is not None:
+            if b - a < hold and prev_val is not None and out[a] not in keep:
                 out[a:b] = prev_val
             else:
                 prev_val = out[a]

@@ -33,10 +33,12 @@ GROUP_IPA: Dict[str, Tuple[str, ...]] = {
     "Ee": ("i",),
     "Ih": ("ɪ", "ɨ", "ɘ"),
     "Oh": ("o", "ɔ"),
-    "Uh": ("ʌ", "ɤ", "ɯ"),
+    "Uh": ("ɤ", "ɯ"),
     "U": ("u", "ʊ", "ʉ"),
     "Eu": ("ɜ", "ɝ", "ø", "œ", "y", "ʏ", "ɵ", "ɞ"),
-    "Schwa": ("ə", "ɚ"),
+    # ʌ with the schwas: pocketsphinx's AH is both (no stress), and the mouth of "cut" and "the"
+    # is the same half-open C/D mouth (the real-speech kit: AH shows C or D, Uh shows E or F)
+    "Schwa": ("ə", "ɚ", "ʌ"),
     "R": ("ɹ", "r", "ʁ", "ɻ", "ʀ", "ɽ"),
     "S": ("s", "z", "ts", "dz"),
     "ShChZh": ("ʃ", "ʒ", "tʃ", "dʒ", "ɕ", "ʑ", "ʂ", "ʐ", "tɕ", "dʑ", "ç", "ʝ", "tʂ", "dʐ"),

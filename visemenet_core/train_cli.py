@@ -1,7 +1,7 @@
 """`visemenet train`: corpus -> trained model files (+ evaluation on the held-out splits).
 
     visemenet train --corpus corpus/full --run runs/main --minutes 40
-Steps: load the "train" (and "real_train") split; hold out 10% of its utterances (by id hash) for
+Steps: load the training splits (TRAIN_SPLITS: TTS, asterisk and realspeech); hold out 10% of its utterances (by id hash) for
 the activation thresholds; normalise features with the training statistics; pre-train, then joint
 training (train.py); grid-search thresholds on the hold-out; score the test splits; write
 RUN/model.json + RUN/model.npz. `--install` copies the model into the package when it beats the
@@ -19,12 +19,16 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-EVAL_SPLITS = ("test_voices", "test_texts", "real_dev")
+EVAL_SPLITS = ("test_voices", "test_texts", "real_dev", "realspeech_dev")
+TRAIN_SPLITS = ("train", "real_train", "realspeech_train")
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("train", help="train the network on a corpus (torch)")
     p.add_argument("--corpus", required=True, help="corpus folder (visemenet corpus build)")
+    p.add_argument("--extra-corpus", action="append", default=[], metavar="DIR",
+                   help="another corpus folder whose splits join --corpus's (e.g. a realspeech-only "
+                        "build: corpus build --hours 0 --real-labels ...); repeatable")
     p.add_argument("--run", required=True, help="run folder: log, checkpoint, model files")
     p.add_argument("--pretrain-steps", type=int, default=1500)
     p.add_argument("--joint-steps", type=int, default=3000)
@@ -51,6 +55,9 @@ def add_parser(sub) -> None:
                         "[1-W, 1+W] (vocal-tract-length variation; e.g. 0.12)")
     p.add_argument("--tilt", type=float, default=0.0,
                    help="voicewarp: random spectral tilt and gain up to this many log units")
+    p.add_argument("--closure-weight", type=float, default=1.0,
+                   help="weight of active lip-closure frames (MBP, lips_MMM) in the activation "
+                        "loss (e.g. 3: a missed closure costs 3x)")
     p.add_argument("--install", action="store_true", help="copy into the package if it beats it")
     p.set_defaults(func=cmd_train)
 
@@ -68,14 +75,16 @@ def _holdout(uid: str) -> bool:
     return int(hashlib.md5(uid.encode()).hexdigest(), 16) % 10 == 0
 
 
-def load_utterances(corpus: str, splits) -> List[tuple]:
+def load_utterances(corpus, splits) -> List[tuple]:
+    """Utterances of the splits of one corpus folder or a list of them (missing splits: none)."""
     from .corpus.dataset import load_split
     out = []
-    for s in splits:
-        try:
-            out += list(load_split(corpus, s))
-        except (KeyError, FileNotFoundError):
-            pass
+    for c in ([corpus] if isinstance(corpus, str) else corpus):
+        for s in splits:
+            try:
+                out += list(load_split(c, s))
+            except (KeyError, FileNotFoundError):
+                pass
     return out
 
 
@@ -149,7 +158,8 @@ def cmd_train(args) -> int:
                         stack_utterances, train)
     os.makedirs(args.run, exist_ok=True)
     t0 = time.time()
-    utts = load_utterances(args.corpus, ("train", "real_train"))
+    corpora = [args.corpus] + list(args.extra_corpus)
+    utts = load_utterances(corpora, TRAIN_SPLITS)
     if not utts:
         raise ValueError(f"{args.corpus}: no training utterances found")
     if args.max_utts:
@@ -176,7 +186,8 @@ def cmd_train(args) -> int:
     data.norm_mean, data.norm_std = mean, std
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
                       batch=args.batch, crop=args.crop, lr=args.lr, threads=args.threads,
-                      max_minutes=args.minutes, warp=args.warp, tilt=args.tilt, net=net)
+                      max_minutes=args.minutes, warp=args.warp, tilt=args.tilt,
+                      closure_weight=args.closure_weight, net=net)
     print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
     model = train(data, cfg, args.run, model=init_model)
@@ -190,7 +201,7 @@ def cmd_train(args) -> int:
     thr = grid_thresholds(np.concatenate(probs), np.concatenate(truth)) if hold else np.full(29, 0.5)
     evals = {"holdout": evaluate_split(model, hold, thr, mean, std)}
     for split in EVAL_SPLITS:
-        u = load_utterances(args.corpus, (split,))
+        u = load_utterances(corpora, (split,))
         if u:
             evals[split] = evaluate_split(model, u, thr, mean, std)
     summary_path = os.path.join(args.corpus, "summary.json")

@@ -36,7 +36,8 @@ from . import augment, text as textsrc, voices as voicesrc
 
 PLAN_VERSION = 1
 SHARD_SECONDS = 1800.0           # ~30 min of audio per shard (estimated while planning)
-SPLITS = ("train", "test_voices", "test_texts", "real_dev", "real_train")
+SPLITS = ("train", "test_voices", "test_texts", "real_dev", "real_train", "realspeech_dev",
+          "realspeech_train")
 RATE_RANGE = (0.8, 1.35)         # speaking-rate factor (>1 faster), log-uniform
 PITCH_RANGE = (-3.0, 3.0)        # semitones relative to the voice
 P_GRID = 0.25                    # share of English utterances from the GRID grammar
@@ -59,6 +60,11 @@ SPLIT_DOC = {
     "real_dev": "Debian asterisk prompts (one real US female voice, 8 kHz) with pocketsphinx "
                 "alignments, 30% of the prompts by name hash; as recorded, never trained on",
     "real_train": "the other 70% of the asterisk prompts: as recorded plus one augmented copy",
+    "realspeech_dev": "held-out speakers of the shared realspeech folder (corpus/realspeech.py "
+                      "DEV_SPEAKERS) with their transcripts force-aligned; as recorded, never "
+                      "trained on",
+    "realspeech_train": "the other realspeech speakers, labelled by route (transcript alignment, "
+                        "or recognition then alignment): as recorded plus one augmented copy",
 }
 
 
@@ -156,10 +162,33 @@ def _voices_tiny(vs: Sequence, per_engine: int) -> List:
     return out
 
 
-def make_plan(seed: int, hours: float, tiny: bool = False) -> Dict:
-    """Every utterance of the corpus, from the seed alone. tiny: a few utterances per engine."""
-    if not tiny and not hours > 0:
-        raise CorpusError(f"--hours must be positive, got {hours}")
+def _realspeech_specs(labels_dir: str, rng: random.Random, tiny: bool) -> Dict[str, List[Dict]]:
+    """realspeech_dev / realspeech_train specs from `visemenet corpus label-real` labels."""
+    from . import realspeech
+    out: Dict[str, List[Dict]] = {s: [] for s in realspeech.SPLITS}
+    for ln in realspeech.read_labels(labels_dir):
+        if not ln["phones"] or (tiny and len(out[ln["split"]]) >= 2):
+            continue
+        base = {"kind": "realspeech", "engine": "human", "voice": ln["speaker"], "variant": "",
+                "language": ln["language"], "text": ln["text"], "text_source": ln["route"],
+                "wav": os.path.join(realspeech.REALSPEECH_DIR, ln["file"]), "prompt": ln["file"],
+                "phones": ln["phones"], "rate_factor": 1.0, "pitch": 0.0,
+                "est_s": round(float(ln["duration"]), 2)}
+        out[ln["split"]].append(dict(base, split=ln["split"], augmentation={}))
+        if ln["split"] == "realspeech_train":
+            aug = augment.draw(np.random.default_rng(rng.getrandbits(63)), real=True)
+            out[ln["split"]].append(dict(base, split=ln["split"], augmentation=aug,
+                                         est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
+    return out
+
+
+def make_plan(seed: int, hours: float, tiny: bool = False, real_labels: Optional[str] = None) -> Dict:
+    """Every utterance of the corpus, from the seed alone. tiny: a few utterances per engine.
+    real_labels: a `corpus label-real` folder; its utterances become the realspeech splits."""
+    only_real = hours == 0 and bool(real_labels) and not tiny
+    if not tiny and not hours > 0 and not only_real:
+        raise CorpusError(f"--hours must be positive (or 0 with --real-labels: only the realspeech "
+                          f"splits), got {hours}")
     rng = random.Random(seed)
     train_v, test_v = voicesrc.train_voices(), voicesrc.test_voices()
     if tiny:
@@ -175,7 +204,9 @@ def make_plan(seed: int, hours: float, tiny: bool = False) -> Dict:
                 specs[split].append(s)
                 got += s["est_s"]
 
-    if tiny:
+    if only_real:
+        pass
+    elif tiny:
         fill(train_v, "train", lambda v: 1e-9, cur_train, 0.0)
         fill(train_v, "train", lambda v: 1e-9, cur_train, 0.0)        # 2 per voice
         fill(test_v, "test_voices", lambda v: 1e-9, cur_train, 0.5)
@@ -186,7 +217,7 @@ def make_plan(seed: int, hours: float, tiny: bool = False) -> Dict:
         fill(train_v, "train", lambda v: total * share[v.name], cur_train, 0.0)
         fill(test_v, "test_voices", lambda v: total * TEST_VOICE_SHARE / len(test_v), cur_train, 0.5)
         fill(train_v, "test_texts", lambda v: total * TEST_TEXT_SHARE / len(train_v), cur_test, 0.5)
-    prompts = asterisk_prompts()
+    prompts = [] if only_real else asterisk_prompts()
     if tiny:
         prompts = [p for p in prompts if 6 <= len(p["text"].split()) <= 12][:6]
     for p in prompts:
@@ -204,6 +235,8 @@ def make_plan(seed: int, hours: float, tiny: bool = False) -> Dict:
             aug = augment.draw(np.random.default_rng(rng.getrandbits(63)), real=True)
             specs["real_train"].append(dict(base, split="real_train", augmentation=aug,
                                             est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
+    if real_labels:
+        specs.update(_realspeech_specs(real_labels, rng, tiny))
     # shards: one split each, utterances shuffled so a shard mixes voices
     shards_by_split: Dict[str, List[List[Dict]]] = {}
     for split in SPLITS:
@@ -224,7 +257,8 @@ def make_plan(seed: int, hours: float, tiny: bool = False) -> Dict:
     order = []
     tr = shards_by_split["train"]
     order += [("train", c) for c in tr[:2]]
-    for split in ("real_dev", "test_voices", "test_texts"):
+    order += [("realspeech_train", c) for c in shards_by_split["realspeech_train"]]
+    for split in ("real_dev", "realspeech_dev", "test_voices", "test_texts"):
         order += [(split, c) for c in shards_by_split[split]]
     order += [("train", c) for c in tr[2:]]
     order += [("real_train", c) for c in shards_by_split["real_train"]]
@@ -238,7 +272,7 @@ def make_plan(seed: int, hours: float, tiny: bool = False) -> Dict:
             n += 1
         shards.append({"index": k, "split": split, "utts": chunk})
     return {"version": PLAN_VERSION, "seed": seed, "hours": hours, "tiny": tiny,
-            "n_utts": n, "shards": shards}
+            "real_labels": real_labels, "n_utts": n, "shards": shards}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -288,6 +322,10 @@ def render_utterance(spec: Dict, rendering=None, keep_audio: bool = False) -> Di
     if spec["kind"] == "real":
         x, phones = _real_phones(spec)
         controls = {}
+    elif spec["kind"] == "realspeech":
+        from ..audio import load
+        from .realspeech import phones_of
+        x, phones, controls = load(spec["wav"]).samples, phones_of(spec["phones"]), {}
     else:
         r = rendering or synthesize(Voice(spec["engine"], spec["voice"], spec["variant"],
                                           spec["language"]), spec["text"], spec["rate_factor"],
@@ -306,7 +344,7 @@ def render_utterance(spec: Dict, rendering=None, keep_audio: bool = False) -> Di
                                  "text_source", "augmentation", "rate_factor", "pitch")}
     line.update(n_frames=int(arrays["feats"].shape[0]), duration=round(len(audio) / SAMPLE_RATE, 4),
                 controls=controls, n_phones=len(phones))
-    if spec["kind"] == "real":
+    if spec["kind"] in ("real", "realspeech"):
         line["prompt"] = spec["prompt"]
     out = {"arrays": arrays, "line": line}
     if keep_audio:
@@ -484,10 +522,12 @@ def _write_json(path: str, obj) -> None:
 
 
 def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = None,
-          tiny: bool = False, nice: int = 0, log=print, max_shards: Optional[int] = None) -> Dict:
-    """Build (or resume) the corpus in out_dir. Returns the summary dict."""
+          tiny: bool = False, nice: int = 0, log=print, max_shards: Optional[int] = None,
+          real_labels: Optional[str] = None) -> Dict:
+    """Build (or resume) the corpus in out_dir. Returns the summary dict.
+    real_labels: a `corpus label-real` folder for the realspeech splits (none without it)."""
     t0 = time.time()
-    plan = make_plan(seed, hours, tiny)          # bad options fail before anything is written
+    plan = make_plan(seed, hours, tiny, real_labels)          # bad options fail before anything is written
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise CorpusError(f"{out_dir}: exists and is not a folder")
     os.makedirs(os.path.join(out_dir, "shards"), exist_ok=True)

@@ -15,6 +15,8 @@ def add_parser(subparsers) -> None:
     b.add_argument("--tiny", action="store_true",
                    help="a few utterances per engine and split (CI); --hours is ignored")
     b.add_argument("--nice", type=int, default=0, help="niceness of the worker processes")
+    b.add_argument("--real-labels", default=None,
+                   help="a `corpus label-real` folder: adds the realspeech_dev/_train splits")
     b.set_defaults(func=_build)
     r = sub.add_parser("label-real", help="phone labels for the shared real speech (forced "
                        "alignment, or recognition then alignment); resumable")
@@ -29,7 +31,7 @@ def _build(args) -> int:
     from .build import build
     log = lambda msg: print(msg, file=sys.stderr, flush=True)
     s = build(args.out, 0.0 if args.tiny else args.hours, args.seed, args.workers, args.tiny,
-              args.nice, log=log)
+              args.nice, log=log, real_labels=args.real_labels)
     print(f"corpus in {args.out}: {s['hours']} hours per split, "
           f"{s['train_voice_configurations']} training voice configurations, "
           f"{s['failures']} failed utterances, {s['build_wall_seconds']} s")

@@ -7,7 +7,8 @@ from typing import Dict, Iterator, List, NamedTuple, Optional
 
 import numpy as np
 
-SPLITS = ("train", "test_voices", "test_texts", "real_dev", "real_train")
+SPLITS = ("train", "test_voices", "test_texts", "real_dev", "real_train", "realspeech_dev",
+          "realspeech_train")
 ARRAYS = ("feats", "groups", "rig", "act", "lmk")
 
 

@@ -1,0 +1,130 @@
+"""The real-speech dev set on the kit's three measures (issue 13), per speaker and overall.
+
+    .venv/bin/python bench/real_dev.py --labels corpus/realspeech [--methods transcript,network,...]
+        [--split realspeech_dev] [--model M] [--json docs/real_dev.json] [--confusions]
+
+Truth: the forced alignment of each utterance's transcript (labels.jsonl `gold_phones`).
+Methods:
+  network       the packaged (or --model) network, numpy engine + post-processing, as shipped
+  rhubarb       the network's curves through the Rhubarb exporter (mouth cues per frame)
+  transcript    the procedural animator on the gold alignment: the targets' ceiling
+  transcript_rhubarb  the same through the Rhubarb exporter
+  recognised    the ASR baseline: pocketsphinx word recognition -> forced alignment -> animator
+                (labels.jsonl `recognised_phones`, the silver-label route)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections import Counter, defaultdict
+from typing import Dict, List
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+from visemenet_core import animator, exporters, features, mouth_measures as mm, pipeline  # noqa: E402
+from visemenet_core.audio import load  # noqa: E402
+from visemenet_core.corpus import realspeech  # noqa: E402
+from visemenet_core.schema import VISEMES  # noqa: E402
+
+METHODS = ("network", "rhubarb", "transcript", "transcript_rhubarb", "recognised")
+
+
+def _rhubarb_mouths(anim, T):
+    return mm.mouths_from_cues(exporters.mouth_cues(anim), T)
+
+
+def score(labels: List[Dict], methods, model=None, confusions: bool = False):
+    per = {m: defaultdict(mm.MouthCounts) for m in methods}
+    conf = Counter()
+    for ln in labels:
+        if not ln.get("gold_phones"):
+            continue
+        gold = realspeech.phones_of(ln["gold_phones"])
+        x = load(os.path.join(realspeech.REALSPEECH_DIR, ln["file"])).samples
+        T = features.n_frames(len(x))
+        spk = ln["speaker"]
+        need_net = {"network", "rhubarb"} & set(methods)
+        net = pipeline.animate(x, 16000, model=model, keys=False) if need_net else None
+        tr = animator.animate(gold, x, 16000, n_frames=T) if {"transcript", "transcript_rhubarb"} & set(methods) else None
+        for m in methods:
+            if m == "network":
+                c = mm.measure_curves(gold, net.dense)
+            elif m == "rhubarb":
+                c = mm.measure_mouths(gold, _rhubarb_mouths(net, T))
+            elif m == "transcript":
+                c = mm.measure_curves(gold, tr.dense)
+                if confusions:
+                    _confusions(gold, tr.dense, conf)
+            elif m == "transcript_rhubarb":
+                c = mm.measure_mouths(gold, _rhubarb_mouths(tr, T))
+            elif m == "recognised":
+                rp = realspeech.phones_of(ln.get("recognised_phones") or [])
+                c = mm.measure_curves(gold, animator.animate(rp, x, 16000, n_frames=T).dense)
+            per[m][spk].add(c)
+    return per, conf
+
+
+def _confusions(gold, dense, conf: Counter):
+    """Count (phone, dominant viseme) of the speech frames that fail the shape measure."""
+    T = len(dense)
+    mouths = mm.mouth_track(dense)
+    truth = mm.truth_track(gold, T)
+    k = mm.SLACK_FRAMES
+    v = np.asarray(dense)[:, :len(VISEMES)]
+    for t, key in enumerate(truth):
+        if not key:
+            continue
+        near = np.bitwise_or.reduce(mouths[max(t - k, 0):t + k + 1])
+        if not near & mm.mask(mm.PHONE_MOUTHS[key]):
+            dom = "X" if v[t].max() < mm.REST_SHOW else VISEMES[int(np.argmax(v[t]))]
+            conf[(key, dom)] += 1
+
+
+def table(per: Dict) -> str:
+    speakers = sorted({s for m in per.values() for s in m})
+    lines = ["| method | speaker | shape | lip closure | false closures | rest | frames | M/B/P |",
+             "|---|---|---|---|---|---|---|---|"]
+    for m, by in per.items():
+        allc = mm.MouthCounts()
+        for s in speakers:
+            if s in by:
+                allc.add(by[s])
+        for s, c in [(s, by[s]) for s in speakers if s in by] + [("**all**", allc)]:
+            r = c.scores()
+            f = lambda v: "-" if v is None else f"{v:.3f}"
+            lines.append(f"| {m} | {s} | {f(r['shape'])} | {f(r['closure'])} | {f(r['false_closure'])} "
+                         f"| {f(r['rest'])} | {r['frames']} | {r['bilabials']} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--labels", default="corpus/realspeech")
+    ap.add_argument("--split", default="realspeech_dev")
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--model", default=None)
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--confusions", action="store_true")
+    a = ap.parse_args(argv)
+    methods = [m for m in a.methods.split(",") if m]
+    labels = realspeech.read_labels(a.labels, None if a.split == "all" else a.split)
+    per, conf = score(labels, methods, a.model, a.confusions)
+    print(table(per))
+    if conf:
+        print("top failing (phone, dominant viseme) frames:", conf.most_common(25))
+    if a.json:
+        out = {m: {s: c.scores() for s, c in by.items()} for m, by in per.items()}
+        tmp = a.json + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(out, f, indent=1)
+        os.replace(tmp, a.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
