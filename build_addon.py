@@ -26,7 +26,7 @@ import sys
 
 ROOT = os.path.dirname(os.path.abspath(__file__))
 PKG_ID = "visemenet_lipsync"
-CORE_EXCLUDE = {"train.py", "train_cli.py", "nets.py", "corpus", "tts", "__pycache__"}
+CORE_EXCLUDE = {"training", "nets.py", "__pycache__"}   # training/ never ships; nets.py is torch
 
 
 def version() -> str:

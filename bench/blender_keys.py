@@ -37,7 +37,7 @@ def main():
     from blender_addon import keying, demo_face
     from visemenet_core import animator, keyreduce
     from visemenet_core.animation import Animation
-    from visemenet_core.tts import flite
+    from visemenet_core.training.tts import flite
     if a.network:
         return network(a)
     text = "I turn a voice recording into lip sync, so watch my mouth move"   # one utterance

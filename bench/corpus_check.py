@@ -19,7 +19,7 @@ from collections import defaultdict
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-from visemenet_core.corpus import build as B, dataset  # noqa: E402
+from visemenet_core.training.corpus import build as B, dataset  # noqa: E402
 from visemenet_core.schema import SILENCE_GROUP, VISEME_INDEX, VOWELS  # noqa: E402
 
 

@@ -12,7 +12,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-from visemenet_core.corpus import build as B  # noqa: E402
+from visemenet_core.training.corpus import build as B  # noqa: E402
 from visemenet_core.schema import CHANNELS, N_VISEMES, PHONEME_GROUPS  # noqa: E402
 
 CASES = (

@@ -33,7 +33,7 @@ def shapes(dense: np.ndarray, rest: float) -> int:
 
 def load(corpus, split, every, limit):
     from visemenet_core import pipeline, postprocess
-    from visemenet_core.corpus.dataset import iter_split
+    from visemenet_core.training.corpus.dataset import iter_split
     eng = pipeline.get_engine()
     rows = []
     for i, u in enumerate(iter_split(corpus, split)):

@@ -28,7 +28,7 @@ sys.path.insert(0, ROOT)
 
 from visemenet_core import animator, exporters, features, mouth_measures as mm, pipeline  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
-from visemenet_core.corpus import realspeech  # noqa: E402
+from visemenet_core.training.corpus import realspeech  # noqa: E402
 from visemenet_core.schema import VISEMES  # noqa: E402
 
 METHODS = ("network", "rhubarb", "transcript", "transcript_rhubarb", "recognised")
@@ -45,7 +45,7 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False):
         if not ln.get("gold_phones"):
             continue
         gold = realspeech.phones_of(ln["gold_phones"])
-        x = load(os.path.join(realspeech.REALSPEECH_DIR, ln["file"])).samples
+        x = load(realspeech.audio_path(ln)).samples
         T = features.n_frames(len(x))
         spk = ln["speaker"]
         need_net = {"network", "rhubarb"} & set(methods)

@@ -25,7 +25,7 @@ DOCS = os.path.join(ROOT, "docs")
 
 def speech_clip(seconds: float, seed: int = 0) -> np.ndarray:
     """Real TTS speech of the wanted length (flite voices and sentences, pauses between)."""
-    from visemenet_core.tts import Voice, synthesize
+    from visemenet_core.training.tts import Voice, synthesize
     texts = ["Bob made a map of the moon and we saw it shine.", "She sells sea shells by the shore.",
              "Put the blue box on the white chair, please.", "Five fat frogs flew past the farm."]
     voices = ("slt", "rms", "awb", "kal16")

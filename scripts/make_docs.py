@@ -16,7 +16,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from visemenet_core import animator, landmarks as L  # noqa: E402
 from visemenet_core.schema import CHANNEL_INDEX, COARTIC, VISEMES  # noqa: E402
-from visemenet_core.tts import Voice, synthesize  # noqa: E402
+from visemenet_core.training.tts import Voice, synthesize  # noqa: E402
 
 DOCS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs")
 

@@ -10,7 +10,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 @pytest.fixture(scope="session")
 def flite_sentence(tmp_path_factory):
     """A real TTS sentence (flite slt, 16 kHz) with flite's exact phone timings."""
-    from visemenet_core.tts import Voice, synthesize
+    from visemenet_core.training.tts import Voice, synthesize
     return synthesize(Voice("flite", "slt"), "Bob made a map of the moon, and we saw it.")
 
 

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from visemenet_core import align, audio, tts
+from visemenet_core import align, audio
+from visemenet_core.training import tts
 from visemenet_core.schema import SILENCE_GROUP, phone_to_groups
 
 TEXT = "The quick brown fox jumps over the lazy dog near the zorbulating river."

@@ -47,7 +47,8 @@ def test_infer_without_a_model_says_so(tmp_path, flite_sentence):
 
 def test_infer_writes_animation_json_and_csv(tmp_path, flite_sentence):
     torch = pytest.importorskip("torch")
-    from visemenet_core import features as F, train
+    from visemenet_core import features as F
+    from visemenet_core.training import train
     from visemenet_core.nets import NetConfig, VisemeNet
     torch.manual_seed(0)
     net = VisemeNet(NetConfig(hidden=32, viseme_hidden=16, fc=16, layers=1, viseme_layers=1))

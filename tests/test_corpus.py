@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from visemenet_core import features
-from visemenet_core.corpus import build as B
-from visemenet_core.corpus import dataset, text as T, voices as V
+from visemenet_core.training.corpus import build as B
+from visemenet_core.training.corpus import dataset, realspeech as R, text as T, voices as V
 from visemenet_core.schema import N_GROUPS, SILENCE_GROUP, VISEME_INDEX, VOWELS
 
 
@@ -28,9 +28,11 @@ def test_tiny_build_covers_every_engine_and_split(tiny):
     assert s["complete"] and s["failures"] == 0, s["failure_examples"]
     ls = lines_of(out)
     assert {ln["engine"] for ln in ls if ln["split"] == "train"} == {"festival", "flite", "espeak"}
-    assert {ln["split"] for ln in ls} == set(B.SPLITS)
+    # the realspeech splits need `corpus label-real` labels (tests/test_realspeech.py builds them)
+    splits = set(B.SPLITS) - set(R.SPLITS)
+    assert {ln["split"] for ln in ls} == splits
     assert len({ln["language"] for ln in ls}) >= 2
-    for split in B.SPLITS:
+    for split in splits:
         cov = s["splits"][split]["group_coverage"]
         assert set(cov) and abs(sum(cov.values()) - 1.0) < 1e-3
     assert s["licences"]
@@ -165,7 +167,8 @@ def test_score_and_install_only_when_better(tiny, tmp_path):
     """`visemenet score` scores a model file on corpus splits through the numpy engine; install
     copies a model only when it beats the installed one on the same corpus's held-out voices."""
     torch = pytest.importorskip("torch")
-    from visemenet_core import cli, model_io, train, train_cli
+    from visemenet_core import cli, model_io
+    from visemenet_core.training import cli as train_cli, train
     from visemenet_core.nets import NetConfig, VisemeNet
     out, _ = tiny
     feats = np.concatenate([u[0] for u in dataset.iter_split(out, "train")])

@@ -9,9 +9,10 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from visemenet_core import animator, engine, features as F, landmarks, model_io, train
+from visemenet_core import animator, engine, features as F, landmarks, model_io
+from visemenet_core.training import train
 from visemenet_core.nets import NetConfig, VisemeNet
-from visemenet_core.tts import Voice, synthesize
+from visemenet_core.training.tts import Voice, synthesize
 
 
 @pytest.fixture(scope="module")

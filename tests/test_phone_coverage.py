@@ -11,9 +11,9 @@ from functools import lru_cache
 
 import pytest
 
-from visemenet_core.corpus import text as T, voices as V
+from visemenet_core.training.corpus import text as T, voices as V
 from visemenet_core.schema import PhoneSetError, phone_to_groups
-from visemenet_core.tts import espeak, festival, flite
+from visemenet_core.training.tts import espeak, festival, flite
 
 EXTRA_EN = ("Measure the azure vision. Thin, this, that, sing, singing, judge the church. "
             "Boy, toy, cow, how, you, pure, oil, jazz, treasure. Bottle, button, rhythm, "

@@ -106,8 +106,10 @@ def test_shape_at_the_clip_edges():
 
 
 def test_real_sentence_fewer_keys_same_activity(flite_sentence):
-    """The procedural animator's curves for a real flite sentence: pose keys are under half the
-    tolerance keys, and the keyed curve is active (> rest) on the same frames as the dense one."""
+    """The procedural animator's curves for a real flite sentence: pose keys are at most 55% of
+    the tolerance keys (50% before issue 13's targets, whose consonants show their own mouth: the
+    vowels dip at each consonant), and the keyed curve is active (> rest) on the same frames as
+    the dense one."""
     from visemenet_core import animator
     from visemenet_core.schema import N_RIG
     r = flite_sentence
@@ -116,7 +118,7 @@ def test_real_sentence_fewer_keys_same_activity(flite_sentence):
     pose = kr.reduce_curves(d, 100, kr.POSE_TOLERANCE, scene_fps=FPS, poses=True)
     exact = kr.reduce_curves(d, 100, 0.03, scene_fps=FPS)
     n_pose, n_exact = sum(map(len, pose)), sum(map(len, exact))
-    assert n_pose < 0.5 * n_exact, (n_pose, n_exact)
+    assert n_pose <= 0.55 * n_exact, (n_pose, n_exact)
     gt = kr.scene_grid((len(d) - 1) / 100, FPS, 1.0, 0.0)
     truth = np.stack([np.interp(gt, np.arange(len(d)) / 100, d[:, j]) for j in range(N_RIG)], 1)
     keyed = np.stack([kr.evaluate(pose[j], gt) for j in range(N_RIG)], 1)

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from visemenet_core import tts
+from visemenet_core.training import tts
 from visemenet_core.schema import SILENCE_GROUP, phone_to_groups
 
 TEXT = "Bin blue at f two now, please. The ship sailed away."

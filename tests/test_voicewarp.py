@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from visemenet_core import features as F
-from visemenet_core import voicewarp as W
+from visemenet_core.training import voicewarp as W
 
 T = np.arange(16000) / 16000.0
 
@@ -43,7 +43,7 @@ def test_tilt_and_gain():
 
 
 def test_sampler_warps_features_only():
-    from visemenet_core.train import Sampler, stack_utterances
+    from visemenet_core.training.train import Sampler, stack_utterances
     rng = np.random.default_rng(0)
     n = 600
     feats = F.compute(_voice(1.0))[:100]

@@ -13,8 +13,8 @@ from typing import List, Optional
 # (subcommand module, attribute) pairs; each add_parser(sub) registers its subcommand(s).
 _SUBCOMMAND_MODULES = (
     "visemenet_core.commands",        # features, infer, align, eval
-    "visemenet_core.corpus.cli",      # corpus build
-    "visemenet_core.train_cli",       # train
+    "visemenet_core.training.corpus.cli",   # corpus build, corpus label-real
+    "visemenet_core.training.cli",          # train, score
     "visemenet_core.exporters",       # export (rhubarb, moho)
 )
 

@@ -75,7 +75,7 @@ def speech(tmp_path_factory):
     JSON, as `visemenet align` writes): the key and curve checks then do not depend on the
     trained model; the tests of the network path run on the wav itself."""
     from visemenet_core import animator
-    from visemenet_core.tts import flite
+    from visemenet_core.training.tts import flite
     import wave
     import numpy as np
     d = tmp_path_factory.mktemp("speech")

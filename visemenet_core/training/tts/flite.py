@@ -15,7 +15,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from ..phones import Phone, from_end_times
+from ...phones import Phone, from_end_times
 
 VOICES = ("kal", "kal16", "awb", "rms", "slt")
 F0_VOICES = frozenset({"kal16"})     # voices whose int_f0_target_mean works

@@ -31,7 +31,7 @@ from typing import Dict, Iterable, List, Optional
 import numpy as np
 
 REALSPEECH_DIR = os.path.normpath(os.environ.get("VISEMENET_REALSPEECH",
-                                os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared",
+                                os.path.join(os.path.dirname(__file__), "..", "..", "..", "..", "shared",
                                              "data", "realspeech")))
 ROUTES = ("transcript", "recognised")
 SPLITS = ("realspeech_dev", "realspeech_train")
@@ -58,18 +58,19 @@ def manifest(root: str = REALSPEECH_DIR) -> List[Dict]:
     return rows
 
 
-def split_of(speaker: str) -> str:
-    return "realspeech_dev" if speaker in DEV_SPEAKERS else "realspeech_train"
+def split_of(speaker: str, dev_speakers=DEV_SPEAKERS) -> str:
+    return "realspeech_dev" if speaker in dev_speakers else "realspeech_train"
 
 
 class Labeller:
     """Both routes with one aligner and one recogniser (pocketsphinx decoders are slow to make)."""
 
-    def __init__(self):
+    def __init__(self, dev_speakers=DEV_SPEAKERS):
         from pocketsphinx import Decoder
-        from ..align import Aligner
+        from ...align import Aligner
         self.aligner = Aligner()
         self.lvcsr = Decoder(samprate=16000, loglevel="FATAL")
+        self.dev_speakers = frozenset(dev_speakers)
 
     def recognise(self, x: np.ndarray):
         """(recognised words, share of the audio inside recognised words)."""
@@ -88,10 +89,12 @@ class Labeller:
         return " ".join(words), frames / 100.0 / max(len(x) / 16000.0, 1e-9)
 
     def label(self, row: Dict) -> Dict:
-        from ..align import AlignmentError
-        from ..audio import AudioError, load
-        out = {"file": row["file"], "speaker": row["speaker_id"], "language": row["language"],
-               "duration": float(row["duration_s"]), "split": split_of(row["speaker_id"]),
+        from ...align import AlignmentError
+        from ...audio import AudioError, load
+        out = {"file": row["file"], "path": os.path.abspath(row["path"]),
+               "speaker": row["speaker_id"], "language": row["language"],
+               "duration": float(row["duration_s"]),
+               "split": split_of(row["speaker_id"], self.dev_speakers),
                "route": None, "text": "", "phones": [], "gold_phones": [], "error": ""}
         try:
             x = load(row["path"]).samples
@@ -128,18 +131,24 @@ def _rows(phones) -> List[list]:
     return [[p.label, round(p.start, 3), round(p.end, 3)] for p in phones]
 
 
+def audio_path(line: Dict) -> str:
+    """The audio file of a label line (lines written before `path` was recorded: the shared folder)."""
+    return line.get("path") or os.path.join(REALSPEECH_DIR, line["file"])
+
+
 def phones_of(rows: Iterable[list]):
     """[[label, start, end], ...] -> [Phone] (ARPAbet)."""
-    from ..phones import Phone
+    from ...phones import Phone
     return [Phone(a, float(b), float(c), "arpabet") for a, b, c in rows]
 
 
 _worker: Dict = {}
 
 
-def _label_one(row: Dict) -> Dict:
+def _label_one(args) -> Dict:
+    row, dev_speakers = args
     if "l" not in _worker:
-        _worker["l"] = Labeller()
+        _worker["l"] = Labeller(dev_speakers)
     return _worker["l"].label(row)
 
 
@@ -155,7 +164,7 @@ def read_labels(out_dir: str, split: Optional[str] = None) -> List[Dict]:
 
 
 def label_all(out_dir: str, workers: int = 2, root: str = REALSPEECH_DIR, log=print,
-              limit: Optional[int] = None) -> List[Dict]:
+              limit: Optional[int] = None, dev_speakers=DEV_SPEAKERS) -> List[Dict]:
     """Label every English utterance of the shared folder into out_dir/labels.jsonl (resumes)."""
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, "labels.jsonl")
@@ -164,8 +173,9 @@ def label_all(out_dir: str, workers: int = 2, root: str = REALSPEECH_DIR, log=pr
     rows = rows[:limit] if limit is not None else rows
     log(f"label-real: {len(done)} labelled, {len(rows)} to go with {workers} workers")
     with open(path, "a", encoding="utf-8") as f:
-        results = (map(_label_one, rows) if workers <= 1 else
-                   mp.get_context("fork").Pool(workers).imap_unordered(_label_one, rows))
+        jobs = [(r, frozenset(dev_speakers)) for r in rows]
+        results = (map(_label_one, jobs) if workers <= 1 else
+                   mp.get_context("fork").Pool(workers).imap_unordered(_label_one, jobs))
         for i, r in enumerate(results):
             f.write(json.dumps(r, ensure_ascii=False) + "\n")
             f.flush()

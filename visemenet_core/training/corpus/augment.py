@@ -12,7 +12,7 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from ..audio import SAMPLE_RATE, resample
+from ...audio import SAMPLE_RATE, resample
 
 # probabilities and ranges (what docs/corpus.md describes)
 P_TEMPO, TEMPO_RANGE = 0.25, (0.85, 1.15)

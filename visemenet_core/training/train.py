@@ -28,8 +28,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .nets import NetConfig, VisemeNet, window
-from .schema import CHANNEL_INDEX, N_RIG
+from ..nets import NetConfig, VisemeNet, window
+from ..schema import CHANNEL_INDEX, N_RIG
 
 W_PRE = {"c": 0.75, "q": 0.25, "dq": 0.1}
 W_JOINT = {"a": 0.1, "v": 0.2, "j": 0.2, "dv": 0.15, "dj": 0.15}
@@ -276,7 +276,7 @@ def grid_thresholds(prob: np.ndarray, truth: np.ndarray, grid=np.linspace(0.02, 
 def save_model(model: VisemeNet, path_json: str, thresholds, norm_mean, norm_std,
                meta: Optional[Dict] = None) -> None:
     """Write the model files (fp16 npz + JSON metadata) that model_io/engine read."""
-    from . import model_io
+    from .. import model_io
     weights = {k: v.detach().float().numpy() for k, v in model.state_dict().items()}
     model_io.save(path_json, weights, model.cfg.to_dict(), thresholds, norm_mean, norm_std, meta)
 

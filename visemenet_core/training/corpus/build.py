@@ -28,10 +28,10 @@ from typing import Dict, Iterable, List, Optional, Sequence
 
 import numpy as np
 
-from .. import features
-from ..audio import SAMPLE_RATE
-from ..phones import Phone, group_track
-from ..schema import N_CHANNELS, N_GROUPS, N_RIG, PHONEME_GROUPS, PhoneSetError
+from ... import features
+from ...audio import SAMPLE_RATE
+from ...phones import Phone, group_track
+from ...schema import N_CHANNELS, N_GROUPS, N_RIG, PHONEME_GROUPS, PhoneSetError
 from . import augment, text as textsrc, voices as voicesrc
 
 PLAN_VERSION = 1
@@ -169,9 +169,11 @@ def _realspeech_specs(labels_dir: str, rng: random.Random, tiny: bool) -> Dict[s
     for ln in realspeech.read_labels(labels_dir):
         if not ln["phones"] or (tiny and len(out[ln["split"]]) >= 2):
             continue
+        if ln["split"] == "realspeech_dev" and ln["route"] != "transcript":
+            continue         # the dev set is scored against gold (transcript) labels only
         base = {"kind": "realspeech", "engine": "human", "voice": ln["speaker"], "variant": "",
                 "language": ln["language"], "text": ln["text"], "text_source": ln["route"],
-                "wav": os.path.join(realspeech.REALSPEECH_DIR, ln["file"]), "prompt": ln["file"],
+                "wav": realspeech.audio_path(ln), "prompt": ln["file"],
                 "phones": ln["phones"], "rate_factor": 1.0, "pitch": 0.0,
                 "est_s": round(float(ln["duration"]), 2)}
         out[ln["split"]].append(dict(base, split=ln["split"], augmentation={}))
@@ -282,14 +284,14 @@ _worker_state: Dict = {}
 
 def _aligner():
     if "aligner" not in _worker_state:
-        from ..align import Aligner
+        from ...align import Aligner
         _worker_state["aligner"] = Aligner()
     return _worker_state["aligner"]
 
 
 def _real_phones(spec: Dict):
     """(16 kHz samples, pocketsphinx phones) of one asterisk prompt, cached per worker."""
-    from ..audio import load
+    from ...audio import load
     cache = _worker_state.setdefault("real", {})
     key = spec["wav"]
     if key not in cache:
@@ -300,8 +302,8 @@ def _real_phones(spec: Dict):
 
 
 def _targets(phones: Sequence[Phone], audio: np.ndarray, clean: np.ndarray) -> Dict[str, np.ndarray]:
-    from ..animator import animate
-    from ..landmarks import rig_to_landmarks
+    from ...animator import animate
+    from ...landmarks import rig_to_landmarks
     feats = features.compute(audio)
     T = feats.shape[0]
     anim = animate(phones, clean, SAMPLE_RATE, n_frames=T)
@@ -323,7 +325,7 @@ def render_utterance(spec: Dict, rendering=None, keep_audio: bool = False) -> Di
         x, phones = _real_phones(spec)
         controls = {}
     elif spec["kind"] == "realspeech":
-        from ..audio import load
+        from ...audio import load
         from .realspeech import phones_of
         x, phones, controls = load(spec["wav"]).samples, phones_of(spec["phones"]), {}
     else:

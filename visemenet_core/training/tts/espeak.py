@@ -21,7 +21,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from ..phones import Phone
+from ...phones import Phone
 
 AUDIO_OUTPUT_SYNCHRONOUS = 0x02
 INIT_PHONEME_EVENTS = 0x0001

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import features as F
+from .. import features as F
 
 
 LOGMEL = slice(F.N_CEP, F.N_CEP + F.N_FILT)          # feature columns (features.py layout)

@@ -16,7 +16,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..phones import Phone, from_end_times
+from ...phones import Phone, from_end_times
 
 VOICES = ("kal_diphone", "ked_diphone", "cmu_us_slt_arctic_hts")
 # voices whose synthesis honours Duration_Stretch

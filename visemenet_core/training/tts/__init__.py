@@ -15,8 +15,8 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from ..audio import SAMPLE_RATE, resample
-from ..phones import Phone
+from ...audio import SAMPLE_RATE, resample
+from ...phones import Phone
 from . import espeak, festival, flite
 
 ENGINES = ("festival", "flite", "espeak")

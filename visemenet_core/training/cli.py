@@ -90,7 +90,7 @@ def load_utterances(corpus, splits) -> List[tuple]:
 
 def _scores(run, utts, thresholds) -> Dict:
     """Paper measures over utterances; run(feats) -> outputs with "a" as probabilities."""
-    from . import evaluate, postprocess
+    from .. import evaluate, postprocess
     total, n = evaluate.Counts(), 0
     for feats, groups, rig, act, lmk, uid in utts:
         out = run(feats)
@@ -119,9 +119,9 @@ def score_model(model_json: Optional[str], corpus: str, splits=EVAL_SPLITS) -> D
     """Paper measures of a model file on corpus splits, through what ships: the numpy engine
     (chunked) and the current post-processing. Both models of an --install comparison are scored
     this way, on the same corpus."""
-    from . import model_io
+    from .. import model_io
     from .corpus.dataset import iter_split, read_manifest
-    from .engine import Engine
+    from ..engine import Engine
     eng = Engine(model_io.load(model_json))
     res = {}
     for split in splits:
@@ -152,8 +152,8 @@ def cmd_score(args) -> int:
 
 def cmd_train(args) -> int:
     import torch
-    from . import model_io
-    from .nets import NetConfig
+    from .. import model_io
+    from ..nets import NetConfig
     from .train import (TrainConfig, grid_thresholds, norm_stats, predict, save_model,
                         stack_utterances, train)
     os.makedirs(args.run, exist_ok=True)
@@ -170,7 +170,7 @@ def cmd_train(args) -> int:
     init_model = None
     if args.init:
         # the warm start keeps the model's own normalisation: its first layer was fitted to it
-        from .nets import from_model
+        from ..nets import from_model
         init = model_io.load(args.init)
         mean, std = init.norm_mean, init.norm_std
         init_model = from_model(init)
@@ -239,7 +239,7 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
     """Copy the model into the package (or to `dst`) when it beats the model there on the held-out
     voices of `corpus`, both scored now by score_model (same data, engine and post-processing;
     new_scores: the new model's test_voices scores when already measured)."""
-    from . import model_io
+    from .. import model_io
     new = json.load(open(model_json))
     dst = dst or model_io.default_path()
     new_sc = new_scores or score_model(model_json, corpus, ("test_voices",)).get("test_voices")

@@ -1,0 +1,95 @@
+"""Real-speech labels (corpus/realspeech.py): both routes on real recordings with known text (the
+Debian asterisk prompts, one real voice), the speaker split, resuming, and the corpus splits."""
+import csv
+import json
+import os
+
+import numpy as np
+import pytest
+
+from visemenet_core import animator, features, mouth_measures as mm
+from visemenet_core.audio import load
+from visemenet_core.training.corpus import build as B, dataset, realspeech as R
+
+PROMPTS = ("agent-pass", "cannot-complete-as-dialed", "check-number-dial-again", "auth-incorrect")
+# floor for the recognised route: measured 2026-12-14 on these four prompts, shape 0.967 and
+# lip closure 0.80 (12 of 15) against the transcript alignment (recognition word errors cost little
+# of the mouth shape: wrong words of a similar sound)
+RECOGNISED_SHAPE_FLOOR = 0.75
+
+
+def _manifest(tmp, speakers):
+    by_name = {p["name"]: p for p in B.asterisk_prompts()}
+    root = tmp / "rs"
+    root.mkdir()
+    with open(root / "manifest.tsv", "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, delimiter="\t")
+        w.writerow(["file", "speaker_id", "language", "duration_s", "transcript"])
+        for name, spk in zip(PROMPTS, speakers):
+            p = by_name[name]
+            w.writerow([p["wav"], spk, "en", f"{load(p['wav']).duration:.3f}", p["text"]])
+    return str(root)
+
+
+@pytest.fixture(scope="module")
+def labelled(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("realspeech")
+    root = _manifest(tmp, ["dev-a", "train-b", "train-b", "train-c"])
+    out = str(tmp / "labels")
+    lines = R.label_all(out, workers=1, root=root, log=lambda m: None, dev_speakers={"dev-a"})
+    return root, out, lines
+
+
+def test_every_prompt_gets_gold_labels_and_a_route(labelled):
+    _, _, lines = labelled
+    assert len(lines) == len(PROMPTS)
+    for ln in lines:
+        assert ln["route"] == "transcript" and ln["phones"] == ln["gold_phones"], ln["error"]
+        labels = {p[0] for p in ln["phones"]}
+        assert labels - {"SIL"} and all(p[1] < p[2] for p in ln["phones"])
+        assert ln["phones"][-1][2] == pytest.approx(ln["duration"], abs=0.02)
+    assert {ln["split"] for ln in lines} == {"realspeech_dev", "realspeech_train"}
+    assert [ln["speaker"] for ln in lines if ln["split"] == "realspeech_dev"] == ["dev-a"]
+
+
+def test_recognised_route_agrees_with_the_alignment(labelled):
+    # the untranscribed route run where the truth is known: its animator curves scored against
+    # the transcript's alignment with the kit's shape measure
+    _, _, lines = labelled
+    total = mm.MouthCounts()
+    for ln in lines:
+        assert ln["recognised_text"], ln["file"]
+        x = load(ln["path"]).samples
+        T = features.n_frames(len(x))
+        rec = animator.animate(R.phones_of(ln["recognised_phones"]), x, 16000, n_frames=T)
+        total.add(mm.measure_curves(R.phones_of(ln["gold_phones"]), rec.dense))
+    s = total.scores()
+    assert s["shape"] >= RECOGNISED_SHAPE_FLOOR, s
+    # and it is not trivially right: silence-only labels score far lower
+    x = load(lines[0]["path"]).samples
+    blank = np.zeros((features.n_frames(len(x)), 31))
+    assert mm.measure_curves(R.phones_of(lines[0]["gold_phones"]), blank).scores()["shape"] < 0.3
+
+
+def test_labelling_resumes(labelled):
+    root, out, lines = labelled
+    again = R.label_all(out, workers=1, root=root, log=lambda m: None, dev_speakers={"dev-a"})
+    assert again == lines
+
+
+def test_realspeech_corpus_splits(labelled, tmp_path):
+    _, out, _ = labelled
+    corpus = str(tmp_path / "c")
+    s = B.build(corpus, 0.0, seed=3, workers=1, log=lambda m: None, real_labels=out)
+    assert s["complete"] and s["failures"] == 0
+    ls = dataset.read_manifest(corpus)
+    assert {ln["split"] for ln in ls} == {"realspeech_dev", "realspeech_train"}
+    dev = [ln for ln in ls if ln["split"] == "realspeech_dev"]
+    train = [ln for ln in ls if ln["split"] == "realspeech_train"]
+    assert len(dev) == 1 and not dev[0]["augmentation"]
+    assert len(train) == 2 * 3 and sum(1 for ln in train if ln["augmentation"]) == 3
+    assert {ln["voice"] for ln in dev}.isdisjoint({ln["voice"] for ln in train})
+    for u in dataset.iter_split(corpus, "realspeech_dev"):
+        assert u.feats.shape[0] == u.rig.shape[0] and u.rig.max() > 0.5
+    with pytest.raises(B.CorpusError, match="--hours must be positive"):
+        B.make_plan(0, 0.0)
