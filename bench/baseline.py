@@ -55,7 +55,8 @@ class Recogniser:
 
 
 def run_baseline(corpus: str, max_utts: int = 60) -> Dict[str, Dict]:
-    from visemenet_core import align, animator, evaluate, pipeline
+    from visemenet_core import align, evaluate, pipeline
+    from visemenet_core.procedural import animator
     from visemenet_core.training.corpus import build
     from visemenet_core.training.corpus.dataset import iter_split, read_manifest
     lines = {ln["id"]: ln for ln in read_manifest(corpus, "test_voices")}

@@ -28,15 +28,16 @@ def main():
     ap.add_argument("--minutes", type=float, default=5.0)
     ap.add_argument("--fps", type=float, default=24.0)
     ap.add_argument("--network", action="store_true", help="audio -> keys with the packaged model")
-    ap.add_argument("--density", default="POSES", help="a keyreduce.DENSITIES preset (the add-on's "
+    ap.add_argument("--density", default="POSES", help="a keys.reduce.DENSITIES preset (the add-on's "
                                                        "Key Density; default POSES, as shipped)")
     a = ap.parse_args()
     import bpy
     import blender_addon
     blender_addon.register()
     from blender_addon import keying, demo_face
-    from visemenet_core import animator, keyreduce
-    from visemenet_core.animation import Animation
+    from visemenet_core.keys import reduce as keyreduce
+    from visemenet_core.procedural import animator
+    from visemenet_core.result import Animation
     from visemenet_core.training.tts import flite
     if a.network:
         return network(a)

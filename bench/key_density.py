@@ -6,7 +6,7 @@ deviation of 0.03).
 
 For held-out-voice utterances (test_voices) and real speech (real_dev): the network's curves
 (packaged model, post-processed) and the procedural animator's curves (the ground truth), keyed
-with every preset of keyreduce.DENSITIES on 24 and 30 fps scene frames and on 100 fps samples.
+with every preset of keys.reduce.DENSITIES on 24 and 30 fps scene frames and on 100 fps samples.
 Quality of the keyed network curves against the truth: activation precision/recall/F1 and curve
 difference (evaluate.py, the paper's measures). The floor: shapes (a channel leaving rest and
 coming back) per second x 3 keys (onset, apex, release). Writes docs/keys.md and docs/keys.json.
@@ -50,16 +50,17 @@ def load(corpus, split, every, limit):
 
 def keyed(dense, fps, density):
     """Keys of every channel, and the keyed curves back at 100 fps."""
-    from visemenet_core import keyreduce
+    from visemenet_core.keys import bezier, reduce as keyreduce
     d = keyreduce.DENSITIES[density]
     keys = keyreduce.reduce_curves(dense, 100, d.tolerance, poses=d.poses,
                                    scene_fps=None if fps == 100 else fps)
     t = np.arange(len(dense)) / 100.0
-    return keys, np.stack([keyreduce.evaluate(k, t) for k in keys], 1).astype(np.float32)
+    return keys, np.stack([bezier.evaluate_keys(k, t) for k in keys], 1).astype(np.float32)
 
 
 def measure(rows, name):
-    from visemenet_core import evaluate, keyreduce, posekeys
+    from visemenet_core import evaluate
+    from visemenet_core.keys import frames, poses, reduce as keyreduce
     seconds = sum(len(r[0]) for r in rows) / 100.0
     res = {"utterances": len(rows), "seconds": round(seconds, 1), "keys_per_second": {},
            "quality_24fps": {}}
@@ -94,10 +95,10 @@ def measure(rows, name):
     # the floor on 24 fps frames: 3 keys a shape; JA/LI and channels that never move as they are
     n_shapes = 0
     for dense, rig, act in rows:
-        gt = keyreduce.scene_grid((len(dense) - 1) / 100.0, 24, 1.0, 0.0)
+        gt = frames.scene_grid((len(dense) - 1) / 100.0, 24, 1.0, 0.0)
         g = np.stack([np.interp(gt, np.arange(len(dense)) / 100.0, dense[:, j])
                       for j in range(dense.shape[1])], 1)
-        n_shapes += shapes(g, posekeys.REST)
+        n_shapes += shapes(g, poses.REST)
     res["shapes_per_second_24fps"] = round(n_shapes / seconds, 2)
     res["floor_keys_per_second_24fps"] = round(3 * n_shapes / seconds, 1)
     return res
@@ -108,7 +109,7 @@ def main():
     ap.add_argument("--corpus", default=os.path.join(ROOT, "corpus", "full_v2"))
     ap.add_argument("--utts", type=int, default=60)
     a = ap.parse_args()
-    from visemenet_core import keyreduce
+    from visemenet_core.keys import reduce as keyreduce
     out = {}
     for split, every in (("test_voices", 5), ("real_dev", 2)):
         rows = load(a.corpus, split, every, a.utts)
@@ -124,8 +125,8 @@ def main():
          "`.venv/bin/python bench/key_density.py`. Held-out voices (test_voices: TTS voices never "
          "trained on) and real speech (real_dev: held-out asterisk prompts, pocketsphinx-aligned "
          "truth). Network: the packaged model with its post-processing. Truth: the procedural "
-         "animator's curves for the same utterances. Keys from `keyreduce` with each Key Density "
-         "preset (`keyreduce.DENSITIES`): " + "; ".join(f"{k}: {v}" for k, v in desc.items())
+         "animator's curves for the same utterances. Keys from `keys/reduce.py` with each Key Density "
+         "preset (`keys.reduce.DENSITIES`): " + "; ".join(f"{k}: {v}" for k, v in desc.items())
          + ". Max deviation measured on the key grid. Goal (issue): at most 40 keys/s at 0.03.\n"]
     for split, r in out.items():
         L += [f"## {split}: {r['utterances']} utterances, {r['seconds']} s\n",

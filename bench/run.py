@@ -61,7 +61,8 @@ def bench_pipeline(seconds_list, repeats):
     numpy engine (what Blender runs) and the torch bf16 backend, keys (the default density) on the
     100 fps dense samples (the CLI's JSON) or on 24 fps scene frames (what the add-on writes).
     BLAS/torch threads: their defaults (2)."""
-    from visemenet_core import features, keyreduce, pipeline, postprocess
+    from visemenet_core import features, pipeline, postprocess
+    from visemenet_core.keys import reduce as keyreduce
     from visemenet_core.schema import CHANNELS
     rows = []
     for sec in seconds_list:

@@ -7,10 +7,11 @@ try:
 except ImportError:
     import visemenet_core as pkg
 
-keyreduce = importlib.import_module(pkg.__name__ + ".keyreduce")
+keyreduce = importlib.import_module(pkg.__name__ + ".keys.reduce")
+key_frames = importlib.import_module(pkg.__name__ + ".keys.frames")
 rigmap = importlib.import_module(pkg.__name__ + ".rigmap")
 schema = importlib.import_module(pkg.__name__ + ".schema")
-animation = importlib.import_module(pkg.__name__ + ".animation")
+animation = importlib.import_module(pkg.__name__ + ".result")
 
 
 def module(name):

@@ -16,7 +16,7 @@ import numpy as np
 from mathutils import Vector
 
 from . import compat
-from .core import animation, keyreduce, module, rigmap, schema
+from .core import animation, key_frames, keyreduce, module, rigmap, schema
 
 ACTION_PREFIX = "LipSync_"
 MARK = "visemenet_lipsync"          # custom property on our Actions and controllers
@@ -399,7 +399,7 @@ def compute(job: Job, progress: Optional[Callable[[float], None]] = None,
     if cancel and cancel():
         raise InterruptedError("cancelled")
     for (kind, path, group, v), keys in zip(series, all_keys):
-        frames = keyreduce.to_scene_frames(keys[:, 0], job.fps, job.fps_base, key_start)
+        frames = key_frames.to_scene_frames(keys[:, 0], job.fps, job.fps_base, key_start)
         res.curves.append((kind, path, group, np.round(frames, 4), keys[:, 1], interp))
     if progress:
         progress(1.0)

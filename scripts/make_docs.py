@@ -14,7 +14,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from visemenet_core import animator, landmarks as L  # noqa: E402
+from visemenet_core import landmarks as L  # noqa: E402
+from visemenet_core.procedural import animator  # noqa: E402
 from visemenet_core.schema import CHANNEL_INDEX, COARTIC, VISEMES  # noqa: E402
 from visemenet_core.training.tts import Voice, synthesize  # noqa: E402
 
@@ -87,7 +88,8 @@ def contact_sheet_png(path):
 
 
 def keys_png(path, channels=("MBP", "Ah", "lips_WA_PEDAL", "JA"), fps=24):
-    from visemenet_core import keyreduce, pipeline
+    from visemenet_core import pipeline
+    from visemenet_core.keys import bezier, reduce as keyreduce
     root = os.path.dirname(DOCS)
     a = pipeline.animate(os.path.join(root, "examples", "hello.wav"), keys=False)
     t = np.arange(a.n_frames) / 100.0
@@ -102,7 +104,7 @@ def keys_png(path, channels=("MBP", "Ah", "lips_WA_PEDAL", "JA"), fps=24):
         ax[i].plot(t, a.dense[:, j], color="0.6", lw=3, label="network curve (100 fps)")
         for name, col in (("NORMAL", "tab:blue"), ("POSES", "tab:red")):
             k = counts[name][j]
-            ax[i].plot(t, keyreduce.evaluate(k, t), color=col, lw=1,
+            ax[i].plot(t, bezier.evaluate_keys(k, t), color=col, lw=1,
                        label=f"{name}: {len(k)} keys")
             ax[i].plot(k[:, 0], k[:, 1], "o", color=col, ms=4 if name == "POSES" else 2.5)
         ax[i].set_ylabel(c)

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from visemenet_core import animator, coarticulation as co
+from visemenet_core.procedural import animator, coarticulation as co
 from visemenet_core.phones import Phone, segments
 from visemenet_core.schema import CHANNEL_INDEX as C, VISEME_INDEX as V
 

@@ -9,7 +9,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from visemenet_core import animator, engine, features as F, landmarks, model_io
+from visemenet_core import engine, features as F, landmarks, model_io
+from visemenet_core.procedural import animator
 from visemenet_core.training import train
 from visemenet_core.nets import NetConfig, VisemeNet
 from visemenet_core.training.tts import Voice, synthesize

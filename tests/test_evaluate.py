@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from visemenet_core import evaluate
-from visemenet_core.animation import Animation
+from visemenet_core.result import Animation
 from visemenet_core.schema import CHANNEL_INDEX as C
 
 

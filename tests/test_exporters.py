@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from visemenet_core import exporters
-from visemenet_core.animation import Animation
+from visemenet_core.result import Animation
 from visemenet_core.cli import main
 from visemenet_core.schema import CHANNELS
 

@@ -2,7 +2,7 @@
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
-from visemenet_core import animator
+from visemenet_core.procedural import animator
 from visemenet_core.schema import CHANNEL_INDEX as C
 
 

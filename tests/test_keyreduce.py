@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from visemenet_core import keyreduce as kr
+from visemenet_core.keys import bezier, frames as key_frames
+from visemenet_core.keys import reduce as kr
 from visemenet_core.schema import CHANNELS
 
 
@@ -74,14 +75,14 @@ def test_scene_frame_grid(fps, base, start):
     d = synthetic_dense(4.0, seed=1)
     for j in (0, 5, 17, 29):
         keys = kr.reduce_curve(d[:, j], 100, 0.03, scene_fps=fps, fps_base=base, frame_start=start)
-        frames = kr.to_scene_frames(keys[:, 0], fps, base, start)
+        frames = key_frames.to_scene_frames(keys[:, 0], fps, base, start)
         assert np.allclose(frames, np.round(frames), atol=1e-6)      # keys on whole frames
         assert kr.max_deviation(keys, d[:, j], 100, scene_fps=fps, fps_base=base, frame_start=start) <= 0.03 + 1e-9
 
 
 def test_to_scene_frames_23976():
     # 23.976 fps: one second of audio is 23.976 frames
-    f = kr.to_scene_frames(np.array([0.0, 1.0, 10.0]), 24, 1.001, 1)
+    f = key_frames.to_scene_frames(np.array([0.0, 1.0, 10.0]), 24, 1.001, 1)
     assert np.allclose(f, [1, 1 + 24 / 1.001, 1 + 240 / 1.001])
 
 
@@ -98,11 +99,11 @@ def test_evaluator_is_blender_like():
     # auto-clamped: an interior extremum has a flat tangent and the curve never overshoots the keys
     keys = np.array([[0, 0], [1, 1], [2, 0.2], [3, 0.25], [4, 0]], float)
     t = np.linspace(0, 4, 401)
-    y = kr.evaluate(keys, t)
+    y = bezier.evaluate_keys(keys, t)
     assert y.max() <= 1 + 1e-9 and y.min() >= -1e-9
-    assert np.allclose(kr.evaluate(keys, keys[:, 0]), keys[:, 1])
+    assert np.allclose(bezier.evaluate_keys(keys, keys[:, 0]), keys[:, 1])
     eps = 1e-4
-    assert abs(kr.evaluate(keys, [1 - eps])[0] - kr.evaluate(keys, [1 + eps])[0]) < 1e-6
+    assert abs(bezier.evaluate_keys(keys, [1 - eps])[0] - bezier.evaluate_keys(keys, [1 + eps])[0]) < 1e-6
 
 
 def test_curves_laid_end_to_end_evaluate_as_separate_curves():
@@ -113,10 +114,10 @@ def test_curves_laid_end_to_end_evaluate_as_separate_curves():
     for c in range(3):
         k = np.c_[np.sort(rng.uniform(0, 2, 6)) + 10 * c, rng.uniform(0, 1, 6)]
         t = np.linspace(-0.5, 2.5, 301) + 10 * c
-        parts.append(kr.evaluate(k, t))
+        parts.append(bezier.evaluate_keys(k, t))
         kt += list(k[:, 0]); kv += list(k[:, 1]); kc += [c] * 6
         times += list(t); tc += [c] * len(t)
-    joint = kr._evaluate_bezier(np.array(kt), np.array(kv), np.array(times), np.array(kc), np.array(tc))
+    joint = bezier.evaluate_joined(np.array(kt), np.array(kv), np.array(times), np.array(kc), np.array(tc))
     assert np.abs(joint - np.concatenate(parts)).max() < 1e-12
 
 

@@ -1,10 +1,11 @@
-"""Pose keys (keyreduce poses=True): onset, apex/hold and release of every mouth shape."""
+"""Pose keys (keys.reduce, poses=True): onset, apex/hold and release of every mouth shape."""
 import numpy as np
 import pytest
 
-from visemenet_core import keyreduce as kr
-from visemenet_core import posekeys
-from visemenet_core.animation import Animation
+from visemenet_core.keys import bezier, frames as key_frames
+from visemenet_core.keys import poses as posekeys
+from visemenet_core.keys import reduce as kr
+from visemenet_core.result import Animation
 
 FPS = 24
 
@@ -23,7 +24,7 @@ T = np.arange(300) / 100.0          # 3 s at 100 fps
 
 
 def grid_of(v):
-    gt = kr.scene_grid(T[-1], FPS, 1.0, 0.0)
+    gt = key_frames.scene_grid(T[-1], FPS, 1.0, 0.0)
     return gt, np.interp(gt, T, v)
 
 
@@ -110,7 +111,7 @@ def test_real_sentence_fewer_keys_same_activity(flite_sentence):
     the tolerance keys (50% before issue 13's targets, whose consonants show their own mouth: the
     vowels dip at each consonant), and the keyed curve is active (> rest) on the same frames as
     the dense one."""
-    from visemenet_core import animator
+    from visemenet_core.procedural import animator
     from visemenet_core.schema import N_RIG
     r = flite_sentence
     anim = animator.animate(r.phones, r.samples)
@@ -119,9 +120,9 @@ def test_real_sentence_fewer_keys_same_activity(flite_sentence):
     exact = kr.reduce_curves(d, 100, 0.03, scene_fps=FPS)
     n_pose, n_exact = sum(map(len, pose)), sum(map(len, exact))
     assert n_pose <= 0.55 * n_exact, (n_pose, n_exact)
-    gt = kr.scene_grid((len(d) - 1) / 100, FPS, 1.0, 0.0)
+    gt = key_frames.scene_grid((len(d) - 1) / 100, FPS, 1.0, 0.0)
     truth = np.stack([np.interp(gt, np.arange(len(d)) / 100, d[:, j]) for j in range(N_RIG)], 1)
-    keyed = np.stack([kr.evaluate(pose[j], gt) for j in range(N_RIG)], 1)
+    keyed = np.stack([bezier.evaluate_keys(pose[j], gt) for j in range(N_RIG)], 1)
     a, b = truth > posekeys.REST, keyed > posekeys.REST
     f1 = 2 * (a & b).sum() / (a.sum() + b.sum())
     assert f1 > 0.9, f1

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from visemenet_core import schema as S
-from visemenet_core.animation import Animation, AnimationFormatError
+from visemenet_core.result import Animation, AnimationFormatError
 
 
 def test_viseme_order_and_counts():

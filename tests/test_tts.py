@@ -64,7 +64,7 @@ def test_rate_control_changes_duration_all_engines():
 
 def test_pitch_control_moves_f0():
     def f0(r):
-        from visemenet_core.jali_field import frame_levels
+        from visemenet_core.procedural.jali_field import frame_levels
         _, _, f = frame_levels(r.samples)
         return np.median(f[f > 0])
     for voice in (VOICES[2], tts.Voice("flite", "kal16"), VOICES[4]):

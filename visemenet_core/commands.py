@@ -6,7 +6,7 @@ import os
 import sys
 from typing import List
 
-from .keyreduce import DEFAULT_DENSITY, DENSITIES
+from .keys.reduce import DEFAULT_DENSITY, DENSITIES
 
 AUDIO_EXT = (".wav", ".flac", ".ogg", ".oga", ".mp3", ".aif", ".aiff")
 

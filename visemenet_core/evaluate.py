@@ -18,7 +18,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .animation import Animation
+from .result import Animation
 from .schema import ACTIVE_THRESHOLD, CHANNELS, N_RIG
 
 

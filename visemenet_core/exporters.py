@@ -2,7 +2,7 @@
 files (.dat), from an Animation (dense JALI curves).
 
 The mouth shape per moment comes from the `rhubarb` rig template (rigmap: one shape at a time,
-rest X below a threshold, minimum hold), turned into hold keys by keyreduce (constant
+rest X below a threshold, minimum hold), turned into hold keys by keys/reduce.py (constant
 interpolation), so the exports and the add-on's 2D templates show the same shapes.
 
 Formats (as Rhubarb Lip Sync writes them):
@@ -20,8 +20,10 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from . import keyreduce, rigmap
-from .animation import Animation
+from . import rigmap
+from .keys import reduce as keyreduce
+from .keys.frames import to_scene_frames
+from .result import Animation
 
 FORMATS = ("rhubarb-tsv", "rhubarb-json", "moho")
 PRESTON_BLAIR = {"A": "MBP", "B": "etc", "C": "E", "D": "AI", "E": "O", "F": "U", "G": "FV",
@@ -61,12 +63,12 @@ def to_rhubarb_json(anim: Animation) -> str:
 
 
 def to_moho(anim: Animation, fps: float = 24.0, preston_blair: bool = False) -> str:
-    """Moho switch data; cue starts land on whole frames (keyreduce.to_scene_frames, 1-based)."""
+    """Moho switch data; cue starts land on whole frames (keys.frames.to_scene_frames, 1-based)."""
     cues = mouth_cues(anim)
     out = ["MohoSwitch1"]
     last = None
     for s, _, v in cues:
-        frame = int(np.floor(keyreduce.to_scene_frames(s, fps, 1.0, 1.0) + 1e-6))
+        frame = int(np.floor(to_scene_frames(s, fps, 1.0, 1.0) + 1e-6))
         name = PRESTON_BLAIR[v] if preston_blair else v
         if out and last == frame:
             out[-1] = f"{frame} {name}"       # two cues in one frame: the later one shows

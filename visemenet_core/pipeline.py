@@ -13,7 +13,7 @@ import numpy as np
 
 from . import audio as audio_mod
 from . import features, model_io, postprocess
-from .animation import Animation
+from .result import Animation
 from .schema import CHANNELS, DENSE_FPS
 
 
@@ -79,7 +79,8 @@ def animate_transcript(source, text: str, rate: Optional[int] = None,
                        density: Optional[str] = None, tolerance: Optional[float] = None,
                        keys: bool = True) -> Animation:
     """Transcript mode: pocketsphinx forced alignment of `text`, then the procedural animator."""
-    from . import align, animator
+    from . import align
+    from .procedural import animator
     a = audio_mod.as_audio(source, rate)
     if not text or not text.strip():
         raise ValueError(f"{a.source or 'audio'}: the transcript is empty")

@@ -74,7 +74,7 @@ def speech(tmp_path_factory):
     """A flite speech clip and the procedural animation of its exact phone timings (an Animation
     JSON, as `visemenet align` writes): the key and curve checks then do not depend on the
     trained model; the tests of the network path run on the wav itself."""
-    from visemenet_core import animator
+    from visemenet_core.procedural import animator
     from visemenet_core.training.tts import flite
     import wave
     import numpy as np

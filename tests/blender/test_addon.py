@@ -9,7 +9,8 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from visemenet_core import keyreduce, rigmap  # noqa: E402
+from visemenet_core import rigmap  # noqa: E402
+from visemenet_core.keys import bezier, reduce as keyreduce  # noqa: E402
 from visemenet_core.schema import COARTIC, VISEMES  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -143,7 +144,7 @@ def test_keys_land_and_match_dense(scene, addon, speech, fps, fps_base, density)
         fc = next(fc for fc in fcs if fc.data_path == path)
         for f in frames[::7]:
             assert fc.evaluate(float(f)) == pytest.approx(
-                float(keyreduce.evaluate(np.stack([kf, kv], 1), np.array([float(f)]))[0]), abs=1e-3)
+                float(bezier.evaluate_keys(np.stack([kf, kv], 1), np.array([float(f)]))[0]), abs=1e-3)
     # the closure really closes: MBP reaches >= 0.8 somewhere, where the dense curve does
     j = names.index("MBP")
     assert got[:, j].max() > 0.8 and exp[:, j].max() > 0.8
@@ -668,7 +669,7 @@ def test_ui_escape_cancels(tmp_path):
 
 
 def test_numpy_evaluator_matches_blender_fcurves(scene, addon):
-    """keyreduce.evaluate (what the reducer and these tests measure deviation with) is Blender's
+    """bezier.evaluate_keys (what the reducer and these tests measure deviation with) is Blender's
     own F-Curve evaluation of AUTO_CLAMPED Bezier keys, incl. extrema, uneven spacing (the 5x
     handle limit) and sub-frame keys."""
     rng = np.random.default_rng(7)
@@ -691,5 +692,5 @@ def test_numpy_evaluator_matches_blender_fcurves(scene, addon):
         q = np.linspace(fr[0] - 2, fr[-1] + 2, 400)
         got = np.array([fc.evaluate(x) for x in q])
         keys = np.stack([fr.astype(np.float32), v.astype(np.float32)], 1).astype(float)
-        worst = max(worst, float(np.abs(got - keyreduce.evaluate(keys, q)).max()))
+        worst = max(worst, float(np.abs(got - bezier.evaluate_keys(keys, q)).max()))
     assert worst < 1e-4, worst

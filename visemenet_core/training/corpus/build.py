@@ -302,7 +302,7 @@ def _real_phones(spec: Dict):
 
 
 def _targets(phones: Sequence[Phone], audio: np.ndarray, clean: np.ndarray) -> Dict[str, np.ndarray]:
-    from ...animator import animate
+    from ...procedural.animator import animate
     from ...landmarks import rig_to_landmarks
     feats = features.compute(audio)
     T = feats.shape[0]

@@ -16,8 +16,8 @@ from typing import List, Sequence
 
 import numpy as np
 
-from .phones import Segment
-from .schema import (CLOSURE, LIP_HEAVY, N_CHANNELS, OBSTRUENT_NASAL, SILENCE_GROUP, TONGUE_ONLY,
+from ..phones import Segment
+from ..schema import (CLOSURE, LIP_HEAVY, N_CHANNELS, OBSTRUENT_NASAL, SILENCE_GROUP, TONGUE_ONLY,
                      VISEMES, VOWELS, coartic_for)
 
 ONSET_S = 0.12            # anticipation before the apex

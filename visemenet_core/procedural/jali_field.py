@@ -22,7 +22,7 @@ from typing import Optional
 
 import numpy as np
 
-from .features import HOP, WIN, n_frames as count_frames
+from ..features import HOP, WIN, n_frames as count_frames
 
 SMOOTH_FRAMES = 25
 F0_MIN, F0_MAX = 75.0, 400.0

@@ -11,10 +11,10 @@ import numpy as np
 
 from . import coarticulation as co
 from . import jali_field
-from .animation import Animation
-from .features import n_frames as count_frames
-from .phones import Phone, group_track, segments
-from .schema import ACTIVE_THRESHOLD, CHANNELS, DENSE_FPS, N_RIG, SILENCE_GROUP
+from ..result import Animation
+from ..features import n_frames as count_frames
+from ..phones import Phone, group_track, segments
+from ..schema import ACTIVE_THRESHOLD, CHANNELS, DENSE_FPS, N_RIG, SILENCE_GROUP
 
 
 def speech_envelope(segs, n_frames: int, fps: float = DENSE_FPS) -> np.ndarray:

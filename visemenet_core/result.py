@@ -30,7 +30,7 @@ class Animation:
     """Dense 100 fps rig curves plus optional sparse keys.
 
     dense: float32 (n_frames, len(channels)); frame t is at t / fps seconds.
-    keys: channel -> (n, 2) array of (time_seconds, value), from keyreduce.
+    keys: channel -> (n, 2) array of (time_seconds, value), from keys/reduce.py.
     activations: optional float32 (n_frames, 29) activation probabilities/indicators.
     phoneme_groups: optional int (n_frames,) phoneme-group index per frame.
     """
@@ -148,10 +148,10 @@ class Animation:
             raise ValueError(f"unknown format {fmt!r} (json or csv)")
 
     def with_keys(self, density: Optional[str] = None, tolerance: Optional[float] = None) -> "Animation":
-        """Fill `keys` from the dense curves with the shared key reducer: a keyreduce.DENSITIES
+        """Fill `keys` from the dense curves with the shared key reducer: a keys.reduce.DENSITIES
         preset (default POSES: onset/apex/release keys), its tolerance optionally overridden.
         The choice is recorded in meta["keys"]."""
-        from .keyreduce import DEFAULT_DENSITY, DENSITIES, reduce_animation
+        from .keys.reduce import DEFAULT_DENSITY, DENSITIES, reduce_animation
         density = density or DEFAULT_DENSITY
         if density not in DENSITIES:
             raise ValueError(f"unknown key density {density!r} (one of {', '.join(DENSITIES)})")

@@ -27,7 +27,7 @@ from typing import List
 
 import numpy as np
 
-from .schema import ACTIVE_THRESHOLD
+from ..schema import ACTIVE_THRESHOLD
 
 REST = ACTIVE_THRESHOLD   # at or below: the control is at rest (the activation measure's level)
 PROMINENCE = 0.2          # a turn inside a shape that gets its own key
@@ -37,41 +37,53 @@ MIN_HOLD_S = 0.25         # a hold at least this long is keyed at both ends
 GAP_S = 0.13              # shapes on one channel this close share one dip key (3 frames at 24 fps)
 
 
+def turning_plateaus(v: np.ndarray):
+    """Where the slope of v flips: (first, last) index arrays of every flat top or bottom (a
+    sharp extreme has first == last), or None when v changes direction fewer than once."""
+    nz = np.flatnonzero(np.diff(v) != 0)
+    if len(nz) < 2:
+        return None
+    sgn = np.sign(v[nz + 1] - v[nz])
+    flip = np.flatnonzero(sgn[1:] != sgn[:-1])
+    return nz[flip] + 1, nz[flip + 1]
+
+
 def _turns(v: np.ndarray) -> np.ndarray:
     """Indices of local extrema (a flat top or bottom counts once, at its middle), plus the
     first and last sample."""
     n = len(v)
-    d = np.diff(v)
-    nz = np.flatnonzero(d != 0)
-    if len(nz) < 2:
+    plateaus = turning_plateaus(v)
+    if plateaus is None:
         return np.array([0, n - 1])
-    sgn = np.sign(d[nz])
-    flip = np.flatnonzero(sgn[1:] != sgn[:-1])
-    # the extreme's plateau runs from nz[flip] + 1 to nz[flip + 1]
-    mid = (nz[flip] + 1 + nz[flip + 1]) // 2
-    return np.unique(np.r_[0, mid, n - 1])
+    return np.unique(np.r_[0, (plateaus[0] + plateaus[1]) // 2, n - 1])
 
 
-def zigzag(v: np.ndarray, prominence: float, cand=None) -> List[int]:
+def zigzag(v: np.ndarray, prominence: float, cand=None, *, start_follows: bool = False,
+           end_must_turn: bool = False) -> List[int]:
     """Alternating extrema of v where the curve turns by at least `prominence` (the classic
-    zigzag filter), as sample indices; measured from v[cand[0]]. cand: the samples to consider
-    (default: every turn of v, _turns)."""
+    zigzag filter), as sample indices, starting from v[cand[0]]. cand: the samples to consider
+    (default: every turn of v, _turns).
+    start_follows: until the first turn, the start moves to a candidate further out than it on
+    the side it has already left v[cand[0]] (the reducer's feature keys); otherwise it stays.
+    end_must_turn: the last extreme counts only if v[-1] is at least `prominence` away from it."""
     piv: List[int] = []
     cand = _turns(v) if cand is None else cand
     v0 = v[cand[0]]
-    direction, best = 0, cand[0]
+    direction, best = 0, cand[0]     # direction +1: looking for a maximum, -1: a minimum
     for i in cand[1:]:
         x = v[i]
         if direction == 0:
-            if abs(x - v0) >= prominence:
-                direction, best = (1 if x > v0 else -1), i
+            if abs(x - v[best]) >= prominence:
+                direction, best = (1 if x > v[best] else -1), i
+            elif start_follows and (x > v[best] and x > v0 or x < v[best] and x < v0):
+                best = i
             continue
         if (direction > 0 and x >= v[best]) or (direction < 0 and x <= v[best]):
             best = i
         elif abs(x - v[best]) >= prominence:
             piv.append(int(best))
             direction, best = -direction, i
-    if direction != 0:
+    if direction != 0 and not (end_must_turn and abs(v[-1] - v[best]) < prominence):
         piv.append(int(best))
     return piv
 
@@ -87,6 +99,12 @@ def _hold(v, p: int, band: float, lo: int, hi: int) -> tuple:
     return a, b
 
 
+def true_runs(mask: np.ndarray):
+    """(starts, ends): every run of True in a boolean (T,) array is [starts[k], ends[k])."""
+    edges = np.flatnonzero(np.diff(np.r_[0, np.asarray(mask, np.int8), 0]))
+    return edges[::2], edges[1::2]
+
+
 def settle_rest(v: np.ndarray, rest: float = REST) -> np.ndarray:
     """v with every run of samples at or below `rest` set to that run's lowest value, so a
     channel at rest holds still (the network's tails hover at 0.01-0.05) and its onset and
@@ -95,10 +113,8 @@ def settle_rest(v: np.ndarray, rest: float = REST) -> np.ndarray:
     low = v <= rest
     if not low.any():
         return v
-    starts = np.flatnonzero(low & ~np.r_[False, low[:-1]])
-    ends = np.flatnonzero(low & ~np.r_[low[1:], False]) + 1
     out = v.copy()
-    for a, b in zip(starts, ends):
+    for a, b in zip(*true_runs(low)):
         out[a:b] = v[a:b].min()
     return out
 
@@ -116,13 +132,13 @@ def pose_indices(v: np.ndarray, step_s: float, prominence: float = PROMINENCE,
     if not at_rest.any():
         return np.unique(np.r_[0, n - 1, zigzag(v, FREE_PROMINENCE)]).astype(np.int64)
     keys = set()
-    edges = np.flatnonzero(np.diff(np.r_[1, at_rest.astype(np.int8), 1]))
+    starts, ends = true_runs(~at_rest)
     min_hold = max(int(round(MIN_HOLD_S / step_s)), 2)
     turns = _turns(v)                                  # once for the curve, then per shape
     vl = v.tolist()
     runs: List[list] = []
     gap = int(round(GAP_S / step_s))
-    for a, b in zip(edges[::2].tolist(), edges[1::2].tolist()):   # shape = samples [a, b)
+    for a, b in zip(starts.tolist(), ends.tolist()):   # shape = samples [a, b)
         if runs and a - runs[-1][1] <= gap:
             runs[-1][1] = b                            # a short rest: one shape with a dip
         else:
