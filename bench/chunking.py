@@ -23,7 +23,8 @@ def main():
     rows = []
     for warm in (0, 10, 25, 50, 100, 200):
         out = eng.run(f, chunk=400, warmup=warm)
-        raw = max(float(np.abs(out[k] - ref[k]).max()) for k in ("a", "v", "j"))
+        raw = max(float(np.abs(getattr(out, k) - getattr(ref, k)).max())
+                  for k in ("activations", "values", "jali"))
         dense = postprocess.to_dense(out, eng.model.thresholds)
         rows.append({"warmup_frames": warm, "max_abs_raw": raw,
                      "max_abs_dense": float(np.abs(dense - ref_dense).max()),

@@ -39,10 +39,9 @@ def load(corpus, split, every, limit):
     for i, u in enumerate(iter_split(corpus, split)):
         if i % every:
             continue
-        feats, groups, rig, act, lmk, uid = u
-        out = eng.run(feats, outputs=("a", "v", "j"))
+        out = eng.run(u.feats, outputs=("activations", "values", "jali"))
         rows.append((postprocess.to_dense(out, eng.model.thresholds),
-                     np.asarray(rig, np.float32), act))
+                     np.asarray(u.rig, np.float32), u.act))
         if len(rows) >= limit:
             break
     return rows
@@ -73,7 +72,7 @@ def measure(rows, name):
                 for dense, rig, act in rows:
                     src = dense if which == "network" else rig
                     keys, back = keyed(src, fps, dn)
-                    n += sum(len(k) for k in keys)
+                    n += keyreduce.key_count(keys)
                     if which == "network" and fps == 24:
                         total.add(evaluate.counts(back, rig, true_active=act))
                 res["keys_per_second"][which][f"{fps}fps_{dn}"] = round(n / seconds, 1)

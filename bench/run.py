@@ -74,7 +74,7 @@ def bench_pipeline(seconds_list, repeats):
             except ValueError:
                 continue                        # torch not installed
             feats = features.compute(x)
-            out = eng.run(feats, outputs=("z", "a", "v", "j"))
+            out = eng.run(feats, outputs=("groups", "activations", "values", "jali"))
             dense = postprocess.to_dense(out, eng.model.thresholds)
 
             dn = keyreduce.DENSITIES[keyreduce.DEFAULT_DENSITY]     # what the CLI and add-on write
@@ -84,13 +84,13 @@ def bench_pipeline(seconds_list, repeats):
                                                   poses=dn.poses)
 
             def whole():
-                o = eng.run(features.compute(x), outputs=("z", "a", "v", "j"))
+                o = eng.run(features.compute(x), outputs=("groups", "activations", "values", "jali"))
                 d = postprocess.to_dense(o, eng.model.thresholds)
                 return keyreduce.reduce_animation(d, CHANNELS, 100, dn.tolerance, scene_fps=grid,
                                                   poses=dn.poses)
             st = {
                 "features": median_time(lambda: features.compute(x), reps),
-                "network": median_time(lambda: eng.run(feats, outputs=("z", "a", "v", "j")), reps),
+                "network": median_time(lambda: eng.run(feats, outputs=("groups", "activations", "values", "jali")), reps),
                 "postprocess": median_time(lambda: postprocess.to_dense(out, eng.model.thresholds), reps),
                 "keyreduce": median_time(keys, reps),
             }

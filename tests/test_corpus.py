@@ -171,7 +171,7 @@ def test_score_and_install_only_when_better(tiny, tmp_path):
     from visemenet_core.training import cli as train_cli, train
     from visemenet_core.nets import NetConfig, VisemeNet
     out, _ = tiny
-    feats = np.concatenate([u[0] for u in dataset.iter_split(out, "train")])
+    feats = np.concatenate([u.feats for u in dataset.iter_split(out, "train")])
     mean, std = train.norm_stats(feats)
     cfg = NetConfig(hidden=16, viseme_hidden=8, fc=8, layers=1, viseme_layers=1)
     paths = []

@@ -169,7 +169,7 @@ def test_torch_backend_matches_numpy_engine(model_file):
     fp32 = TorchEngine(m, bf16=False).run(feats, chunk=80, warmup=40)
     for k in ("z", "q", "a", "v", "j"):
         assert np.abs(fp32[k] - ref[k]).max() <= 1e-4, k
-    bf16 = TorchEngine(m).run(feats, chunk=80, warmup=40, outputs=("a", "v"))
-    assert set(bf16) == {"a", "v"}
+    bf16 = TorchEngine(m).run(feats, chunk=80, warmup=40, outputs=("activations", "values"))
+    assert {f for f in bf16._fields if getattr(bf16, f) is not None} == {"activations", "values"}
     for k in ("a", "v"):
         assert np.abs(bf16[k] - ref[k]).mean() <= 0.02, k

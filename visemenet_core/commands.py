@@ -6,7 +6,8 @@ import os
 import sys
 from typing import List
 
-from .keys.reduce import DEFAULT_DENSITY, DENSITIES
+from .inference import DEFAULT_ENGINE, ENGINES
+from .keys.reduce import DEFAULT_DENSITY, DENSITIES, density_help, key_count
 
 AUDIO_EXT = (".wav", ".flac", ".ogg", ".oga", ".mp3", ".aif", ".aiff")
 
@@ -24,14 +25,12 @@ def add_parser(sub) -> None:
     p.add_argument("--format", choices=("json", "csv"), default="json")
     p.add_argument("--text", help="transcript: use the transcript mode (forced alignment) instead")
     p.add_argument("--density", choices=tuple(DENSITIES), default=DEFAULT_DENSITY,
-                   help="keys: POSES (onset, apex, release of each mouth shape; default) or "
-                        "keys within 0.06/0.03/0.015 of the curves (keyreduce.DENSITIES)")
+                   help=f"keys: {density_help()}")
     p.add_argument("--tolerance", type=float, default=None,
                    help="override the density's key tolerance (0-1)")
     p.add_argument("--model", help="model .json (default: the packaged model)")
-    p.add_argument("--engine", choices=("numpy", "torch"), default="numpy",
-                   help="numpy (default; what Blender runs) or torch (bf16, needs PyTorch; faster "
-                        "on CPUs with AMX)")
+    p.add_argument("--engine", choices=tuple(ENGINES), default=DEFAULT_ENGINE,
+                   help="; ".join(f"{name}: {e.help}" for name, e in ENGINES.items()))
     p.set_defaults(func=cmd_infer)
 
     p = sub.add_parser("align", help="transcript mode: audio + text -> Animation (pocketsphinx)")
@@ -95,8 +94,8 @@ def cmd_infer(args) -> int:
                                 engine=args.engine)
         out = _out_path(f, args, args.format)
         anim.save(out, args.format)
-        n_keys = sum(len(k) for k in anim.keys.values())
-        print(f"{f} -> {out}: {anim.duration:.2f} s, {anim.n_frames} frames, {n_keys} keys")
+        print(f"{f} -> {out}: {anim.duration:.2f} s, {anim.n_frames} frames, "
+              f"{key_count(anim.keys)} keys")
     return 0
 
 

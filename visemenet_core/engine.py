@@ -12,11 +12,12 @@ one sigmoid covers three gates.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, Iterable, List, Optional
 
 import numpy as np
 
 from . import features as F
+from .inference import OUTPUTS, EngineOutputs, check_cancel, output_names, outputs_of
 from .model_io import Model
 
 CHUNK = 400
@@ -97,14 +98,13 @@ class _LSTM:
 
     def project0(self, x: np.ndarray) -> np.ndarray:
         """Layer-0 input projections (bias included) of (N, D) rows -> (N, S, 4H), one GEMM."""
-        wih, _, b, H = self.layers[0]
-        N, D = x.shape
-        return (x @ self._wih0_cat).reshape(N, self.S, 4 * H) + b[None]
+        _, _, b, H = self.layers[0]
+        return (x @ self._wih0_cat).reshape(len(x), self.S, 4 * H) + b[None]
 
     @property
     def _wih0_cat(self) -> np.ndarray:
         if not hasattr(self, "_w0"):
-            wih, _, _, H = self.layers[0]
+            wih = self.layers[0][0]
             self._w0 = np.ascontiguousarray(wih.transpose(1, 0, 2).reshape(wih.shape[1], -1))
         return self._w0
 
@@ -168,7 +168,8 @@ class _MLP:
 
 
 class Engine:
-    """The trained network in numpy. Inputs are raw features; normalisation is applied here."""
+    """The trained network in numpy (an inference.InferenceEngine). Inputs are raw features;
+    normalisation (Model.normalise) is applied here."""
 
     def __init__(self, model: Model):
         cfg = model.config
@@ -178,14 +179,13 @@ class Engine:
         self.model = model
         self.before, self.after = cfg["context_before"], cfg["context_after"]
         self.inputs = cfg.get("viseme_inputs", "zqx")
-        self.mean, self.std = model.norm_mean, model.norm_std
         self.shared = _LSTM(w, ["shared"])
         self.group_dec, self.lmk_dec = _MLP(w, "group_dec"), _MLP(w, "lmk_dec")
         self.viseme = _LSTM(w, ["act_rnn", "val_rnn", "jali_rnn"])    # three stacks, one input
         self.act_dec, self.val_dec, self.jali_dec = (_MLP(w, n) for n in ("act_dec", "val_dec", "jali_dec"))
 
     def normalise(self, feats: np.ndarray) -> np.ndarray:
-        return ((feats - self.mean) / self.std).astype(np.float32)
+        return self.model.normalise(feats)
 
     def _viseme_in(self, z, q, x):
         return np.concatenate([t for k, t in (("z", z), ("q", q), ("x", x)) if k in self.inputs], -1)
@@ -194,8 +194,8 @@ class Engine:
                  tick=None) -> Dict[str, np.ndarray]:
         """p_all (N, 1, 4H) shared layer-0 projections of the batch's frames; rows (B, T) the row
         of p_all for each chunk step (-1: padding after a short last chunk); x (B, T, 65)
-        normalised features; keep: per chunk (offset, count) of the frames to return -> outputs
-        (sum of counts, n), chunks in order. The shared decoders run on every frame (the viseme
+        normalised features; keep: per chunk (offset, count) of the frames to return -> {EngineOutputs
+        field: (sum of counts, n)}, chunks in order. The shared decoders run on every frame (the viseme
         stage reads them); the viseme decoders only on the kept frames."""
         B, T = rows.shape
         pad = np.concatenate([p_all, np.zeros((1,) + p_all.shape[1:], np.float32)])
@@ -216,10 +216,10 @@ class Engine:
 
         def kept(y):
             return np.concatenate([y[r, off:off + n] for r, (off, n) in enumerate(keep)])
-        return {"z": kept(z), "q": kept(q), "a": _sigmoid(self.act_dec(kept(ha))),
-                "v": self.val_dec(kept(hv)), "j": self.jali_dec(kept(hj))}
+        return {"groups": kept(z), "landmarks": kept(q), "activations": _sigmoid(self.act_dec(kept(ha))),
+                "values": self.val_dec(kept(hv)), "jali": self.jali_dec(kept(hj))}
 
-    def run_sequence(self, feats: np.ndarray) -> Dict[str, np.ndarray]:
+    def run_sequence(self, feats: np.ndarray) -> EngineOutputs:
         """One long sequence, no chunking (the reference for the chunked mode)."""
         T = len(feats)
         return self.run(feats, chunk=max(T, 1), warmup=0, batch=1)
@@ -227,10 +227,11 @@ class Engine:
     def run(self, feats: np.ndarray, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH,
             progress: Optional[Callable[[float], None]] = None,
             cancel: Optional[Callable[[], bool]] = None,
-            outputs=("z", "q", "a", "v", "j")) -> Dict[str, np.ndarray]:
-        """Offline, chunked: (T, 65) raw features -> dict of (T, n) outputs
-        (z logits, q landmarks, a activation probabilities, v rig values, j JA/LI); `outputs` names
-        the outputs to return (an hour of landmarks alone is 110 MB)."""
+            outputs: Iterable[str] = OUTPUTS) -> EngineOutputs:
+        """Offline, chunked: (T, 65) raw features -> EngineOutputs of (T, n) arrays; `outputs`
+        names the fields to compute into the result, the others are None (an hour of landmarks
+        alone is 110 MB)."""
+        wanted = output_names(outputs)
         x = self.normalise(feats)
         T = len(x)
         batches = plan(T, chunk, warmup, batch)
@@ -242,13 +243,11 @@ class Engine:
         def tick(n: int) -> None:
             # called from inside the recurrent loops: fine-grained progress and a prompt cancel
             done[0] += n
-            if cancel is not None and cancel():
-                raise InterruptedError("cancelled")
+            check_cancel(cancel)
             if progress is not None:
                 progress(min(1.0, done[0] / total))
         for group in batches:
-            if cancel is not None and cancel():
-                raise InterruptedError("cancelled")
+            check_cancel(cancel)
             # the batch's chunks cover one contiguous range of frames: project its windows once
             # (warm-up frames overlap the previous chunk and are not projected twice)
             A, E = group[0].a, group[-1].b
@@ -264,14 +263,14 @@ class Engine:
                 keep.append((c.start - c.a, c.b - c.start))
             out = self._forward(p_all, rows, xb, keep, tick if (progress or cancel) else None)
             for k, v in out.items():
-                if k not in outputs:
+                if k not in wanted:
                     continue
                 if k not in outs:
                     outs[k] = np.empty((T, v.shape[-1]), np.float32)
                 outs[k][group[0].start:E] = v    # the kept rows are the frames start .. E-1
         if progress is not None:
             progress(1.0)
-        return outs
+        return outputs_of(outs)
 
     def _edge_window(self, x: np.ndarray, a: int, b: int) -> np.ndarray:
         idx = np.clip(np.arange(a - self.before, b + self.after), 0, len(x) - 1)
@@ -282,7 +281,8 @@ class Engine:
 
 
 class Streamer:
-    """Push audio (16 kHz mono float32, any block size); get output rows with 12-frame lag.
+    """Push audio (16 kHz mono float32, any block size); get output rows (EngineOutputs of (n,)
+    arrays, one per frame) with 12-frame lag.
 
     Output rows equal the offline single-sequence outputs (and the chunked ones after warm-up):
     frame t is emitted once the features of frame t+11 exist; `flush()` ends the clip.
@@ -299,7 +299,7 @@ class Streamer:
         self.n_feat = 0
         self.states = {"shared": engine.shared.state(1), "viseme": engine.viseme.state(1)}
 
-    def _emit(self, t: int) -> Dict[str, np.ndarray]:
+    def _emit(self, t: int) -> EngineOutputs:
         e = self.e
         # window of frames t-12..t+11 with the start edge replicated
         base = self.n_feat - len(self.feats)
@@ -310,15 +310,15 @@ class Streamer:
         h = e.shared.step(xw, self.states["shared"])[0]
         z, q = e.group_dec(h), e.lmk_dec(h)
         ha, hv, hj = e.viseme.step(e._viseme_in(z, q, x), self.states["viseme"])
-        out = {"z": z[0], "q": q[0], "a": _sigmoid(e.act_dec(ha))[0], "v": e.val_dec(hv)[0],
-               "j": e.jali_dec(hj)[0]}
+        out = EngineOutputs(groups=z[0], landmarks=q[0], activations=_sigmoid(e.act_dec(ha))[0],
+                            values=e.val_dec(hv)[0], jali=e.jali_dec(hj)[0])
         # keep only what future windows need
         need = self.n_out + 1 - e.before
         while len(self.feats) > 1 and self.n_feat - len(self.feats) < need:
             self.feats.pop(0)
         return out
 
-    def _add_features(self, frames: np.ndarray) -> List[Dict[str, np.ndarray]]:
+    def _add_features(self, frames: np.ndarray) -> List[EngineOutputs]:
         out = []
         for f in self.e.normalise(F.compute_frames(frames)):
             if self.first is None:
@@ -330,7 +330,7 @@ class Streamer:
                 self.n_out += 1
         return out
 
-    def push(self, samples: np.ndarray) -> List[Dict[str, np.ndarray]]:
+    def push(self, samples: np.ndarray) -> List[EngineOutputs]:
         x = np.asarray(samples, np.float32)
         if len(x) == 0:
             return []
@@ -348,13 +348,13 @@ class Streamer:
         self.buf = self.buf[n * F.HOP:]
         return out
 
-    def flush(self) -> List[Dict[str, np.ndarray]]:
+    def flush(self) -> List[EngineOutputs]:
         """End of clip: zero-pad as the offline features do, then replicate the last frame."""
         total = F.n_frames(self.n_samples)
         out = []
         missing = total - self.n_feat
         if missing > 0:
-            pad = np.zeros((missing - 1) * F.HOP + F.WIN - len(self.buf) + 0, np.float32)
+            pad = np.zeros((missing - 1) * F.HOP + F.WIN - len(self.buf), np.float32)
             buf = np.concatenate([self.buf, pad])
             frames = np.lib.stride_tricks.sliding_window_view(buf, F.WIN)[::F.HOP][:missing]
             out += self._add_features(frames)

@@ -38,6 +38,10 @@ class Model:
     meta: Dict = field(default_factory=dict)
     path: Optional[str] = None
 
+    def normalise(self, feats: np.ndarray) -> np.ndarray:
+        """(T, 65) raw features -> the network's input: per-feature z-score, float32."""
+        return ((feats - self.norm_mean) / self.norm_std).astype(np.float32)
+
 
 def default_path() -> str:
     return os.path.join(MODEL_DIR, DEFAULT_NAME + ".json")

@@ -1,7 +1,7 @@
 """Audio -> Animation: the one entry point the CLI, the exporters and the Blender add-on call.
 
     load/resample -> features (65 per 10 ms) -> numpy engine (chunked) -> post-processing
-    -> dense 100 fps curves -> sparse keys (keyreduce)
+    -> dense 100 fps curves -> sparse keys (keys/reduce.py)
 With `text`, the transcript mode runs instead: forced alignment -> procedural JALI animator.
 """
 from __future__ import annotations
@@ -13,41 +13,30 @@ import numpy as np
 
 from . import audio as audio_mod
 from . import features, model_io, postprocess
+from .inference import DEFAULT_ENGINE, InferenceEngine, load_engine
 from .result import Animation
 from .schema import CHANNELS, DENSE_FPS
 
 
-ENGINES = ("numpy", "torch")
-
-
 @lru_cache(maxsize=4)
-def _engine(path: Optional[str], backend: str):
-    if backend == "torch":
-        try:
-            from .torch_engine import TorchEngine
-        except ImportError as ex:      # pragma: no cover - torch is optional
-            raise ValueError(f"engine 'torch' needs PyTorch ({ex}); use the numpy engine") from None
-        return TorchEngine(model_io.load(path))
-    if backend != "numpy":
-        raise ValueError(f"unknown engine {backend!r}: choose one of {', '.join(ENGINES)}")
-    from .engine import Engine
-    return Engine(model_io.load(path))
+def _engine(path: Optional[str], name: str) -> InferenceEngine:
+    return load_engine(name, path)
 
 
-def get_engine(model: Optional[str] = None, engine: str = "numpy"):
+def get_engine(model: Optional[str] = None, engine: str = DEFAULT_ENGINE) -> InferenceEngine:
     """The inference engine for a model file (default: the packaged model); cached.
-    engine: "numpy" (fp32, what Blender runs) or "torch" (bf16 autocast, faster on AMX CPUs)."""
+    engine: a name of inference.ENGINES ("numpy": fp32, what Blender runs; "torch": bf16)."""
     return _engine(model, engine)
 
 
 def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
             model: Optional[str] = None, density: Optional[str] = None,
             tolerance: Optional[float] = None, keys: bool = True,
-            engine: str = "numpy",
+            engine: str = DEFAULT_ENGINE,
             progress: Optional[Callable[[float], None]] = None,
             cancel: Optional[Callable[[], bool]] = None) -> Animation:
     """source: a path, an Audio, or a mono/multi-channel array with `rate`.
-    density/tolerance: the keys' keyreduce.DENSITIES preset and an optional tolerance override;
+    density/tolerance: the keys' keys.reduce.DENSITIES preset and an optional tolerance override;
     keys=False skips the 100 fps key reduction (the add-on reduces on the scene's frames itself).
     Raises audio.AudioError (bad audio), model_io.ModelError (missing/corrupt model),
     InterruptedError (cancel() returned True)."""
@@ -61,12 +50,12 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
     if progress:
         progress(0.05)
     out = eng.run(feats, progress=(lambda f: progress(0.05 + 0.9 * f)) if progress else None,
-                  cancel=cancel, outputs=("z", "a", "v", "j"))
+                  cancel=cancel, outputs=("groups", "activations", "values", "jali"))
     del feats
     dense = postprocess.to_dense(out, eng.model.thresholds)
     anim = Animation(dense=dense, channels=CHANNELS, fps=DENSE_FPS, source=source_name,
-                     duration=duration, activations=out["a"],
-                     phoneme_groups=np.argmax(out["z"], axis=1),
+                     duration=duration, activations=out.activations,
+                     phoneme_groups=np.argmax(out.groups, axis=1),
                      meta={"mode": "network", "model": eng.model.meta.get("name", "visemenet")})
     if keys:
         anim.with_keys(density, tolerance)

@@ -10,17 +10,20 @@ the numpy engine stays the default so that the CLI and the add-on give the same 
 """
 from __future__ import annotations
 
-from typing import Callable, Dict, Optional
+from typing import Callable, Dict, Iterable, Optional
 
 import numpy as np
 
 from .engine import CHUNK, WARMUP, plan
+from .inference import LETTERS, OUTPUTS, EngineOutputs, check_cancel, output_names, outputs_of
 from .model_io import Model
 
 BATCH = 16          # chunks per batch (torch runs the recurrence efficiently at any batch)
 
 
 class TorchEngine:
+    """The trained network in torch (an inference.InferenceEngine); bf16 autocast by default."""
+
     def __init__(self, model: Model, bf16: bool = True, threads: Optional[int] = None):
         import torch
         from .nets import from_model
@@ -35,10 +38,12 @@ class TorchEngine:
     def run(self, feats: np.ndarray, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH,
             progress: Optional[Callable[[float], None]] = None,
             cancel: Optional[Callable[[], bool]] = None,
-            outputs=("z", "q", "a", "v", "j")) -> Dict[str, np.ndarray]:
-        """(T, 65) raw features -> dict of (T, n) outputs, as engine.Engine.run."""
+            outputs: Iterable[str] = OUTPUTS) -> EngineOutputs:
+        """(T, 65) raw features -> EngineOutputs of (T, n) arrays, as engine.Engine.run."""
         torch = self.torch
-        x = ((feats - self.model.norm_mean) / self.model.norm_std).astype(np.float32)
+        wanted = output_names(outputs)
+        letter = {name: k for k, name in LETTERS.items()}     # the torch net's output keys
+        x = self.model.normalise(feats)
         T = len(x)
         # windows over the whole clip: edges replicated only at the clip's ends, as the numpy engine
         idx_all = np.clip(np.arange(-self.before, T + self.after), 0, max(T - 1, 0))
@@ -47,8 +52,7 @@ class TorchEngine:
         L = chunk + warmup
         K = self.before + 1 + self.after
         for bi, group in enumerate(batches):
-            if cancel is not None and cancel():
-                raise InterruptedError("cancelled")
+            check_cancel(cancel)
             xb = np.zeros((len(group), L, x.shape[1]), np.float32)
             xwb = np.zeros((len(group), L, x.shape[1] * K), np.float32)
             for r, c in enumerate(group):
@@ -58,9 +62,9 @@ class TorchEngine:
                 xwb[r, :c.b - c.a] = win.transpose(0, 2, 1).reshape(c.b - c.a, -1)
             with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
                 out = self.net(torch.from_numpy(xwb), torch.from_numpy(xb))
-            for k in outputs:
-                v = out[k].float().numpy()
-                if k == "a":
+            for k in wanted:
+                v = out[letter[k]].float().numpy()
+                if k == "activations":
                     v = 1.0 / (1.0 + np.exp(-v))
                 if k not in outs:
                     outs[k] = np.empty((T, v.shape[-1]), np.float32)
@@ -68,4 +72,4 @@ class TorchEngine:
                     outs[k][c.start:c.b] = v[r, c.start - c.a:c.b - c.a]
             if progress is not None:
                 progress(min(1.0, (bi + 1) / len(batches)))
-        return outs
+        return outputs_of(outs)

@@ -35,17 +35,29 @@ POSE_TOLERANCE = 0.3         # poses: a key is added only where the ease misses 
 
 @dataclass(frozen=True)
 class Density:
-    """A key-density preset: pose keys or tolerance keys, and the tolerance (0-1 of the range)."""
-    poses: bool
-    tolerance: float
+    """A Key Density preset (the add-on's menu, `visemenet infer --density`, the batch CLI)."""
+    poses: bool         # pose keys (onset, apex, release) instead of keys within a tolerance
+    tolerance: float    # max deviation, 0-1 of a control's range: of the keys from the curve,
+                        # or (poses) of Blender's ease between pose keys
+    label: str          # the menu name
+    what: str           # what the preset gives, one phrase without the tolerance
+
+    @property
+    def help(self) -> str:
+        """One line for menus and --help, with the tolerance of a tolerance preset."""
+        if self.poses:
+            return self.what
+        return f"{self.what}: max deviation {self.tolerance:g} from the engine's curves"
 
 
-# the presets the add-on's Key Density menu and the CLI's --density offer (docs/keys.md)
+# the presets the add-on's Key Density menu and the CLIs' --density offer (docs/keys.md)
 DENSITIES: Dict[str, Density] = {
-    "POSES": Density(True, POSE_TOLERANCE),
-    "SPARSE": Density(False, 0.06),
-    "NORMAL": Density(False, DEFAULT_TOLERANCE),
-    "DENSE": Density(False, 0.015),
+    "POSES": Density(True, POSE_TOLERANCE, "Poses",
+                     "An animator's keys: onset, apex and release of each mouth shape "
+                     "(about 3 a shape; Blender's ease in between)"),
+    "SPARSE": Density(False, 0.06, "Sparse", "Fewest keys"),
+    "NORMAL": Density(False, DEFAULT_TOLERANCE, "Normal", "Balanced"),
+    "DENSE": Density(False, 0.015, "Dense", "Most keys, closest to the curves"),
 }
 DEFAULT_DENSITY = "POSES"
 JOINT_SAMPLES = 1 << 20      # grid samples reduced together (memory bound of the joint reducer)
@@ -335,5 +347,12 @@ def max_deviation(keys: np.ndarray, values, fps_in: float = DENSE_FPS, *,
     return float(np.max(np.abs(evaluate_keys(keys, gt, interpolation) - gv)))
 
 
-def key_count(keys: Dict[str, np.ndarray]) -> int:
-    return int(sum(len(k) for k in keys.values()))
+def key_count(keys) -> int:
+    """Keys over all channels: of {channel: (n, 2) keys} or of a list of (n, 2) key arrays."""
+    return int(sum(len(k) for k in (keys.values() if isinstance(keys, dict) else keys)))
+
+
+def density_help() -> str:
+    """The presets for a --density help: 'POSES (default): ...; SPARSE: ...'."""
+    return "; ".join(f"{name}{' (default)' if name == DEFAULT_DENSITY else ''}: {d.help}"
+                     for name, d in DENSITIES.items())
