@@ -26,19 +26,26 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from visemenet_core import animator, exporters, features, mouth_measures as mm, pipeline  # noqa: E402
+from visemenet_core import exporters, features, mouth_measures as mm, pipeline  # noqa: E402
+from visemenet_core.procedural import animator  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
 from visemenet_core.schema import VISEMES  # noqa: E402
 
-METHODS = ("network", "rhubarb", "transcript", "transcript_rhubarb", "recognised")
+METHODS = ("network", "rhubarb", "previous", "recognised", "transcript", "transcript_rhubarb")
+LABELS = {"network": "packaged model", "rhubarb": "packaged model, Rhubarb export",
+          "previous": "previous model", "recognised": "ASR baseline (recognition + alignment)",
+          "transcript": "transcript mode (targets)", "transcript_rhubarb": "transcript mode, Rhubarb export"}
+MEASURES = (("shape", "mouth-shape agreement"), ("closure", "lip closure on M/B/P"),
+            ("false_closure", "false closures (share of closure runs on no M/B/P)"),
+            ("rest", "rest in pauses"))
 
 
 def _rhubarb_mouths(anim, T):
     return mm.mouths_from_cues(exporters.mouth_cues(anim), T)
 
 
-def score(labels: List[Dict], methods, model=None, confusions: bool = False):
+def score(labels: List[Dict], methods, model=None, confusions: bool = False, previous=None):
     per = {m: defaultdict(mm.MouthCounts) for m in methods}
     conf = Counter()
     for ln in labels:
@@ -50,10 +57,13 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False):
         spk = ln["speaker"]
         need_net = {"network", "rhubarb"} & set(methods)
         net = pipeline.animate(x, 16000, model=model, keys=False) if need_net else None
+        prev = pipeline.animate(x, 16000, model=previous, keys=False) if "previous" in methods else None
         tr = animator.animate(gold, x, 16000, n_frames=T) if {"transcript", "transcript_rhubarb"} & set(methods) else None
         for m in methods:
             if m == "network":
                 c = mm.measure_curves(gold, net.dense)
+            elif m == "previous":
+                c = mm.measure_curves(gold, prev.dense)
             elif m == "rhubarb":
                 c = mm.measure_mouths(gold, _rhubarb_mouths(net, T))
             elif m == "transcript":
@@ -85,21 +95,35 @@ def _confusions(gold, dense, conf: Counter):
             conf[(key, dom)] += 1
 
 
-def table(per: Dict) -> str:
-    speakers = sorted({s for m in per.values() for s in m})
-    lines = ["| method | speaker | shape | lip closure | false closures | rest | frames | M/B/P |",
-             "|---|---|---|---|---|---|---|---|"]
+def pooled(per: Dict) -> Dict:
+    """{method: {speaker: scores, "all": scores}}"""
+    out = {}
     for m, by in per.items():
         allc = mm.MouthCounts()
+        for c in by.values():
+            allc.add(c)
+        out[m] = {**{s: c.scores() for s, c in sorted(by.items())}, "all": allc.scores()}
+    return out
+
+
+def table(per: Dict) -> str:
+    """One markdown table per measure: speakers as rows, methods as columns."""
+    res = pooled(per)
+    methods = list(res)
+    speakers = [s for s in next(iter(res.values())) if s != "all"] + ["all"]
+    f = lambda v: "-" if v is None else f"{v:.3f}"
+    out = []
+    for key, title in MEASURES:
+        out += [f"**{title}**", "",
+                "| speaker | frames | M/B/P | " + " | ".join(LABELS.get(m, m) for m in methods) + " |",
+                "|---|---|---|" + "---|" * len(methods)]
         for s in speakers:
-            if s in by:
-                allc.add(by[s])
-        for s, c in [(s, by[s]) for s in speakers if s in by] + [("**all**", allc)]:
-            r = c.scores()
-            f = lambda v: "-" if v is None else f"{v:.3f}"
-            lines.append(f"| {m} | {s} | {f(r['shape'])} | {f(r['closure'])} | {f(r['false_closure'])} "
-                         f"| {f(r['rest'])} | {r['frames']} | {r['bilabials']} |")
-    return "\n".join(lines)
+            r0 = res[methods[0]][s]
+            name = "**all**" if s == "all" else s
+            out.append(f"| {name} | {r0['frames']} | {r0['bilabials']} | "
+                       + " | ".join(f(res[m][s][key]) for m in methods) + " |")
+        out.append("")
+    return "\n".join(out)
 
 
 def main(argv=None) -> int:
@@ -108,17 +132,20 @@ def main(argv=None) -> int:
     ap.add_argument("--split", default="realspeech_dev")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--model", default=None)
+    ap.add_argument("--previous", default=None, help="the previous model file (method 'previous')")
     ap.add_argument("--json", default=None)
     ap.add_argument("--confusions", action="store_true")
     a = ap.parse_args(argv)
     methods = [m for m in a.methods.split(",") if m]
     labels = realspeech.read_labels(a.labels, None if a.split == "all" else a.split)
-    per, conf = score(labels, methods, a.model, a.confusions)
+    if "previous" in methods and not a.previous:
+        methods.remove("previous")
+    per, conf = score(labels, methods, a.model, a.confusions, a.previous)
     print(table(per))
     if conf:
         print("top failing (phone, dominant viseme) frames:", conf.most_common(25))
     if a.json:
-        out = {m: {s: c.scores() for s, c in by.items()} for m, by in per.items()}
+        out = pooled(per)
         tmp = a.json + ".tmp"
         with open(tmp, "w") as f:
             json.dump(out, f, indent=1)

@@ -1,0 +1,66 @@
+"""Post-processing settings against the real-speech kit's measures, on gold-labelled real speech.
+
+    .venv/bin/python bench/tune_post.py [--model M] [--labels corpus/realspeech] [--split realspeech_train]
+
+The network runs once per utterance (numpy engine, as shipped); each setting of the closure
+post-processing (postprocess: MBP/lips_MMM threshold scale, MIN_RUN_CLOSURE, SNAP_PEAK) is then
+scored with the shape, lip-closure, false-closure and rest measures. Tune on the training
+speakers' gold labels (the default split), report on realspeech_dev (bench/real_dev.py).
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import os
+import sys
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+from visemenet_core import features, mouth_measures as mm, pipeline, postprocess as P  # noqa: E402
+from visemenet_core.audio import load  # noqa: E402
+from visemenet_core.schema import CHANNEL_INDEX  # noqa: E402
+from visemenet_core.training.corpus import realspeech  # noqa: E402
+
+CLOSURE = [CHANNEL_INDEX["MBP"], CHANNEL_INDEX["lips_MMM"]]
+
+
+def outputs(labels, model):
+    eng = pipeline.get_engine(model)
+    for ln in labels:
+        if ln.get("route") != "transcript":
+            continue
+        x = load(realspeech.audio_path(ln)).samples
+        out = eng.run(features.compute(x), outputs=("z", "a", "v", "j"))
+        yield realspeech.phones_of(ln["gold_phones"]), out, eng.model.thresholds
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model", default=None)
+    ap.add_argument("--labels", default="corpus/realspeech")
+    ap.add_argument("--split", default="realspeech_train")
+    a = ap.parse_args(argv)
+    cache = list(outputs(realspeech.read_labels(a.labels, a.split), a.model))
+    print(f"{len(cache)} utterances")
+    base = (P.MIN_RUN_CLOSURE, P.SNAP_PEAK)
+    rows = []
+    for scale, run, snap in itertools.product((1.0, 0.8, 0.6), (6, 4, 3), (0.7, 0.5)):
+        P.MIN_RUN_CLOSURE, P.SNAP_PEAK = run, snap
+        c = mm.MouthCounts()
+        for phones, out, thr in cache:
+            t = np.array(thr, np.float64)
+            t[CLOSURE] *= scale
+            c.add(mm.measure_curves(phones, P.to_dense(out, t)))
+        s = c.scores()
+        rows.append((scale, run, snap, s))
+        print(f"threshold x{scale} min_run {run} snap {snap}: shape {s['shape']:.3f} closure "
+              f"{s['closure']:.3f} false {s['false_closure']:.3f} rest {s['rest']:.3f}", flush=True)
+    P.MIN_RUN_CLOSURE, P.SNAP_PEAK = base
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
