@@ -34,7 +34,8 @@ def main():
     import bpy
     import blender_addon
     blender_addon.register()
-    from blender_addon import keying, demo_face
+    from blender_addon import demo_face, job as lipsync_job, writing
+    from blender_addon.settings import Settings
     from visemenet_core.keys import reduce as keyreduce
     from visemenet_core.procedural import animator
     from visemenet_core.result import Animation
@@ -59,19 +60,19 @@ def main():
     scene = bpy.context.scene
     scene.render.fps = int(a.fps)
     ob = demo_face.build(scene, controller=False)
-    settings = keying.Settings.for_density(a.density, animation_path=anim_path)
+    settings = Settings.for_density(a.density, animation_path=anim_path)
     t0 = time.perf_counter()
-    job = keying.prepare(scene, ob, settings, filepath=wav, file_frame=1)
+    job = lipsync_job.prepare(scene, ob, settings, filepath=wav, file_frame=1)
     t1 = time.perf_counter()
-    res = keying.compute(job)
+    res = lipsync_job.compute(job)
     t2 = time.perf_counter()
-    info = keying.write(scene, job, res)
+    info = writing.write(scene, job, res)
     t3 = time.perf_counter()
     secs = a.minutes * 60
-    print(f"clip {secs:.0f} s at {a.fps:g} fps, {info['curves']} curves")
+    print(f"clip {secs:.0f} s at {a.fps:g} fps, {info.curves} curves")
     print(f"prepare (read audio) {t1 - t0:.2f} s | compute (template + key reduction) {t2 - t1:.2f} s | "
           f"write keys {t3 - t2:.3f} s (goal <= 0.2 s)")
-    print(f"keys {info['keys']} = {info['keys'] / secs:.1f} keys/s of audio (goal <= 40), density "
+    print(f"keys {info.keys} = {info.keys / secs:.1f} keys/s of audio (goal <= 40), density "
           f"{a.density}")
     k31 = keyreduce.reduce_animation(dense, base.channels, 100, settings.tolerance, scene_fps=a.fps,
                                      poses=settings.poses)
@@ -84,7 +85,8 @@ def network(a):
     """Audio -> keys through the add-on's own code path, timed by stage."""
     import bpy
     import blender_addon
-    from blender_addon import keying, demo_face
+    from blender_addon import demo_face, job as lipsync_job, writing
+    from blender_addon.settings import Settings
     sys.path.insert(0, os.path.join(ROOT, "bench"))
     from run import speech_clip
     secs = a.minutes * 60
@@ -96,23 +98,23 @@ def network(a):
     scene = bpy.context.scene
     scene.render.fps = int(a.fps)
     ob = demo_face.build(scene, controller=False)
-    from blender_addon.core import module
-    module("pipeline").get_engine()        # model load, not timed
+    from visemenet_core import pipeline
+    pipeline.get_engine()                  # model load, not timed
     times = []
     for rep in range(2):
         t0 = time.perf_counter()
-        job = keying.prepare(scene, ob, keying.Settings.for_density(a.density), filepath=wav,
+        job = lipsync_job.prepare(scene, ob, Settings.for_density(a.density), filepath=wav,
                              file_frame=1)
         t1 = time.perf_counter()
-        res = keying.compute(job)
+        res = lipsync_job.compute(job)
         t2 = time.perf_counter()
-        info = keying.write(scene, job, res)
+        info = writing.write(scene, job, res)
         t3 = time.perf_counter()
         times.append((t1 - t0, t2 - t1, t3 - t2, t3 - t0))
     p, c, w_, tot = min(times, key=lambda r: r[3])
     print(f"network path, clip {secs:.0f} s at {a.fps:g} fps: read audio {p:.2f} s | engine + template "
           f"+ key reduction {c:.2f} s | write keys {w_:.3f} s | audio -> keys {tot:.2f} s (goal <= 3 s) "
-          f"= {secs / tot:.0f}x real time; {info['keys'] / secs:.1f} keys/s ({a.density})")
+          f"= {secs / tot:.0f}x real time; {info.keys / secs:.1f} keys/s ({a.density})")
     sys.stdout.flush()
     os._exit(0)
 

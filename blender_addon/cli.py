@@ -15,6 +15,10 @@ import os
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if not __package__:             # run as a file (blender --python blender_addon/cli.py): the repo's core
+    sys.path.insert(0, ROOT)
+
+from visemenet_core.keys.reduce import DEFAULT_DENSITY, DENSITIES, density_help  # noqa: E402
 
 
 def build_parser():
@@ -31,10 +35,7 @@ def build_parser():
     p.add_argument("--strength", type=float, default=1.0)
     p.add_argument("--ja", type=float, default=1.0, help="jaw style gain")
     p.add_argument("--li", type=float, default=1.0, help="lip style gain")
-    # the names of keyreduce.DENSITIES (this parser is built before the core is importable)
-    p.add_argument("--density", choices=("POSES", "SPARSE", "NORMAL", "DENSE"), default="POSES",
-                   help="POSES: onset, apex and release keys of each mouth shape; SPARSE/NORMAL/"
-                        "DENSE: keys within 0.06/0.03/0.015 of the engine's curves")
+    p.add_argument("--density", choices=tuple(DENSITIES), default=DEFAULT_DENSITY, help=density_help())
     p.add_argument("--offset", type=int, default=0, help="frame offset of the keys")
     p.add_argument("--drivers", action="store_true", help="key a controller and drive the shape keys")
     p.add_argument("--animation", default="", help="precomputed animation JSON instead of the engine")
@@ -43,13 +44,13 @@ def build_parser():
 
 
 def _addon():
+    """Register the repo's add-on unless an installed one already is (its operator then runs)."""
     import bpy
     if not hasattr(bpy.types.Scene, "lipsync"):
         if ROOT not in sys.path:
             sys.path.insert(0, ROOT)
         import blender_addon
         blender_addon.register()
-    return sys.modules.get("blender_addon")
 
 
 def run(argv) -> int:
@@ -60,15 +61,10 @@ def run(argv) -> int:
             raise SystemExit(_fail(f"blend file not found: {args.blend}"))
         bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.blend))
     _addon()
-    keying = None
-    for name in list(sys.modules):
-        if name.endswith(".keying") and hasattr(sys.modules[name], "LipSyncError"):
-            keying = sys.modules[name]
     scene = bpy.context.scene
     if args.demo_face:
-        from importlib import import_module
-        demo = import_module(keying.__name__.rsplit(".", 1)[0] + ".demo_face")   # the same package
-        args.object = args.object or demo.build(scene).name
+        bpy.ops.lipsync.demo_face()          # the registered add-on's demo face (it sets the target)
+        args.object = args.object or scene.lipsync.target.name
     if not args.object:
         return _fail("--object is required (or --demo-face)")
     ob = bpy.data.objects.get(args.object)
@@ -96,10 +92,10 @@ def run(argv) -> int:
     except RuntimeError as ex:
         msg = str(ex).strip().splitlines()[0] if str(ex).strip() else "lip-sync failed"
         return _fail(msg[len("Error: "):] if msg.startswith("Error: ") else msg)
-    info = keying.LAST if keying else {}
+    last = bpy.context.window_manager.lipsync_state      # what the operator's write() returned
+    report = f"{last.last_keys} keys on {last.last_curves} curves ({last.last_template})"
     bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(args.output))
-    print(f"visemenet-blender: {info.get('keys', '?')} keys on {info.get('curves', '?')} curves "
-          f"({info.get('template', '?')}) -> {args.output}")
+    print(f"visemenet-blender: {report} -> {args.output}")
     return 0
 
 

@@ -19,7 +19,8 @@ def assign_action(id_data, action):
     return action
 
 
-def _channelbag(action, slot, create=False):
+def channelbag(action, slot, create=False):
+    """The channelbag of `slot` in a layered action (None without one, unless create)."""
     if slot is None:
         return None
     for layer in action.layers:
@@ -40,7 +41,8 @@ def _channelbag(action, slot, create=False):
     return strip.channelbag(slot, ensure=True)
 
 
-def _layered(action):
+def is_layered(action):
+    """Whether the action keeps its F-Curves in layers/channelbags (4.4+ slotted actions)."""
     return V >= (5, 0) or (hasattr(action, "is_action_layered") and action.is_action_layered) or \
         (hasattr(action, "slots") and V >= (4, 4))
 
@@ -49,12 +51,12 @@ def action_fcurves(action, id_data=None):
     """All F-Curves of an action (of id_data's slot on 4.4+)."""
     if action is None:
         return []
-    if hasattr(action, "slots") and _layered(action):
+    if hasattr(action, "slots") and is_layered(action):
         slots = [id_data.animation_data.action_slot] if id_data is not None and id_data.animation_data \
             and id_data.animation_data.action == action else list(action.slots)
         out = []
         for s in slots:
-            cb = _channelbag(action, s)
+            cb = channelbag(action, s)
             if cb is not None:
                 out.extend(cb.fcurves)
         return out
@@ -64,8 +66,8 @@ def action_fcurves(action, id_data=None):
 def fcurve_new(id_data, path, index=0, group=None):
     """Create an F-Curve in id_data's active action (which must be assigned), in `group`."""
     act = id_data.animation_data.action
-    if hasattr(act, "slots") and _layered(act):
-        cb = _channelbag(act, id_data.animation_data.action_slot, create=True)
+    if hasattr(act, "slots") and is_layered(act):
+        cb = channelbag(act, id_data.animation_data.action_slot, create=True)
         fc = cb.fcurves.find(path, index=index)
         if fc is None:
             fc = cb.fcurves.new(path, index=index)
@@ -77,11 +79,35 @@ def fcurve_new(id_data, path, index=0, group=None):
     return fc or act.fcurves.new(path, index=index, action_group=group or "")
 
 
+def fcurve_in(action, id_data, path, group=None):
+    """The F-Curve `path` (index 0) of id_data in `action`, created in `group` if missing; also when
+    `action` is not id_data's active action (it plays from an NLA strip)."""
+    ad = id_data.animation_data
+    if ad is not None and ad.action is action:
+        return fcurve_new(id_data, path, 0, group)
+    if hasattr(action, "slots") and is_layered(action):
+        slot = next(sl for sl in action.slots if sl.target_id_type in ("UNSPECIFIED", id_data.id_type))
+        cb = channelbag(action, slot, create=True)
+        fc = cb.fcurves.find(path, index=0) or cb.fcurves.new(path, index=0)
+        if group:
+            fc.group = cb.groups.get(group) or cb.groups.new(group)
+        return fc
+    fc = action.fcurves.find(path, index=0)
+    return fc or action.fcurves.new(path, index=0, action_group=group or "")
+
+
+def ensure_slot_for(action, id_data):
+    """A slot for id_data's type in `action` (4.4+; before that actions have no slots)."""
+    if hasattr(action, "slots"):
+        if not any(sl.target_id_type in ("UNSPECIFIED", id_data.id_type) for sl in action.slots):
+            action.slots.new(id_type=id_data.id_type, name=id_data.name)
+
+
 def clear_fcurves(action, id_data=None):
     """Remove every F-Curve (and empty group) of our own action, to refill it."""
-    if hasattr(action, "slots") and _layered(action):
+    if hasattr(action, "slots") and is_layered(action):
         for s in action.slots:
-            cb = _channelbag(action, s)
+            cb = channelbag(action, s)
             if cb is not None:
                 for fc in list(cb.fcurves):
                     cb.fcurves.remove(fc)

@@ -199,7 +199,7 @@ def build(scene=None, naming: str = "jali", name: str = None, vrc: bool = False,
     poses = {"jali": JALI_POSES, "arkit52": ARKIT_POSES, "oculus15": OCULUS_POSES}[naming]
     keys = list(poses)
     if naming == "arkit52":
-        from .keying import templates
+        from .rigs import templates
         keys = list(templates()["arkit52"].names)          # all 52, eyes/brows as empty keys
     name = name or {"jali": "Face", "arkit52": "FaceARKit", "oculus15": "FaceOculus"}[naming]
     v0, faces, _, _, mats, _ = _GEO
@@ -223,8 +223,8 @@ def build(scene=None, naming: str = "jali", name: str = None, vrc: bool = False,
         kb.slider_min, kb.slider_max = 0.0, 1.0
     me.update()
     if naming == "jali" and controller:
-        from . import keying
-        t = keying.templates()["jali"]
-        ctrl = keying.ensure_controller(scene, ob, t)
-        keying.ensure_drivers(ob, ctrl, keying.rigmap.match(t, keying.shape_key_names(ob)))
+        from . import drivers, rigs
+        t = rigs.templates()["jali"]
+        ctrl = drivers.ensure_controller(scene, ob, t)
+        drivers.ensure_drivers(ob, ctrl, rigs.resolve(ob, "jali"))
     return ob

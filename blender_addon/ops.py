@@ -4,7 +4,9 @@ import threading
 
 import bpy
 
-from . import keying
+from . import writing
+from .job import compute, prepare
+from .settings import LipSyncError
 
 
 def _sources(s):
@@ -31,14 +33,15 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
 
     def _prepare(self, context):
         s = context.scene.lipsync
-        return keying.prepare(context.scene, s.target, s.to_settings(), **_sources(s))
+        return prepare(context.scene, s.target, s.to_settings(), **_sources(s))
 
     def _done(self, context, job, res):
-        info = keying.write(context.scene, job, res)
-        if info.get("warning"):
-            self.report({'WARNING'}, info["warning"])
-        self.report({'INFO'}, f"Lip-sync: {info['keys']} keys on {info['curves']} curves in "
-                              f"'{info['action']}' ({info['template']})")
+        info = writing.write(context.scene, job, res)
+        context.window_manager.lipsync_state.record(info)     # for the batch CLI
+        if info.warning:
+            self.report({'WARNING'}, info.warning)
+        self.report({'INFO'}, f"Lip-sync: {info.keys} keys on {info.curves} curves in "
+                              f"'{info.action}' ({info.template})")
         return {'FINISHED'}
 
     def execute(self, context):
@@ -47,11 +50,11 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
             job = self._prepare(context)
             wm.progress_begin(0, 100)
             try:
-                res = keying.compute(job, progress=lambda f: wm.progress_update(int(100 * f)))
+                res = compute(job, progress=lambda f: wm.progress_update(int(100 * f)))
             finally:
                 wm.progress_end()
             return self._done(context, job, res)
-        except keying.LipSyncError as ex:
+        except LipSyncError as ex:
             self.report({'ERROR'}, str(ex))
             return {'CANCELLED'}
 
@@ -60,7 +63,7 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
             return self.execute(context)
         try:
             self._job = self._prepare(context)
-        except keying.LipSyncError as ex:
+        except LipSyncError as ex:
             self.report({'ERROR'}, str(ex))
             return {'CANCELLED'}
         self._frac, self._cancel, self._res, self._err = 0.0, False, None, None
@@ -68,10 +71,10 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
 
         def work():                            # numpy only: no bpy in this thread
             try:
-                self._res = keying.compute(job, progress=self._set, cancel=lambda: self._cancel)
+                self._res = compute(job, progress=self._set, cancel=lambda: self._cancel)
             except InterruptedError:
                 self._err = None
-            except keying.LipSyncError as ex:
+            except LipSyncError as ex:
                 self._err = str(ex)
             except Exception as ex:            # surface engine bugs instead of hanging the modal
                 self._err = f"Lip-sync failed: {type(ex).__name__}: {ex}"
@@ -117,7 +120,7 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
             return {'CANCELLED'}
         try:
             return self._done(context, self._job, self._res)
-        except keying.LipSyncError as ex:
+        except LipSyncError as ex:
             self.report({'ERROR'}, str(ex))
             return {'CANCELLED'}
 
@@ -134,9 +137,6 @@ class LIPSYNC_OT_demo_face(bpy.types.Operator):
 
     naming: bpy.props.EnumProperty(name="Shape-key names", items=[
         ("jali", "JALI", ""), ("arkit52", "ARKit", ""), ("oculus15", "Oculus", "")])
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
 
     def execute(self, context):
         from . import demo_face

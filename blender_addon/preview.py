@@ -85,11 +85,6 @@ def _sheet(tiles, cols, path):
     return path
 
 
-def _clear(bpy):
-    for o in list(bpy.data.objects):
-        bpy.data.objects.remove(o)
-
-
 def shape_sheet(out_dir, tmp, naming="jali", names=None, cols=6, fname="rig_visemes.png"):
     import bpy
     from . import demo_face
@@ -111,7 +106,7 @@ def shape_sheet(out_dir, tmp, naming="jali", names=None, cols=6, fname="rig_vise
 
 def lipsync_strip(out_dir, tmp, audio, animation=None, n=12, cols=6):
     import bpy
-    from . import demo_face, keying
+    from . import demo_face, rigs, sound
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
     scene.render.fps = 24
@@ -121,11 +116,10 @@ def lipsync_strip(out_dir, tmp, audio, animation=None, n=12, cols=6):
     s.target, s.source, s.filepath, s.file_frame = ob, "FILE", os.path.abspath(audio), 1
     s.animation_path = os.path.abspath(animation) if animation else ""
     bpy.ops.lipsync.generate()
-    info = keying.LAST
-    strip = keying.find_strip(scene, info["strip"])
+    strip = sound.find_strip(scene, bpy.context.window_manager.lipsync_state.last_strip)
     frames = np.linspace(strip.frame_final_start + 6, strip.frame_final_end - 6, n).astype(int)
     tiles = []
-    names = keying.shape_key_names(ob)
+    names = rigs.shape_key_names(ob)
     for i, f in enumerate(frames):
         scene.frame_set(int(f))
         kb = ob.data.shape_keys.key_blocks

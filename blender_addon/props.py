@@ -3,7 +3,10 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-from . import keying
+from visemenet_core.keys.reduce import DEFAULT_DENSITY, DENSITIES
+
+from . import rigs
+from .settings import Settings
 
 _items_cache = []
 
@@ -13,12 +16,15 @@ def _template_items(self, context):
     global _items_cache
     items = [("AUTO", "Auto-detect", "Pick the template from the target's shape-key names")]
     try:
-        for name, t in keying.templates().items():
+        for name, t in rigs.templates().items():
             items.append((name, t.label, t.source[:200]))
     except Exception as ex:                   # a broken template file: show it, don't crash the UI
         items.append(("ERROR", "Templates unreadable", str(ex)[:200]))
     _items_cache = items
     return _items_cache
+
+
+_DENSITY_ITEMS = [(name, d.label, d.help) for name, d in DENSITIES.items()]
 
 
 class LipSyncSettings(bpy.types.PropertyGroup):
@@ -40,13 +46,7 @@ class LipSyncSettings(bpy.types.PropertyGroup):
                            description="Jaw style gain: more or less jaw opening")
     li_gain: FloatProperty(name="Lip (LI)", default=1.0, min=0.0, soft_max=2.0,
                            description="Lip style gain: more or less lip articulation")
-    density: EnumProperty(name="Key Density", items=[
-        ("POSES", "Poses", "An animator's keys: onset, apex and release of each mouth shape "
-                           "(about 3 a shape; Blender's ease in between)"),
-        ("SPARSE", "Sparse", "Max deviation 0.06 from the engine's curves"),
-        ("NORMAL", "Normal", "Max deviation 0.03 from the engine's curves"),
-        ("DENSE", "Dense", "Closest to the engine's curves (max deviation 0.015)")],
-        default=keying.keyreduce.DEFAULT_DENSITY)
+    density: EnumProperty(name="Key Density", items=_DENSITY_ITEMS, default=DEFAULT_DENSITY)
     frame_offset: IntProperty(name="Frame Offset", default=0, soft_min=-12, soft_max=12,
                               description="Shift the keys (negative: mouth leads the sound)")
     use_drivers: BoolProperty(name="Style Drivers", default=False,
@@ -58,8 +58,8 @@ class LipSyncSettings(bpy.types.PropertyGroup):
     model_path: StringProperty(name="Model", subtype='FILE_PATH',
                                description="Optional: another trained model (.json) than the bundled one")
 
-    def to_settings(self) -> keying.Settings:
-        return keying.Settings.for_density(
+    def to_settings(self) -> Settings:
+        return Settings.for_density(
             self.density, template=self.template, strength=self.strength, ja_gain=self.ja_gain,
             li_gain=self.li_gain, frame_offset=self.frame_offset, use_drivers=self.use_drivers,
             animation_path=self.animation_path,
@@ -70,6 +70,16 @@ class LipSyncState(bpy.types.PropertyGroup):
     running: BoolProperty(default=False)
     progress: FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0, subtype='FACTOR')
     status: StringProperty(default="")
+    # the last generate's writing.Summary (the batch CLI reports it)
+    last_keys: IntProperty(default=0)
+    last_curves: IntProperty(default=0)
+    last_template: StringProperty(default="")
+    last_strip: StringProperty(default="")
+
+    def record(self, summary) -> None:
+        """Keep a writing.Summary of the last generate."""
+        self.last_keys, self.last_curves = summary.keys, summary.curves
+        self.last_template, self.last_strip = summary.template, summary.strip or ""
 
 
 classes = (LipSyncSettings, LipSyncState)

@@ -23,7 +23,7 @@ SHOWN = {'["Ah"]', '["U"]', '["MBP"]', '["lips_FFF"]', '["JA"]'}
 
 
 def prepare(path, audio, animation):
-    from blender_addon import compat, demo_face, keying
+    from blender_addon import compat, demo_face, drivers, sound
     sc = bpy.context.scene
     for o in list(bpy.data.objects):
         bpy.data.objects.remove(o)
@@ -33,11 +33,12 @@ def prepare(path, audio, animation):
     s.target, s.source, s.filepath, s.file_frame = ob, "FILE", os.path.abspath(audio), 1
     s.animation_path = os.path.abspath(animation) if animation else ""
     bpy.ops.lipsync.generate()
-    s.source, s.strip_name = "STRIP", keying.LAST["strip"]
-    strip = keying.find_strip(sc, keying.LAST["strip"])
+    last_strip = bpy.context.window_manager.lipsync_state.last_strip
+    s.source, s.strip_name = "STRIP", last_strip
+    strip = sound.find_strip(sc, last_strip)
     sc.frame_start, sc.frame_end = 1, int(strip.frame_final_end)
     sc.frame_set(40)
-    ctrl = keying.controller_of(ob)
+    ctrl = drivers.controller_of(ob)
     for fc in compat.action_fcurves(ctrl.animation_data.action, ctrl):
         fc.hide = fc.data_path not in SHOWN          # a readable handful of curves
         fc.select = fc.data_path == '["MBP"]'

@@ -2,7 +2,8 @@
 before the click."""
 import bpy
 
-from . import compat, keying
+from . import compat, rigs
+from .drivers import controller_of
 
 
 def draw_panel(layout, context):
@@ -31,12 +32,12 @@ def draw_panel(layout, context):
         box.label(text=f"{ob.name} is not a mesh", icon='ERROR')
     else:
         try:
-            m = keying.resolve(ob, s.template)
+            m = rigs.resolve(ob, s.template)
             if s.template == "AUTO":
                 box.label(text=f"Detected: {m.template.label}", icon='CHECKMARK' if m.matched else 'ERROR')
-            for i, line in enumerate(keying.describe(m)):
+            for i, line in enumerate(rigs.describe(m)):
                 box.label(text=line, icon='SHAPEKEY_DATA' if i == 0 else 'NONE')
-            ctrl = keying.controller_of(ob)
+            ctrl = controller_of(ob)
             if ctrl is not None and not m.template.constant:
                 box.label(text=f"Keys go to {ctrl.name} (drives the shape keys)", icon='DRIVER')
         except Exception as ex:

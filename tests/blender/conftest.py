@@ -56,7 +56,7 @@ def built_zip(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def addon(built_zip):
-    """The installed, enabled extension's modules: ns.keying, ns.compat, ns.demo_face, ns.core."""
+    """The installed, enabled extension's modules: ns.job, ns.rigs, ns.drivers, ns.compat, ..."""
     import importlib
     import types
     r = bpy.ops.extensions.package_install_files(filepath=built_zip, repo="user_default",
@@ -64,7 +64,7 @@ def addon(built_zip):
     assert r == {'FINISHED'}
     mod = importlib.import_module(PKG)
     ns = types.SimpleNamespace(pkg=mod, name=PKG)
-    for m in ("keying", "compat", "demo_face", "core", "cli"):
+    for m in ("job", "rigs", "drivers", "sound", "writing", "compat", "demo_face", "cli"):
         setattr(ns, m, importlib.import_module(f"{PKG}.{m}"))
     return ns
 

@@ -73,8 +73,8 @@ def tol_of(scene):
 
 def job_and_result(addon, scene):
     s = scene.lipsync
-    job = addon.keying.prepare(scene, s.target, s.to_settings(), strip_name=s.strip_name)
-    return job, addon.keying.compute(job)
+    job = addon.job.prepare(scene, s.target, s.to_settings(), strip_name=s.strip_name)
+    return job, addon.job.compute(job)
 
 
 # --- tests -------------------------------------------------------------------------------------
@@ -82,12 +82,12 @@ def test_installed_zip_is_enabled(addon):
     assert addon.name in bpy.context.preferences.addons
     assert addon.pkg.__file__.startswith(os.environ["BLENDER_USER_RESOURCES"])
     # the engine and templates come from inside the extension, not from the source tree
-    assert addon.core.pkg.__name__ == addon.name + ".visemenet_core"
-    assert set(addon.keying.templates()) == {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair"}
+    assert addon.rigs.rigmap.__name__ == addon.name + ".visemenet_core.rigmap"
+    assert set(addon.rigs.templates()) == {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair"}
     assert hasattr(bpy.types, "VIEW3D_PT_lipsync") and hasattr(bpy.types, "SEQUENCER_PT_lipsync")
     assert bpy.types.VIEW3D_PT_lipsync.bl_category == "Lip Sync"
     # numpy engine only (no torch/training code) and the model weights when the tree has them
-    core_dir = os.path.dirname(addon.core.pkg.__file__)
+    core_dir = os.path.dirname(sys.modules[addon.name + ".visemenet_core"].__file__)
     assert not os.path.exists(os.path.join(core_dir, "nets.py"))
     assert not os.path.exists(os.path.join(core_dir, "train.py"))
     src_models = sorted(f for f in os.listdir(os.path.join(ROOT, "visemenet_core", "models")) if f.endswith((".npz", ".json")))
@@ -96,11 +96,11 @@ def test_installed_zip_is_enabled(addon):
 
 def test_panel_reports_what_will_be_keyed(scene, addon):
     ob = addon.demo_face.build(scene, controller=False)
-    m = addon.keying.resolve(ob, "AUTO")
-    lines = addon.keying.describe(m)
+    m = addon.rigs.resolve(ob, "AUTO")
+    lines = addon.rigs.describe(m)
     assert lines[:2] == ["20 of 20 visemes matched", "9 of 9 co-articulation matched"]
     ob.shape_key_remove(ob.data.shape_keys.key_blocks["Eh"])
-    lines = addon.keying.describe(addon.keying.resolve(ob, "jali"))
+    lines = addon.rigs.describe(addon.rigs.resolve(ob, "jali"))
     assert lines[0] == "19 of 20 visemes matched" and lines[-1] == "Missing: Eh"
 
 
@@ -180,7 +180,7 @@ def test_drivers_follow_controller(scene, addon, speech):
     ob, strip = setup(scene, addon, speech, controller=True)     # the demo rig with JA/LI drivers
     assert bpy.ops.lipsync.generate() == {'FINISHED'}
     key = ob.data.shape_keys
-    ctrl = addon.keying.controller_of(ob)
+    ctrl = addon.drivers.controller_of(ob)
     assert ctrl is not None and ctrl.animation_data.action.name == "LipSync_ada"
     paths = {fc.data_path for fc in fcurves(addon, ctrl)}
     assert {'["JA"]', '["LI"]', '["Ah"]', '["lips_MMM"]'} <= paths and len(paths) == 31
@@ -289,7 +289,7 @@ def test_save_reload_keeps_everything(scene, addon, speech, tmp_path):
     for st in list(addon.compat.strips(scene)):
         addon.compat.strips_top(scene).remove(st)
     bpy.ops.lipsync.generate()
-    ctrl = addon.keying.controller_of(ob)
+    ctrl = addon.drivers.controller_of(ob)
     keys = {fc.data_path: keys_of(fc) for fc in fcurves(addon, ctrl)}
     exprs = sorted((fc.data_path, fc.driver.expression) for fc in ob.data.shape_keys.animation_data.drivers)
     path = str(tmp_path / "saved.blend")
@@ -362,7 +362,7 @@ def test_errors_leave_file_unchanged(scene, addon, speech, tmp_path, case, messa
 ])
 def test_templates_on_demo_meshes(scene, addon, speech, naming, template, closure):
     ob, strip = setup(scene, addon, speech, naming=naming)
-    m = addon.keying.resolve(ob, "AUTO")
+    m = addon.rigs.resolve(ob, "AUTO")
     assert m.template.name == template and not m.missing
     bpy.ops.lipsync.generate()
     key = ob.data.shape_keys
@@ -388,7 +388,7 @@ def test_2d_mouth_chart_holds(scene, addon, speech):
     strip = add_strip(scene, addon, speech["wav"])
     s = scene.lipsync
     s.target, s.strip_name, s.animation_path, s.template = ob, strip.name, speech["anim_path"], "AUTO"
-    assert addon.keying.resolve(ob, "AUTO").template.name == "rhubarb"
+    assert addon.rigs.resolve(ob, "AUTO").template.name == "rhubarb"
     bpy.ops.lipsync.generate()
     fcs = fcurves(addon, ob.data.shape_keys)
     assert all(kp.interpolation == 'CONSTANT' for fc in fcs for kp in fc.keyframe_points)
@@ -471,8 +471,8 @@ def test_end_to_end_neural_engine(scene, addon):
     key = ob.data.shape_keys
     fcs = fcurves(addon, key)
     assert len(fcs) == 29 and sum(len(fc.keyframe_points) for fc in fcs) > 29
-    job = addon.keying.prepare(scene, ob, s.to_settings(), strip_name=addon.keying.LAST["strip"])
-    res = addon.keying.compute(job)
+    job = addon.job.prepare(scene, ob, s.to_settings(), strip_name=bpy.context.window_manager.lipsync_state.last_strip)
+    res = addon.job.compute(job)
     names = [c.target for c in job.match.template.controls]
     frames = np.arange(1, int(res.key_start + len(res.dense) * 0.24), 3)
     exp = expected_at(res.values, res.key_start, frames, 24, 1)
@@ -579,8 +579,7 @@ def test_custom_template_property_and_bone_targets(scene, addon, speech, tmp_pat
             {"target": "mouth_open", "kind": "custom_property", "from": {"Ah": 1.0, "Oh": 0.6}, "style": "jaw"},
             {"target": "jaw_rot", "kind": "bone", "bone": "jaw", "property": "rotation_euler",
              "index": 0, "scale": -0.35, "from": {"Ah": 0.8, "Oh": 0.5, "U": 0.2}}]}))
-    monkeypatch.setenv("VISEMENET_RIG_TEMPLATES", str(tdir))
-    addon.keying.reload_templates()
+    monkeypatch.setenv("VISEMENET_RIG_TEMPLATES", str(tdir))       # read again when it changes
     try:
         ob, strip = setup(scene, addon, speech)
         arm = bpy.data.objects.new("Rig", bpy.data.armatures.new("Rig"))
@@ -593,11 +592,11 @@ def test_custom_template_property_and_bone_targets(scene, addon, speech, tmp_pat
         ob.parent = arm
         ob["mouth_open"] = 0.0
         scene.lipsync.template = "my_rig"
-        m = addon.keying.resolve(ob, "my_rig")
-        assert addon.keying.describe(m)[:2] == ["1 of 1 My rig controls matched",
+        m = addon.rigs.resolve(ob, "my_rig")
+        assert addon.rigs.describe(m)[:2] == ["1 of 1 My rig controls matched",
                                                 "2 of 2 property/bone controls matched"]
         assert bpy.ops.lipsync.generate() == {'FINISHED'}
-        ctrl = addon.keying.controller_of(ob)
+        ctrl = addon.drivers.controller_of(ob)
         assert {fc.data_path for fc in fcurves(addon, ctrl)} >= {'["MBP"]', '["mouth_open"]', '["jaw_rot"]'}
         pb = arm.pose.bones["jaw"]
         job, res = job_and_result(addon, scene)
@@ -615,7 +614,6 @@ def test_custom_template_property_and_bone_targets(scene, addon, speech, tmp_pat
         assert base_exp[:, names.index("jaw_rot")].max() > 0.3             # the jaw really moves
     finally:
         monkeypatch.delenv("VISEMENET_RIG_TEMPLATES")
-        addon.keying.reload_templates()
 
 
 def test_demo_meshes_deterministic_and_named(scene, addon):
@@ -635,9 +633,9 @@ def test_demo_meshes_deterministic_and_named(scene, addon):
     assert (moved > 0.005).all()
     assert len({tuple(np.round(x, 4)) for x in c[1:]}) == len(c) - 1
     ak = addon.demo_face.build(scene, naming="arkit52")
-    assert set(addon.keying.shape_key_names(ak)) == set(addon.keying.templates()["arkit52"].names)
+    assert set(addon.rigs.shape_key_names(ak)) == set(addon.rigs.templates()["arkit52"].names)
     oc = addon.demo_face.build(scene, naming="oculus15", vrc=True)
-    m = addon.keying.resolve(oc, "AUTO")
+    m = addon.rigs.resolve(oc, "AUTO")
     assert m.template.name == "oculus15" and m.name_set == "vrc" and not m.missing
 
 
@@ -645,10 +643,10 @@ def test_cancel_writes_nothing(scene, addon, speech):
     """Esc in the UI sets the cancel flag the worker polls: compute stops, nothing is written."""
     ob, strip = setup(scene, addon, speech)
     s = scene.lipsync
-    job = addon.keying.prepare(scene, ob, s.to_settings(), strip_name=s.strip_name)
+    job = addon.job.prepare(scene, ob, s.to_settings(), strip_name=s.strip_name)
     before = snapshot(addon)
     with pytest.raises(InterruptedError):
-        addon.keying.compute(job, cancel=lambda: True)
+        addon.job.compute(job, cancel=lambda: True)
     assert snapshot(addon) == before
 
 

@@ -18,7 +18,6 @@ OUT = ARGS[0]
 ESC = "esc" in ARGS[1:]
 if not hasattr(bpy.types.Scene, "lipsync"):
     blender_addon.register()
-from blender_addon import keying  # noqa: E402
 
 log = {"seen_running": False, "progress": []}
 
@@ -55,7 +54,7 @@ def watch():
     ctrl = bpy.data.objects.get("Face_LipSync")
     act = ctrl.animation_data.action if ctrl and ctrl.animation_data else None
     log["action"] = act.name if act else None
-    log["keys"] = keying.LAST.get("keys")
+    log["keys"] = st.last_keys if st.last_template else None     # None: no write recorded
     log["seconds"] = round(time.time() - log["t0"], 2)
     log["actions"] = [a.name for a in bpy.data.actions]
     log["running"] = st.running
