@@ -3,12 +3,17 @@
 
     python build_addon.py [--output-dir dist] [--with-soundfile]
 
-Layout of the extension (module visemenet_lipsync):
-  __init__.py ... (blender_addon/*.py), blender_manifest.toml (from blender_addon/'s template),
-  visemenet_core/  the numpy engine, vendored as a subpackage (no torch/training/TTS modules),
-                   with the model weights in visemenet_core/models/,
+Layout of the extension (module visemenet_lipsync), by inclusion (what users run, nothing else):
+  ADDON_MODULES of blender_addon/, blender_manifest.toml (from blender_addon/'s template),
+  visemenet_core/  the core's CORE_PACKAGES minus TORCH_ONLY, vendored as a subpackage, with the
+                   model weights in visemenet_core/models/ (training/ and the doc tools
+                   blender_addon/preview.py, screenshot.py never ship),
   rig_templates/*.json.
---with-soundfile bundles soundfile (+cffi, pycparser) wheels for a Blender without the aud module
+The add-on imports the core as `visemenet_core` (the repo's, during development); the staged copies
+of its modules import the vendored one instead (`from visemenet_core` -> `from .visemenet_core`),
+so the extension never picks up another installed visemenet_core.
+--with-soundfile bundles soundfile (+cffi, pycparser) and soxr (the core's resampler) wheels for a
+Blender without the aud module
 (e.g. the bpy 4.2 wheel); every full Blender build has aud, so the default zip has no wheels.
 The staged folder is checked and zipped with Blender's own extension tool (blender_ext.py, which
 ships inside the bpy wheel and runs with plain Python).
@@ -26,7 +31,13 @@ import sys
 
 ROOT = os.path.dirname(os.path.abspath(__file__))
 PKG_ID = "visemenet_lipsync"
-CORE_EXCLUDE = {"training", "nets.py", "__pycache__"}   # training/ never ships; nets.py is torch
+# the add-on's user-facing modules (blender_addon/ also holds doc tools that stay behind)
+ADDON_MODULES = ("__init__.py", "cli.py", "compat.py", "demo_face.py", "drivers.py", "job.py",
+                 "ops.py", "props.py", "rigs.py", "settings.py", "sound.py", "ui.py", "writing.py")
+CORE_PACKAGES = ("", "keys", "procedural", "models")     # folders of visemenet_core/ that ship
+TORCH_ONLY = ("nets.py", "torch_engine.py")              # the core's torch code (pipelines only)
+MODEL_FILES = (".json", ".npz")
+_CORE_IMPORT = re.compile(r"^(\s*)from visemenet_core([. ])", re.M)
 
 
 def version() -> str:
@@ -49,12 +60,22 @@ def stage(dest: str, wheels=()) -> str:
     pkg = os.path.join(dest, PKG_ID)
     shutil.rmtree(pkg, ignore_errors=True)
     os.makedirs(pkg)
-    for fn in sorted(os.listdir(os.path.join(ROOT, "blender_addon"))):
-        if fn.endswith(".py"):
-            shutil.copy2(os.path.join(ROOT, "blender_addon", fn), pkg)
-    core_src = os.path.join(ROOT, "visemenet_core")
-    shutil.copytree(core_src, os.path.join(pkg, "visemenet_core"),
-                    ignore=lambda d, names: [n for n in names if n in CORE_EXCLUDE or n.endswith(".pyc")])
+    for fn in ADDON_MODULES:
+        with open(os.path.join(ROOT, "blender_addon", fn), encoding="utf-8") as f:
+            text = f.read()
+        if re.search(r"^\s*import visemenet_core", text, re.M):
+            raise SystemExit(f"build_addon: blender_addon/{fn}: write `from visemenet_core... import`, "
+                             f"which the build points at the vendored copy")
+        with open(os.path.join(pkg, fn), "w", encoding="utf-8") as f:
+            f.write(_CORE_IMPORT.sub(r"\1from .visemenet_core\2", text))
+    for sub in CORE_PACKAGES:
+        src = os.path.join(ROOT, "visemenet_core", sub)
+        dst = os.path.join(pkg, "visemenet_core", sub)
+        os.makedirs(dst, exist_ok=True)
+        for fn in sorted(os.listdir(src)):
+            ship = fn.endswith(".py") and fn not in TORCH_ONLY or sub == "models" and fn.endswith(MODEL_FILES)
+            if ship and os.path.isfile(os.path.join(src, fn)):
+                shutil.copy2(os.path.join(src, fn), dst)
     shutil.copytree(os.path.join(ROOT, "rig_templates"), os.path.join(pkg, "rig_templates"),
                     ignore=lambda d, names: [n for n in names if not (n.endswith(".json") or n.endswith(".md"))])
     wl = []
@@ -79,7 +100,7 @@ def fetch_soundfile_wheels(dest: str):
     subprocess.run([sys.executable, "-m", "pip", "download", "-q", "--only-binary=:all:", "--no-deps",
                     "--python-version", "3.11", "--platform", "manylinux_2_28_x86_64",
                     "--platform", "manylinux2014_x86_64", "-d", dest,
-                    "soundfile", "cffi", "pycparser"], check=True)
+                    "soundfile", "cffi", "pycparser", "soxr"], check=True)
     return sorted(glob.glob(os.path.join(dest, "*.whl")))
 
 
