@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -25,7 +25,6 @@ from .keys import reduce as keyreduce
 from .keys.frames import to_scene_frames
 from .result import Animation
 
-FORMATS = ("rhubarb-tsv", "rhubarb-json", "moho")
 PRESTON_BLAIR = {"A": "MBP", "B": "etc", "C": "E", "D": "AI", "E": "O", "F": "U", "G": "FV",
                  "H": "L", "X": "rest"}
 
@@ -78,15 +77,19 @@ def to_moho(anim: Animation, fps: float = 24.0, preston_blair: bool = False) -> 
     return "\n".join(out) + "\n"
 
 
+# the export formats (`visemenet export --format`): name -> (anim, fps, preston_blair) -> file text
+FORMATS: Dict[str, Callable[[Animation, float, bool], str]] = {
+    "rhubarb-tsv": lambda anim, fps, pb: to_rhubarb_tsv(anim),
+    "rhubarb-json": lambda anim, fps, pb: to_rhubarb_json(anim),
+    "moho": to_moho,
+}
+
+
 def export(anim: Animation, fmt: str, path: str, fps: float = 24.0, preston_blair: bool = False) -> None:
-    if fmt == "rhubarb-tsv":
-        text = to_rhubarb_tsv(anim)
-    elif fmt == "rhubarb-json":
-        text = to_rhubarb_json(anim)
-    elif fmt == "moho":
-        text = to_moho(anim, fps, preston_blair)
-    else:
+    """Write `anim` as FORMATS[fmt] to path (fps and preston_blair: Moho only)."""
+    if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}; one of {', '.join(FORMATS)}")
+    text = FORMATS[fmt](anim, fps, preston_blair)
     with open(path, "w", encoding="utf-8", newline="\n") as f:
         f.write(text)
 
@@ -106,7 +109,7 @@ def add_parser(subparsers) -> None:
         description="Export ANIM.json (from `visemenet infer`) as Rhubarb-compatible mouth cues "
                     "(TSV or JSON, shapes A-H and X) or a Moho/OpenToonz switch .dat.")
     p.add_argument("animation", metavar="ANIM.json")
-    p.add_argument("--format", "-f", required=True, choices=FORMATS)
+    p.add_argument("--format", "-f", required=True, choices=tuple(FORMATS))
     p.add_argument("-o", "--output", required=True, metavar="OUT")
     p.add_argument("--fps", type=float, default=24.0, help="frame rate of a Moho .dat (default 24)")
     p.add_argument("--preston-blair", action="store_true",
