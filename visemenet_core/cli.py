@@ -1,7 +1,12 @@
 """`visemenet` command line (also `python -m visemenet_core`).
 
 Subcommands: features, infer, align, eval, corpus, train, export. Each module that owns a subcommand
-provides `add_parser(subparsers)`; errors of the project's own types print one line and exit 2.
+provides `add_parser(subparsers)`.
+
+Errors: every failure a user can cause (bad audio, model, Animation JSON, option or output; any
+OSError such as a full disk or a missing permission) prints one line, `visemenet CMD: error: ...`
+naming the file, and exits 2; Ctrl-C exits 130. Anything else is a bug and keeps its traceback
+(no blanket catch). `--debug` shows the traceback of a user error too.
 """
 from __future__ import annotations
 
@@ -39,20 +44,39 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line(ex: BaseException) -> str:
+    """The message of a user error; an OSError from the standard library ("[Errno 2] No such
+    file or directory: 'x'") reads "x: No such file or directory"."""
+    if isinstance(ex, OSError) and ex.filename and ex.strerror:
+        return f"{ex.filename}: {ex.strerror}"
+    text = str(ex)
+    return text.splitlines()[0] if text else type(ex).__name__
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     from .audio import AudioError
     from .model_io import ModelError
+    from .result import AnimationFormatError
     parser = build_parser()
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an error (for bug reports)")
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
-    known = [AudioError, ModelError, CliError, ValueError, FileNotFoundError]
+    # the project's own error types, ValueError (bad values, checked options) and OSError
+    # (safe_io.OutputError, missing files, permissions, a full disk)
+    known = (AudioError, ModelError, AnimationFormatError, CliError, ValueError, OSError)
     try:
         rc = args.func(args)
-    except tuple(known) as ex:
-        print(f"visemenet {args.command}: error: {ex}", file=sys.stderr)
+    except known as ex:
+        if args.debug:
+            raise
+        print(f"visemenet {args.command}: error: {_one_line(ex)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"visemenet {args.command}: interrupted", file=sys.stderr)
+        return 130
     return int(rc or 0)
 
 

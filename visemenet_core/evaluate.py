@@ -18,6 +18,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from . import safe_io
 from .result import Animation
 from .schema import ACTIVE_THRESHOLD, CHANNELS, N_RIG
 
@@ -99,9 +100,12 @@ def scores(c: Counts) -> Scores:
                   frames=c.frames, per_control=per)
 
 
-def compare(pred: Animation, true: Animation) -> Counts:
-    if tuple(pred.channels) != tuple(true.channels):
-        raise ValueError("the two animations have different channel lists")
+def compare(pred: Animation, true: Animation, where: str = "the two animations") -> Counts:
+    """Counts for two Animations on the schema's CHANNELS (ValueError naming `where` otherwise)."""
+    for a in (pred, true):
+        if tuple(a.channels) != tuple(CHANNELS):
+            raise ValueError(f"{where}: the channels are not visemenet's {len(CHANNELS)} JALI "
+                             f"channels; score animations written by `visemenet infer`")
     return counts(pred.dense, true.dense, pred_groups=pred.phoneme_groups,
                   true_groups=true.phoneme_groups)
 
@@ -126,28 +130,52 @@ def evaluate_paths(pred_path: str, true_path: str) -> Tuple[Scores, List[Tuple[s
         pairs = [(pred_path, true_path)]
     total, rows = Counts(), []
     for p, t in pairs:
-        c = compare(Animation.load(p), Animation.load(t))
+        c = compare(Animation.load(p), Animation.load(t), f"{p} vs {t}")
         rows.append((os.path.basename(p), scores(c)))
         total.add(c)
+    if total.frames == 0:
+        raise ValueError(f"{pred_path} vs {true_path}: no frames to compare (empty animations); "
+                         f"nothing to score")
     return scores(total), rows
+
+
+def input_files(pred_path: str, true_path: str) -> List[str]:
+    """The Animation JSON files evaluate_paths reads (an output must not be one of them)."""
+    return _json_files(pred_path) + _json_files(true_path)
+
+
+def _pct(x: Optional[float], width: int = 0) -> str:
+    """A fraction as a percentage; "n/a" where it is undefined (nothing active: 0 / 0)."""
+    s = "n/a" if x is None or not np.isfinite(x) else f"{100 * x:.1f}%"
+    return f"{s:>{width}}"
 
 
 def format_table(s: Scores, title: str = "") -> str:
     lines = [title] if title else []
-    ga = "n/a" if s.group_accuracy is None else f"{100 * s.group_accuracy:.1f}%"
-    lines.append(f"precision {100 * s.precision:.1f}%  recall {100 * s.recall:.1f}%  "
-                 f"curve difference {100 * s.curve_difference:.1f}%  group accuracy {ga}  "
+    lines.append(f"precision {_pct(s.precision)}  recall {_pct(s.recall)}  "
+                 f"curve difference {_pct(s.curve_difference)}  group accuracy {_pct(s.group_accuracy)}  "
                  f"({s.frames} frames)")
     lines.append(f"{'control':<15}{'precision':>10}{'recall':>8}{'diff':>7}{'frames':>8}")
     for name, r in s.per_control.items():
-        pr = r.get("precision", float("nan"))
-        rc = r.get("recall", float("nan"))
-        lines.append(f"{name:<15}{100 * pr:>9.1f}%{100 * rc:>7.1f}%{100 * r['curve_difference']:>6.1f}%"
-                     f"{r.get('true_frames', 0):>8}")
+        lines.append(f"{name:<15}{_pct(r.get('precision'), 10)}{_pct(r.get('recall'), 8)}"
+                     f"{_pct(r['curve_difference'], 7)}{r.get('true_frames', 0):>8}")
     return "\n".join(lines)
 
 
+def _plain(x):
+    """Scores as JSON values: an undefined ratio (NaN) is null, never a NaN token."""
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
 def write_json(s: Scores, rows, path: str) -> None:
-    with open(path, "w") as f:
-        json.dump({"overall": s.to_dict(), "clips": {n: r.to_dict() for n, r in rows}}, f, indent=1,
-                  default=float)
+    """The scores as JSON at `path`, written atomically (safe_io); undefined ratios are null."""
+    doc = _plain({"overall": s.to_dict(), "clips": {n: r.to_dict() for n, r in rows}})
+    safe_io.write_text(path, json.dumps(doc, indent=1, allow_nan=False))

@@ -15,16 +15,17 @@ Formats (as Rhubarb Lip Sync writes them):
 from __future__ import annotations
 
 import json
-import os
+import math
 from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from . import rigmap
+from . import rigmap, safe_io
 from .keys import reduce as keyreduce
 from .keys.frames import to_scene_frames
 from .result import Animation
 
+MAX_FPS = 1000.0             # a Moho frame rate above this is a typo
 PRESTON_BLAIR = {"A": "MBP", "B": "etc", "C": "E", "D": "AI", "E": "O", "F": "U", "G": "FV",
                  "H": "L", "X": "rest"}
 
@@ -90,14 +91,15 @@ def export(anim: Animation, fmt: str, path: str, fps: float = 24.0, preston_blai
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}; one of {', '.join(FORMATS)}")
     text = FORMATS[fmt](anim, fps, preston_blair)
-    with open(path, "w", encoding="utf-8", newline="\n") as f:
-        f.write(text)
+    safe_io.write_text(path, text)       # atomic: an earlier export survives a failed one
 
 
 def _run(args) -> int:
+    # options and the output first: a bad one fails before the animation is read
+    if not (math.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
+        raise ValueError(f"--fps must be a number in (0, {MAX_FPS:g}], got {args.fps}")
+    safe_io.check_output(args.output, [args.animation])
     anim = Animation.load(args.animation)
-    if args.fps <= 0:
-        raise ValueError(f"--fps must be > 0, got {args.fps}")
     export(anim, args.format, args.output, args.fps, args.preston_blair)
     print(f"wrote {args.output} ({args.format}, {len(mouth_cues(anim))} mouth cues)")
     return 0
