@@ -5,19 +5,30 @@ A model is two files side by side:
   NAME.json  {"schema": "visemenet.model/1", "sha256": <of NAME.npz>, "config": NetConfig fields,
               "channels", "groups", "thresholds" (29), "norm_mean"/"norm_std" (65),
               "training": {...data summary...}, "evaluation": {...}}
-The loader checks the schema version, the checksum and every array's shape.
+The loader checks the schema version, the checksum, the required fields, every array's name and
+shape against the config (`expected_shapes`, the same layout as nets.VisemeNet's state_dict), that
+weights, thresholds and normalisation are finite (norm_std > 0, thresholds in [0, 1]), and each npz
+member's declared size before decompressing it (a small zip cannot expand to gigabytes). Every
+failure is a ModelError naming the file and what to do.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 
-from .schema import CHANNELS, N_RIG, PHONEME_GROUPS
+from . import safe_io
+from .features import CONTEXT_AFTER, CONTEXT_BEFORE, N_FEAT
+from .landmarks import N_COORDS
+from .schema import CHANNELS, N_GROUPS, N_RIG, PHONEME_GROUPS
+
+_NPY_HEADER_MAX = 4096      # bytes an .npy member may hold beyond its data (its header)
+_GATES = {"lstm": 4, "gru": 3}
 
 MODEL_SCHEMA = "visemenet.model/1"
 MODEL_DIR = os.path.join(os.path.dirname(__file__), "models")
@@ -55,53 +66,195 @@ def _sha256(path: str) -> str:
     return h.hexdigest()
 
 
+def expected_shapes(config: Dict) -> Dict[str, Tuple[int, ...]]:
+    """Weight name -> shape for a NetConfig dict, without torch (nets.VisemeNet's state_dict
+    layout; tests check the two agree). Raises ValueError on a config it cannot describe."""
+    def intfield(name: str, default: int) -> int:
+        v = config.get(name, default)
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 1 << 14:
+            raise ValueError(f"config {name} is {v!r}, expected a positive integer")
+        return v
+
+    hidden, layers = intfield("hidden", 256), intfield("layers", 3)
+    vh, vl, fc = intfield("viseme_hidden", 256), intfield("viseme_layers", 3), intfield("fc", 256)
+    before = config.get("context_before", CONTEXT_BEFORE)
+    after = config.get("context_after", CONTEXT_AFTER)
+    if (before, after) != (CONTEXT_BEFORE, CONTEXT_AFTER):
+        raise ValueError(f"config context {before}/{after} frames, this version computes "
+                         f"{CONTEXT_BEFORE}/{CONTEXT_AFTER}")
+    cell = config.get("cell", "lstm")
+    if cell not in ("lstm", "gru", "mlp"):
+        raise ValueError(f"config cell is {cell!r}, expected lstm, gru or mlp")
+    inputs = config.get("viseme_inputs", "zqx")
+    if not isinstance(inputs, str) or not inputs or set(inputs) - set("zqx"):
+        raise ValueError(f"config viseme_inputs is {inputs!r}, expected letters of 'zqx'")
+    n_window = N_FEAT * (before + 1 + after)
+    viseme_in = N_GROUPS * ("z" in inputs) + N_COORDS * ("q" in inputs) + N_FEAT * ("x" in inputs)
+    shapes: Dict[str, Tuple[int, ...]] = {}
+
+    def rnn(prefix: str, n_in: int, h: int, n_layers: int) -> None:
+        for k in range(n_layers):
+            k_in = n_in if k == 0 else h
+            if cell == "mlp":
+                shapes[f"{prefix}.net.{2 * k}.weight"] = (h, k_in)
+                shapes[f"{prefix}.net.{2 * k}.bias"] = (h,)
+            else:
+                g = _GATES[cell] * h
+                shapes.update({f"{prefix}.weight_ih_l{k}": (g, k_in), f"{prefix}.weight_hh_l{k}": (g, h),
+                               f"{prefix}.bias_ih_l{k}": (g,), f"{prefix}.bias_hh_l{k}": (g,)})
+
+    def decoder(prefix: str, n_in: int, n_out: int) -> None:
+        shapes.update({f"{prefix}.0.weight": (fc, n_in), f"{prefix}.0.bias": (fc,),
+                       f"{prefix}.2.weight": (n_out, fc), f"{prefix}.2.bias": (n_out,)})
+
+    rnn("shared", n_window, hidden, layers)
+    decoder("group_dec", hidden, N_GROUPS)
+    decoder("lmk_dec", hidden, N_COORDS)
+    for branch, n_out in (("act", N_RIG), ("val", N_RIG), ("jali", 2)):
+        rnn(f"{branch}_rnn", viseme_in, vh, vl)
+        decoder(f"{branch}_dec", vh, n_out)
+    return shapes
+
+
 def save(path_json: str, weights: Dict[str, np.ndarray], config: Dict, thresholds, norm_mean,
          norm_std, meta: Optional[Dict] = None) -> None:
+    """Write NAME.npz then NAME.json, each atomically (safe_io): a failed save leaves any earlier
+    model as it was (the JSON, written last, names the checksum of the npz beside it)."""
     npz = os.path.splitext(path_json)[0] + ".npz"
-    np.savez(npz, **{k: np.asarray(v, np.float16) for k, v in weights.items()})
+    with safe_io.atomic_write(npz, "wb") as f:
+        np.savez(f, **{k: np.asarray(v, np.float16) for k, v in weights.items()})
     doc = {"schema": MODEL_SCHEMA, "sha256": _sha256(npz), "weights_file": os.path.basename(npz),
            "config": config, "channels": list(CHANNELS), "groups": list(PHONEME_GROUPS),
            "thresholds": [round(float(t), 4) for t in thresholds],
            "norm_mean": [float(x) for x in norm_mean], "norm_std": [float(x) for x in norm_std]}
     doc.update(meta or {})
-    with open(path_json, "w") as f:
-        json.dump(doc, f, indent=1)
+    with safe_io.atomic_write(path_json) as f:
+        json.dump(doc, f, indent=1, allow_nan=False)
+
+
+def _vector(doc: Dict, name: str, n: int, path: str) -> np.ndarray:
+    try:
+        v = np.asarray(doc[name], np.float64)
+    except (TypeError, ValueError):
+        raise ModelError(f"{path}: {name} is not a list of numbers; the model file is corrupt, "
+                         f"reinstall or retrain it") from None
+    if v.shape != (n,):
+        raise ModelError(f"{path}: expected {n} {name}, found shape {v.shape}; the model file "
+                         f"does not match this version, reinstall or retrain it")
+    if not np.isfinite(v).all():
+        raise ModelError(f"{path}: {name} contains NaN or infinite values; the model file is "
+                         f"corrupt, reinstall or retrain it")
+    return v.astype(np.float32)
+
+
+def _read_weights(npz: str, shapes: Dict[str, Tuple[int, ...]]) -> Dict[str, np.ndarray]:
+    """The npz's arrays, checked before any data is decompressed: member names against the
+    config, each member's declared size (from the zip's directory) and its .npy header's shape and
+    dtype; then exactly that many bytes are read (zipfile never inflates past the declared size)."""
+    def bad(msg: str) -> ModelError:
+        return ModelError(f"{npz}: {msg}; reinstall the model or retrain it")
+
+    fmt = np.lib.format
+    weights = {}
+    try:
+        with zipfile.ZipFile(npz) as zf:
+            infos = {(i.filename[:-4] if i.filename.endswith(".npy") else i.filename): i
+                     for i in zf.infolist()}
+            missing = sorted(set(shapes) - set(infos))
+            extra = sorted(set(infos) - set(shapes))
+            if missing or extra:
+                parts = ([f"missing {', '.join(missing[:3])}"] if missing else []) + \
+                        ([f"unexpected {', '.join(extra[:3])}"] if extra else [])
+                raise bad(f"the weight names do not match the config ({'; '.join(parts)})")
+            for name, shape in shapes.items():
+                info = infos[name]
+                limit = int(np.prod(shape)) * 8 + _NPY_HEADER_MAX      # float64 at most
+                if info.file_size > limit:
+                    raise bad(f"member {info.filename} declares {info.file_size} bytes, more "
+                              f"than a {shape} array needs")
+                with zf.open(info) as fh:
+                    version = fmt.read_magic(fh)
+                    if version == (1, 0):
+                        got, fortran, dtype = fmt.read_array_header_1_0(fh)
+                    elif version == (2, 0):
+                        got, fortran, dtype = fmt.read_array_header_2_0(fh)
+                    else:
+                        raise bad(f"weight {name}: unsupported .npy version {version}")
+                    if tuple(got) != shape:
+                        raise bad(f"weight {name} has shape {tuple(got)}, the config needs {shape}")
+                    if dtype.kind != "f":
+                        raise bad(f"weight {name} is {dtype}, not floating point")
+                    nbytes = int(np.prod(shape)) * dtype.itemsize
+                    data = fh.read(nbytes)
+                if len(data) != nbytes:
+                    raise bad(f"weight {name} is truncated")
+                a = np.frombuffer(data, dtype).reshape(shape, order="F" if fortran else "C")
+                a = a.astype(np.float32)
+                if not np.isfinite(a).all():
+                    raise bad(f"weight {name} contains NaN or infinite values")
+                weights[name] = a
+    except ModelError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as ex:
+        raise bad(f"cannot read the weights ({ex})") from None
+    return weights
 
 
 def load(path: Optional[str] = None) -> Model:
+    """Read and check a model (module docstring); ModelError names the file and what to do."""
     path = path or default_path()
     if path.endswith(".npz"):
         path = os.path.splitext(path)[0] + ".json"
     if not os.path.exists(path):
         raise ModelError(f"{path}: no trained model file here; train one (`visemenet train`) or "
                          f"reinstall the package/add-on, which ships one")
+    if not os.path.isfile(path):
+        raise ModelError(f"{path}: not a regular file; give the model's .json file")
     try:
         with open(path) as f:
             doc = json.load(f)
-    except (json.JSONDecodeError, UnicodeDecodeError) as ex:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as ex:
         raise ModelError(f"{path}: model metadata is corrupt (not JSON: {ex}); reinstall the model") from None
+    if not isinstance(doc, dict):
+        raise ModelError(f"{path}: model metadata is not a JSON object; reinstall the model")
     if doc.get("schema") != MODEL_SCHEMA:
         raise ModelError(f"{path}: model schema is {doc.get('schema')!r}, this version reads "
                          f"{MODEL_SCHEMA!r}; use a matching model file")
-    if list(doc.get("channels", [])) != list(CHANNELS):
+    for k in ("sha256", "weights_file", "config", "channels", "thresholds", "norm_mean", "norm_std"):
+        if k not in doc:
+            raise ModelError(f"{path}: model metadata lacks {k!r}; the file is incomplete, "
+                             f"reinstall or retrain the model")
+    if not isinstance(doc["channels"], list) or list(doc["channels"]) != list(CHANNELS):
         raise ModelError(f"{path}: the model's channel list differs from this version's schema")
-    npz = os.path.join(os.path.dirname(path), doc.get("weights_file", ""))
-    if not os.path.exists(npz):
+    wf = doc["weights_file"]
+    if not isinstance(wf, str) or os.path.basename(wf) != wf or not wf.endswith(".npz"):
+        # only a file beside the JSON: a model file must not point anywhere else on the disk
+        raise ModelError(f"{path}: weights_file {wf!r} must be the name of an .npz beside it; "
+                         f"reinstall the model")
+    if not isinstance(doc["config"], dict):
+        raise ModelError(f"{path}: config is not an object; reinstall or retrain the model")
+    try:
+        shapes = expected_shapes(doc["config"])
+    except ValueError as ex:
+        raise ModelError(f"{path}: {ex}; this version cannot run the model, retrain it") from None
+    thr = _vector(doc, "thresholds", N_RIG, path)
+    if thr.min() < 0 or thr.max() > 1:
+        raise ModelError(f"{path}: thresholds must be in [0, 1]; the model file is corrupt, "
+                         f"reinstall or retrain it")
+    mean = _vector(doc, "norm_mean", N_FEAT, path)
+    std = _vector(doc, "norm_std", N_FEAT, path)
+    if std.min() <= 0:
+        raise ModelError(f"{path}: norm_std has values <= 0 (a division by zero); the model file "
+                         f"is corrupt, reinstall or retrain it")
+    npz = os.path.join(os.path.dirname(path), wf)
+    if not os.path.isfile(npz):
         raise ModelError(f"{npz}: weights file missing; reinstall the model")
-    if _sha256(npz) != doc.get("sha256"):
+    if _sha256(npz) != doc["sha256"]:
         raise ModelError(f"{npz}: checksum mismatch, the weights file is corrupt or was changed; "
                          f"reinstall the model")
-    try:
-        with np.load(npz, allow_pickle=False) as z:
-            weights = {k: z[k].astype(np.float32) for k in z.files}
-    except Exception as ex:
-        raise ModelError(f"{npz}: cannot read the weights ({ex}); reinstall the model") from None
-    thr = np.asarray(doc["thresholds"], np.float32)
-    if thr.shape != (N_RIG,):
-        raise ModelError(f"{path}: expected {N_RIG} thresholds, found {thr.shape}")
+    weights = _read_weights(npz, shapes)
     meta = {k: v for k, v in doc.items() if k not in ("thresholds", "norm_mean", "norm_std", "config")}
-    return Model(weights, doc["config"], thr, np.asarray(doc["norm_mean"], np.float32),
-                 np.asarray(doc["norm_std"], np.float32), meta, path)
+    return Model(weights, doc["config"], thr, mean, std, meta, path)
 
 
 def available(path: Optional[str] = None) -> bool:
