@@ -3,12 +3,22 @@ to mono float32 at 16 kHz (SAMPLE_RATE).
 
 Files are read in blocks and resampled with soxr's streaming resampler (anti-aliased, "HQ"), so a
 one-hour 48 kHz stereo file needs only its 16 kHz mono result in memory (~230 MB), not the source.
+
+Honesty about what was read (Audio.warnings, one line each, naming the file):
+- a WAV whose header declares more data than the file holds (cut-off copy, wrong header): the
+  audio that is there is used and the warning says how much that is;
+- a multi-channel file whose downmix is far quieter than its channels (one channel phase-
+  inverted: the mix cancels to near silence): the loudest channel is used instead, with a warning;
+  `channel=` picks one channel explicitly.
+Only regular files are read (a FIFO or device would block or never end).
 """
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
-from typing import Optional, Union
+import stat
+import struct
+from dataclasses import dataclass, field
+from typing import List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -16,6 +26,8 @@ SAMPLE_RATE = 16000          # Hz, the rate every feature and model works at
 MIN_RATE = 8000              # Hz, lowest accepted input rate (telephone band)
 WINDOW_SECONDS = 0.025       # one analysis window; shorter input is an error
 _BLOCK_FRAMES = 1 << 18      # source frames per read block
+CANCEL_RATIO = 0.1           # downmix energy / mean channel energy below this (-10 dB): cancelled
+                             # (uncorrelated channels give 0.5, identical ones 1, inverted ones 0)
 
 
 class AudioError(ValueError):
@@ -29,6 +41,7 @@ class Audio:
     rate: int
     source: Optional[str] = None          # file name, or None for array input
     source_rate: Optional[int] = None     # the rate before resampling
+    warnings: List[str] = field(default_factory=list)   # one line each, naming the file
 
     @property
     def duration(self) -> float:
@@ -57,8 +70,10 @@ def _check_rate(rate, where: str) -> int:
     return rate_i
 
 
-def from_array(samples: np.ndarray, rate: int, source: Optional[str] = None) -> Audio:
-    """Array input (how Blender hands audio over): (n,) or (n, channels), any float/int dtype."""
+def from_array(samples: np.ndarray, rate: int, source: Optional[str] = None,
+               channel: Optional[int] = None) -> Audio:
+    """Array input (how Blender hands audio over): (n,) or (n, channels), any float/int dtype.
+    channel: as in load (None: downmix, with the same cancelled-mix fallback and warning)."""
     where = source or "array input"
     rate = _check_rate(rate, where)
     x = np.asarray(samples)
@@ -67,12 +82,28 @@ def from_array(samples: np.ndarray, rate: int, source: Optional[str] = None) -> 
     if np.issubdtype(x.dtype, np.integer):
         x = x.astype(np.float32) / float(np.iinfo(x.dtype).max)
     x = x.astype(np.float32, copy=False)
+    warnings: List[str] = []
     if x.ndim == 2:
         if x.shape[1] == 0:
             raise AudioError(f"{where}: zero channels")
-        x = x.mean(axis=1, dtype=np.float32)
+        if channel is not None:
+            if not 0 <= channel < x.shape[1]:
+                raise AudioError(f"{where}: has {x.shape[1]} channel(s), there is no channel "
+                                 f"{channel + 1}; pick 1 to {x.shape[1]}")
+            x = np.ascontiguousarray(x[:, channel])
+        else:
+            mono = x.mean(axis=1, dtype=np.float32)
+            if x.shape[1] > 1:
+                per_channel = np.einsum("ij,ij->j", x, x, dtype=np.float64)
+                mixed = float(np.dot(mono.astype(np.float64), mono))
+                if per_channel.max() > 1e-8 * len(x) and mixed < CANCEL_RATIO * per_channel.mean():
+                    loudest = int(np.argmax(per_channel))
+                    warnings.append(f"{where}: the {x.shape[1]} channels cancel when mixed to mono "
+                                    f"(one is phase-inverted?); using channel {loudest + 1} alone")
+                    mono = np.ascontiguousarray(x[:, loudest])
+            x = mono
     _check_samples(x, rate, where)
-    return Audio(resample(x, rate, SAMPLE_RATE), SAMPLE_RATE, source, rate)
+    return Audio(resample(x, rate, SAMPLE_RATE), SAMPLE_RATE, source, rate, warnings)
 
 
 def resample(x: np.ndarray, rate_in: int, rate_out: int = SAMPLE_RATE) -> np.ndarray:
@@ -83,61 +114,140 @@ def resample(x: np.ndarray, rate_in: int, rate_out: int = SAMPLE_RATE) -> np.nda
     return soxr.resample(np.ascontiguousarray(x, dtype=np.float32), rate_in, rate_out, quality="HQ")
 
 
-def load(path: Union[str, os.PathLike]) -> Audio:
-    """Read an audio file to mono float32 at SAMPLE_RATE. Raises AudioError naming the file."""
+def _wav_data_sizes(path: str) -> Optional[Tuple[int, int, int]]:
+    """(declared data bytes, bytes present, block align) from a RIFF/WAVE header, or None when
+    the file is not such a WAV or declares no definite size (0 or 0xFFFFFFFF: streamed, RF64)."""
+    try:
+        size = os.path.getsize(path)
+        with open(path, "rb") as f:
+            head = f.read(12)
+            if len(head) < 12 or head[:4] not in (b"RIFF", b"RIFX") or head[8:12] != b"WAVE":
+                return None
+            order = "<" if head[:4] == b"RIFF" else ">"
+            align = 0
+            for _ in range(64):                     # a real header has a handful of chunks
+                hdr = f.read(8)
+                if len(hdr) < 8:
+                    return None
+                cid, n = hdr[:4], struct.unpack(order + "I", hdr[4:])[0]
+                if cid == b"fmt ":
+                    fmt = f.read(min(n, 16))
+                    if len(fmt) >= 14:
+                        align = struct.unpack(order + "H", fmt[12:14])[0]
+                    f.seek(n - len(fmt) + (n & 1), os.SEEK_CUR)
+                elif cid == b"data":
+                    if n in (0, 0xFFFFFFFF) or align <= 0:
+                        return None
+                    return n, size - f.tell(), align
+                else:
+                    f.seek(n + (n & 1), os.SEEK_CUR)
+    except (OSError, struct.error):
+        return None
+    return None
+
+
+def load(path: Union[str, os.PathLike], channel: Optional[int] = None) -> Audio:
+    """Read an audio file to mono float32 at SAMPLE_RATE. Raises AudioError naming the file.
+
+    channel: None downmixes all channels (falling back to the loudest one when the mix cancels,
+    see the module docstring); an index (0 = first/left) reads that channel only."""
     import soundfile as sf
     path = os.fspath(path)
     name = os.path.basename(path)
-    if not os.path.exists(path):
-        raise AudioError(f"{path}: file not found")
-    if os.path.isdir(path):
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise AudioError(f"{path}: file not found") from None
+    except OSError as ex:
+        raise AudioError(f"{path}: cannot read ({ex.strerror})") from None
+    if stat.S_ISDIR(st.st_mode):
         raise AudioError(f"{path}: is a folder, not an audio file")
-    if os.path.getsize(path) == 0:
+    if not stat.S_ISREG(st.st_mode):
+        raise AudioError(f"{path}: not a regular file (a FIFO, device or socket); save the audio "
+                         f"to a file and give that")
+    if st.st_size == 0:
         raise AudioError(f"{path}: zero length (empty file)")
     try:
         f = sf.SoundFile(path)
     except Exception as ex:  # libsndfile's message says which decoding step failed
         raise AudioError(f"{path}: not a readable audio file or corrupt ({ex})") from None
+    warnings: List[str] = []
     with f:
         rate = _check_rate(f.samplerate, path)
         if f.frames == 0:
             raise AudioError(f"{path}: zero length (no samples)")
-        parts = []
-        rs = None
-        if rate != SAMPLE_RATE:
-            import soxr
-            rs = soxr.ResampleStream(rate, SAMPLE_RATE, 1, dtype="float32", quality="HQ")
-        n_in = 0
-        try:
-            while True:
-                block = f.read(_BLOCK_FRAMES, dtype="float32", always_2d=True)
-                last = block.shape[0] < _BLOCK_FRAMES
-                mono = block.mean(axis=1, dtype=np.float32) if block.shape[1] > 1 else block[:, 0]
-                if not np.isfinite(mono).all():
-                    raise AudioError(f"{path}: contains NaN or infinite samples")
-                n_in += mono.shape[0]
-                parts.append(rs.resample_chunk(mono, last=last) if rs else mono.copy())
-                if last:
-                    break
-        except AudioError:
-            raise
-        except Exception as ex:
-            raise AudioError(f"{path}: corrupt audio data after {n_in} samples ({ex})") from None
-    if n_in == 0:
-        raise AudioError(f"{path}: zero length (no samples)")
+        if channel is not None and not 0 <= channel < f.channels:
+            raise AudioError(f"{path}: has {f.channels} channel(s), there is no channel "
+                             f"{channel + 1}; pick 1 to {f.channels}")
+        mix, n_in, energy = _read_mono(f, path, rate, channel)
+        if channel is None and f.channels > 1 and energy is not None:
+            per_channel, mixed = energy
+            if per_channel.max() > 1e-8 * n_in and mixed < CANCEL_RATIO * per_channel.mean():
+                loudest = int(np.argmax(per_channel))
+                warnings.append(
+                    f"{path}: the {f.channels} channels cancel when mixed to mono (one is phase-"
+                    f"inverted? the mix is {10 * np.log10(max(mixed, 1e-30) / per_channel.mean()):.0f} dB "
+                    f"below them); using channel {loudest + 1} alone")
+                f.seek(0)
+                mix, n_in, _ = _read_mono(f, path, rate, loudest)
+    sizes = _wav_data_sizes(path)
+    if sizes and sizes[1] < sizes[0] - sizes[2]:
+        declared, present, align = sizes
+        warnings.append(f"{path}: the WAV header declares {declared // align / rate:.2f} s of audio "
+                        f"but the file holds {present // align / rate:.2f} s (cut off, or a wrong "
+                        f"header); using the {present // align / rate:.2f} s there")
     if n_in < int(round(WINDOW_SECONDS * rate)):
         raise AudioError(f"{path}: too short ({n_in} samples at {rate} Hz is under one 25 ms "
                          f"analysis window)")
+    return Audio(np.ascontiguousarray(mix, dtype=np.float32), SAMPLE_RATE, name, rate, warnings)
+
+
+def _read_mono(f, path: str, rate: int, channel: Optional[int]):
+    """Read an open SoundFile from its position to mono at SAMPLE_RATE, block by block.
+    Returns (samples, source frames read, (per-channel energy, mix energy) or None)."""
+    parts = []
+    rs = None
+    if rate != SAMPLE_RATE:
+        import soxr
+        rs = soxr.ResampleStream(rate, SAMPLE_RATE, 1, dtype="float32", quality="HQ")
+    n_in = 0
+    e_chan = np.zeros(f.channels)
+    e_mix = 0.0
+    try:
+        while True:
+            block = f.read(_BLOCK_FRAMES, dtype="float32", always_2d=True)
+            last = block.shape[0] < _BLOCK_FRAMES
+            if channel is not None:
+                mono = block[:, channel].copy()
+            elif block.shape[1] > 1:
+                mono = block.mean(axis=1, dtype=np.float32)
+                e_chan += np.einsum("ij,ij->j", block, block, dtype=np.float64)
+                e_mix += float(np.dot(mono.astype(np.float64), mono))
+            else:
+                mono = block[:, 0]
+            if not np.isfinite(mono).all() or not np.isfinite(e_mix):
+                raise AudioError(f"{path}: contains NaN or infinite samples")
+            n_in += mono.shape[0]
+            parts.append(rs.resample_chunk(mono, last=last) if rs else mono.copy())
+            if last:
+                break
+    except AudioError:
+        raise
+    except Exception as ex:
+        raise AudioError(f"{path}: corrupt audio data after {n_in} samples ({ex})") from None
+    if n_in == 0:
+        raise AudioError(f"{path}: zero length (no samples)")
     x = np.concatenate(parts) if len(parts) > 1 else parts[0]
-    return Audio(np.ascontiguousarray(x, dtype=np.float32), SAMPLE_RATE, name, rate)
+    energy = (e_chan, e_mix) if channel is None and f.channels > 1 else None
+    return x, n_in, energy
 
 
-def as_audio(src, rate: Optional[int] = None) -> Audio:
-    """Accept an Audio, a path, or an array plus its rate."""
+def as_audio(src, rate: Optional[int] = None, channel: Optional[int] = None) -> Audio:
+    """Accept an Audio, a path (read with `channel`, see load), or an array plus its rate."""
     if isinstance(src, Audio):
         return src if src.rate == SAMPLE_RATE else from_array(src.samples, src.rate, src.source)
     if isinstance(src, (str, os.PathLike)):
-        return load(src)
+        return load(src, channel)
     if rate is None:
         raise AudioError("array input: the sample rate is required with an array")
-    return from_array(src, rate)
+    return from_array(src, rate, channel=channel)

@@ -32,20 +32,22 @@ def get_engine(model: Optional[str] = None, engine: str = DEFAULT_ENGINE) -> Inf
 def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
             model: Optional[str] = None, density: Optional[str] = None,
             tolerance: Optional[float] = None, keys: bool = True,
-            engine: str = DEFAULT_ENGINE,
+            engine: str = DEFAULT_ENGINE, channel: Optional[int] = None,
             progress: Optional[Callable[[float], None]] = None,
             cancel: Optional[Callable[[], bool]] = None) -> Animation:
     """source: a path, an Audio, or a mono/multi-channel array with `rate`.
     density/tolerance: the keys' keys.reduce.DENSITIES preset and an optional tolerance override;
     keys=False skips the 100 fps key reduction (the add-on reduces on the scene's frames itself).
-    Raises audio.AudioError (bad audio), model_io.ModelError (missing/corrupt model),
+    channel: read one channel of a multi-channel source (0 = first; default: the downmix).
+    The audio's warnings (audio.Audio.warnings: cut-off file, cancelling stereo) are kept in
+    meta["warnings"]. Raises audio.AudioError (bad audio), model_io.ModelError (missing/corrupt model),
     InterruptedError (cancel() returned True)."""
-    a = audio_mod.as_audio(source, rate)
+    a = audio_mod.as_audio(source, rate, channel)
     if text:
         return animate_transcript(a, text, density=density, tolerance=tolerance, keys=keys)
     eng = get_engine(model, engine)
     feats = features.compute(a.samples)
-    source_name, duration = a.source, a.duration
+    source_name, duration, warnings = a.source, a.duration, a.warnings
     del a                       # the samples are no longer needed (an hour is 230 MB)
     if progress:
         progress(0.05)
@@ -57,6 +59,8 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
                      duration=duration, activations=out.activations,
                      phoneme_groups=np.argmax(out.groups, axis=1),
                      meta={"mode": "network", "model": eng.model.meta.get("name", "visemenet")})
+    if warnings:
+        anim.meta["warnings"] = list(warnings)
     if keys:
         anim.with_keys(density, tolerance)
     if progress:
@@ -77,4 +81,6 @@ def animate_transcript(source, text: str, rate: Optional[int] = None,
     anim = animator.animate(phones, a.samples, a.rate, source=a.source)
     anim.meta = {"mode": "transcript", "text": text,
                  "phones": [[p.label, round(p.start, 3), round(p.end, 3)] for p in phones]}
+    if a.warnings:
+        anim.meta["warnings"] = list(a.warnings)
     return anim.with_keys(density, tolerance) if keys else anim
