@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import pickle
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Dict, List, Optional, Sequence
@@ -182,7 +183,14 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
     log = os.path.join(run_dir, "train.log") if run_dir else None
     ckpt = os.path.join(run_dir, "ckpt.pt") if run_dir else None
     if ckpt and os.path.exists(ckpt):
-        st = torch.load(ckpt, map_location="cpu", weights_only=False)
+        try:
+            # weights_only: a checkpoint is data (tensors, numbers, strings, lists, dicts); a run
+            # folder from elsewhere must not be able to run code when resumed
+            st = torch.load(ckpt, map_location="cpu", weights_only=True)
+        except (RuntimeError, pickle.UnpicklingError, EOFError, OSError) as ex:
+            raise ValueError(f"{ckpt}: cannot resume from this checkpoint (not a plain-data "
+                             f"checkpoint of this version, or corrupt: {str(ex).splitlines()[0]}); "
+                             f"move it away to start the run afresh") from None
         model.load_state_dict(st["model"])
         opt.load_state_dict(st["opt"])
         step, elapsed = st["step"], st.get("elapsed", 0.0)
@@ -241,6 +249,8 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
 
 
 def _save_ckpt(path, model, opt, step, elapsed, cfg) -> None:
+    """Tensors and plain types only (asdict: nested dicts of numbers, strings, tuples), so that
+    train() can load it with torch.load(weights_only=True); written to a temp file, then replaced."""
     tmp = path + ".tmp"
     torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step,
                 "elapsed": elapsed, "cfg": asdict(cfg)}, tmp)
