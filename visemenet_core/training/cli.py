@@ -164,8 +164,8 @@ def cmd_train(args) -> int:
         raise ValueError(f"{args.corpus}: no training utterances found")
     if args.max_utts:
         utts = utts[:args.max_utts]
-    hold = [u for u in utts if _holdout(u[5])]
-    fit = [u for u in utts if not _holdout(u[5])] or utts
+    hold = [u for u in utts if _holdout(u.utt_id)]
+    fit = [u for u in utts if not _holdout(u.utt_id)] or utts
     data = stack_utterances(fit)
     init_model = None
     if args.init:

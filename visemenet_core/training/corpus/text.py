@@ -162,14 +162,3 @@ def fortune_texts(language: str) -> Tuple[TextItem, ...]:
 
 def grid_texts() -> Tuple[TextItem, ...]:
     return tuple(TextItem(grid_sentence(i), "grid_grammar", "en") for i in range(N_GRID))
-
-
-def text_pool(language: str, held_out: bool) -> List[TextItem]:
-    """Texts of one language for training (held_out=False) or the test_texts split (True).
-
-    English mixes fortune sentences and GRID sentences; other languages use fortunes only.
-    """
-    items = list(fortune_texts(language))
-    if language == "en":
-        items += list(grid_texts())
-    return [t for t in items if is_held_out_text(t.text) == held_out]

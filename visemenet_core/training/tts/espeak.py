@@ -128,13 +128,6 @@ def _lib():
     return lib
 
 
-def sample_rate() -> int:
-    """Output rate of the library in Hz (22050 for espeak-ng's own voices)."""
-    with _lock:
-        _lib()
-        return int(_state["rate"])
-
-
 def _synth_raw(lib, text: str, voice: str, rate_wpm: int, pitch: int,
                pitch_range: Optional[int]):
     """(int16 samples, events) or an error string; runs in the calling process."""
