@@ -1,5 +1,7 @@
 #!/usr/bin/env python3
-"""Build the installable Blender extension zip (dist/visemenet_lipsync-<version>.zip).
+"""Build the installable Blender zip (dist/visemenet_lipsync-<version>.zip): one file that installs
+as an extension on Blender 4.2+ (Get Extensions > Install from Disk) and as a legacy add-on on
+3.4 - 4.1 (Preferences > Add-ons > Install).
 
     python build_addon.py [--output-dir dist] [--with-soundfile]
 
@@ -16,7 +18,11 @@ so the extension never picks up another installed visemenet_core.
 Blender without the aud module
 (e.g. the bpy 4.2 wheel); every full Blender build has aud, so the default zip has no wheels.
 The staged folder is checked and zipped with Blender's own extension tool (blender_ext.py, which
-ships inside the bpy wheel and runs with plain Python).
+ships inside the bpy wheel and runs with plain Python). That tool puts the files at the zip's top
+level, which a legacy install (3.x-4.1) spills loose into scripts/addons/; so the zip is then
+repacked with everything under one folder, visemenet_lipsync/ (the legacy add-on layout, and a
+layout the extension installer accepts too: one folder holding blender_manifest.toml), and
+validated again as it ships.
 """
 from __future__ import annotations
 
@@ -28,6 +34,8 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
+import zipfile
 
 ROOT = os.path.dirname(os.path.abspath(__file__))
 PKG_ID = "visemenet_lipsync"
@@ -104,6 +112,26 @@ def fetch_soundfile_wheels(dest: str):
     return sorted(glob.glob(os.path.join(dest, "*.whl")))
 
 
+def repack_in_folder(flat_zip: str, out: str) -> None:
+    """Rewrite the extension tool's flat zip as `out` with every member under PKG_ID/ (temp file in
+    the same folder + os.replace: a failed build never leaves a half-written zip)."""
+    fd, tmp = tempfile.mkstemp(prefix=".build_", suffix=".zip", dir=os.path.dirname(out) or ".")
+    os.close(fd)
+    try:
+        with zipfile.ZipFile(flat_zip) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+            for info in src.infolist():
+                if info.is_dir():
+                    continue
+                info2 = zipfile.ZipInfo(f"{PKG_ID}/{info.filename}", info.date_time)
+                info2.external_attr = info.external_attr
+                info2.compress_type = zipfile.ZIP_DEFLATED
+                dst.writestr(info2, src.read(info))
+        os.replace(tmp, out)
+    except BaseException:
+        os.remove(tmp)
+        raise
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--output-dir", default=os.path.join(ROOT, "dist"))
@@ -122,12 +150,18 @@ def main(argv=None) -> int:
         print(f"build_addon: the extension does not validate:\n{r.stdout}{r.stderr}", file=sys.stderr)
         return 1
     out = os.path.join(a.output_dir, f"{PKG_ID}-{version()}.zip")
-    if os.path.exists(out):
-        os.remove(out)
-    cmd = [sys.executable, tool, "build", "--source-dir", pkg, "--output-filepath", out]
+    flat = os.path.join(a.build_dir, f"{PKG_ID}-flat.zip")
+    if os.path.exists(flat):
+        os.remove(flat)
+    cmd = [sys.executable, tool, "build", "--source-dir", pkg, "--output-filepath", flat]
     r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0 or not os.path.exists(out):
+    if r.returncode != 0 or not os.path.exists(flat):
         print(f"build_addon: build failed:\n{r.stdout}{r.stderr}", file=sys.stderr)
+        return 1
+    repack_in_folder(flat, out)
+    r = subprocess.run([sys.executable, tool, "validate", out], capture_output=True, text=True)
+    if r.returncode != 0:
+        print(f"build_addon: the repacked zip does not validate:\n{r.stdout}{r.stderr}", file=sys.stderr)
         return 1
     print(out)
     return 0

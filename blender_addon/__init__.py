@@ -4,7 +4,7 @@ bl_info = {
     "name": "VisemeNet Lip Sync",
     "author": "VisemeNet for Blender",
     "version": (0, 1, 0),
-    "blender": (4, 2, 0),
+    "blender": (3, 4, 0),                 # legacy add-on on 3.4-4.1; 4.2+ reads blender_manifest.toml
     "location": "3D View > Sidebar > Lip Sync; Sequencer > Sidebar > Lip Sync",
     "description": "Generate lip-sync keyframes on viseme shape keys from a dialogue recording",
     "category": "Animation",

@@ -17,7 +17,10 @@ def test_zip_members(tmp_path):
     import build_addon
     assert build_addon.main(["--output-dir", str(tmp_path / "dist"), "--build-dir", str(tmp_path / "stage")]) == 0
     (z,) = (tmp_path / "dist").glob("*.zip")
-    names = zipfile.ZipFile(z).namelist()
+    every = zipfile.ZipFile(z).namelist()
+    # one folder (the legacy add-on layout, which the extension installer accepts too)
+    assert {n.split("/")[0] for n in every} == {build_addon.PKG_ID}
+    names = [n.split("/", 1)[1] for n in every]
     top = {n for n in names if "/" not in n}
     assert top == set(build_addon.ADDON_MODULES) | {"blender_manifest.toml"}
     for banned in ("training/", "corpus/", "tts/", "nets.py", "torch_engine.py", "preview.py",
@@ -33,5 +36,5 @@ def test_zip_members(tmp_path):
     # the add-on's modules import the vendored core, never a visemenet_core found on sys.path
     with zipfile.ZipFile(z) as zf:
         for fn in build_addon.ADDON_MODULES:
-            text = zf.read(fn).decode()
+            text = zf.read(f"{build_addon.PKG_ID}/{fn}").decode()
             assert "from visemenet_core" not in text, fn
