@@ -77,3 +77,138 @@ def test_infer_writes_animation_json_and_csv(tmp_path, flite_sentence):
             "--model", model)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a.csv").read_text().startswith("time,Ah,Aa")
+
+
+# --- safe outputs and one-line errors (issue 15) ---
+
+HELLO = os.path.join(os.path.dirname(__file__), "..", "examples", "hello.wav")
+
+
+def _one_line_error(r, *needles):
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    for n in needles:
+        assert str(n) in r.stderr, (n, r.stderr)
+
+
+@pytest.fixture
+def clip(tmp_path):
+    """A copy of the example recording, and its bytes to check it is never touched."""
+    p = tmp_path / "same.wav"
+    p.write_bytes(open(HELLO, "rb").read())
+    return p, p.read_bytes()
+
+
+def test_outputs_that_would_destroy_an_input_are_refused(tmp_path, clip):
+    wav, data = clip
+    _one_line_error(run("infer", str(wav), "-o", str(wav)), wav, "is also an input")
+    assert wav.read_bytes() == data
+    r = run("infer", str(wav), "-o", str(tmp_path / "a.json"))
+    assert r.returncode == 0, r.stderr
+    anim = (tmp_path / "a.json").read_bytes()
+    _one_line_error(run("export", str(tmp_path / "a.json"), "-f", "moho", "-o", str(tmp_path / "a.json")),
+                    "a.json", "is also an input")
+    _one_line_error(run("eval", str(tmp_path / "a.json"), str(tmp_path / "a.json"),
+                        "--json", str(tmp_path / "a.json")), "a.json", "is also an input")
+    assert (tmp_path / "a.json").read_bytes() == anim
+
+
+def test_unwritable_outputs_are_one_line_before_any_work(tmp_path, clip):
+    wav, data = clip
+    (tmp_path / "plain").write_text("keep")
+    (tmp_path / "folder").mkdir()
+    _one_line_error(run("infer", str(wav), "-o", str(tmp_path / "folder")), "folder", "is a folder")
+    _one_line_error(run("infer", str(wav), "--out-dir", str(tmp_path / "plain")),
+                    "plain", "is a file, not a folder")
+    # root ignores permissions, so "unwritable" is a path under a file
+    _one_line_error(run("infer", str(wav), "-o", str(tmp_path / "plain" / "x.json")),
+                    "x.json", "is a file, not a folder")
+    _one_line_error(run("infer", str(wav), "-o", str(tmp_path / "nowhere" / "x.json")),
+                    "x.json", "does not exist")
+    assert wav.read_bytes() == data and (tmp_path / "plain").read_text() == "keep"
+    assert sorted(os.listdir(tmp_path)) == ["folder", "plain", "same.wav"]
+
+
+def test_batch_names_that_collide_are_refused_before_any_work(tmp_path):
+    d = tmp_path / "in"
+    d.mkdir()
+    x = np.random.default_rng(0).normal(0, 0.1, 16000).astype(np.float32)
+    sf.write(d / "d.wav", x, 16000)
+    sf.write(d / "d.flac", x, 16000)
+    out = tmp_path / "out"
+    _one_line_error(run("infer", str(d), "--out-dir", str(out)), "d.json", "d.wav", "d.flac")
+    assert not out.exists()                      # nothing made, nothing half done
+    _one_line_error(run("infer", str(d)), "d.json", "d.wav", "d.flac")
+    assert sorted(os.listdir(d)) == ["d.flac", "d.wav"]
+
+
+def test_a_bad_file_in_a_batch_is_skipped_and_reported(tmp_path, clip):
+    wav, _ = clip
+    (tmp_path / "broken.wav").write_text("not audio")
+    out = tmp_path / "out"
+    r = run("infer", str(tmp_path), "--out-dir", str(out))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "broken.wav: not a readable audio file" in r.stderr and "1 of 2 files failed" in r.stderr
+    assert sorted(os.listdir(out)) == ["same.json"]
+
+
+@pytest.mark.parametrize("opt", [("--tolerance", "nan"), ("--tolerance", "-5"),
+                                 ("--tolerance", "inf"), ("--channel", "0")])
+def test_options_are_checked_before_inference(tmp_path, clip, opt):
+    wav, _ = clip
+    _one_line_error(run("infer", str(wav), "-o", str(tmp_path / "o.json"), *opt), opt[0])
+    assert not (tmp_path / "o.json").exists()
+
+
+def test_export_fps_and_bad_animation_are_one_line(tmp_path):
+    p = tmp_path / "a.json"
+    p.write_text(json.dumps({"schema": "visemenet.animation/1", "channels": 31, "dense": [], "fps": 100}))
+    before = p.read_bytes()
+    for fps in ("nan", "0", "-24", "1e300"):
+        _one_line_error(run("export", str(p), "-f", "moho", "--fps", fps, "-o", str(tmp_path / "m.dat")),
+                        "--fps")
+    _one_line_error(run("export", str(p), "-f", "moho", "-o", str(tmp_path / "m.dat")),
+                    "a.json", "channels must be a list")
+    deep = tmp_path / "deep.json"
+    deep.write_text('{"schema": "visemenet.animation/1", "fps": 100, "channels": [], "dense": '
+                    + "[" * 100000 + "]" * 100000 + "}")
+    _one_line_error(run("eval", str(deep), str(deep)), "deep.json", "nested too deeply")
+    assert p.read_bytes() == before and not (tmp_path / "m.dat").exists()
+
+
+def test_fifo_input_is_not_a_regular_file(tmp_path):
+    fifo = tmp_path / "pipe.wav"
+    os.mkfifo(fifo)
+    _one_line_error(run("features", str(fifo)), "pipe.wav", "not a regular file")
+    _one_line_error(run("export", str(fifo), "-f", "moho", "-o", str(tmp_path / "m.dat")),
+                    "pipe.wav", "not a regular file")
+
+
+def test_eval_never_prints_nan(tmp_path):
+    from visemenet_core.result import Animation
+    quiet = Animation(np.zeros((50, 31), np.float32))       # nothing active: ratios are 0/0
+    quiet.to_json(str(tmp_path / "p.json"))
+    quiet.to_json(str(tmp_path / "t.json"))
+    r = run("eval", str(tmp_path / "p.json"), str(tmp_path / "t.json"), "--json", str(tmp_path / "s.json"))
+    assert r.returncode == 0, r.stderr
+    assert "nan%" not in r.stdout and "precision n/a" in r.stdout
+    s = json.loads((tmp_path / "s.json").read_text())            # strict JSON: no NaN tokens
+    assert s["overall"]["precision"] is None
+    nan = tmp_path / "nan.json"
+    nan.write_text((tmp_path / "p.json").read_text().replace('"dense":[[0.0', '"dense":[[NaN', 1))
+    _one_line_error(run("eval", str(nan), str(tmp_path / "t.json")), "nan.json", "NaN")
+    empty = Animation(np.zeros((0, 31), np.float32))
+    empty.to_json(str(tmp_path / "e.json"))
+    _one_line_error(run("eval", str(tmp_path / "e.json"), str(tmp_path / "e.json")), "no frames")
+
+
+def test_warnings_reach_the_cli(tmp_path):
+    x = np.random.default_rng(1).normal(0, 0.2, 16000).astype(np.float32)
+    p = tmp_path / "inv.wav"
+    sf.write(p, np.stack([x, -x], 1), 16000)
+    r = run("infer", str(p), "-o", str(tmp_path / "inv.json"))
+    assert r.returncode == 0, r.stderr
+    assert "warning:" in r.stderr and "inv.wav" in r.stderr and "cancel" in r.stderr
+    assert "using channel 1 alone" in r.stderr
+    d = json.loads((tmp_path / "inv.json").read_text())
+    assert any("cancel" in w for w in d["meta"]["warnings"])

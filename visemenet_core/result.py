@@ -223,7 +223,7 @@ class Animation:
             keys[c] = k
         act = d.get("activations")
         if act is not None:
-            act = array("activations", act, 2).astype(np.float32)
+            act = np.clip(array("activations", act, 2), 0.0, 1.0).astype(np.float32)
             if len(act) != n:
                 raise bad(f"activations has {len(act)} frames, dense has {n}")
         pg = d.get("phoneme_groups")
@@ -237,7 +237,8 @@ class Animation:
         meta = d.get("meta", {})
         if not isinstance(meta, dict):
             raise bad("meta must be an object")
-        return cls(dense=dense.astype(np.float32), channels=chans, fps=fps, source=source,
+        # values are in [0, 1] (clipped in float64: 1e308 must not become a float32 inf)
+        return cls(dense=np.clip(dense, 0.0, 1.0).astype(np.float32), channels=chans, fps=fps, source=source,
                    duration=duration, keys=keys, activations=act, phoneme_groups=pg, meta=meta)
 
     @classmethod
