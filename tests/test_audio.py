@@ -32,6 +32,13 @@ def test_any_rate_from_8k(tmp_path, rate):
     sf.write(p, tone(300, rate, 0.5), rate)
     a = audio.load(p)
     assert a.rate == 16000 and abs(len(a.samples) - 8000) <= 2
+    # the tone itself: still 300 Hz (a wrong rate ratio moves it) at its level (0.5 peak: rms
+    # 0.354; PCM_16 and the resampler's pass band cost far less than 0.01)
+    y = a.samples[800:-800].astype(np.float64)
+    spec = np.abs(np.fft.rfft(y * np.hanning(len(y)), 16 * len(y)))
+    peak_hz = np.argmax(spec) * 16000 / (16 * len(y))
+    assert abs(peak_hz - 300) < 1.0, peak_hz
+    assert abs(np.sqrt(np.mean(y ** 2)) - 0.5 / np.sqrt(2)) < 0.01
 
 
 def test_resampler_stop_band():
@@ -50,6 +57,11 @@ def test_array_input_with_channels_and_int():
     a = audio.from_array(np.stack([x, x], 1), 22050)
     assert a.rate == 16000 and a.source is None and abs(a.duration - 0.5) < 0.01
     assert np.abs(a.samples).max() < 1.0
+    # int16 scaling pinned: full scale 32767 is 1.0 (the 0.5 tone keeps its 0.354 rms)
+    assert abs(np.sqrt(np.mean(a.samples[1000:-1000] ** 2)) - 0.5 / np.sqrt(2)) < 0.005
+    pcm = np.tile(np.array([32767, -32767, 16384, 0], np.int16), 2000)      # 0.5 s at 16 kHz
+    b = audio.from_array(pcm, 16000)
+    assert np.allclose(b.samples[:4], [1.0, -1.0, 16384 / 32767, 0.0], atol=1e-6)
 
 
 def test_silence_is_not_an_error(tmp_path):

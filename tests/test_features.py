@@ -1,12 +1,12 @@
 """The 65 features match python_speech_features; frame timing and the 24-frame window."""
 import numpy as np
 import pytest
+import python_speech_features as psf     # a test dependency (pip install -e ".[test]"): never skipped
 
 from visemenet_core import features as F
 
 
 def _psf(x):
-    psf = pytest.importorskip("python_speech_features")
     x = x.astype(np.float64)
     return np.hstack([psf.mfcc(x, 16000), psf.logfbank(x, 16000), psf.ssc(x, 16000)])
 
@@ -30,10 +30,13 @@ def test_parity_on_noise_with_digital_silence():
     assert _reldiff(F.compute(x), _psf(x)) <= 1e-4
 
 
-@pytest.mark.parametrize("n", [400, 401, 560, 561, 16000])
-def test_frame_count(n):
-    assert F.n_frames(n) == 1 + max(0, int(np.ceil((n - 400) / 160)))
-    assert F.compute(np.zeros(n, np.float32)).shape[0] == F.n_frames(n)
+# worked by hand: 25 ms windows (400 samples) every 10 ms (160), the last window zero-padded
+# (python_speech_features' framing): 1 frame up to 400 samples, then one more per started 160
+@pytest.mark.parametrize("n,frames", [(400, 1), (401, 2), (560, 2), (561, 3), (720, 3), (721, 4),
+                                      (16000, 99), (16080, 99), (16081, 100)])
+def test_frame_count(n, frames):
+    assert F.n_frames(n) == frames
+    assert F.compute(np.zeros(n, np.float32)).shape[0] == frames
 
 
 def test_frame_t_covers_samples_160t_to_160t_plus_400():

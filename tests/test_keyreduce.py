@@ -1,4 +1,11 @@
-"""Key reduction: deviation of the auto-clamped Bezier result, feature keys, frame grids, density."""
+"""Key reduction: deviation of the auto-clamped Bezier result, feature keys, frame grids, density.
+
+The deviation checks measure with their own grids (the 100 fps samples, or scene frames listed
+here) and bezier.evaluate_keys, which test_evaluator_matches_blender_fcurve_fixture checks against
+Blender's own F-Curve values (tests/fixtures/bezier_fcurves.json, made with the bpy module)."""
+import json
+import os
+
 import numpy as np
 import pytest
 
@@ -27,6 +34,25 @@ def synthetic_dense(seconds=6.0, seed=0):
     return d
 
 
+FIXTURE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fixtures", "bezier_fcurves.json")
+
+
+def deviation(keys, dense, times_s, interpolation="BEZIER"):
+    """max |curve through keys - dense curve| at times_s (seconds), the dense curve (100 fps)
+    linear between its samples."""
+    want = np.interp(times_s, np.arange(len(dense)) / 100.0, dense)
+    return float(np.abs(bezier.evaluate_keys(keys, times_s, interpolation) - want).max())
+
+
+def scene_frame_times(n, fps, base, start):
+    """Seconds of every whole scene frame a sound of n 100-fps samples plays on (its first
+    sample at frame `start`, its last sample (n-1)/100 s later), worked from the frame numbers."""
+    rate = fps / base
+    first = int(np.ceil(start - 1e-9))
+    last = int(np.floor(start + (n - 1) / 100 * rate + 1e-9))
+    return (np.arange(first, last + 1) - start) / rate
+
+
 def test_flat_curve_is_one_key():
     k = kr.reduce_curve(np.zeros(300))
     assert k.shape == (1, 2) and k[0, 1] == 0
@@ -37,6 +63,7 @@ def test_deviation_within_tolerance(tol):
     d = synthetic_dense()
     for j in range(d.shape[1]):
         keys = kr.reduce_curve(d[:, j], 100, tol)
+        assert deviation(keys, d[:, j], np.arange(len(d)) / 100.0) <= tol + 1e-9
         assert kr.max_deviation(keys, d[:, j], 100) <= tol + 1e-9
 
 
@@ -56,7 +83,7 @@ def test_closure_hold_is_kept():
     keys = kr.reduce_curve(v, 100, 0.03)
     times = set(np.round(keys[:, 0] * 100).astype(int))
     assert {80, 109} <= times
-    assert kr.max_deviation(keys, v) <= 0.03 + 1e-9
+    assert deviation(keys, v, np.arange(len(v)) / 100.0) <= 0.03 + 1e-9
 
 
 def test_sparse_keys_on_speech_like_curves():
@@ -77,7 +104,30 @@ def test_scene_frame_grid(fps, base, start):
         keys = kr.reduce_curve(d[:, j], 100, 0.03, scene_fps=fps, fps_base=base, frame_start=start)
         frames = key_frames.to_scene_frames(keys[:, 0], fps, base, start)
         assert np.allclose(frames, np.round(frames), atol=1e-6)      # keys on whole frames
-        assert kr.max_deviation(keys, d[:, j], 100, scene_fps=fps, fps_base=base, frame_start=start) <= 0.03 + 1e-9
+        t = scene_frame_times(len(d), fps, base, start)
+        assert deviation(keys, d[:, j], t) <= 0.03 + 1e-9
+
+
+@pytest.mark.parametrize("fps,base,start,frames", [
+    (24, 1.0, 1, list(range(1, 26))),          # 1 s at 24 fps from frame 1: frames 1 .. 25
+    (24, 1.001, 1, list(range(1, 25))),        # 23.976 fps: 1 + 23.976 -> the last whole frame is 24
+    (25, 1.0, 0.5, list(range(1, 26))),        # a strip starting mid-frame: 1 .. 25 (25.5 is past)
+    (30, 1.0, 101, list(range(101, 132))),     # 101 .. 131
+])
+def test_scene_grid_frames_typed_in(fps, base, start, frames):
+    t = key_frames.scene_grid(1.0, fps, base, start)
+    assert np.allclose(key_frames.to_scene_frames(t, fps, base, start), frames)
+
+
+def test_curve_still_rising_at_the_clip_end_is_met_on_the_last_frame():
+    """A curve rising 2/s into the clip's last sample: the last scene frame (t = 2.0 s, frame 49
+    at 24 fps from frame 1) must be keyed too; held from frame 48 it would miss by 0.083."""
+    v = np.clip((np.arange(201) / 100.0 - 1.5) * 2.0, 0, 1)
+    keys = kr.reduce_curve(v, 100, 0.03, scene_fps=24, frame_start=1)
+    t = (np.arange(1, 50) - 1) / 24.0                   # frames 1 .. 49
+    assert deviation(keys, v, t) <= 0.03 + 1e-9
+    assert key_frames.to_scene_frames(keys[-1, 0], 24, 1, 1) == pytest.approx(49)
+    assert bezier.evaluate_keys(keys, [2.0])[0] == pytest.approx(1.0, abs=0.03)
 
 
 def test_to_scene_frames_23976():
@@ -93,6 +143,20 @@ def test_constant_holds_exact():
     keys = kr.reduce_curve(v, 100, 0.0, constant=True)
     assert np.allclose(keys[:, 0] * 100, [0, 20, 40, 60, 70])
     assert kr.max_deviation(keys, v, interpolation="CONSTANT") == 0
+
+
+def test_evaluator_matches_blender_fcurve_fixture():
+    """Blender's own fcurve.evaluate() of AUTO_CLAMPED keys (bpy 5.0.1, stored by
+    tests/fixtures/make_bezier_fcurves.py): extrema, clamping, the 5x handle limit, sub-frame keys,
+    constant extrapolation. fp32 keys in Blender: agreement to 1e-5."""
+    with open(FIXTURE) as f:
+        doc = json.load(f)
+    assert len(doc["curves"]) >= 20
+    for c in doc["curves"]:
+        keys = np.array(c["keys"], float)
+        got = bezier.evaluate_keys(keys, np.array(c["frames"]))
+        err = np.abs(got - np.array(c["values"])).max()
+        assert err < 1e-5, (c["name"], err)
 
 
 def test_evaluator_is_blender_like():
@@ -131,5 +195,10 @@ def test_reduce_curves_together_keeps_every_curves_tolerance():
              for j in range(d.shape[1])]
     for j, k in enumerate(keys):
         interp = "CONSTANT" if const[j] else "BEZIER"
-        assert kr.max_deviation(k, d[:, j], 100, scene_fps=24, interpolation=interp) <= 0.03 + 1e-9
+        t = scene_frame_times(len(d), 24, 1.0, 0.0)
+        if const[j]:       # a hold: the dense sample in effect at each frame
+            want = d[np.minimum(np.floor(t * 100 + 1e-6).astype(int), len(d) - 1), j]
+            assert np.abs(bezier.evaluate_keys(k, t, interp) - want).max() <= 0.03 + 1e-9
+        else:
+            assert deviation(k, d[:, j], t) <= 0.03 + 1e-9
         assert abs(len(k) - len(alone[j])) <= max(2, 0.1 * len(alone[j]))

@@ -1,5 +1,6 @@
 """Post-processing: thresholds gate, flicker goes, closures survive smoothing."""
 import numpy as np
+import pytest
 
 from visemenet_core import postprocess as P
 from visemenet_core.schema import CHANNEL_INDEX as C
@@ -27,6 +28,64 @@ def test_one_frame_flicker_is_removed():
     assert P.to_dense(o, np.full(29, 0.5))[:, C["S"]].max() == 0
 
 
+def _run_survives(channel, n):
+    """Does an activation run of n frames on `channel` (value 0.9) reach the curves? (A clean run
+    of 3 or more frames passes the 5-frame median unchanged, so only the minimum run decides.)"""
+    o = outputs()
+    o["v"][:, C[channel]] = 0.9
+    o["a"][40:40 + n, C[channel]] = 0.9
+    return P.to_dense(o, np.full(29, 0.5))[:, C[channel]].max() > 0
+
+
+def test_minimum_run_boundary_on_ordinary_channels():
+    # the constants are read from the module: they may be retuned, the boundary must hold
+    assert P.MIN_RUN >= 3 and C["S"] not in P.CLOSURE_CHANNELS
+    assert not _run_survives("S", P.MIN_RUN - 1)
+    assert _run_survives("S", P.MIN_RUN)
+
+
+def test_minimum_run_boundary_on_closure_channels():
+    assert 3 <= P.MIN_RUN_CLOSURE < P.MIN_RUN
+    for name in ("MBP", "FV", "lips_MMM", "lips_FFF"):
+        assert C[name] in P.CLOSURE_CHANNELS
+        assert not _run_survives(name, P.MIN_RUN_CLOSURE - 1), name
+        assert _run_survives(name, P.MIN_RUN_CLOSURE), name
+    # a closure-length run on an ordinary channel is flicker
+    assert not _run_survives("Ah", P.MIN_RUN_CLOSURE) or P.MIN_RUN_CLOSURE >= P.MIN_RUN
+
+
+def test_threshold_must_be_exceeded():
+    o = outputs()
+    o["v"][:, C["Ah"]] = 0.8
+    o["a"][20:60, C["Ah"]] = 0.5                 # exactly the threshold: off
+    assert P.to_dense(o, np.full(29, 0.5))[:, C["Ah"]].max() == 0
+    o["a"][20:60, C["Ah"]] = 0.501
+    assert P.to_dense(o, np.full(29, 0.5))[:, C["Ah"]].max() > 0.75
+
+
+def _closure_peak(peak, channel="MBP"):
+    o = outputs()
+    o["v"][30:70, C[channel]] = peak              # a held closure of constant value `peak`
+    o["a"][30:70, C[channel]] = 0.9
+    return P.to_dense(o, np.full(29, 0.5))[:, C[channel]]
+
+
+def test_closure_snap_limits():
+    """A closure whose peak reaches SNAP_PEAK is raised to full contact; just below it keeps its
+    own value (the unsmoothed gated value inside the run)."""
+    below = _closure_peak(P.SNAP_PEAK - 0.02)
+    assert below.max() == pytest.approx(P.SNAP_PEAK - 0.02, abs=1e-6)
+    assert below[50] == pytest.approx(P.SNAP_PEAK - 0.02, abs=1e-6)
+    at = _closure_peak(P.SNAP_PEAK)
+    assert at.max() == 1.0 and np.all(at[30:70] == 1.0)
+    # outside the active run the closure is open again (the softened mask fades it)
+    half = P.MASK_SMOOTH // 2
+    assert np.all(at[:30 - half] == 0) and np.all(at[70 + half:] == 0)
+    for name in ("FV", "lips_MMM", "lips_FFF"):
+        assert _closure_peak(P.SNAP_PEAK, name).max() == 1.0, name
+    assert _closure_peak(P.SNAP_PEAK, "Ah").max() < P.SNAP_PEAK + 1e-6      # vowels never snap
+
+
 def test_short_closure_survives_smoothing_at_full_contact():
     o = outputs()
     o["v"][40:47, C["MBP"]] = 0.8           # 70 ms closure, peak 0.8
@@ -38,6 +97,35 @@ def test_short_closure_survives_smoothing_at_full_contact():
     o2["v"][40:47, C["Ah"]] = 0.8
     o2["a"][40:47, C["Ah"]] = 0.9
     assert P.to_dense(o2, np.full(29, 0.5))[:, C["Ah"]].max() < 0.8
+
+
+def _step_response(n_win):
+    """Frames where a Hann-smoothed step (0.2 -> 0.8 at frame 100) is still exactly 0.2 / already 0.8:
+    frame t averages frames t - n//2 .. t + n - 1 - n//2."""
+    return 100 - (n_win - 1 - n_win // 2) - 1, 100 + n_win // 2
+
+
+def test_jali_smoothing_window():
+    o = outputs(200)
+    o["j"][:100] = 0.2
+    o["j"][100:] = 0.8
+    d = P.to_dense(o, np.full(29, 0.5))[:, -2:]
+    lo, hi = _step_response(P.JALI_SMOOTH)
+    assert np.allclose(d[:lo + 1], 0.2) and np.allclose(d[hi:], 0.8)
+    assert np.all(d[lo + 1] > 0.2 + 1e-4) and np.all(d[hi - 1] < 0.8 - 1e-4)
+    assert np.all(np.diff(d[:, 0]) >= -1e-7)             # monotone: no ringing
+    assert d[99, 0] == pytest.approx(0.5, abs=0.03)
+
+
+def test_value_smoothing_window_inside_an_active_run():
+    o = outputs(200)
+    o["a"][:, C["Ah"]] = 0.9                             # active throughout: the mask stays 1
+    o["v"][:100, C["Ah"]] = 0.2
+    o["v"][100:, C["Ah"]] = 0.8
+    d = P.to_dense(o, np.full(29, 0.5))[:, C["Ah"]]
+    lo, hi = _step_response(P.VALUE_SMOOTH)
+    assert np.allclose(d[:lo + 1], 0.2, atol=1e-6) and np.allclose(d[hi:], 0.8, atol=1e-6)
+    assert d[lo + 1] > 0.2 + 1e-4 and d[hi - 1] < 0.8 - 1e-4
 
 
 def test_output_range_and_jali_smooth():
