@@ -150,3 +150,60 @@ def test_long_file_memory_is_bounded(tmp_path):
     tracemalloc.stop()
     result = a.samples.nbytes                      # 38.4 MB
     assert peak < 2.5 * result + 20e6, (peak, result)   # the source would be 230 MB as float32
+
+
+# --- honesty about what was read (issue 15) ---
+
+def test_wav_header_claiming_more_data_warns_with_what_was_read(tmp_path):
+    import struct
+    p = tmp_path / "claims.wav"
+    sf.write(p, tone(300, 16000, 2.0), 16000, subtype="PCM_16")
+    b = bytearray(p.read_bytes())
+    i = b.index(b"data")
+    n = struct.unpack("<I", b[i + 4:i + 8])[0]
+    b[i + 4:i + 8] = struct.pack("<I", 2 * n)          # the header now claims 4 s
+    p.write_bytes(bytes(b))
+    before = p.read_bytes()
+    a = audio.load(p)
+    assert abs(a.duration - 2.0) < 1e-3
+    assert len(a.warnings) == 1 and str(p) in a.warnings[0]
+    assert "declares 4.00 s" in a.warnings[0] and "holds 2.00 s" in a.warnings[0]
+    assert p.read_bytes() == before
+    q = tmp_path / "fine.wav"
+    sf.write(q, tone(300, 16000, 1.0), 16000)
+    assert audio.load(q).warnings == []
+
+
+def test_inverted_stereo_falls_back_to_one_channel_with_a_warning(tmp_path):
+    x = tone(300, 44100, 1.0)
+    p = tmp_path / "inv.wav"
+    sf.write(p, np.stack([x, -x], 1), 44100, subtype="FLOAT")
+    a = audio.load(p)
+    assert np.sqrt(np.mean(a.samples ** 2)) > 0.3            # the tone, not the silent mix
+    assert len(a.warnings) == 1 and str(p) in a.warnings[0] and "cancel" in a.warnings[0]
+    arr = audio.from_array(np.stack([x, -x], 1), 44100)
+    assert "cancel" in arr.warnings[0] and np.sqrt(np.mean(arr.samples ** 2)) > 0.3
+    # ordinary stereo (uncorrelated or equal channels) is mixed as before, without a warning
+    noise = np.random.default_rng(0).normal(0, 0.1, (44100, 2)).astype(np.float32)
+    q = tmp_path / "ok.wav"
+    sf.write(q, noise, 44100, subtype="FLOAT")
+    assert audio.load(q).warnings == []
+
+
+def test_channel_picks_one_channel(tmp_path):
+    left, right = tone(300, 16000, 0.5), np.zeros(8000, np.float32)
+    p = tmp_path / "lr.wav"
+    sf.write(p, np.stack([left, right], 1), 16000, subtype="FLOAT")
+    assert np.allclose(audio.load(p, channel=0).samples, left, atol=1e-6)
+    assert np.abs(audio.load(p, channel=1).samples).max() == 0
+    msg = _err(audio.load, p, 2)
+    assert str(p) in msg and "no channel 3" in msg
+
+
+def test_fifo_and_device_are_not_regular_files(tmp_path):
+    fifo = tmp_path / "pipe.wav"
+    os.mkfifo(fifo)
+    msg = _err(audio.load, fifo)                 # must not block on open, nor say "empty"
+    assert str(fifo) in msg and "not a regular file" in msg
+    if os.path.exists("/dev/null"):
+        assert "not a regular file" in _err(audio.load, "/dev/null")

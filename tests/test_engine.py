@@ -133,13 +133,34 @@ def test_training_resumes_from_its_checkpoint(tmp_path, speech):
     cfg = train.TrainConfig(pretrain_steps=4, joint_steps=4, batch=2, crop=50, ckpt_every=2, threads=1,
                             log_every=1, net=net)
     train.train(data, cfg, str(tmp_path))
-    first = torch.load(tmp_path / "ckpt.pt", weights_only=False)
+    first = torch.load(tmp_path / "ckpt.pt", weights_only=True)    # plain data, no pickled code
     assert first["step"] == 8
     cfg.joint_steps = 8
     train.train(data, cfg, str(tmp_path))
     log = (tmp_path / "train.log").read_text()
     assert "resumed at step 8" in log and "step 12/12" in log
-    assert torch.load(tmp_path / "ckpt.pt", weights_only=False)["step"] == 12
+    assert torch.load(tmp_path / "ckpt.pt", weights_only=True)["step"] == 12
+
+
+class _RunsCode:
+    """A pickle that would run code when loaded with weights_only=False."""
+    def __reduce__(self):
+        return (exec, ("open(__import__('os').environ['PWNED'], 'w').write('ran')",))
+
+
+def test_resume_never_runs_code_from_a_checkpoint(tmp_path, speech, monkeypatch):
+    marker = tmp_path / "pwned"
+    monkeypatch.setenv("PWNED", str(marker))
+    torch.save({"model": {}, "opt": {}, "step": 1, "evil": _RunsCode()}, tmp_path / "ckpt.pt")
+    f = F.compute(speech.samples)
+    a = animator.animate(speech.phones, speech.samples)
+    data = train.stack_utterances([(f, a.phoneme_groups, a.dense, a.activations,
+                                    landmarks.rig_to_landmarks(a.dense), "u")])
+    cfg = train.TrainConfig(pretrain_steps=1, joint_steps=1, batch=1, crop=50, threads=1,
+                            net=NetConfig(hidden=8, viseme_hidden=8, fc=8, layers=1, viseme_layers=1))
+    with pytest.raises(ValueError, match="ckpt.pt: cannot resume from this checkpoint"):
+        train.train(data, cfg, str(tmp_path))
+    assert not marker.exists()
 
 
 def test_progress_is_fine_grained_and_cancel_is_prompt(model_file):
