@@ -124,6 +124,17 @@ def describe(m: RigMatch) -> List[str]:
     n_other = len([c for c in t.controls if c.kind != "shape_key"])
     if n_other:
         lines.append(f"{len(m.extra)} of {n_other} property/bone controls matched")
+    if t.name != "jali":
+        # the rig's own names, so a hand-named or renamed rig shows what each shape became
+        rig_names = [m.name_map[c.target] for c in t.controls
+                     if c.kind == "shape_key" and c.target in m.name_map]
+        if rig_names:
+            more = f" (+{len(rig_names) - 8})" if len(rig_names) > 8 else ""
+            lines.append("Keys: " + ", ".join(rig_names[:8]) + more)
+    if m.matched and not m.match.closes:
+        lines.append("No lip-closure shape: M/B/P stay open")
+    if m.matched and not m.match.opens:
+        lines.append("No open-mouth shape: vowels stay small")
     missing = list(m.missing) + list(m.extra_missing)
     if missing:
         more = f" (+{len(missing) - 6} more)" if len(missing) > 6 else ""

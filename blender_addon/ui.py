@@ -34,7 +34,9 @@ def draw_panel(layout, context):
         try:
             m = rigs.resolve(ob, s.template)
             if s.template == "AUTO":
-                box.label(text=f"Detected: {m.template.label}", icon='CHECKMARK' if m.matched else 'ERROR')
+                # the check mark is earned: closure and open shapes both found
+                icon = 'CHECKMARK' if m.match.covers_mouth else 'INFO' if m.matched else 'ERROR'
+                box.label(text=m.template.label, icon=icon)
             for i, line in enumerate(rigs.describe(m)):
                 box.label(text=line, icon='SHAPEKEY_DATA' if i == 0 else 'NONE')
             ctrl = controller_of(ob)

@@ -27,7 +27,7 @@ def T():
 
 
 def test_names_are_the_ecosystems(T):
-    assert set(T) == {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair"}
+    assert set(T) == {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair", "vowels", "hand_named"}
     assert list(T["jali"].targets) == list(VISEMES + COARTIC)
     assert sorted(T["arkit52"].names) == sorted(ARKIT52) and len(ARKIT52) == 52
     assert "ARFaceAnchor.BlendShapeLocation" in T["arkit52"].source
@@ -167,3 +167,50 @@ def test_broken_json(tmp_path):
     p.write_text("{oops")
     with pytest.raises(rigmap.RigTemplateError, match="not valid JSON"):
         rigmap.load(str(p))
+
+
+VROID = "Fcl_MTH_A Fcl_MTH_I Fcl_MTH_U Fcl_MTH_E Fcl_MTH_O Fcl_MTH_Close Fcl_MTH_Joy Fcl_EYE_Close".split()
+
+
+@pytest.mark.parametrize("names,template,name_set", [
+    (["Basis"] + VROID, "vowels", None),
+    (["Basis", "A", "I", "U", "E", "O", "M"], "vowels", "vowels"),          # not the 2D chart
+    (["Basis", "aa", "ih", "ou", "ee", "oh", "Blink"], "vowels", "VRM 1.0"),
+    (["Basis", "あ", "い", "う", "え", "お"], "vowels", "MMD"),
+    (["Basis", "MouthOpen", "Smile", "LipsTogether", "OO", "Wide"], "hand_named", None),
+    (["Basis", "mouth_open", "lips closed", "PUCKER", "spread"], "hand_named", None),
+])
+def test_detect_vowel_vrm_and_hand_named_rigs(T, names, template, name_set):
+    m = rigmap.detect(names, T)
+    assert (m.template.name, m.name_set) == (template, name_set)
+    assert not m.template.constant
+    if template == "vowels" and name_set not in ("VRM 1.0", "MMD"):     # those presets have no closure
+        assert m.covers_mouth and m.name_map["Fcl_MTH_Close"] in ("Fcl_MTH_Close", "M")
+    if template == "hand_named":
+        assert m.covers_mouth and m.matched >= 4
+
+
+def test_vowel_rig_drives_open_spread_and_closure(T):
+    """A I U E O M: A opens on Ah, I spreads on Ee, M closes on MBP (the 2D chart drove none)."""
+    m = rigmap.detect(["A", "I", "U", "E", "O", "M"], T)
+    t = m.template
+    vals = t.apply(anim_with(Ah=1.0))[25]
+    assert vals[t.targets.index("Fcl_MTH_A")] > 0.9
+    assert t.apply(anim_with(Ee=1.0))[25][t.targets.index("Fcl_MTH_I")] > 0.5
+    assert t.apply(anim_with(MBP=1.0))[25][t.targets.index("Fcl_MTH_Close")] == 1.0
+
+
+def test_every_template_covers_the_mouth_on_its_own_names(T):
+    """Each template's closure and open controls exist and are found on its own names; a 2D chart
+    never wins a 3D rig by a few shared letters."""
+    for t in T.values():
+        assert rigmap.closure_targets(t) and rigmap.open_targets(t), t.name
+        assert rigmap.match(t, t.names).covers_mouth, t.name
+    m = rigmap.detect(["E", "O", "U", "Blink"], T)           # a partial vowel rig, no closure/open
+    assert not m.covers_mouth
+
+
+def test_aliases_validated(tmp_path):
+    d = {"format": rigmap.TEMPLATE_FORMAT, "name": "x", "controls": [{"target": "a", "from": {"Ah": 1}, "aliases": "b"}]}
+    with pytest.raises(rigmap.RigTemplateError, match="aliases"):
+        rigmap.parse(d, "x.json")

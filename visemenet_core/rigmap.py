@@ -57,6 +57,7 @@ class Control:
     index: int = 0                       # kind "bone": axis
     scale: float = 1.0                   # kind "bone": value -> transform units (radians, m)
     optional: bool = False               # not needed for a match (e.g. JA/LI properties)
+    aliases: Tuple[str, ...] = ()        # other names a hand-named rig may give this shape
 
 
 @dataclass
@@ -104,7 +105,7 @@ def _parse_control(c, where: str) -> Control:
     if not isinstance(c, dict):
         _err(where, "a control must be a JSON object")
     known = {"target", "from", "kind", "style", "clamp", "gamma", "bone", "property", "index",
-             "scale", "optional", "comment"}
+             "scale", "optional", "comment", "aliases"}
     extra = set(c) - known
     if extra:
         _err(where, f"unknown field(s) {sorted(extra)}; allowed: {sorted(known)}")
@@ -147,8 +148,11 @@ def _parse_control(c, where: str) -> Control:
         if index not in (0, 1, 2):
             _err(where, "'index' must be 0, 1 or 2")
         scale = _num(c.get("scale", 1.0), where, "'scale'")
+    aliases = c.get("aliases", [])
+    if not isinstance(aliases, list) or not all(isinstance(a, str) and a for a in aliases):
+        _err(where, "'aliases' must be a list of non-empty strings")
     return Control(tgt, tuple(inputs), kind, style, (lo, hi), gamma, bone, prop, index, scale,
-                   bool(c.get("optional", False)))
+                   bool(c.get("optional", False)), tuple(aliases))
 
 
 def parse(d, where: str = "template") -> Template:
@@ -368,7 +372,27 @@ def shape_sequence(t: Template, dense, channels: Sequence[str] = CHANNELS,
 
 # --- auto-detection ---------------------------------------------------------------------------
 def _norm(s: str) -> str:
-    return re.sub(r"[^a-z0-9]", "", s.lower())
+    # letters of any script survive (MMD's あいうえお), only case, spaces and punctuation go
+    return "".join(ch for ch in s.lower() if ch.isalnum())
+
+
+CLOSURE_INPUTS = ("MBP", "lips_MMM")    # a control fed mostly by these closes the lips
+OPEN_INPUTS = ("Ah", "Aa")              # ... by these opens the mouth wide
+_ROLE_WEIGHT = 0.5                      # the least weight that gives a control such a role
+
+
+def _has_role(c: Control, inputs) -> bool:
+    return c.kind == "shape_key" and any(ch in inputs and w >= _ROLE_WEIGHT for ch, w in c.inputs)
+
+
+def closure_targets(t: Template) -> Tuple[str, ...]:
+    """The template's shape-key controls that close the lips (MBP)."""
+    return tuple(c.target for c in t.controls if _has_role(c, CLOSURE_INPUTS))
+
+
+def open_targets(t: Template) -> Tuple[str, ...]:
+    """The template's shape-key controls that open the mouth (Ah / Aa)."""
+    return tuple(c.target for c in t.controls if _has_role(c, OPEN_INPUTS))
 
 
 @dataclass
@@ -391,6 +415,21 @@ class Match:
         r = len(self.required)
         return self.matched / r if r else 0.0
 
+    @property
+    def closes(self) -> bool:
+        """The rig has a shape of this template that closes the lips."""
+        return any(x in self.name_map for x in closure_targets(self.template))
+
+    @property
+    def opens(self) -> bool:
+        """The rig has a shape of this template that opens the mouth."""
+        return any(x in self.name_map for x in open_targets(self.template))
+
+    @property
+    def covers_mouth(self) -> bool:
+        """Both a closure and an open shape found: the least a lip-sync needs to read as speech."""
+        return self.closes and self.opens
+
     def summary(self) -> str:
         s = f"{self.matched} of {len(self.required)} {self.template.label} controls matched"
         if self.name_set:
@@ -400,7 +439,7 @@ class Match:
 
 def match(t: Template, names: Iterable[str]) -> Match:
     """Which of a template's shape-key targets a rig has: exact names first, then any alternative
-    name set, then case/punctuation-insensitive names."""
+    name set, then case/punctuation-insensitive names, then the control's aliases (same order)."""
     names = list(names)
     have = set(names)
     by_norm = {}
@@ -413,10 +452,13 @@ def match(t: Template, names: Iterable[str]) -> Match:
             if c.kind != "shape_key":
                 continue
             want = renames.get(c.target, c.target)
-            if want in have:
-                nm[c.target] = want
-            elif _norm(want) in by_norm:
-                nm[c.target] = by_norm[_norm(want)]
+            for cand in (want,) + c.aliases:
+                if cand in have:
+                    nm[c.target] = cand
+                    break
+                if _norm(cand) in by_norm:
+                    nm[c.target] = by_norm[_norm(cand)]
+                    break
         m = Match(t, nm, [], set_name)
         if best is None or m.matched > best.matched:
             best = m
@@ -425,8 +467,12 @@ def match(t: Template, names: Iterable[str]) -> Match:
 
 
 def detect(names: Iterable[str], templates: Optional[Dict[str, Template]] = None) -> Match:
-    """The template whose names a rig (its shape-key names) matches best. Ties go to the template
-    whose full ecosystem name list covers more of the rig's names (fewer unexplained names)."""
+    """The template whose names a rig (its shape-key names) matches best, ranked by
+    1. covering the mouth: a closure and an open shape both found (a 2D chart that matches a 3D
+       vowel rig's E, O, U but neither closure nor open never wins over one that does),
+    2. the number of its required shapes found, 3. the fraction found,
+    4. a smooth template before a constant (2D) one,
+    5. the template whose full ecosystem name list covers more of the rig's names."""
     names = list(names)
     templates = templates or load_all()
     norm_names = {_norm(n) for n in names}
@@ -435,6 +481,8 @@ def detect(names: Iterable[str], templates: Optional[Dict[str, Template]] = None
         eco = {_norm(x) for x in m.template.names}
         for r in m.template.name_sets.values():
             eco |= {_norm(x) for x in r.values()}
-        return (m.matched, m.score, len(norm_names & eco))
+        for c in m.template.controls:
+            eco |= {_norm(x) for x in c.aliases}
+        return (m.covers_mouth, m.matched, m.score, not m.template.constant, len(norm_names & eco))
     ms = [match(t, names) for t in templates.values()]
     return max(ms, key=key)
