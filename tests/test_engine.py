@@ -1,13 +1,10 @@
-"""numpy engine vs torch; chunked vs one sequence; streaming vs offline; model-file checks;
-a few training steps lower the loss."""
-import json
-import os
-import shutil
-
+"""numpy engine vs torch (paper sizes, random weights): one sequence and chunked, each against
+torch run on the whole sequence (no chunk plan on the reference side); a few training steps lower
+the loss; a resumed run continues from its checkpoint's weights. The torch-free engine tests
+(chunking, streaming, model files, progress) are in test_engine_numpy.py."""
 import numpy as np
 import pytest
-
-torch = pytest.importorskip("torch")
+import torch                    # a test dependency (pip install -e ".[train]"): never skipped
 
 from visemenet_core import engine, features as F, landmarks, model_io
 from visemenet_core.procedural import animator
@@ -47,52 +44,6 @@ def test_numpy_matches_torch_fp32(model_file):
         assert np.abs(chunked[k] - ref[k]).max() <= 1e-4, k
 
 
-def test_streaming_equals_offline_with_12_frame_lag(model_file, speech):
-    net, path, feats, mean, std = model_file
-    eng = engine.Engine(model_io.load(path))
-    offline = eng.run_sequence(feats)
-    st = eng.streamer()
-    rows = []
-    x = speech.samples
-    for i in range(0, len(x) - 160, 160):           # 10 ms pushes
-        rows += st.push(x[i:i + 160])
-        n = i + 160
-        available = 0 if n < 400 else 1 + (n - 400) // 160
-        # frame t comes out as soon as frame t+11's features exist: the paper's 120 ms lag
-        assert len(rows) == max(0, available - 11)
-    rows += st.push(x[i + 160:])
-    rows += st.flush()
-    assert len(rows) == len(feats)
-    for k in ("z", "v", "j"):
-        got = np.stack([r[k] for r in rows])
-        assert np.abs(got - offline[k]).max() <= 1e-4, k
-
-
-def test_corrupt_or_wrong_model_is_refused(model_file, tmp_path):
-    _, path, *_ = model_file
-    d = tmp_path / "copy"
-    d.mkdir()
-    js, npz = d / "m.json", d / "m.npz"
-    shutil.copy(path, js)
-    shutil.copy(os.path.splitext(path)[0] + ".npz", npz)
-    model_io.load(str(js))
-    data = bytearray(npz.read_bytes())
-    data[len(data) // 2] ^= 0xFF
-    npz.write_bytes(bytes(data))
-    with pytest.raises(model_io.ModelError, match="checksum mismatch"):
-        model_io.load(str(js))
-    doc = json.loads(js.read_text())
-    doc["schema"] = "visemenet.model/99"
-    js.write_text(json.dumps(doc))
-    with pytest.raises(model_io.ModelError, match="schema"):
-        model_io.load(str(js))
-    js.write_text("{")
-    with pytest.raises(model_io.ModelError, match="corrupt"):
-        model_io.load(str(js))
-    with pytest.raises(model_io.ModelError, match="no trained model"):
-        model_io.load(str(tmp_path / "missing.json"))
-
-
 def test_a_few_training_steps_lower_the_loss(speech):
     utts = []
     for v in ("slt", "awb"):
@@ -124,6 +75,10 @@ def test_a_few_training_steps_lower_the_loss(speech):
     assert after < 0.8 * before, (before, after)
 
 
+def _weights(net):
+    return {k: v.detach().clone() for k, v in net.state_dict().items()}
+
+
 def test_training_resumes_from_its_checkpoint(tmp_path, speech):
     a = animator.animate(speech.phones, speech.samples)
     f = F.compute(speech.samples)
@@ -132,14 +87,26 @@ def test_training_resumes_from_its_checkpoint(tmp_path, speech):
     net = NetConfig(hidden=16, viseme_hidden=8, fc=8, layers=1, viseme_layers=1)
     cfg = train.TrainConfig(pretrain_steps=4, joint_steps=4, batch=2, crop=50, ckpt_every=2, threads=1,
                             log_every=1, net=net)
-    train.train(data, cfg, str(tmp_path))
+    w8 = _weights(train.train(data, cfg, str(tmp_path)))
     first = torch.load(tmp_path / "ckpt.pt", weights_only=True)    # plain data, no pickled code
     assert first["step"] == 8
+    assert all(torch.equal(first["model"][k], w8[k]) for k in w8)
+    torch.manual_seed(cfg.seed)
+    w0 = _weights(VisemeNet(net))                  # what a fresh start would begin from
+    assert max(float((w0[k] - w8[k]).abs().max()) for k in w8) > 1e-3
+    # resumed with nothing left to do: the checkpoint's weights come back exactly
+    again = _weights(train.train(data, cfg, str(tmp_path)))
+    assert all(torch.equal(again[k], w8[k]) for k in w8)
+    # resumed for 4 more steps: the weights continue from step 8 (a few small Adam steps away),
+    # not from a fresh initialisation
     cfg.joint_steps = 8
-    train.train(data, cfg, str(tmp_path))
+    w12 = _weights(train.train(data, cfg, str(tmp_path)))
     log = (tmp_path / "train.log").read_text()
     assert "resumed at step 8" in log and "step 12/12" in log
     assert torch.load(tmp_path / "ckpt.pt", weights_only=True)["step"] == 12
+    moved = sum(float((w12[k] - w8[k]).norm() ** 2) for k in w8) ** 0.5
+    fresh = sum(float((w0[k] - w8[k]).norm() ** 2) for k in w8) ** 0.5
+    assert 0 < moved < 0.75 * fresh, (moved, fresh)
 
 
 class _RunsCode:
@@ -163,33 +130,21 @@ def test_resume_never_runs_code_from_a_checkpoint(tmp_path, speech, monkeypatch)
     assert not marker.exists()
 
 
-def test_progress_is_fine_grained_and_cancel_is_prompt(model_file):
-    _, path, feats, *_ = model_file
-    eng = engine.Engine(model_io.load(path))
-    long = np.concatenate([feats] * 4)
-    seen = []
-    eng.run(long, progress=seen.append)
-    assert len(seen) > 20 and seen[-1] == 1.0 and all(a <= b for a, b in zip(seen, seen[1:]))
-    calls = []
-
-    def cancel():
-        calls.append(1)
-        return len(calls) > 3
-    with pytest.raises(InterruptedError):
-        eng.run(long, cancel=cancel)
-    assert len(calls) == 4          # stopped at the first check that said cancel
-
-
 def test_torch_backend_matches_numpy_engine(model_file):
-    """The optional torch backend (pipelines) runs the same chunking: fp32 equals the numpy
-    engine; bf16 autocast stays close (its rounding, not a different computation)."""
+    """The optional torch backend (pipelines), chunked: fp32 equals torch on the whole sequence
+    (the reference never goes through engine.plan) and the numpy engine; bf16 autocast stays
+    close (its rounding, not a different computation)."""
     from visemenet_core.torch_engine import TorchEngine
     net, path, feats, mean, std = model_file
     m = model_io.load(path)
-    ref = engine.Engine(m).run(feats, chunk=80, warmup=40)
-    fp32 = TorchEngine(m, bf16=False).run(feats, chunk=80, warmup=40)
+    ref = train.predict(net, (feats - mean) / std)
+    ref["a"] = 1 / (1 + np.exp(-ref["a"]))
+    fp32 = TorchEngine(m, bf16=False).run(feats, chunk=80, warmup=40, batch=2)
     for k in ("z", "q", "a", "v", "j"):
         assert np.abs(fp32[k] - ref[k]).max() <= 1e-4, k
+    num = engine.Engine(m).run(feats, chunk=80, warmup=40)
+    for k in ("z", "q", "a", "v", "j"):
+        assert np.abs(fp32[k] - num[k]).max() <= 1e-4, k
     bf16 = TorchEngine(m).run(feats, chunk=80, warmup=40, outputs=("activations", "values"))
     assert {f for f in bf16._fields if getattr(bf16, f) is not None} == {"activations", "values"}
     for k in ("a", "v"):
