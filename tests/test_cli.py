@@ -46,19 +46,15 @@ def test_infer_without_a_model_says_so(tmp_path, flite_sentence):
 
 
 def test_infer_writes_animation_json_and_csv(tmp_path, flite_sentence):
-    torch = pytest.importorskip("torch")
-    from visemenet_core import features as F
-    from visemenet_core.training import train
-    from visemenet_core.nets import NetConfig, VisemeNet
-    torch.manual_seed(0)
-    net = VisemeNet(NetConfig(hidden=32, viseme_hidden=16, fc=16, layers=1, viseme_layers=1))
+    """The committed tiny test model (no torch): the JSON's curves are the numpy engine's outputs
+    post-processed, the CSV holds the same values, and the keys meet their tolerance."""
+    from visemenet_core import engine, features as F, model_io, postprocess
+    from visemenet_core.keys import bezier
+    model = os.path.join(os.path.dirname(__file__), "fixtures", "tiny_model.json")
     f = F.compute(flite_sentence.samples)
-    m, s = train.norm_stats(f)
-    model = str(tmp_path / "tiny.json")
-    train.save_model(net, model, np.full(29, 0.5), m, s)
     audio_dir = tmp_path / "in"
     audio_dir.mkdir()
-    sf.write(audio_dir / "a.wav", flite_sentence.samples, 16000)
+    sf.write(audio_dir / "a.wav", flite_sentence.samples, 16000, subtype="FLOAT")
     sf.write(audio_dir / "b.flac", flite_sentence.samples, 16000)
     r = run("infer", str(audio_dir), "--out-dir", str(tmp_path / "out"), "--model", model)
     assert r.returncode == 0, r.stderr
@@ -67,16 +63,30 @@ def test_infer_writes_animation_json_and_csv(tmp_path, flite_sentence):
     assert len(d["dense"]) == len(f) and set(d["keys"]) <= set(d["channels"])
     assert (tmp_path / "out" / "b.json").exists()
     assert d["meta"]["keys"]["density"] == "POSES"                # the default
+    m = model_io.load(model)
+    want = postprocess.to_dense(engine.Engine(m).run(f), m.thresholds)
+    dense = np.array(d["dense"])
+    assert dense.shape == want.shape and np.abs(dense - want).max() <= 1e-3    # JSON rounding
+    assert dense.max() > 0.1                                      # not an all-zero animation
     r = run("infer", str(audio_dir / "a.wav"), "-o", str(tmp_path / "n.json"), "--model", model,
             "--density", "NORMAL", "--tolerance", "0.02")
     assert r.returncode == 0, r.stderr
     n = json.loads((tmp_path / "n.json").read_text())
     assert n["meta"]["keys"] == {"density": "NORMAL", "tolerance": 0.02}
     assert n["dense"] == d["dense"]                                 # keys differ, curves do not
+    t = np.arange(len(dense)) / 100.0
+    for name, keys in n["keys"].items():
+        j = n["channels"].index(name)
+        err = np.abs(bezier.evaluate_keys(np.array(keys, float), t) - dense[:, j]).max()
+        assert err <= 0.02 + 2e-4, (name, err)                    # + the JSON's 4-decimal rounding
     r = run("infer", str(audio_dir / "a.wav"), "-o", str(tmp_path / "a.csv"), "--format", "csv",
             "--model", model)
     assert r.returncode == 0, r.stderr
-    assert (tmp_path / "a.csv").read_text().startswith("time,Ah,Aa")
+    text = (tmp_path / "a.csv").read_text()
+    assert text.startswith("time,Ah,Aa")
+    rows = np.loadtxt(text.splitlines()[1:], delimiter=",")
+    assert np.allclose(rows[:, 0], t, atol=1e-6)
+    assert np.abs(rows[:, 1:] - dense).max() <= 1e-3
 
 
 # --- safe outputs and one-line errors (issue 15) ---

@@ -166,7 +166,7 @@ def test_bad_options_are_errors(tmp_path):
 def test_score_and_install_only_when_better(tiny, tmp_path):
     """`visemenet score` scores a model file on corpus splits through the numpy engine; install
     copies a model only when it beats the installed one on the same corpus's held-out voices."""
-    torch = pytest.importorskip("torch")
+    import torch                  # a test dependency: never skipped
     from visemenet_core import cli, model_io
     from visemenet_core.training import cli as train_cli, train
     from visemenet_core.nets import NetConfig, VisemeNet
@@ -195,3 +195,43 @@ def test_score_and_install_only_when_better(tiny, tmp_path):
     j = str(tmp_path / "scores.json")
     assert cli.main(["score", paths[1], "--corpus", out, "--splits", "test_voices", "--json", j]) == 0
     assert set(json.load(open(j))) == {"test_voices"}
+
+
+def _constant_model(path, on: bool):
+    """The committed tiny test model with its activation and value decoders made constant: every
+    control always on at full value (on=True), or never on."""
+    from visemenet_core import model_io
+    m = model_io.load(os.path.join(os.path.dirname(__file__), "fixtures", "tiny_model.json"))
+    w = dict(m.weights)
+    for dec, bias in (("act_dec", 20.0 if on else -20.0), ("val_dec", 5.0)):
+        w[f"{dec}.2.weight"] = np.zeros_like(w[f"{dec}.2.weight"])
+        w[f"{dec}.2.bias"] = np.full_like(w[f"{dec}.2.bias"], bias)
+    model_io.save(path, w, m.config, np.full(29, 0.5), m.norm_mean, m.norm_std,
+                  {"name": "always-on" if on else "never-on"})
+    return path
+
+
+def test_better_model_replaces_the_installed_one(tiny, tmp_path):
+    """install_if_better: a model that beats the installed one on test_voices replaces it (json
+    and npz); a worse one then leaves it. Worked by hand: a model whose every control is always
+    on at full value has recall 1 (it predicts every true activation); one never on has recall 0."""
+    from visemenet_core import model_io
+    from visemenet_core.training import cli as train_cli
+    out, _ = tiny
+    never = _constant_model(str(tmp_path / "never.json"), on=False)
+    always = _constant_model(str(tmp_path / "always.json"), on=True)
+    s_never = train_cli.score_model(never, out, ("test_voices",))["test_voices"]
+    s_always = train_cli.score_model(always, out, ("test_voices",))["test_voices"]
+    assert s_never["recall"] == 0.0
+    assert s_always["recall"] == 1.0 and 0 < s_always["precision"] < 1
+    dst = str(tmp_path / "pkg" / "visemenet_default.json")
+    os.makedirs(os.path.dirname(dst))
+    assert train_cli.install_if_better(never, out, dst)             # nothing installed yet
+    assert model_io.load(dst).meta["name"] == "never-on"
+    assert train_cli.install_if_better(always, out, dst)            # better: replaces it
+    got = model_io.load(dst)
+    assert got.meta["name"] == "always-on"
+    assert open(os.path.splitext(dst)[0] + ".npz", "rb").read() == open(tmp_path / "always.npz", "rb").read()
+    assert got.meta["evaluation"]["test_voices"]["recall"] == 1.0
+    assert not train_cli.install_if_better(never, out, dst)         # worse: the better one stays
+    assert model_io.load(dst).meta["name"] == "always-on"

@@ -41,7 +41,8 @@ def pytest_sessionfinish(session, exitstatus):
 def pytest_unconfigure(config):
     sys.stdout.flush()
     sys.stderr.flush()
-    os._exit(getattr(config, "_vn_exit", 0))
+    # no session-finish hook ran (pytest stopped before or during the session): never exit 0
+    os._exit(getattr(config, "_vn_exit", 3))
 
 
 @pytest.fixture(scope="session")
