@@ -40,7 +40,7 @@ import zipfile
 ROOT = os.path.dirname(os.path.abspath(__file__))
 PKG_ID = "visemenet_lipsync"
 # the add-on's user-facing modules (blender_addon/ also holds doc tools that stay behind)
-ADDON_MODULES = ("__init__.py", "cli.py", "compat.py", "demo_face.py", "drivers.py", "job.py",
+ADDON_MODULES = ("__init__.py", "cli.py", "compat.py", "demo_face.py", "drivers.py", "edits.py", "job.py",
                  "ops.py", "props.py", "rigs.py", "settings.py", "sound.py", "ui.py", "writing.py")
 CORE_PACKAGES = ("", "keys", "procedural", "models")     # folders of visemenet_core/ that ship
 TORCH_ONLY = ("nets.py", "torch_engine.py")              # the core's torch code (pipelines only)

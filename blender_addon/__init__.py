@@ -12,13 +12,13 @@ bl_info = {
 
 if "bpy" in locals():                     # F8 / reload: re-import the submodules
     import importlib
-    for _m in ("compat", "settings", "sound", "rigs", "drivers", "job", "writing", "props", "ops", "ui"):
+    for _m in ("compat", "settings", "sound", "rigs", "drivers", "edits", "job", "writing", "props", "ops", "ui"):
         if _m in locals():
             importlib.reload(locals()[_m])
 
 import bpy  # noqa: E402
 
-from . import compat, drivers, job, ops, props, rigs, settings, sound, ui, writing  # noqa: E402,F401
+from . import compat, drivers, edits, job, ops, props, rigs, settings, sound, ui, writing  # noqa: E402,F401
 
 _modules = (props, ops, ui)
 

@@ -8,7 +8,15 @@ With the bpy module (pip install bpy):
 Either form takes --strip NAME (an existing sound strip) instead of --audio, and --demo-face
 (add the demo face first; no .blend needed):
   python -m blender_addon.cli --demo-face --audio examples/hello.wav -o hello.blend
-Exit 0 on success; otherwise 1 with one line "visemenet-blender: error: ..." on stderr.
+Exit 0 on success; a problem the user can fix (a file that is not a .blend, a missing object,
+-o into a missing folder or onto a folder, ...) exits 2 with one line "visemenet-blender: error:
+..." on stderr, naming the file; anything else exits 1 with one line and a hint to rerun with
+--debug (which prints the traceback). Warnings (the frame range extended, user templates
+skipped, edits kept in a new take) go to stderr as "visemenet-blender: warning: ...".
+In the `blender -b scene.blend` form Blender opens the scene itself, and an unreadable file ends
+there with Blender's own one-line error and exit 1; `--blend` (both forms) is checked here.
+The .blend is written by Blender's own save, which writes a temporary file beside the output and
+renames it over, so a failed save never leaves a half-written output.
 """
 import argparse
 import os
@@ -39,8 +47,46 @@ def build_parser():
     p.add_argument("--offset", type=int, default=0, help="frame offset of the keys")
     p.add_argument("--drivers", action="store_true", help="key a controller and drive the shape keys")
     p.add_argument("--animation", default="", help="precomputed animation JSON instead of the engine")
+    p.add_argument("--no-extend-range", action="store_true",
+                   help="leave the scene's frame range alone (default: extend its end to the last key)")
     p.add_argument("-o", "--output", required=True, help="where to save the result .blend")
+    p.add_argument("--debug", action="store_true", help="print the traceback of an unexpected error")
     return p
+
+
+BLEND_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")   # plain, gzip, zstd .blend
+
+
+class UserError(Exception):
+    """A problem on the command line or in its files: one line, exit 2."""
+
+
+def _check_blend(path: str) -> str:
+    if not os.path.exists(path):
+        raise UserError(f"{path}: blend file not found")
+    if not os.path.isfile(path):
+        raise UserError(f"{path}: not a file")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8)
+    except OSError as ex:
+        raise UserError(f"{path}: cannot read ({ex.strerror or ex})") from None
+    if not head.startswith(BLEND_MAGIC):
+        raise UserError(f"{path}: not a Blender file")
+    return os.path.abspath(path)
+
+
+def _check_output(path: str) -> str:
+    """-o must name a file in an existing, writable folder (checked before any work)."""
+    out = os.path.abspath(path)
+    if os.path.isdir(out):
+        raise UserError(f"{path}: is a folder; give the .blend file to write")
+    folder = os.path.dirname(out)
+    if not os.path.isdir(folder):
+        raise UserError(f"{path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise UserError(f"{path}: the folder {folder} is not writable")
+    return out
 
 
 def _addon():
@@ -55,27 +101,45 @@ def _addon():
 
 def run(argv) -> int:
     args = build_parser().parse_args(argv)
+    try:
+        return _run(args)
+    except UserError as ex:
+        return _fail(str(ex), 2)
+    except Exception as ex:            # a bug: one line, the traceback only with --debug
+        if args.debug:
+            import traceback
+            traceback.print_exc()
+        return _fail(f"{type(ex).__name__}: {ex} (rerun with --debug for the traceback)", 1)
+
+
+def _run(args) -> int:
     import bpy
+    out = _check_output(args.output)
+    if args.audio and not os.path.isfile(args.audio):
+        raise UserError(f"{args.audio}: audio file not found")
     if args.blend:
-        if not os.path.isfile(args.blend):
-            raise SystemExit(_fail(f"blend file not found: {args.blend}"))
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.blend))
+        path = _check_blend(args.blend)
+        try:
+            bpy.ops.wm.open_mainfile(filepath=path)
+        except RuntimeError as ex:
+            raise UserError(f"{args.blend}: cannot open ({_first_line(ex)})") from None
     _addon()
+    from_addon = _addon_module("rigs")
+    for problem in from_addon.template_problems():
+        _warn(f"rig template skipped: {problem}")
     scene = bpy.context.scene
     if args.demo_face:
         bpy.ops.lipsync.demo_face()          # the registered add-on's demo face (it sets the target)
         args.object = args.object or scene.lipsync.target.name
     if not args.object:
-        return _fail("--object is required (or --demo-face)")
+        raise UserError("--object is required (or --demo-face)")
     ob = bpy.data.objects.get(args.object)
     if ob is None:
-        return _fail(f"no object named '{args.object}' in the file "
-                     f"(objects: {', '.join(o.name for o in bpy.data.objects)[:200]})")
+        raise UserError(f"no object named '{args.object}' in the file "
+                        f"(objects: {', '.join(o.name for o in bpy.data.objects)[:200]})")
     s = scene.lipsync
     s.target = ob
     if args.audio:
-        if not os.path.isfile(args.audio):
-            return _fail(f"audio file not found: {args.audio}")
         s.source, s.filepath, s.file_frame = "FILE", os.path.abspath(args.audio), args.frame
     else:
         s.source, s.strip_name = "STRIP", args.strip
@@ -83,25 +147,47 @@ def run(argv) -> int:
     try:
         s.template = tmpl
     except TypeError:
-        return _fail(f"unknown rig template '{args.template}'")
+        raise UserError(f"unknown rig template '{args.template}'") from None
     s.strength, s.ja_gain, s.li_gain = args.strength, args.ja, args.li
     s.density, s.frame_offset, s.use_drivers = args.density, args.offset, args.drivers
+    s.extend_range = not args.no_extend_range
     s.animation_path = os.path.abspath(args.animation) if args.animation else ""
     try:
         bpy.ops.lipsync.generate()
     except RuntimeError as ex:
-        msg = str(ex).strip().splitlines()[0] if str(ex).strip() else "lip-sync failed"
-        return _fail(msg[len("Error: "):] if msg.startswith("Error: ") else msg)
+        msg = _first_line(ex) or "lip-sync failed"
+        raise UserError(msg[len("Error: "):] if msg.startswith("Error: ") else msg) from None
     last = bpy.context.window_manager.lipsync_state      # what the operator's write() returned
+    for w in filter(None, last.last_warnings.split("\n")):
+        _warn(w)
     report = f"{last.last_keys} keys on {last.last_curves} curves ({last.last_template})"
-    bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(args.output))
-    print(f"visemenet-blender: {report} -> {args.output}")
+    try:
+        bpy.ops.wm.save_as_mainfile(filepath=out)
+    except RuntimeError as ex:
+        raise UserError(f"{args.output}: cannot save ({_first_line(ex)})") from None
+    print(f"visemenet-blender: {report}, frames {scene.frame_start}-{scene.frame_end} -> {args.output}")
     return 0
 
 
-def _fail(msg) -> int:
+def _first_line(ex) -> str:
+    text = str(ex).strip()
+    return text.splitlines()[0] if text else type(ex).__name__
+
+
+def _addon_module(name):
+    """A module of the add-on whose operator runs (installed extension/legacy, or the repo's)."""
+    import bpy
+    root = bpy.types.LIPSYNC_OT_generate.__module__.rsplit(".", 1)[0]
+    return sys.modules[f"{root}.{name}"]
+
+
+def _warn(msg) -> None:
+    print(f"visemenet-blender: warning: {msg}", file=sys.stderr)
+
+
+def _fail(msg, code=2) -> int:
     print(f"visemenet-blender: error: {msg}", file=sys.stderr)
-    return 1
+    return code
 
 
 def main():

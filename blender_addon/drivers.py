@@ -72,26 +72,48 @@ def remove_drivers(obj):
     return n
 
 
+def prop_path(name: str) -> str:
+    """The data path of custom property `name`, quotes and backslashes escaped."""
+    return f'["{bpy.utils.escape_identifier(name)}"]'
+
+
+def key_path(name: str) -> str:
+    """The data path of shape key `name`'s value on its Key, escaped."""
+    return f'key_blocks["{bpy.utils.escape_identifier(name)}"].value'
+
+
+def _foreign_driver(idd, path, index, ctrl):
+    """The driver on (path, index) of idd that is not ours (the animator's), or None."""
+    ad = idd.animation_data
+    fc = ad.drivers.find(path, index=index) if ad is not None else None
+    return fc if fc is not None and not _driven_by(fc, ctrl) else None
+
+
 def ensure_drivers(obj, ctrl, m: RigMatch):
-    """Shape key value = clamp(base * strength [* gain * field / neutral]) as simple expressions."""
+    """Shape key value = clamp(base * strength [* gain * field / neutral]) as simple expressions.
+    Only our own drivers are replaced: a target the animator drives already keeps that driver and
+    is named in the returned warnings (a list of strings)."""
     t = m.template
     key = obj.data.shape_keys
     arm = rig_armature(obj)
+    kept = []
     for c in t.controls:
         if c.target not in m.name_map:
             continue
         if c.kind == "shape_key":
-            kb = key.key_blocks[m.name_map[c.target]]
-            kb.driver_remove("value")
-            fc = kb.driver_add("value")
+            owner, path, index = key, key_path(m.name_map[c.target]), 0
         elif c.kind == "custom_property":
-            path = f'["{c.target}"]'
-            obj.driver_remove(path)
-            fc = obj.driver_add(path)
+            owner, path, index = obj, prop_path(c.target), 0
         else:                                   # bone transform channel
-            pb = arm.pose.bones[c.bone]
-            pb.driver_remove(c.prop, c.index)
-            fc = pb.driver_add(c.prop, c.index)
+            owner = arm
+            path = f'pose.bones["{bpy.utils.escape_identifier(c.bone)}"].{c.prop}'
+            index = c.index
+        if _foreign_driver(owner, path, index, ctrl) is not None:
+            kept.append(m.name_map[c.target])
+            continue
+        arr = index if c.kind == "bone" else -1  # driver_add/remove take -1 for a single value
+        owner.driver_remove(path, arr)          # ours: rebuilt below
+        fc = owner.driver_add(path, arr)
         d = fc.driver
         d.type = 'SCRIPTED'
         for vname, prop in (("c", c.target), ("s", "strength")) + (
@@ -102,10 +124,13 @@ def ensure_drivers(obj, ctrl, m: RigMatch):
             v.type = 'SINGLE_PROP'
             v.targets[0].id_type = 'OBJECT'
             v.targets[0].id = ctrl
-            v.targets[0].data_path = f'["{prop}"]'
+            v.targets[0].data_path = prop_path(prop)
         prod = "c * s" + (f" * g * f / {t.style_neutral!r}" if c.style else "")
         lo, hi = c.clamp
         d.expression = f"min({hi!r}, max({lo!r}, {prod}))"
         if c.kind == "bone" and c.scale != 1.0:
             d.expression += f" * {c.scale!r}"      # control value -> radians / metres
-    return key
+    if kept:
+        more = f" (+{len(kept) - 4} more)" if len(kept) > 4 else ""
+        return [f"Kept your own drivers on {', '.join(kept[:4])}{more}: the lip-sync does not drive them"]
+    return []

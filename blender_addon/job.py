@@ -22,7 +22,7 @@ from visemenet_core.keys import reduce as keyreduce
 from visemenet_core.result import Animation, AnimationFormatError
 
 from . import sound
-from .drivers import controller_of
+from .drivers import controller_of, key_path, prop_path
 from .rigs import RigMatch, category, resolve
 from .settings import LipSyncError, Settings
 
@@ -67,6 +67,19 @@ class Result:
     values: Optional[np.ndarray] = None   # the template's final values on the played part (T, n)
 
 
+def _check_editable(obj) -> None:
+    """Keys on a linked face (or its linked mesh / shape keys under an object-only library
+    override) are not saved with this file: refuse, saying how to make it editable."""
+    key = obj.data.shape_keys
+    for idd, what in ((obj, "object"), (obj.data, "mesh"), (key, "shape keys")):
+        lib = getattr(idd, "library", None) if idd is not None else None
+        if lib is not None:
+            raise LipSyncError(
+                f"'{obj.name}' ({what}) is linked from {lib.filepath}, so keys written here would "
+                f"not be saved. Make it local (Object > Relation > Make Local > Selected Objects and "
+                f"Data), or edit it in {lib.filepath}")
+
+
 def prepare(scene, obj, settings: Settings, strip_name: Optional[str] = None,
             filepath: Optional[str] = None, file_frame: int = 1) -> Job:
     """Main thread: every check that can fail before anything is written, and the audio.
@@ -75,6 +88,7 @@ def prepare(scene, obj, settings: Settings, strip_name: Optional[str] = None,
         raise LipSyncError("No target: pick the face mesh in the Lip Sync panel (Target)")
     if obj.type != 'MESH':
         raise LipSyncError(f"Target '{obj.name}' is a {obj.type.lower()}, not a mesh: pick the face mesh")
+    _check_editable(obj)
     m = resolve(obj, settings.template)
     if (controller_of(obj) is not None or m.extra) and not m.template.constant:
         # properties/bones, and rigs with our controller: drivers
@@ -177,16 +191,16 @@ def compute(job: Job, progress: Optional[Callable[[float], None]] = None,
     cols = [j for j, c in enumerate(t.controls) if c.target in job.match.name_map]
     if s.use_drivers and not t.constant:
         base = t.base(dense)
-        series = [("CTRL", f'["{t.controls[j].target}"]', GROUPS[category(t.controls[j])], base[:, j])
+        series = [("CTRL", prop_path(t.controls[j].target), GROUPS[category(t.controls[j])], base[:, j])
                   for j in cols]
         for f in schema.JALI_FIELD:
-            series.append(("CTRL", f'["{f}"]', GROUPS["field"], dense[:, schema.CHANNEL_INDEX[f]]))
+            series.append(("CTRL", prop_path(f), GROUPS["field"], dense[:, schema.CHANNEL_INDEX[f]]))
         ja, li = rigmap.style_field(t, dense)
         res.values = rigmap.finish(t, base, ja, li, s.strength, s.ja_gain, s.li_gain)
     else:
         vals = t.apply(dense, s.strength, s.ja_gain, s.li_gain)
         res.values = vals
-        series = [("KEY", f'key_blocks["{job.match.name_map[t.controls[j].target]}"].value',
+        series = [("KEY", key_path(job.match.name_map[t.controls[j].target]),
                    GROUPS[category(t.controls[j])], vals[:, j]) for j in cols]
     check_cancel(cancel)
     # all curves reduced together (one numpy pass per step for every control)

@@ -1,6 +1,13 @@
 """Operators: Generate Lip-Sync (sync in background/batch, worker thread + modal timer in the UI)
-and Add Demo Face."""
+and Add Demo Face.
+
+Every way a generate can end reports one line (self.report) and records it in
+WindowManager.lipsync_state.last_report: done (keys, curves, template, frames, time), a
+LipSyncError's message, a cancel, or an unexpected error (its type and message, never a
+traceback in the status bar; the traceback goes to the console for a bug report)."""
 import threading
+import time
+import traceback
 
 import bpy
 
@@ -8,11 +15,18 @@ from . import writing
 from .job import compute, prepare
 from .settings import LipSyncError
 
+CANCELLED = "Lip-sync cancelled: nothing was changed"
+
 
 def _sources(s):
     if s.source == "STRIP":
         return {"strip_name": s.strip_name or None}
     return {"filepath": s.filepath or None, "file_frame": s.file_frame}
+
+
+def _unexpected(ex) -> str:
+    traceback.print_exception(type(ex), ex, ex.__traceback__)       # console: for a bug report
+    return f"Lip-sync failed ({type(ex).__name__}: {ex}); details in the system console"
 
 
 class LIPSYNC_OT_generate(bpy.types.Operator):
@@ -35,17 +49,23 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
         s = context.scene.lipsync
         return prepare(context.scene, s.target, s.to_settings(), **_sources(s))
 
-    def _done(self, context, job, res):
+    def _say(self, context, level, msg):
+        context.window_manager.lipsync_state.last_report = msg
+        self.report({level}, msg)
+
+    def _done(self, context, job, res, seconds):
         info = writing.write(context.scene, job, res)
         context.window_manager.lipsync_state.record(info)     # for the batch CLI
-        if info.warning:
-            self.report({'WARNING'}, info.warning)
-        self.report({'INFO'}, f"Lip-sync: {info.keys} keys on {info.curves} curves in "
-                              f"'{info.action}' ({info.template})")
+        for w in info.warnings:
+            self.report({'WARNING'}, w)
+        self._say(context, 'INFO', f"Lip-sync: {info.keys} keys on {info.curves} curves in "
+                                   f"'{info.action}' ({info.template}), frames {info.frame_range[0]}-"
+                                   f"{info.frame_range[1]}, {seconds:.1f} s")
         return {'FINISHED'}
 
     def execute(self, context):
         wm = context.window_manager
+        t0 = time.perf_counter()
         try:
             job = self._prepare(context)
             wm.progress_begin(0, 100)
@@ -53,33 +73,43 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
                 res = compute(job, progress=lambda f: wm.progress_update(int(100 * f)))
             finally:
                 wm.progress_end()
-            return self._done(context, job, res)
+            return self._done(context, job, res, time.perf_counter() - t0)
         except LipSyncError as ex:
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
+            self._say(context, 'ERROR', str(ex))
+        except Exception as ex:                # a bug: one line, not a traceback in the UI
+            self._say(context, 'ERROR', _unexpected(ex))
+        return {'CANCELLED'}
 
     def invoke(self, context, event):
         if bpy.app.background:                 # no event loop: timers would never fire
             return self.execute(context)
+        self._t0 = time.perf_counter()
         try:
             self._job = self._prepare(context)
         except LipSyncError as ex:
-            self.report({'ERROR'}, str(ex))
+            self._say(context, 'ERROR', str(ex))
             return {'CANCELLED'}
-        self._frac, self._cancel, self._res, self._err = 0.0, False, None, None
-        job = self._job
+        except Exception as ex:
+            self._say(context, 'ERROR', _unexpected(ex))
+            return {'CANCELLED'}
+        # one flag object per run: a cancelled worker that is still finishing its chunk can
+        # never hand its result to a later run
+        self._frac, self._flag, self._res, self._err = 0.0, {"cancel": False}, None, None
+        job, flag = self._job, self._flag
 
         def work():                            # numpy only: no bpy in this thread
             try:
-                self._res = compute(job, progress=self._set, cancel=lambda: self._cancel)
+                res = compute(job, progress=self._set, cancel=lambda: flag["cancel"])
+                if not flag["cancel"]:
+                    self._res = res
             except InterruptedError:
-                self._err = None
+                pass
             except LipSyncError as ex:
                 self._err = str(ex)
             except Exception as ex:            # surface engine bugs instead of hanging the modal
-                self._err = f"Lip-sync failed: {type(ex).__name__}: {ex}"
+                self._err = _unexpected(ex)
         st = context.window_manager.lipsync_state
-        st.running, st.progress, st.status = True, 0.0, "Analysing speech... (Esc to cancel)"
+        st.running, st.progress, st.status = True, 0.0, "Analysing speech (Esc to cancel)"
         self._thread = threading.Thread(target=work, daemon=True)
         self._thread.start()
         wm = context.window_manager
@@ -101,8 +131,12 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
             area.tag_redraw()
 
     def modal(self, context, event):
-        if event.type == 'ESC':
-            self._cancel = True
+        if event.type == 'ESC' and event.value == 'PRESS':
+            # end at once: the worker stops at its next check and its result is dropped
+            self._flag["cancel"] = True
+            self._finish(context)
+            self._say(context, 'WARNING', CANCELLED)
+            return {'CANCELLED'}
         if event.type != 'TIMER':
             return {'PASS_THROUGH'}
         context.window_manager.lipsync_state.progress = self._frac
@@ -112,20 +146,19 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
         if self._thread.is_alive():
             return {'RUNNING_MODAL'}
         self._finish(context)
-        if self._cancel and self._res is None:
-            self.report({'WARNING'}, "Lip-sync cancelled: nothing was changed")
-            return {'CANCELLED'}
         if self._err:
-            self.report({'ERROR'}, self._err)
+            self._say(context, 'ERROR', self._err)
             return {'CANCELLED'}
         try:
-            return self._done(context, self._job, self._res)
+            return self._done(context, self._job, self._res, time.perf_counter() - self._t0)
         except LipSyncError as ex:
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
+            self._say(context, 'ERROR', str(ex))
+        except Exception as ex:
+            self._say(context, 'ERROR', _unexpected(ex))
+        return {'CANCELLED'}
 
     def cancel(self, context):
-        self._cancel = True
+        self._flag["cancel"] = True
         self._finish(context)
 
 

@@ -55,6 +55,9 @@ class LipSyncSettings(bpy.types.PropertyGroup):
     animation_path: StringProperty(name="Animation", subtype='FILE_PATH',
                                    description="Optional: use a precomputed animation JSON "
                                                "(visemenet infer/align) instead of the neural engine")
+    extend_range: BoolProperty(name="Extend Frame Range", default=True,
+                               description="Move the scene's end frame to the last lip-sync key "
+                                           "when the keys run past it")
     model_path: StringProperty(name="Model", subtype='FILE_PATH',
                                description="Optional: another trained model (.json) than the bundled one")
 
@@ -62,7 +65,7 @@ class LipSyncSettings(bpy.types.PropertyGroup):
         return Settings.for_density(
             self.density, template=self.template, strength=self.strength, ja_gain=self.ja_gain,
             li_gain=self.li_gain, frame_offset=self.frame_offset, use_drivers=self.use_drivers,
-            animation_path=self.animation_path,
+            animation_path=self.animation_path, extend_range=self.extend_range,
             model=bpy.path.abspath(self.model_path) if self.model_path else None)
 
 
@@ -75,11 +78,17 @@ class LipSyncState(bpy.types.PropertyGroup):
     last_curves: IntProperty(default=0)
     last_template: StringProperty(default="")
     last_strip: StringProperty(default="")
+    last_action: StringProperty(default="")
+    last_kept: StringProperty(default="")           # the animator's edited Action kept, if any
+    last_warnings: StringProperty(default="")       # the summary's warnings, one per line
+    last_report: StringProperty(default="")         # the last generate's final one-line report
 
     def record(self, summary) -> None:
         """Keep a writing.Summary of the last generate."""
         self.last_keys, self.last_curves = summary.keys, summary.curves
         self.last_template, self.last_strip = summary.template, summary.strip or ""
+        self.last_action, self.last_kept = summary.action, summary.kept or ""
+        self.last_warnings = "\n".join(summary.warnings)
 
 
 classes = (LipSyncSettings, LipSyncState)

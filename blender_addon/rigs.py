@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from functools import lru_cache
-from typing import Dict, List, NamedTuple
+from typing import Dict, List, NamedTuple, Tuple
 
 from visemenet_core import rigmap, schema
 
@@ -13,19 +13,48 @@ from .settings import LipSyncError
 TEMPLATE_PATH_ENV = "VISEMENET_RIG_TEMPLATES"   # extra template folders (os.pathsep-separated)
 
 
+class Loaded(NamedTuple):
+    """The templates that could be read, and why the others could not."""
+    templates: Dict[str, rigmap.Template]   # by name: bundled, then the user's (may replace one)
+    problems: Tuple[str, ...]               # one line per unreadable user file: 'path: problem'
+
+
 @lru_cache(maxsize=4)
-def _load(extra_dirs: str) -> Dict[str, rigmap.Template]:
+def _load(extra_dirs: str) -> Loaded:
     t = rigmap.load_all()
+    problems = []
     for d in filter(None, extra_dirs.split(os.pathsep)):
-        if os.path.isdir(d):
-            t.update(rigmap.load_all(d))
-    return t
+        if not os.path.isdir(d):
+            continue
+        try:
+            files = sorted(f for f in os.listdir(d) if f.endswith(".json"))
+        except OSError as ex:
+            problems.append(f"{d}: cannot list the folder ({ex.strerror or ex})")
+            continue
+        for fn in files:
+            # one file at a time: a broken user template is skipped and reported, the rest work
+            try:
+                tm = rigmap.load(os.path.join(d, fn))
+            except rigmap.RigTemplateError as ex:
+                problems.append(str(ex))
+                continue
+            except (OSError, RecursionError, ValueError) as ex:
+                problems.append(f"{os.path.join(d, fn)}: unreadable ({type(ex).__name__}: {ex})")
+                continue
+            t[tm.name] = tm
+    return Loaded(t, tuple(problems))
 
 
 def templates() -> Dict[str, rigmap.Template]:
     """The bundled templates plus those in the folders of $VISEMENET_RIG_TEMPLATES (which may
-    replace a bundled one of the same name); read again when the variable changes."""
-    return _load(os.environ.get(TEMPLATE_PATH_ENV, ""))
+    replace a bundled one of the same name); read again when the variable changes. Unreadable
+    user files are left out (template_problems says which and why)."""
+    return _load(os.environ.get(TEMPLATE_PATH_ENV, "")).templates
+
+
+def template_problems() -> Tuple[str, ...]:
+    """'file: problem' for each user template file that could not be used."""
+    return _load(os.environ.get(TEMPLATE_PATH_ENV, "")).problems
 
 
 class RigMatch(NamedTuple):

@@ -24,6 +24,7 @@ class Settings:
     use_drivers: bool = False        # key a controller's custom properties, drive the shape keys
     animation_path: str = ""         # precomputed Animation JSON instead of the neural engine
     model: Optional[str] = None      # a model .json instead of the bundled one
+    extend_range: bool = True        # move the scene's end to the last key when they run past it
 
     @classmethod
     def for_density(cls, density: str, **kw) -> "Settings":

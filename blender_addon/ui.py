@@ -52,13 +52,14 @@ def draw_panel(layout, context):
     col.prop(s, "density")
     col.prop(s, "frame_offset")
     col.prop(s, "use_drivers")
+    col.prop(s, "extend_range")
     col.prop(s, "animation_path")
     col.separator()
     if st.running:
         if compat.has_progress_widget():
             col.progress(factor=st.progress, type='BAR', text=st.status or "Working...")
-        else:
-            col.prop(st, "progress", slider=True)
+        else:                                   # 3.x: no progress widget; a label, not a slider
+            col.label(text=f"{int(100 * st.progress)}%  {st.status or 'Working...'}", icon='TIME')
     row = col.row()
     row.scale_y = 1.4
     row.operator("lipsync.generate", text="Generate lip-sync", icon='SPEAKER')

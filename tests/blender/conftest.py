@@ -65,7 +65,7 @@ def addon(built_zip):
     assert r == {'FINISHED'}
     mod = importlib.import_module(PKG)
     ns = types.SimpleNamespace(pkg=mod, name=PKG)
-    for m in ("job", "rigs", "drivers", "sound", "writing", "compat", "demo_face", "cli"):
+    for m in ("job", "rigs", "drivers", "sound", "writing", "compat", "demo_face", "cli", "edits"):
         setattr(ns, m, importlib.import_module(f"{PKG}.{m}"))
     return ns
 

@@ -450,7 +450,7 @@ def test_cli_forms_give_the_same_keys(scene, addon, speech, tmp_path):
     assert len(fcurves(addon, ctrl)) == 31 and len(key.animation_data.drivers) == 29
     # and a failure is one line with a non-zero exit
     r = _run_cli(["--blend", scene_path, "--object", "Face", "--strip", "nope", "-o", str(tmp_path / "x.blend")])
-    assert r.returncode == 1
+    assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1].startswith("visemenet-blender: error: No sound strip named 'nope'")
     assert not os.path.exists(tmp_path / "x.blend")
 
@@ -532,7 +532,7 @@ def test_blender_b_form_matches_bpy_module_form(addon, speech, tmp_path):
     r = subprocess.run([BLENDER, "-b", scene_path, "--factory-startup", "--python-exit-code", "1", "--python",
                         os.path.join(ROOT, "blender_addon", "cli.py"), "--", "--object", "Nope", "--strip", "x",
                         "-o", str(tmp_path / "no.blend")], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 1 and "visemenet-blender: error: no object named 'Nope'" in r.stderr
+    assert r.returncode == 2 and "visemenet-blender: error: no object named 'Nope'" in r.stderr
 
 
 def _ui_run(tmp_path, wav, esc=False):
