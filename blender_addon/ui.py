@@ -60,6 +60,8 @@ def draw_panel(layout, context):
             col.progress(factor=st.progress, type='BAR', text=st.status or "Working...")
         else:                                   # 3.x: no progress widget; a label, not a slider
             col.label(text=f"{int(100 * st.progress)}%  {st.status or 'Working...'}", icon='TIME')
+    elif st.last_report:                        # the last Generate's one-line result
+        col.label(text=st.last_report[:90], icon='INFO')
     row = col.row()
     row.scale_y = 1.4
     row.operator("lipsync.generate", text="Generate lip-sync", icon='SPEAKER')

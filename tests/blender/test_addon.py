@@ -665,6 +665,9 @@ def test_ui_escape_cancels(tmp_path):
     log = _ui_run(tmp_path, long_wav, esc=True)
     assert log["invoke"] == ["RUNNING_MODAL"] and "esc_at" in log
     assert log["actions"] == [] and not log["running"] and log["keys"] is None
+    # the modal ends at the key press, not when the engine's chunk finishes; and says so
+    assert log["cancel_latency"] < 1.5, log       # measured 0.58-0.64 s incl. starting xdotool
+    assert log["report"] == "Lip-sync cancelled: nothing was changed"
 
 
 def test_numpy_evaluator_matches_blender_fcurves(scene, addon):

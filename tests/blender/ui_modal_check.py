@@ -50,12 +50,15 @@ def watch():
     if st.running:
         log["seen_running"] = True
         log["progress"].append(round(st.progress, 3))
-        return 0.05
+        return 0.02
     ctrl = bpy.data.objects.get("Face_LipSync")
     act = ctrl.animation_data.action if ctrl and ctrl.animation_data else None
     log["action"] = act.name if act else None
     log["keys"] = st.last_keys if st.last_template else None     # None: no write recorded
     log["seconds"] = round(time.time() - log["t0"], 2)
+    if "esc_at" in log:                 # Esc to the modal's end (the key press itself included)
+        log["cancel_latency"] = round(log["seconds"] - log["esc_at"], 3)
+    log["report"] = st.last_report
     log["actions"] = [a.name for a in bpy.data.actions]
     log["running"] = st.running
     json.dump(log, open(OUT, "w"))
