@@ -1,0 +1,202 @@
+#!/usr/bin/env python3
+"""Mutation check (issue 17): one-line bugs, each put into a temporary copy of the tree (never the
+working tree) and run against the test files that cover it; a bug is *killed* when a test fails.
+
+    .venv/bin/python scripts/mutate.py                 # all mutants, HEAD's tree
+    .venv/bin/python scripts/mutate.py --worktree      # the working tree as it is (uncommitted edits)
+    .venv/bin/python scripts/mutate.py --only 3 17     # some mutants (numbers as listed by --list)
+    .venv/bin/python scripts/mutate.py --list          # the mutants, and whether each applies
+
+Each mutant is an exact source substitution that must occur exactly once in its file. The copy is
+made once (git archive HEAD, or the working tree's tracked and untracked files), its tests are run
+unmutated first (all must pass), then each mutant: file patched, pytest -x on its tests, file
+restored. Results go to stdout and, with --json, to a file. docs/testing.md has the last run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PY = os.path.join(ROOT, ".venv", "bin", "python")
+
+CORE = "visemenet_core/"
+FEAT = ["tests/test_features.py", "tests/test_engine_numpy.py"]
+ENG = ["tests/test_engine_numpy.py", "tests/test_engine.py"]
+POST = ["tests/test_postprocess.py"]
+KEYS = ["tests/test_keyreduce.py", "tests/test_posekeys.py"]
+RIG = ["tests/test_rigmap.py"]
+AUDIO = ["tests/test_audio.py"]
+JSON = ["tests/test_schema.py", "tests/test_exporters.py"]
+BL = ["tests/blender/test_values.py", "tests/blender/test_addon.py::test_keys_land_and_match_dense",
+      "tests/blender/test_addon.py::test_trimmed_strip_offsets",
+      "tests/blender/test_addon.py::test_2d_mouth_chart_holds",
+      "tests/blender/test_addon.py::test_animators_action_untouched"]
+
+# (area, file, old, new, tests, what)
+MUTANTS = [
+    # features
+    ("features", CORE + "features.py", "sig[1:len(x)] = x[1:] - PREEMPH * x[:-1]", "sig[1:len(x)] = x[1:]", FEAT, "pre-emphasis dropped"),
+    ("features", CORE + "features.py", "lift = 1 + (lifter / 2.0) * np.sin", "lift = 1 + lifter * np.sin", FEAT, "lifter doubled"),
+    ("features", CORE + "features.py", "return 1 + int(np.ceil((n_samples - WIN) / HOP))", "return 1 + int(np.floor((n_samples - WIN) / HOP))", FEAT, "frame count floors (drops the padded last frame)"),
+    ("features", CORE + "features.py", "mf[:, 0] = np.log(energy)", "mf[:, 0] = np.log(energy + 1.0)", FEAT, "c0 energy offset"),
+    ("features", CORE + "features.py", "return 2595 * np.log10(1 + np.asarray(hz) / 700.0)", "return 2595 * np.log10(1 + np.asarray(hz) / 800.0)", FEAT, "mel scale constant"),
+    # engine
+    ("engine", CORE + "engine.py", "return [[Span(max(0, s - warmup), s, min(n_frames, s + chunk))", "return [[Span(s, s, min(n_frames, s + chunk))", ENG, "no warm-up"),
+    ("engine", CORE + "engine.py", "c = s[..., H:2 * H] * c", "c = s[..., :H] * c", ENG, "LSTM gates swapped (forget <- input)"),
+    ("engine", CORE + "engine.py", "outs[k][group[0].start:E] = v", "outs[k][group[0].a:E - group[0].start + group[0].a] = v", ENG, "chunk outputs placed at the warm-up start"),
+    ("engine", CORE + "engine.py", "while self.n_out + self.e.after < self.n_feat:", "while self.n_out + self.e.after - 1 < self.n_feat:", ENG, "streaming lag one frame short"),
+    ("engine", CORE + "engine.py", "pe[0] = x[0] - F.PREEMPH * self.prev_sample if self.prev_sample is not None else x[0]", "pe[0] = x[0]", ENG, "streaming pre-emphasis reset per block"),
+    ("engine", CORE + "engine.py", "per = -(-len(starts) // n_batches)", "per = len(starts) // n_batches", ENG, "unbalanced batches (floor)"),
+    # postprocess
+    ("postprocess", CORE + "postprocess.py", "if e - a < n[c]:", "if e - a <= n[c]:", POST, "minimum run <= instead of <"),
+    ("postprocess", CORE + "postprocess.py", "active = _drop_short_runs(_median5(prob > thresholds[None, :]), min_run)", "active = _drop_short_runs(_median5(prob >= thresholds[None, :]), min_run)", POST, "threshold >= instead of >"),
+    ("postprocess", CORE + "postprocess.py", "min_run[CLOSURE_CHANNELS] = MIN_RUN_CLOSURE", "min_run[CLOSURE_CHANNELS] = MIN_RUN", POST, "closures get the ordinary minimum run"),
+    ("postprocess", CORE + "postprocess.py", "if peak >= SNAP_PEAK:", "if peak > SNAP_PEAK:", POST, "snap needs more than SNAP_PEAK"),
+    ("postprocess", CORE + "postprocess.py", "dense[:, N_RIG:] = _hann(np.clip(jl, 0.0, 1.0), JALI_SMOOTH)", "dense[:, N_RIG:] = _hann(np.clip(jl, 0.0, 1.0), VALUE_SMOOTH)", POST, "JA/LI smoothed with the value window"),
+    ("postprocess", CORE + "postprocess.py", "dense[:, :N_RIG] = _hann(vals, VALUE_SMOOTH)", "dense[:, :N_RIG] = _hann(vals, MASK_SMOOTH)", POST, "values smoothed with the mask window"),
+    # keys
+    ("keys", CORE + "keys/frames.py", "frames = np.arange(f0, f1 + 1)", "frames = np.arange(f0, f1)", KEYS, "scene-frame grid drops its last frame (issue 17 survivor)"),
+    ("keys", CORE + "keys/bezier.py", "HANDLE_DIV = 2.5614", "HANDLE_DIV = 3.0", KEYS, "Bezier handle divisor 2.5614 -> 3.0 (issue 17 survivor)"),
+    ("keys", CORE + "keys/bezier.py", "la_c = np.minimum(la, 5.0 * lb)", "la_c = np.minimum(la, 4.0 * lb)", KEYS, "handle length limit 5x -> 4x"),
+    ("keys", CORE + "keys/bezier.py", "extremum = inner & (((y1 <= 0) & (y2 <= 0)) | ((y1 >= 0) & (y2 >= 0)))", "extremum = inner & (((y1 <= 0) & (y2 <= 0)))", KEYS, "only maxima get flat handles"),
+    ("keys", CORE + "keys/frames.py", "return float(frame_start) + np.asarray(times_s, np.float64) * (float(fps) / float(fps_base))", "return float(frame_start) + np.asarray(times_s, np.float64) * (float(fps) * float(fps_base))", KEYS, "fps_base multiplied instead of divided"),
+    ("keys", CORE + "keys/frames.py", "f0 = np.ceil(frame_start - 1e-9)", "f0 = np.floor(frame_start + 1e-9)", KEYS, "grid starts on the frame before a mid-frame start"),
+    ("keys", CORE + "keys/poses.py", "lo, hi = max(a - 1, 0), min(b, n - 1)          # onset and release (rest samples)", "lo, hi = max(a - 1, 0), min(b - 1, n - 1)          # onset and release (rest samples)", KEYS, "release key on the last active sample"),
+    # rig templates
+    ("rigmap", CORE + "rigmap.py", "                v = w * dense[:, idx[ch]]", "                v = dense[:, idx[ch]]", RIG, "template weights ignored"),
+    ("rigmap", CORE + "rigmap.py", "acc = lo + (hi - lo) * ((acc - lo) / (hi - lo)) ** c.gamma", "acc = lo + (hi - lo) * ((acc - lo) / (hi - lo))", RIG, "gamma ignored"),
+    ("rigmap", CORE + "rigmap.py", "            v = v * ja_gain * ja / t.style_neutral", "            v = v * ja_gain", RIG, "jaw style field ignored"),
+    ("rigmap", CORE + "rigmap.py", "use_max = (t.select or {}).get(\"combine\", \"sum\") == \"max\"", "use_max = False", RIG, "2D charts sum their inputs instead of the strongest"),
+    # audio
+    ("audio", CORE + "audio.py", "return Audio(resample(x, rate, SAMPLE_RATE), SAMPLE_RATE, source, rate, warnings)", "return Audio(x, SAMPLE_RATE, source, rate, warnings)", AUDIO, "array input not resampled"),
+    ("audio", CORE + "audio.py", "x = x.astype(np.float32) / float(np.iinfo(x.dtype).max)", "x = x.astype(np.float32) / 65535.0", AUDIO, "int16 scaled by 65535"),
+    ("audio", CORE + "audio.py", "return soxr.resample(np.ascontiguousarray(x, dtype=np.float32), rate_in, rate_out, quality=\"HQ\")", "return soxr.resample(np.ascontiguousarray(x, dtype=np.float32), rate_in, rate_out, quality=\"QQ\")", AUDIO, "quick (aliasing) resampler"),
+    # JSON contract
+    ("result", CORE + "result.py", "\"channels\": list(self.channels)}", "\"channels\": sorted(self.channels)}", JSON, "JSON channel order sorted"),
+    ("result", CORE + "result.py", "return {c: np.round(np.asarray(k, np.float64), 4).tolist() for c, k in self.keys.items()}", "return {c: np.round(np.asarray(k, np.float64), 1).tolist() for c, k in self.keys.items()}", JSON, "keys rounded to 0.1"),
+    ("result", CORE + "result.py", "if abs(duration - clip) > DURATION_SLACK:", "if abs(duration - clip) > 100 * DURATION_SLACK:", JSON, "duration mismatch accepted"),
+    ("result", CORE + "result.py", "self.dense = np.clip(np.asarray(self.dense, np.float32), 0.0, 1.0)", "self.dense = np.asarray(self.dense, np.float32)", JSON, "dense not clipped"),
+    # the add-on's key writing
+    ("addon", "blender_addon/writing.py", "compat.write_keys(fc, c.frames, c.values, c.interpolation)", "compat.write_keys(fc, c.frames, c.values)", BL, "2D charts written as Bezier, not holds"),
+    ("addon", "blender_addon/writing.py", "    for c in res.curves:", "    for c in res.curves[1:]:", BL, "the first control's keys not written"),
+    ("addon", "blender_addon/writing.py", "        compat.nla_push(key, act, TRACK)", "        pass", BL, "keys under the animator's action never reach the NLA"),
+    ("addon", "blender_addon/compat.py", "    co[0::2] = frames\n", "    co[0::2] = np.asarray(frames) + 1\n", BL, "keys at frame + 1"),
+    ("addon", "blender_addon/compat.py", "ht = \"AUTO_CLAMPED\" if interpolation == 'BEZIER' else \"VECTOR\"", "ht = \"AUTO\" if interpolation == 'BEZIER' else \"VECTOR\"", BL, "AUTO instead of AUTO_CLAMPED handles"),
+    ("addon", "blender_addon/job.py", "    dense = played_part(anim, job.t0, job.t1)", "    dense = played_part(anim, 0.0, job.t1)", BL, "the played part ignores the trim start (issue 17 survivor)"),
+    ("addon", "blender_addon/job.py", "key_start = job.frame_start + job.t0 * job.fps / job.fps_base + s.frame_offset", "key_start = job.frame_start + job.t0 * job.fps + s.frame_offset", BL, "key start ignores fps_base"),
+    ("addon", "blender_addon/job.py", "        vals = t.apply(dense, s.strength, s.ja_gain, s.li_gain)", "        vals = t.base(dense)", BL, "style field and strength not applied to keys"),
+]
+
+
+def run(cmd, cwd, timeout, env):
+    t = time.time()
+    try:
+        r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+        return r.returncode, r.stdout[-3000:], time.time() - t
+    except subprocess.TimeoutExpired:
+        return "timeout", "", time.time() - t
+
+
+def make_copy(worktree: bool) -> str:
+    d = tempfile.mkdtemp(prefix="vn_mutate_")
+    if worktree:
+        files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT,
+                               capture_output=True, text=True, check=True).stdout.split("\n")
+        for f in filter(None, files):
+            src = os.path.join(ROOT, f)
+            if os.path.isfile(src):
+                os.makedirs(os.path.dirname(os.path.join(d, f)), exist_ok=True)
+                shutil.copy2(src, os.path.join(d, f))
+    else:
+        arc = subprocess.run(["git", "archive", "HEAD"], cwd=ROOT, capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", d], input=arc, check=True)
+    return d
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--worktree", action="store_true")
+    ap.add_argument("--only", type=int, nargs="*")
+    ap.add_argument("--list", action="store_true")
+    ap.add_argument("--json")
+    ap.add_argument("--timeout", type=int, default=600)
+    ap.add_argument("--keep", action="store_true", help="keep the temporary copy")
+    a = ap.parse_args(argv)
+    chosen = [(i, m) for i, m in enumerate(MUTANTS, 1) if not a.only or i in a.only]
+    copy = make_copy(a.worktree)
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", PYTHONPATH=copy)
+    try:
+        bad = []
+        for i, (area, f, old, new, tests, what) in chosen:
+            n = open(os.path.join(copy, f)).read().count(old)
+            if n != 1:
+                bad.append(f"#{i} {f}: {n} occurrences of {old!r}")
+            if a.list:
+                print(f"{i:3d} {area:12s} {what}  [{'ok' if n == 1 else n}]")
+        if bad:
+            print("mutants that do not apply:\n  " + "\n  ".join(bad))
+            return 2
+        if a.list:
+            return 0
+        # the copy must import itself, not the editable install in ROOT
+        r = subprocess.run([PY, "-c", "import visemenet_core, sys; print(visemenet_core.__file__)"],
+                           cwd=copy, env=env, capture_output=True, text=True)
+        assert r.stdout.startswith(copy), r.stdout + r.stderr
+        suites = sorted({t for _, m in chosen for t in m[4]})
+        core = [t for t in suites if not t.startswith("tests/blender")]
+        bl = [t for t in suites if t.startswith("tests/blender")]
+        for part in (core, bl):
+            if part:
+                rc, out, dt = run([PY, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *part],
+                                  copy, a.timeout * 2, env)
+                print(f"baseline {' '.join(part)}: rc {rc} ({dt:.0f} s)", flush=True)
+                if rc != 0:
+                    print(out)
+                    return 2
+        results = []
+        for i, (area, f, old, new, tests, what) in chosen:
+            path = os.path.join(copy, f)
+            src = open(path).read()
+            open(path, "w").write(src.replace(old, new))
+            try:
+                killed_by, rc, dt = None, 0, 0.0
+                groups = [[t for t in tests if not t.startswith("tests/blender")],
+                          [t for t in tests if t.startswith("tests/blender")]]
+                for g in filter(None, groups):
+                    rc, out, d = run([PY, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *g],
+                                     copy, a.timeout, env)
+                    dt += d
+                    if rc != 0:
+                        fails = [ln.split(" ")[1] for ln in out.splitlines() if ln.startswith(("FAILED", "ERROR"))]
+                        killed_by = fails[0] if fails else f"rc {rc}"
+                        break
+            finally:
+                open(path, "w").write(src)
+            res = {"n": i, "area": area, "file": f, "what": what, "killed": killed_by is not None,
+                   "by": killed_by, "rc": rc, "seconds": round(dt, 1)}
+            results.append(res)
+            print(f"#{i:2d} {area:11s} {'KILLED  ' if res['killed'] else 'SURVIVED'} {what}"
+                  f"  ({killed_by or '-'}, {dt:.0f} s)", flush=True)
+        k = sum(r["killed"] for r in results)
+        print(f"\nkilled {k} of {len(results)} ({100.0 * k / max(len(results), 1):.1f}%)")
+        for r in results:
+            if not r["killed"]:
+                print(f"  survived #{r['n']} {r['area']}: {r['what']}")
+        if a.json:
+            with open(a.json, "w") as fh:
+                json.dump({"killed": k, "total": len(results), "results": results}, fh, indent=1)
+        return 0 if k == len(results) else 1
+    finally:
+        if not a.keep:
+            shutil.rmtree(copy, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
