@@ -47,6 +47,9 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
 
     def _prepare(self, context):
         s = context.scene.lipsync
+        ob = getattr(context, "active_object", None)
+        if s.target is None and ob is not None and ob.type == 'MESH':
+            s.target = ob                      # no target picked: the selected face mesh
         return prepare(context.scene, s.target, s.to_settings(), **_sources(s))
 
     def _say(self, context, level, msg):
@@ -174,6 +177,22 @@ class LIPSYNC_OT_demo_face(bpy.types.Operator):
     def execute(self, context):
         from . import demo_face
         ob = demo_face.build(context.scene, naming=self.naming)
+        # at the 3D cursor, beside anything already at the origin (the default cube), selected
+        # and active so the Dope Sheet and the N panel show it at once
+        from .drivers import controller_of
+        loc = context.scene.cursor.location.copy()
+        if any(o is not ob and o.type == 'MESH' and (o.location - loc).length < 1.5
+               for o in context.scene.objects):
+            loc.x += 2.5
+        ctrl = controller_of(ob)
+        if ctrl is not None:                   # the controller stays beside the face
+            ctrl.location += loc - ob.location
+        ob.location = loc
+        vl = context.view_layer
+        for o in vl.objects:
+            o.select_set(False)
+        ob.select_set(True)
+        vl.objects.active = ob
         context.scene.lipsync.target = ob
         return {'FINISHED'}
 

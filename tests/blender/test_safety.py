@@ -199,3 +199,21 @@ def test_bad_user_template_is_skipped_not_fatal(speech, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "rig template skipped" in r.stderr and "broken.json" in r.stderr and "wrong.json" in r.stderr
     assert out.exists() and "Traceback" not in r.stderr
+
+
+def test_demo_face_visible_selected_and_target_prefilled(addon, speech):
+    bpy.ops.wm.read_homefile(use_factory_startup=True)          # the default cube at the origin
+    sc = bpy.context.scene
+    assert bpy.ops.lipsync.demo_face() == {'FINISHED'}
+    ob = sc.lipsync.target
+    assert ob.name == "Face" and ob.select_get() and bpy.context.view_layer.objects.active == ob
+    assert (ob.location - bpy.data.objects["Cube"].location).length >= 1.5     # not inside the cube
+    ctrl = addon.drivers.controller_of(ob)
+    assert (ctrl.location - ob.location).length < 0.5                          # moved along
+    # no target picked: Generate uses the active mesh
+    sc.lipsync.target = None
+    sc.lipsync.source, sc.lipsync.filepath = "FILE", speech["wav"]
+    sc.lipsync.animation_path = speech["anim_path"]
+    with bpy.context.temp_override(active_object=ob, object=ob):
+        assert bpy.ops.lipsync.generate() == {'FINISHED'}
+    assert sc.lipsync.target == ob
