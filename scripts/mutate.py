@@ -33,7 +33,7 @@ POST = ["tests/test_postprocess.py"]
 KEYS = ["tests/test_keyreduce.py", "tests/test_posekeys.py"]
 RIG = ["tests/test_rigmap.py"]
 AUDIO = ["tests/test_audio.py"]
-JSON = ["tests/test_schema.py", "tests/test_exporters.py"]
+JSON = ["tests/test_result_contract.py", "tests/test_schema.py", "tests/test_exporters.py"]
 BL = ["tests/blender/test_values.py", "tests/blender/test_addon.py::test_keys_land_and_match_dense",
       "tests/blender/test_addon.py::test_trimmed_strip_offsets",
       "tests/blender/test_addon.py::test_2d_mouth_chart_holds",

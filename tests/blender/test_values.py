@@ -68,18 +68,21 @@ def test_values_follow_the_animation_file(scene, addon, speech, naming, fps, fps
         assert np.all(got[apex, j] >= exp[apex, j] - tol), c
 
 
-def test_trimmed_strip_values(scene, addon, speech):
-    """A strip trimmed by 12 frames (0.5 s at 24 fps) and the panel's frame offset -2: each frame
-    shows the animation at the sound time it plays, keyed from the trim on."""
-    ob, strip = generate(scene, addon, speech, "jali", frame=101, trim=12, offset=-2)
+@pytest.mark.parametrize("fps,fps_base", [(24, 1.0), (30, 1.001)])
+def test_trimmed_strip_values(scene, addon, speech, fps, fps_base):
+    """A strip trimmed by 12 frames (0.5 s at 24 fps, 0.4004 s at 29.97) and the panel's frame
+    offset -2: each frame shows the animation at the sound time it plays, keyed from the trim on."""
+    ob, strip = generate(scene, addon, speech, "jali", frame=101, fps=fps, fps_base=fps_base,
+                         trim=12, offset=-2)
     assert strip.frame_final_start == 113
     names = [c.target for c in rigmap.get("jali").controls]
     frames = np.arange(111, int(strip.frame_final_end) - 2)     # from trim start + offset
-    exp = expected(speech["anim_path"], "jali", strip.frame_start, -2, frames, 24, 1.0)
+    exp = expected(speech["anim_path"], "jali", strip.frame_start, -2, frames, fps, fps_base)
     got = blender_values(scene, ob.data.shape_keys, names, frames)
-    tol = keyreduce.DENSITIES["NORMAL"].tolerance
+    # + 0.002: at 29.97 fps the played part starts between two 100 fps samples and is resampled
+    tol = keyreduce.DENSITIES["NORMAL"].tolerance + (1e-4 if fps_base == 1.0 else 0.002)
     err = np.abs(got - exp).max(0)
-    assert err.max() <= tol + 1e-4, (names[int(err.argmax())], float(err.max()))
+    assert err.max() <= tol, (names[int(err.argmax())], float(err.max()))
     # the same frames read as if the trim were ignored (sound time 0 at the trim) differ clearly
-    wrong = expected(speech["anim_path"], "jali", 111, 0, frames, 24, 1.0)
+    wrong = expected(speech["anim_path"], "jali", 111, 0, frames, fps, fps_base)
     assert np.abs(wrong - got).max() > 5 * tol
