@@ -170,6 +170,8 @@ def label_all(out_dir: str, workers: int = 2, root: str = REALSPEECH_DIR, log=pr
     path = os.path.join(out_dir, "labels.jsonl")
     done = {ln["file"] for ln in read_labels(out_dir)} if os.path.exists(path) else set()
     rows = [r for r in manifest(root) if r["language"] == "en" and r["file"] not in done]
+    # transcribed utterances first: they are the gold labels (the dev set and the route check)
+    rows.sort(key=lambda r: not r.get("transcript", "").strip())
     rows = rows[:limit] if limit is not None else rows
     log(f"label-real: {len(done)} labelled, {len(rows)} to go with {workers} workers")
     with open(path, "a", encoding="utf-8") as f:
