@@ -7,7 +7,8 @@ import os
 import numpy as np
 import pytest
 
-from visemenet_core import animator, features, mouth_measures as mm
+from visemenet_core import features, mouth_measures as mm
+from visemenet_core.procedural import animator
 from visemenet_core.audio import load
 from visemenet_core.training.corpus import build as B, dataset, realspeech as R
 
