@@ -132,7 +132,7 @@ def lipsync_strip(out_dir, tmp, audio, animation=None, n=12, cols=6):
 
 def _procedural(text, tmp):
     import wave
-    from visemenet_core import animator
+    from visemenet_core.procedural import animator
     from visemenet_core.training.tts import flite
     x, sr, phones = flite.synthesize(text)
     wav = os.path.join(tmp, "speech.wav")

@@ -7,14 +7,3 @@ them; procedural/ is the JALI animator (transcript mode, training targets); trai
 training-only and never ships in the add-on.
 """
 __version__ = "0.1.0"
-
-# `from visemenet_core import animator` for the files not yet moved to the new path
-# (tests/test_realspeech.py, bench/real_dev.py); new code imports visemenet_core.procedural.animator
-_MOVED = {"animator": "visemenet_core.procedural.animator"}
-
-
-def __getattr__(name):
-    if name in _MOVED:
-        import importlib
-        return importlib.import_module(_MOVED[name])
-    raise AttributeError(f"module 'visemenet_core' has no attribute {name!r}")
