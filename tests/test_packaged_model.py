@@ -62,7 +62,10 @@ def test_rest_in_silences(clip):
     a, phones, anim = clip
     v = np.asarray(anim.dense)[:, :N_VISEMES].max(axis=1)
     lead = phones[0]
-    assert np.all(v[:int(lead.end * 100)] < REST), v[:int(lead.end * 100)]
+    # the leading silence up to the kit's pause edge (the mouth may anticipate the first phone
+    # in the last PAUSE_EDGE_S; the targets start it 80 ms ahead)
+    settled = int((lead.end - mm.PAUSE_EDGE_S) * 100)
+    assert settled > 0 and np.all(v[:settled] < REST), v[:int(lead.end * 100)]
     assert np.all(v[-int(END_S * 100):] < REST), v[-int(END_S * 100):]
     # the pause after "Hello!": the mouth reaches rest inside it
     pause = next(p for p in phones[1:-1] if p.label == "SIL" and p.end - p.start >= 0.2)

@@ -2,7 +2,7 @@
 
 1. Activation: a control is on where its activation probability exceeds its threshold (found by
    grid search on the hold-out at training time); a 5-frame median removes flicker and active
-   runs shorter than MIN_RUN (10) frames are dropped (6 on the MBP/FV closure channels: a real lip
+   runs shorter than MIN_RUN (10) frames are dropped (4 on the MBP/FV closure channels: a real lip
    contact can be that short).
 2. Values: rig values clipped to [0, 1], smoothed with a 15-frame Hann window (150 ms), and gated
    by the activation mask softened with a 21-frame Hann window (ramps instead of steps: fewer keys
@@ -26,7 +26,9 @@ from .schema import CHANNEL_INDEX, N_CHANNELS, N_RIG
 CLOSURE_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "FV", "lips_MMM", "lips_FFF")]
 SNAP_PEAK = 0.7
 MIN_RUN = 10         # frames: shorter activations are flicker ...
-MIN_RUN_CLOSURE = 6  # ... except on the closure channels: a real M/B/P contact can last 60 ms
+MIN_RUN_CLOSURE = 4  # ... except on the closure channels: a real M/B/P contact can last 40 ms
+                     # (bench/tune_post.py, training speakers' gold labels: 6 -> 4 raised lip
+                     # closure 0.809 -> 0.833 for false closures 0.283 -> 0.309)
 VALUE_SMOOTH = 15    # Hann window (frames) on rig values
 MASK_SMOOTH = 21     # Hann window (frames) softening the activation mask
 JALI_SMOOTH = 25     # Hann window (frames) on JA/LI
