@@ -222,3 +222,28 @@ def test_warnings_reach_the_cli(tmp_path):
     assert "using channel 1 alone" in r.stderr
     d = json.loads((tmp_path / "inv.json").read_text())
     assert any("cancel" in w for w in d["meta"]["warnings"])
+
+
+# a bug (not a user error) inside the real CLI: the child process patches one function to raise,
+# the rest of `visemenet features` runs as shipped
+_BUG = ("import sys\n"
+        "from visemenet_core import features\n"
+        "def boom(*a, **k):\n"
+        "    raise RuntimeError('boom in compute')\n"
+        "features.compute = boom\n"
+        "from visemenet_core.cli import main\n"
+        "sys.argv = ['visemenet', *sys.argv[1:]]\n"
+        "sys.exit(main())\n")
+
+
+def test_a_bug_is_one_line_with_a_debug_hint_exit_1(tmp_path):
+    def bug(*args):
+        return subprocess.run([sys.executable, "-c", _BUG, *args], capture_output=True, text=True,
+                              timeout=300, cwd=os.path.join(os.path.dirname(__file__), ".."))
+    r = bug("features", HELLO)
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    assert r.stderr.strip() == ("visemenet features: error: RuntimeError: boom in compute "
+                                "(rerun with --debug for the traceback)"), r.stderr
+    r = bug("--debug", "features", HELLO)
+    assert r.returncode == 1 and "Traceback" in r.stderr and "boom in compute" in r.stderr
+    assert "in boom" in r.stderr                                  # the whole traceback

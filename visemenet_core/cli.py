@@ -5,8 +5,9 @@ provides `add_parser(subparsers)`.
 
 Errors: every failure a user can cause (bad audio, model, Animation JSON, option or output; any
 OSError such as a full disk or a missing permission) prints one line, `visemenet CMD: error: ...`
-naming the file, and exits 2; Ctrl-C exits 130. Anything else is a bug and keeps its traceback
-(no blanket catch). `--debug` shows the traceback of a user error too.
+naming the file, and exits 2; Ctrl-C exits 130. Anything else is a bug: one line,
+`visemenet CMD: error: TYPE: MESSAGE (rerun with --debug for the traceback)`, and exit 1 (as the
+add-on's batch CLI, blender_addon/cli.py). `--debug` shows the full traceback of either kind.
 """
 from __future__ import annotations
 
@@ -77,6 +78,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     except KeyboardInterrupt:
         print(f"visemenet {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as ex:            # a bug: one line, the traceback only with --debug
+        if args.debug:
+            raise
+        print(f"visemenet {args.command}: error: {type(ex).__name__}: {_one_line(ex)} "
+              "(rerun with --debug for the traceback)", file=sys.stderr)
+        return 1
     return int(rc or 0)
 
 
