@@ -463,24 +463,46 @@ def _have_model():
 @pytest.mark.skipif(not _have_model(), reason="no trained model in visemenet_core/models/ yet "
                     "(runs once visemenet_default.json/.npz is committed)")
 def test_end_to_end_neural_engine(scene, addon):
-    """examples/hello.wav through the bundled model, as an animator clicks it."""
-    scene.render.fps = 24
+    """examples/hello.wav through the bundled model, as an animator clicks it: every frame's
+    shape-key values equal the jali template applied to the pipeline's own dense curves (not the
+    add-on's compute) within the density's tolerance, and the lips close on the clip's M/B/P
+    (a forced alignment of its transcript)."""
+    from visemenet_core import align, audio as core_audio, mouth_measures as mm, pipeline
+    wav = os.path.join(ROOT, "examples", "hello.wav")
+    scene.render.fps, scene.render.fps_base = 24, 1.0
     ob = addon.demo_face.build(scene, controller=False)
     s = scene.lipsync
-    s.target, s.source, s.filepath, s.file_frame = ob, "FILE", os.path.join(ROOT, "examples", "hello.wav"), 1
+    s.target, s.source, s.filepath, s.file_frame = ob, "FILE", wav, 1
     assert bpy.ops.lipsync.generate() == {'FINISHED'}
     key = ob.data.shape_keys
-    fcs = fcurves(addon, key)
-    assert len(fcs) == 29 and sum(len(fc.keyframe_points) for fc in fcs) > 29
-    job = addon.job.prepare(scene, ob, s.to_settings(), strip_name=bpy.context.window_manager.lipsync_state.last_strip)
-    res = addon.job.compute(job)
-    names = [c.target for c in job.match.template.controls]
-    frames = np.arange(1, int(res.key_start + len(res.dense) * 0.24), 3)
-    exp = expected_at(res.values, res.key_start, frames, 24, 1)
+    assert len(fcurves(addon, key)) == 29
+    t = rigmap.get("jali")
+    names = [c.target for c in t.controls]
+    anim = pipeline.animate(wav, keys=False)
+    vals = t.apply(np.asarray(anim.dense, np.float64))
+    grid = np.arange(len(vals)) / float(anim.fps)
+    frames = np.arange(1, 1 + int(grid[-1] * 24))          # sound time 0 plays at frame 1
+    exp = np.stack([np.interp((frames - 1) / 24.0, grid, vals[:, j]) for j in range(len(names))], 1)
+    got = np.zeros_like(exp)
     for i, f in enumerate(frames):
         scene.frame_set(int(f))
-        got = np.array([key.key_blocks[n].value for n in names])
-        assert np.abs(got - exp[i]).max() <= tol_of(scene) + 1e-4
+        got[i] = [key.key_blocks[n].value for n in names]
+    err = np.abs(got - exp).max(0)
+    assert err.max() <= tol_of(scene) + 1e-4, (names[int(err.argmax())], float(err.max()))
+    assert exp.max() > 0.5                                # not a comparison of rest poses
+    # the lips close on the clip's bilabials: the closure shape at mm.CLOSED within the kit's
+    # slack of each aligned M/B/P, on at least test_packaged_model's MIN_CLOSURES of the 6
+    a = core_audio.load(wav)
+    phones = align.align(a.samples, open(os.path.join(ROOT, "examples", "hello.txt")).read().strip())
+    bil = [p for p in phones if p.label in mm.CLOSURE_PHONES]
+    assert len(bil) == 6
+    mbp = names.index("MBP")
+    hits = 0
+    for p in bil:
+        near = (frames - 1) / 24.0
+        near = (near >= p.start - mm.CLOSURE_SLACK_S - 1 / 24) & (near <= p.end + mm.CLOSURE_SLACK_S + 1 / 24)
+        hits += bool(near.any() and got[near, mbp].max() >= mm.CLOSED)
+    assert hits >= 4, hits
 
 
 def _blender_binary():
@@ -640,15 +662,74 @@ def test_demo_meshes_deterministic_and_named(scene, addon):
     assert m.template.name == "oculus15" and m.name_set == "vrc" and not m.missing
 
 
-def test_cancel_writes_nothing(scene, addon, speech):
-    """Esc in the UI sets the cancel flag the worker polls: compute stops, nothing is written."""
+def full_snapshot(addon, scene):
+    """Everything a cancelled generate must leave exactly as it was: every Action with its
+    F-curves' keys, shape-key values, drivers, NLA tracks, sound strips, the scene's range."""
+    out = {"range": (scene.frame_start, scene.frame_end, scene.frame_current),
+           "objects": sorted(o.name for o in bpy.data.objects)}
+    for a in bpy.data.actions:
+        out["action:" + a.name] = (a.users, a.use_fake_user, sorted(
+            (fc.data_path, fc.array_index, keys_of(fc).round(5).tobytes())
+            for fc in addon.compat.action_fcurves(a)))
+    for sc in bpy.data.scenes:
+        out["strips:" + sc.name] = sorted((s.name, getattr(s, "sound", None) and s.sound.filepath,
+                                           s.channel, s.frame_start, s.frame_offset_start)
+                                          for s in addon.compat.strips(sc))
+    for k in bpy.data.shape_keys:
+        ad = k.animation_data
+        out["values:" + k.name] = [(b.name, round(b.value, 6)) for b in k.key_blocks]
+        out["anim:" + k.name] = (ad.action.name if ad and ad.action else None,
+                                 len(ad.drivers) if ad else 0,
+                                 [t.name for t in ad.nla_tracks] if ad else [])
+    return out
+
+
+@pytest.mark.parametrize("source", ["STRIP", "FILE"])
+def test_cancel_writes_nothing(scene, addon, speech, monkeypatch, source):
+    """A cancel seen at the job's last check (the engine, template and key reduction all done,
+    only the writing left) ends the Generate operator with nothing changed: the Action, its
+    F-curves, the shape-key values, the sound strips and the scene's frame range are exactly
+    the snapshot taken before. The same Generate uncancelled changes that snapshot (so the
+    comparison can fail)."""
     ob, strip = setup(scene, addon, speech)
     s = scene.lipsync
-    job = addon.job.prepare(scene, ob, s.to_settings(), strip_name=s.strip_name)
-    before = snapshot(addon)
-    with pytest.raises(InterruptedError):
-        addon.job.compute(job, cancel=lambda: True)
-    assert snapshot(addon) == before
+    if source == "FILE":                      # writing would add a strip for the file
+        addon.compat.strips_top(scene).remove(strip)
+        s.source, s.filepath, s.file_frame = "FILE", speech["wav"], 5
+    scene.frame_end = 10                      # writing would extend the range to the last key
+    ob.data.shape_keys.key_blocks["MBP"].value = 0.25
+    # an earlier take of ours with its own keys: a cancel must keep it as it is
+    assert bpy.ops.lipsync.generate() == {'FINISHED'}
+    if source == "FILE":                      # the take's keys stay; its strip goes
+        top = addon.compat.strips_top(scene)
+        top.remove(next(st for st in addon.compat.strips(scene)))
+    s.strength = 0.5
+    scene.frame_end = 10
+    scene.frame_set(3)
+    before = full_snapshot(addon, scene)
+    import importlib
+    ops, real = importlib.import_module(addon.name + ".ops"), addon.job.compute
+    polls = []
+    real(addon.job.prepare(scene, ob, s.to_settings(), **({"strip_name": s.strip_name}
+         if source == "STRIP" else {"filepath": s.filepath, "file_frame": s.file_frame})),
+         cancel=lambda: polls.append(1) and False)
+    n = len(polls)
+    assert n >= 2                             # after the template and after the key reduction
+    seen = []
+
+    def cancelled(job, progress=None, cancel=None):
+        return real(job, progress, cancel=lambda: (seen.append(1), len(seen) >= n)[1])
+    monkeypatch.setattr(ops, "compute", cancelled)
+    with pytest.raises(RuntimeError, match="InterruptedError"):    # the operator's error report
+        bpy.ops.lipsync.generate()
+    assert len(seen) == n                     # the cancel came at the last check, not earlier
+    assert full_snapshot(addon, scene) == before
+    monkeypatch.setattr(ops, "compute", real)
+    assert bpy.ops.lipsync.generate() == {'FINISHED'}
+    after = full_snapshot(addon, scene)
+    assert after != before and after["range"][1] > 10
+    if source == "FILE":
+        assert after["strips:" + scene.name] != before["strips:" + scene.name]
 
 
 @pytest.mark.skipif(not (UI_OK and __import__("shutil").which("xdotool")),
