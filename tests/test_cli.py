@@ -247,3 +247,38 @@ def test_a_bug_is_one_line_with_a_debug_hint_exit_1(tmp_path):
     r = bug("--debug", "features", HELLO)
     assert r.returncode == 1 and "Traceback" in r.stderr and "boom in compute" in r.stderr
     assert "in boom" in r.stderr                                  # the whole traceback
+
+
+def _overflowing_model(tmp_path):
+    """The committed test model with two weights of the values decoder scaled by 1e20, stored as
+    float32: finite, right shapes and names, so model_io accepts it, but the decoder's two layers
+    multiply to ~1e39, past float32's 3.4e38 (inf, and NaN where infs meet)."""
+    import hashlib
+    fixtures = os.path.join(os.path.dirname(__file__), "fixtures")
+    doc = json.load(open(os.path.join(fixtures, "tiny_model.json")))
+    w = {k: v.astype(np.float32) for k, v in np.load(os.path.join(fixtures, "tiny_model.npz")).items()}
+    for k in ("val_dec.0.weight", "val_dec.2.weight"):
+        w[k] = w[k] * np.float32(1e20)
+    assert all(np.isfinite(v).all() for v in w.values())
+    npz = tmp_path / "huge.npz"
+    np.savez(npz, **w)
+    doc.update(weights_file="huge.npz", sha256=hashlib.sha256(npz.read_bytes()).hexdigest())
+    path = tmp_path / "huge.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_non_finite_engine_outputs_are_a_model_error_before_any_write(tmp_path, clip):
+    from visemenet_core import model_io, pipeline
+    wav, data = clip
+    model = _overflowing_model(tmp_path)
+    model_io.load(str(model))                            # passes the loader's own checks
+    with pytest.raises(model_io.ModelError, match="non-finite values") as ex:
+        pipeline.animate(str(wav), model=str(model))
+    assert "huge.json" in str(ex.value) and "values" in str(ex.value)
+    out = tmp_path / "o.json"
+    out.write_text("earlier output")
+    _one_line_error(run("infer", str(wav), "--model", str(model), "-o", str(out)),
+                    "huge.json", "non-finite values", "reinstall the model or retrain it")
+    assert out.read_text() == "earlier output" and wav.read_bytes() == data
+    assert not [n for n in os.listdir(tmp_path) if n.endswith(".tmp")]

@@ -13,7 +13,7 @@ import numpy as np
 
 from . import audio as audio_mod
 from . import features, model_io, postprocess
-from .inference import DEFAULT_ENGINE, InferenceEngine, load_engine
+from .inference import DEFAULT_ENGINE, EngineOutputs, InferenceEngine, load_engine
 from .result import Animation
 from .schema import CHANNELS, DENSE_FPS
 
@@ -29,6 +29,20 @@ def get_engine(model: Optional[str] = None, engine: str = DEFAULT_ENGINE) -> Inf
     return _engine(model, engine)
 
 
+def check_finite(out: EngineOutputs, dense: np.ndarray, model_path: str) -> None:
+    """The engine's outputs and the post-processed curves, checked before anything is written:
+    weights that pass model_io's checks (finite, right shapes) can still overflow float32 in the
+    network (an inf, or inf - inf = NaN), and post-processing's clipping would turn an inf into a
+    silent 1. Raises model_io.ModelError naming the model file and the output."""
+    fields = [(name, v) for name, v in zip(out._fields, out) if v is not None] + [("curves", dense)]
+    bad = [name for name, v in fields if not np.isfinite(v).all()]
+    if bad:
+        raise model_io.ModelError(
+            f"{model_path}: the model produced non-finite values (NaN or infinity) in its "
+            f"{', '.join(bad)} output; its weights are broken (overflowing): reinstall the "
+            f"model or retrain it, or run with the packaged model (no --model)")
+
+
 def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
             model: Optional[str] = None, density: Optional[str] = None,
             tolerance: Optional[float] = None, keys: bool = True,
@@ -40,8 +54,8 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
     keys=False skips the 100 fps key reduction (the add-on reduces on the scene's frames itself).
     channel: read one channel of a multi-channel source (0 = first; default: the downmix).
     The audio's warnings (audio.Audio.warnings: cut-off file, cancelling stereo) are kept in
-    meta["warnings"]. Raises audio.AudioError (bad audio), model_io.ModelError (missing/corrupt model),
-    InterruptedError (cancel() returned True)."""
+    meta["warnings"]. Raises audio.AudioError (bad audio), model_io.ModelError (missing/corrupt model,
+    or non-finite engine outputs: check_finite), InterruptedError (cancel() returned True)."""
     a = audio_mod.as_audio(source, rate, channel)
     if text:
         return animate_transcript(a, text, density=density, tolerance=tolerance, keys=keys)
@@ -51,10 +65,13 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
     del a                       # the samples are no longer needed (an hour is 230 MB)
     if progress:
         progress(0.05)
-    out = eng.run(feats, progress=(lambda f: progress(0.05 + 0.9 * f)) if progress else None,
-                  cancel=cancel, outputs=("groups", "activations", "values", "jali"))
-    del feats
-    dense = postprocess.to_dense(out, eng.model.thresholds)
+    # an overflow is reported once, by check_finite, not as numpy's RuntimeWarnings
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = eng.run(feats, progress=(lambda f: progress(0.05 + 0.9 * f)) if progress else None,
+                      cancel=cancel, outputs=("groups", "activations", "values", "jali"))
+        del feats
+        dense = postprocess.to_dense(out, eng.model.thresholds)
+    check_finite(out, dense, eng.model.path or model_io.default_path())
     anim = Animation(dense=dense, channels=CHANNELS, fps=DENSE_FPS, source=source_name,
                      duration=duration, activations=out.activations,
                      phoneme_groups=np.argmax(out.groups, axis=1),
