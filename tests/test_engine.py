@@ -9,6 +9,7 @@ import torch                    # a test dependency (pip install -e ".[train]"):
 from visemenet_core import engine, features as F, landmarks, model_io
 from visemenet_core.procedural import animator
 from visemenet_core.training import train
+from visemenet_core.training.corpus.dataset import Utterance
 from visemenet_core.nets import NetConfig, VisemeNet
 from visemenet_core.training.tts import Voice, synthesize
 
@@ -50,8 +51,8 @@ def test_a_few_training_steps_lower_the_loss(speech):
         for t in ("Bob made a map of the moon.", "She sells sea shells.", "Five frogs flew fast."):
             r = synthesize(Voice("flite", v), t)
             a = animator.animate(r.phones, r.samples)
-            utts.append((F.compute(r.samples), a.phoneme_groups, a.dense, a.activations,
-                         landmarks.rig_to_landmarks(a.dense), f"{v}:{t}"))
+            utts.append(Utterance(F.compute(r.samples), a.phoneme_groups, a.dense, a.activations,
+                                  landmarks.rig_to_landmarks(a.dense), f"{v}:{t}"))
     data = train.stack_utterances(utts)
     mean, std = train.norm_stats(data.feats)
     data.feats = (data.feats - mean) / std
@@ -82,8 +83,8 @@ def _weights(net):
 def test_training_resumes_from_its_checkpoint(tmp_path, speech):
     a = animator.animate(speech.phones, speech.samples)
     f = F.compute(speech.samples)
-    data = train.stack_utterances([(f, a.phoneme_groups, a.dense, a.activations,
-                                    landmarks.rig_to_landmarks(a.dense), "u")])
+    data = train.stack_utterances([Utterance(f, a.phoneme_groups, a.dense, a.activations,
+                                             landmarks.rig_to_landmarks(a.dense), "u")])
     net = NetConfig(hidden=16, viseme_hidden=8, fc=8, layers=1, viseme_layers=1)
     cfg = train.TrainConfig(pretrain_steps=4, joint_steps=4, batch=2, crop=50, ckpt_every=2, threads=1,
                             log_every=1, net=net)
@@ -121,8 +122,8 @@ def test_resume_never_runs_code_from_a_checkpoint(tmp_path, speech, monkeypatch)
     torch.save({"model": {}, "opt": {}, "step": 1, "evil": _RunsCode()}, tmp_path / "ckpt.pt")
     f = F.compute(speech.samples)
     a = animator.animate(speech.phones, speech.samples)
-    data = train.stack_utterances([(f, a.phoneme_groups, a.dense, a.activations,
-                                    landmarks.rig_to_landmarks(a.dense), "u")])
+    data = train.stack_utterances([Utterance(f, a.phoneme_groups, a.dense, a.activations,
+                                             landmarks.rig_to_landmarks(a.dense), "u")])
     cfg = train.TrainConfig(pretrain_steps=1, joint_steps=1, batch=1, crop=50, threads=1,
                             net=NetConfig(hidden=8, viseme_hidden=8, fc=8, layers=1, viseme_layers=1))
     with pytest.raises(ValueError, match="ckpt.pt: cannot resume from this checkpoint"):

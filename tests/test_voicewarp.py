@@ -43,13 +43,14 @@ def test_tilt_and_gain():
 
 
 def test_sampler_warps_features_only():
+    from visemenet_core.training.corpus.dataset import Utterance
     from visemenet_core.training.train import Sampler, stack_utterances
     rng = np.random.default_rng(0)
     n = 600
     feats = F.compute(_voice(1.0))[:100]
     feats = np.tile(feats, (6, 1))[:n]
-    utt = (feats, rng.integers(0, 21, n), rng.random((n, 31)), rng.random((n, 29)) > 0.5,
-           rng.random((n, 76)), "u0")
+    utt = Utterance(feats, rng.integers(0, 21, n), rng.random((n, 31)), rng.random((n, 29)) > 0.5,
+                    rng.random((n, 76)), "u0")
     data = stack_utterances([utt])
     with pytest.raises(ValueError, match="normalisation"):
         Sampler(data, 50, 4, 0, warp=0.1)

@@ -273,8 +273,7 @@ class Engine:
         return outputs_of(outs)
 
     def _edge_window(self, x: np.ndarray, a: int, b: int) -> np.ndarray:
-        idx = np.clip(np.arange(a - self.before, b + self.after), 0, len(x) - 1)
-        return F.context_window(x[idx], self.before, self.after)[self.before:self.before + b - a]
+        return F.context_window_range(x, a, b, self.before, self.after)
 
     def streamer(self) -> "Streamer":
         return Streamer(self)

@@ -134,7 +134,16 @@ def compute_frames(frames: np.ndarray) -> np.ndarray:
 
 def context_window(feat: np.ndarray, before: int = CONTEXT_BEFORE, after: int = CONTEXT_AFTER) -> np.ndarray:
     """Stack frames t-12 .. t+11 (edges replicated): (T, 65) -> (T, 24*65), oldest frame first."""
+    return context_window_range(feat, 0, len(feat), before, after)
+
+
+def context_window_range(feat: np.ndarray, a: int, b: int, before: int = CONTEXT_BEFORE,
+                         after: int = CONTEXT_AFTER) -> np.ndarray:
+    """The context windows of frames a .. b-1 of feat, (b-a, 24*65): edges replicated at feat's
+    own ends only (a chunk's windows see the frames beyond it), oldest frame first."""
     T, D = feat.shape
-    padded = np.concatenate([np.repeat(feat[:1], before, 0), feat, np.repeat(feat[-1:], after, 0)])
-    win = np.lib.stride_tricks.sliding_window_view(padded, (before + 1 + after, D))[:, 0]
-    return np.ascontiguousarray(win.reshape(T, (before + 1 + after) * D))
+    if T == 0:
+        raise ValueError("no feature frames to window")
+    idx = np.clip(np.arange(a - before, b + after), 0, T - 1)
+    win = np.lib.stride_tricks.sliding_window_view(feat[idx], before + 1 + after, axis=0)   # (n, D, K)
+    return np.ascontiguousarray(win.transpose(0, 2, 1).reshape(b - a, (before + 1 + after) * D))

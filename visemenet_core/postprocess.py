@@ -21,6 +21,7 @@ from typing import Dict
 
 import numpy as np
 
+from .keys.poses import true_runs
 from .schema import CHANNEL_INDEX, N_CHANNELS, N_RIG
 
 CLOSURE_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "FV", "lips_MMM", "lips_FFF")]
@@ -60,8 +61,7 @@ def _drop_short_runs(b: np.ndarray, n) -> np.ndarray:
     out = b.copy()
     n = np.broadcast_to(np.asarray(n), (b.shape[1],))
     for c in range(b.shape[1]):
-        edges = np.flatnonzero(np.diff(np.r_[0, b[:, c].astype(np.int8), 0]))
-        for a, e in zip(edges[::2], edges[1::2]):
+        for a, e in zip(*true_runs(b[:, c])):
             if e - a < n[c]:
                 out[a:e, c] = False
     return out
@@ -72,9 +72,8 @@ def _snap_closures(v: np.ndarray) -> np.ndarray:
     on = v > 0.05
     if not on.any():
         return v
-    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(np.int8), 0]))
     out = v.copy()
-    for a, b in zip(edges[::2], edges[1::2]):
+    for a, b in zip(*true_runs(on)):
         peak = v[a:b].max()
         if peak >= SNAP_PEAK:
             out[a:b] = np.clip(v[a:b] / peak, 0, 1)

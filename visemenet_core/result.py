@@ -257,10 +257,7 @@ class Animation:
             raise AnimationFormatError(f"{path}: not a regular file (a FIFO, device or socket); "
                                        f"give an Animation JSON file")
         try:
-            with open(path, encoding="utf-8") as f:
-                d = json.load(f)
-        except (json.JSONDecodeError, UnicodeDecodeError) as ex:
-            raise AnimationFormatError(f"{path}: not valid JSON ({ex})") from None
+            d = safe_io.load_json(path, AnimationFormatError)
         except RecursionError:
             raise AnimationFormatError(f"{path}: not valid Animation JSON (nested too deeply)") from None
         except OSError as ex:

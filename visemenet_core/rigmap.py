@@ -22,7 +22,6 @@ Validation errors name the file and the field (RigTemplateError).
 """
 from __future__ import annotations
 
-import json
 import os
 import re
 from dataclasses import dataclass, field
@@ -30,6 +29,7 @@ from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from . import safe_io
 from .schema import CHANNELS, CHANNEL_INDEX, DENSE_FPS, VISEMES
 
 TEMPLATE_FORMAT = "visemenet.rig_template/1"
@@ -217,12 +217,7 @@ def parse(d, where: str = "template") -> Template:
 def load(path: str) -> Template:
     if not os.path.exists(path):
         raise RigTemplateError(f"{path}: template file not found")
-    try:
-        with open(path, encoding="utf-8") as f:
-            d = json.load(f)
-    except (json.JSONDecodeError, UnicodeDecodeError) as ex:
-        raise RigTemplateError(f"{path}: not valid JSON ({ex})") from None
-    t = parse(d, path)
+    t = parse(safe_io.load_json(path, RigTemplateError), path)
     t.path = path
     return t
 

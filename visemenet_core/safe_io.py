@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import json
 import os
 import stat
 import tempfile
@@ -138,3 +139,13 @@ def write_text(path: PathLike, text: str) -> None:
     """Write a whole text file atomically (UTF-8, "\\n" line ends)."""
     with atomic_write(path) as f:
         f.write(text)
+
+
+def load_json(path: str, error: type):
+    """The JSON value of a UTF-8 file; error(f"{path}: not valid JSON (...)") where it is not
+    JSON or not UTF-8 (OSError and RecursionError pass through to the caller)."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except (json.JSONDecodeError, UnicodeDecodeError) as ex:
+        raise error(f"{path}: not valid JSON ({ex})") from None

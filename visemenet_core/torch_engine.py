@@ -14,6 +14,7 @@ from typing import Callable, Dict, Iterable, Optional
 
 import numpy as np
 
+from . import features as F
 from .engine import CHUNK, WARMUP, plan
 from .inference import LETTERS, OUTPUTS, EngineOutputs, check_cancel, output_names, outputs_of
 from .model_io import Model
@@ -45,8 +46,6 @@ class TorchEngine:
         letter = {name: k for k, name in LETTERS.items()}     # the torch net's output keys
         x = self.model.normalise(feats)
         T = len(x)
-        # windows over the whole clip: edges replicated only at the clip's ends, as the numpy engine
-        idx_all = np.clip(np.arange(-self.before, T + self.after), 0, max(T - 1, 0))
         batches = plan(T, chunk, warmup, batch)
         outs: Dict[str, np.ndarray] = {}
         L = chunk + warmup
@@ -57,9 +56,8 @@ class TorchEngine:
             xwb = np.zeros((len(group), L, x.shape[1] * K), np.float32)
             for r, c in enumerate(group):
                 xb[r, :c.b - c.a] = x[c.a:c.b]
-                # frames a..b-1 of the padded index: rows a .. b-1+K-1 of x[idx_all]
-                win = np.lib.stride_tricks.sliding_window_view(x[idx_all[c.a:c.b + K - 1]], K, axis=0)
-                xwb[r, :c.b - c.a] = win.transpose(0, 2, 1).reshape(c.b - c.a, -1)
+                # edges replicated only at the clip's ends, as the numpy engine
+                xwb[r, :c.b - c.a] = F.context_window_range(x, c.a, c.b, self.before, self.after)
             with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
                 out = self.net(torch.from_numpy(xwb), torch.from_numpy(xb))
             for k in wanted:

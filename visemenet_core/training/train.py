@@ -31,6 +31,7 @@ import torch.nn.functional as F
 
 from ..nets import NetConfig, VisemeNet, window
 from ..schema import CHANNEL_INDEX, N_RIG
+from .corpus.dataset import Utterance
 
 W_PRE = {"c": 0.75, "q": 0.25, "dq": 0.1}
 W_JOINT = {"a": 0.1, "v": 0.2, "j": 0.2, "dv": 0.15, "dj": 0.15}
@@ -80,15 +81,14 @@ class Data:
         return (self.feats[a:b], self.groups[a:b], self.rig[a:b], self.act[a:b], self.lmk[a:b])
 
 
-def stack_utterances(utts: Sequence[tuple]) -> Data:
-    """[(feats, groups, rig, act, lmk, utt_id), ...] -> Data (unnormalised)."""
-    off = np.cumsum([0] + [len(u[0]) for u in utts])
-    return Data(np.concatenate([u[0] for u in utts]).astype(np.float32),
-                np.concatenate([u[1] for u in utts]).astype(np.int64),
-                np.concatenate([u[2] for u in utts]).astype(np.float32),
-                np.concatenate([u[3] for u in utts]).astype(np.float32),
-                np.concatenate([u[4] for u in utts]).astype(np.float32), off,
-                [str(u[5]) for u in utts])
+def stack_utterances(utts: Sequence[Utterance]) -> Data:
+    """[Utterance(feats, groups, rig, act, lmk, utt_id), ...] -> Data (unnormalised)."""
+    off = np.cumsum([0] + [len(u.feats) for u in utts])
+
+    def cat(field, dtype):
+        return np.concatenate([getattr(u, field) for u in utts]).astype(dtype)
+    return Data(cat("feats", np.float32), cat("groups", np.int64), cat("rig", np.float32),
+                cat("act", np.float32), cat("lmk", np.float32), off, [str(u.utt_id) for u in utts])
 
 
 def norm_stats(feats: np.ndarray):
