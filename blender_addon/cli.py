@@ -47,6 +47,9 @@ def build_parser():
     p.add_argument("--offset", type=int, default=0, help="frame offset of the keys")
     p.add_argument("--drivers", action="store_true", help="key a controller and drive the shape keys")
     p.add_argument("--animation", default="", help="precomputed animation JSON instead of the engine")
+    p.add_argument("--channel", choices=("mix", "left", "right"), default="mix",
+                   help="which channel of a stereo sound carries the dialogue (default: the mix, "
+                        "one channel instead when the mix cancels out)")
     p.add_argument("--no-extend-range", action="store_true",
                    help="leave the scene's frame range alone (default: extend its end to the last key)")
     p.add_argument("-o", "--output", required=True, help="where to save the result .blend")
@@ -151,6 +154,7 @@ def _run(args) -> int:
     s.strength, s.ja_gain, s.li_gain = args.strength, args.ja, args.li
     s.density, s.frame_offset, s.use_drivers = args.density, args.offset, args.drivers
     s.extend_range = not args.no_extend_range
+    s.channel = args.channel.upper()
     s.animation_path = os.path.abspath(args.animation) if args.animation else ""
     try:
         bpy.ops.lipsync.generate()

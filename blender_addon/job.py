@@ -113,7 +113,7 @@ def prepare(scene, obj, settings: Settings, strip_name: Optional[str] = None,
                                f"in the Sequencer or choose a sound file")
         path = sound.strip_file(strip)
         try:
-            samples, rate = sound.read_audio(path)
+            samples, rate = sound.read_audio(path, settings.channel)
         finally:
             if sound.is_temporary(strip):
                 os.remove(path)
@@ -127,7 +127,7 @@ def prepare(scene, obj, settings: Settings, strip_name: Optional[str] = None,
         fp = None
     elif filepath:
         fp = bpy.path.abspath(filepath)
-        samples, rate = sound.read_audio(fp)
+        samples, rate = sound.read_audio(fp, settings.channel)
         frame_start, t0, t1 = float(file_frame), 0.0, len(samples) / rate
         name = os.path.basename(fp)
     else:

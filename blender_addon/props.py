@@ -58,6 +58,11 @@ class LipSyncSettings(bpy.types.PropertyGroup):
     extend_range: BoolProperty(name="Extend Frame Range", default=True,
                                description="Move the scene's end frame to the last lip-sync key "
                                            "when the keys run past it")
+    channel: EnumProperty(name="Channel", default='MIX', items=[
+        ('MIX', "Mix", "All channels mixed (one channel instead when the mix cancels out)"),
+        ('LEFT', "Left", "Only the first channel of a stereo sound"),
+        ('RIGHT', "Right", "Only the second channel of a stereo sound")],
+        description="Which channel of a stereo sound carries the dialogue")
     model_path: StringProperty(name="Model", subtype='FILE_PATH',
                                description="Optional: another trained model (.json) than the bundled one")
 
@@ -66,6 +71,7 @@ class LipSyncSettings(bpy.types.PropertyGroup):
             self.density, template=self.template, strength=self.strength, ja_gain=self.ja_gain,
             li_gain=self.li_gain, frame_offset=self.frame_offset, use_drivers=self.use_drivers,
             animation_path=self.animation_path, extend_range=self.extend_range,
+            channel={'MIX': None, 'LEFT': 0, 'RIGHT': 1}[self.channel],
             model=bpy.path.abspath(self.model_path) if self.model_path else None)
 
 

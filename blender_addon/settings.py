@@ -25,6 +25,8 @@ class Settings:
     animation_path: str = ""         # precomputed Animation JSON instead of the neural engine
     model: Optional[str] = None      # a model .json instead of the bundled one
     extend_range: bool = True        # move the scene's end to the last key when they run past it
+    channel: Optional[int] = None    # which channel of a multi-channel sound (0 left, 1 right);
+                                     # None: the mix (one channel instead if the mix cancels)
 
     @classmethod
     def for_density(cls, density: str, **kw) -> "Settings":

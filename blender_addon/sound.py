@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from typing import Tuple
+from typing import Optional, Tuple
 
 import bpy
 import numpy as np
@@ -42,10 +42,11 @@ def is_temporary(strip) -> bool:
     return strip.sound is not None and strip.sound.packed_file is not None
 
 
-def read_audio(path: str) -> Tuple[np.ndarray, int]:
+def read_audio(path: str, channel: Optional[int] = None) -> Tuple[np.ndarray, int]:
     """Any sound Blender can play -> (mono float32 samples, core_audio.SAMPLE_RATE). aud first
     (Blender's own decoder); the bpy 4.2 wheel has no aud: soundfile (bundled wheel), then WAV
-    through the stdlib, resampled by the core."""
+    through the stdlib, resampled by the core. channel: one channel of a multi-channel sound
+    (0 = left); None: the core's downmix (which takes one channel when the mix cancels)."""
     shown = os.path.basename(path) or path
     if not path or not os.path.isfile(path):
         raise LipSyncError(f"Sound file not found: {path or '(empty)'}; pick an existing audio file")
@@ -62,7 +63,8 @@ def read_audio(path: str) -> Tuple[np.ndarray, int]:
             if snd.length == 0:
                 raise LipSyncError(f"Sound '{shown}' is empty: pick a dialogue recording")
             rate = core_audio.SAMPLE_RATE
-            x = np.asarray(snd.rechannel(1).resample(rate, True).data()[:, 0], np.float32)
+            # all channels: the core downmixes (and catches a phase-cancelled mix) or picks one
+            x = np.asarray(snd.resample(rate, True).data(), np.float32)
         else:
             x, rate = _read_without_aud(path)
     except LipSyncError:
@@ -71,7 +73,7 @@ def read_audio(path: str) -> Tuple[np.ndarray, int]:
         raise LipSyncError(f"Cannot read sound '{shown}' ({str(ex).strip() or type(ex).__name__}): "
                            f"use a WAV, FLAC, OGG or MP3 file") from None
     try:
-        a = core_audio.from_array(x, rate, shown)
+        a = core_audio.from_array(x, rate, shown, channel=channel)
     except core_audio.AudioError as ex:          # empty, under one analysis window, NaN ...
         raise LipSyncError(f"Sound '{shown}' is unusable ({ex}): pick a dialogue recording") from None
     return a.samples, a.rate
@@ -81,7 +83,7 @@ def _read_without_aud(path):
     try:
         import soundfile as sf
         x, rate = sf.read(path, dtype="float32", always_2d=True)
-        return x.mean(axis=1), rate
+        return x, rate
     except ImportError:
         import wave
         with wave.open(path, "rb") as w:
@@ -89,5 +91,5 @@ def _read_without_aud(path):
             raw = w.readframes(n)
         if width != 2:
             raise ValueError("only 16-bit WAV can be read without Blender's audio module")
-        x = np.frombuffer(raw, "<i2").reshape(-1, ch).mean(axis=1) / 32768.0
+        x = np.frombuffer(raw, "<i2").reshape(-1, ch) / 32768.0
         return x.astype(np.float32), rate

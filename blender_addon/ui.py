@@ -53,6 +53,7 @@ def draw_panel(layout, context):
     col.prop(s, "frame_offset")
     col.prop(s, "use_drivers")
     col.prop(s, "extend_range")
+    col.prop(s, "channel")
     col.prop(s, "animation_path")
     col.separator()
     if st.running:

@@ -217,3 +217,53 @@ def test_demo_face_visible_selected_and_target_prefilled(addon, speech):
     with bpy.context.temp_override(active_object=ob, object=ob):
         assert bpy.ops.lipsync.generate() == {'FINISHED'}
     assert sc.lipsync.target == ob
+
+
+def _stereo(speech, tmp_path, left, right):
+    """A 16-bit stereo WAV from the speech clip: each side 'speech', 'inverted' or 'silent'."""
+    import wave
+    with wave.open(speech["wav"], "rb") as w:
+        rate = w.getframerate()
+        x = np.frombuffer(w.readframes(w.getnframes()), "<i2").astype(np.int32)
+    side = {"speech": x, "inverted": -x, "silent": np.zeros_like(x)}
+    path = str(tmp_path / f"{left}_{right}.wav")
+    with wave.open(path, "wb") as w:
+        w.setnchannels(2)
+        w.setsampwidth(2)
+        w.setframerate(rate)
+        w.writeframes(np.clip(np.stack([side[left], side[right]], 1), -32767, 32767)
+                      .astype("<i2").tobytes())
+    return path
+
+
+def test_sound_channel_choice(addon, speech, tmp_path):
+    # the dialogue only on the right: Right reads it, Left reads silence, the mix reads it at half
+    # level; a phase-inverted pair cancels in the mix, so the mix falls back to one channel
+    from visemenet_core import audio as core_audio
+    mono, rate = addon.sound.read_audio(speech["wav"])
+    rms = lambda v: float(np.sqrt(np.mean(np.square(v))))
+    path = _stereo(speech, tmp_path, "silent", "speech")
+    right, _ = addon.sound.read_audio(path, 1)
+    left, _ = addon.sound.read_audio(path, 0)
+    mix, _ = addon.sound.read_audio(path)
+    assert rate == core_audio.SAMPLE_RATE and len(right) == len(mono)
+    assert rms(right) == pytest.approx(rms(mono), rel=0.02) and rms(left) < 1e-4
+    assert rms(mix) == pytest.approx(0.5 * rms(mono), rel=0.05)
+    inv, _ = addon.sound.read_audio(_stereo(speech, tmp_path, "speech", "inverted"))
+    assert rms(inv) == pytest.approx(rms(mono), rel=0.02)
+
+
+def test_channel_setting_reaches_the_sound(scene, addon, speech, tmp_path):
+    ob = addon.demo_face.build(scene)
+    s = scene.lipsync
+    path = _stereo(speech, tmp_path, "silent", "speech")
+    s.target, s.source, s.filepath, s.file_frame, s.template = ob, "FILE", path, 1, "AUTO"
+    keys = {}
+    for ch in ("LEFT", "RIGHT"):
+        s.channel = ch
+        assert bpy.ops.lipsync.generate() == {'FINISHED'}
+        st = bpy.context.window_manager.lipsync_state
+        keys[ch] = (st.last_keys, st.last_curves)
+    # silence: each curve holds its rest pose (one key); the dialogue: shapes keyed
+    assert keys["LEFT"][0] == keys["LEFT"][1], keys
+    assert keys["RIGHT"][0] > 5 * keys["RIGHT"][1], keys
