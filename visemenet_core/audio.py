@@ -15,12 +15,13 @@ Only regular files are read (a FIFO or device would block or never end).
 from __future__ import annotations
 
 import os
-import stat
 import struct
 from dataclasses import dataclass, field
 from typing import List, Optional, Tuple, Union
 
 import numpy as np
+
+from . import safe_io
 
 SAMPLE_RATE = 16000          # Hz, the rate every feature and model works at
 MIN_RATE = 8000              # Hz, lowest accepted input rate (telephone band)
@@ -154,17 +155,8 @@ def load(path: Union[str, os.PathLike], channel: Optional[int] = None) -> Audio:
     import soundfile as sf
     path = os.fspath(path)
     name = os.path.basename(path)
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise AudioError(f"{path}: file not found") from None
-    except OSError as ex:
-        raise AudioError(f"{path}: cannot read ({ex.strerror})") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise AudioError(f"{path}: is a folder, not an audio file")
-    if not stat.S_ISREG(st.st_mode):
-        raise AudioError(f"{path}: not a regular file (a FIFO, device or socket); save the audio "
-                         f"to a file and give that")
+    st = safe_io.check_input_file(path, AudioError, "an audio file",
+                                  "save the audio to a file and give that")
     if st.st_size == 0:
         raise AudioError(f"{path}: zero length (empty file)")
     try:

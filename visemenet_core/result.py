@@ -21,8 +21,6 @@ import csv
 import io
 import json
 import numbers
-import os
-import stat
 from dataclasses import dataclass, field
 from typing import IO, Dict, Optional, Sequence
 
@@ -244,18 +242,8 @@ class Animation:
     @classmethod
     def load(cls, path: str) -> "Animation":
         """Read and validate an Animation JSON file; AnimationFormatError names the file."""
-        try:
-            st = os.stat(path)
-        except FileNotFoundError:
-            raise AnimationFormatError(f"{path}: file not found") from None
-        except OSError as ex:
-            raise AnimationFormatError(f"{path}: cannot read ({ex.strerror})") from None
-        if stat.S_ISDIR(st.st_mode):
-            raise AnimationFormatError(f"{path}: is a folder, not an Animation JSON file")
-        if not stat.S_ISREG(st.st_mode):
-            # a FIFO or device would block or never end; only plain files are read
-            raise AnimationFormatError(f"{path}: not a regular file (a FIFO, device or socket); "
-                                       f"give an Animation JSON file")
+        safe_io.check_input_file(path, AnimationFormatError, "an Animation JSON file",
+                                 "give an Animation JSON file")
         try:
             d = safe_io.load_json(path, AnimationFormatError)
         except RecursionError:

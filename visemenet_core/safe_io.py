@@ -141,6 +141,23 @@ def write_text(path: PathLike, text: str) -> None:
         f.write(text)
 
 
+def check_input_file(path: str, error: type, kind: str, advice: str) -> os.stat_result:
+    """The stat of an input that must be a plain file; error(one line naming path) when it is
+    missing, unreadable, a folder ("is a folder, not {kind}") or a FIFO/device/socket (which
+    would block or never end: "... ; {advice}")."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise error(f"{path}: file not found") from None
+    except OSError as ex:
+        raise error(f"{path}: cannot read ({ex.strerror})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"{path}: is a folder, not {kind}")
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{path}: not a regular file (a FIFO, device or socket); {advice}")
+    return st
+
+
 def load_json(path: str, error: type):
     """The JSON value of a UTF-8 file; error(f"{path}: not valid JSON (...)") where it is not
     JSON or not UTF-8 (OSError and RecursionError pass through to the caller)."""
