@@ -755,18 +755,18 @@ def test_numpy_evaluator_matches_blender_fcurves(scene, addon):
     """bezier.evaluate_keys (what the reducer and these tests measure deviation with) is Blender's
     own F-Curve evaluation of AUTO_CLAMPED Bezier keys, incl. extrema, uneven spacing (the 5x
     handle limit) and sub-frame keys."""
-    rng = np.random.default_rng(7)
+    # the cases of the core suite's fixture (tests/fixtures/make_bezier_fcurves.py), written
+    # here through the add-on's own key writer
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(
+        "make_bezier_fcurves", os.path.join(ROOT, "tests", "fixtures", "make_bezier_fcurves.py"))
+    fixture = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fixture)
     ob = bpy.data.objects.new("probe", None)
     scene.collection.objects.link(ob)
     worst = 0.0
-    for trial in range(12):
-        n = int(rng.integers(2, 14))
-        fr = np.sort(rng.choice(np.arange(1, 240), n, replace=False)).astype(float)
-        if trial % 3 == 0:
-            fr = fr + rng.random(n) * 0.5
-        v = rng.random(n)
-        if trial % 2 == 0:
-            v[::2] = 0.0                                     # rest between shapes
+    for trial, (_, fr, v) in enumerate(fixture.cases()):
+        fr, v = np.asarray(fr, float), np.asarray(v, float)
         prop = f"p{trial}"
         ob[prop] = 0.0
         ob.keyframe_insert(f'["{prop}"]', frame=1)           # creates the action/slot/F-Curve
