@@ -81,18 +81,13 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
 
 def _confusions(gold, dense, conf: Counter):
     """Count (phone, dominant viseme) of the speech frames that fail the shape measure."""
-    T = len(dense)
     mouths = mm.mouth_track(dense)
-    truth = mm.truth_track(gold, T)
-    k = mm.SLACK_FRAMES
+    truth = mm.truth_track(gold, len(dense))
+    scored, ok = mm.shape_frames(truth, mouths)
     v = np.asarray(dense)[:, :len(VISEMES)]
-    for t, key in enumerate(truth):
-        if not key:
-            continue
-        near = np.bitwise_or.reduce(mouths[max(t - k, 0):t + k + 1])
-        if not near & mm.mask(mm.PHONE_MOUTHS[key]):
-            dom = "X" if v[t].max() < mm.REST_SHOW else VISEMES[int(np.argmax(v[t]))]
-            conf[(key, dom)] += 1
+    for t in np.flatnonzero(scored & ~ok):
+        dom = "X" if v[t].max() < mm.REST_SHOW else VISEMES[int(np.argmax(v[t]))]
+        conf[(truth[t], dom)] += 1
 
 
 def pooled(per: Dict) -> Dict:

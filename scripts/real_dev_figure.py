@@ -42,10 +42,10 @@ def main():
     colours = dict(zip(mm.MOUTHS, plt.cm.tab10(np.arange(9))))
     for r, (name, dense) in enumerate(rows):
         bits = mm.mouth_track(dense[:T])
+        scored, agrees = mm.shape_frames(truth, bits)
         for t in range(T):
             m = mm.MOUTHS[int(np.log2(bits[t]))]
-            ok = not truth[t] or bool(np.bitwise_or.reduce(bits[max(t - 4, 0):t + 5])
-                                      & mm.mask(mm.PHONE_MOUTHS[truth[t]]))
+            ok = agrees[t] or not scored[t]
             ax.add_patch(plt.Rectangle((t / 100, r), 0.01, 0.8, color=colours[m], alpha=1 if ok else 0.35))
         ax.text(-0.02, r + 0.4, name, ha="right", va="center", fontsize=9)
     for p in gold:

@@ -52,6 +52,7 @@ PHONE_MOUTHS: Dict[str, str] = {
 }
 CLOSURE_PHONES = frozenset({"M", "B", "P"})
 _BIT = {m: 1 << i for i, m in enumerate(MOUTHS)}
+_PHONE_BITS = {p: sum(_BIT[m] for m in set(ms)) for p, ms in PHONE_MOUTHS.items()}
 _VISEME_BITS = np.array([sum(_BIT[m] for m in VISEME_MOUTHS[v]) for v in VISEMES], np.int64)
 REST_BIT = _BIT["X"]
 CLOSED_BIT = _BIT["A"]
@@ -139,6 +140,26 @@ def _pauses(truth: Sequence[str], fps: float) -> List[Tuple[int, int]]:
     return out
 
 
+def shape_frames(truth: Sequence[str], mouths: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """(scored, agrees), both (T,) bool: the speech frames of a truth track (truth_track), and
+    those where a frame within +-SLACK_FRAMES shows a mouth (bit masks) the phone accepts."""
+    T, k = len(mouths), SLACK_FRAMES
+    padded = np.concatenate([np.zeros(k, np.int64), np.asarray(mouths, np.int64), np.zeros(k, np.int64)])
+    near = np.zeros(T, np.int64)
+    for d in range(2 * k + 1):
+        near |= padded[d:d + T]
+    scored = np.zeros(T, bool)
+    ok = np.zeros(T, bool)
+    for t, key in enumerate(truth):
+        if not key:
+            continue
+        if key not in PHONE_MOUTHS:
+            raise ValueError(f"phone {key!r} has no mouth rule in mouth_measures.PHONE_MOUTHS")
+        scored[t] = True
+        ok[t] = bool(near[t] & _PHONE_BITS[key])
+    return scored, ok
+
+
 def measure(phones: Sequence[Phone], mouths: np.ndarray, closed: np.ndarray, rest: np.ndarray,
             fps: float = DENSE_FPS) -> MouthCounts:
     """The three measures of one utterance.
@@ -149,19 +170,8 @@ def measure(phones: Sequence[Phone], mouths: np.ndarray, closed: np.ndarray, res
     T = len(mouths)
     truth = truth_track(phones, T, fps)
     c = MouthCounts()
-    # shape agreement, +-SLACK_FRAMES
-    k = SLACK_FRAMES
-    padded = np.concatenate([np.zeros(k, np.int64), mouths, np.zeros(k, np.int64)])
-    near = np.zeros(T, np.int64)
-    for d in range(2 * k + 1):
-        near |= padded[d:d + T]
-    for t, key in enumerate(truth):
-        if not key:
-            continue
-        if key not in PHONE_MOUTHS:
-            raise ValueError(f"phone {key!r} has no mouth rule in mouth_measures.PHONE_MOUTHS")
-        c.shape_n += 1
-        c.shape_ok += bool(near[t] & mask(PHONE_MOUTHS[key]))
+    scored, ok = shape_frames(truth, mouths)
+    c.shape_n, c.shape_ok = int(scored.sum()), int(ok.sum())
     # lip closure per aligned bilabial
     slack = CLOSURE_SLACK_S * fps
     spans = []

@@ -133,15 +133,20 @@ class Animation:
             f.write(',"meta":' + dump(self.meta))
         f.write("}")
 
-    def to_json(self, path: Optional[str] = None) -> Optional[str]:
-        """The JSON text; with `path`, streamed to that file atomically (safe_io) and None returned."""
+    @staticmethod
+    def _text_or_file(write, path: Optional[str]) -> Optional[str]:
+        """write(f) into a string (returned), or with `path` atomically into that file (None)."""
         if path:
             with safe_io.atomic_write(path) as f:
-                self.write_json(f)
+                write(f)
             return None
         buf = io.StringIO()
-        self.write_json(buf)
+        write(buf)
         return buf.getvalue()
+
+    def to_json(self, path: Optional[str] = None) -> Optional[str]:
+        """The JSON text; with `path`, streamed to that file atomically (safe_io) and None returned."""
+        return self._text_or_file(self.write_json, path)
 
     @classmethod
     def from_dict(cls, d: Dict, where: str = "animation") -> "Animation":
@@ -263,13 +268,7 @@ class Animation:
 
     def to_csv(self, path: Optional[str] = None) -> Optional[str]:
         """The CSV text; with `path`, streamed to that file atomically (safe_io) and None returned."""
-        if path:
-            with safe_io.atomic_write(path) as f:
-                self.write_csv(f)
-            return None
-        buf = io.StringIO()
-        self.write_csv(buf)
-        return buf.getvalue()
+        return self._text_or_file(self.write_csv, path)
 
     def save(self, path: str, fmt: Optional[str] = None) -> None:
         """Write JSON or CSV (by `fmt`, else by the extension) atomically; safe_io.OutputError
