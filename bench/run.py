@@ -117,7 +117,7 @@ def bench_torch(seconds: float, repeats: int):
     m = model_io.load()
     net = from_model(m)
     x = speech_clip(seconds)
-    f = (features.compute(x) - m.norm_mean) / m.norm_std
+    f = m.normalise(features.compute(x))
     xt = torch.from_numpy(f)[None]
     C, W = 400, 100
     T = len(f)

@@ -297,6 +297,7 @@ class Streamer:
         self.n_out = 0
         self.n_feat = 0
         self.states = {"shared": engine.shared.state(1), "viseme": engine.viseme.state(1)}
+        self.normalise = engine.model.normaliser()   # this stream's own (running) normalisation
 
     def _emit(self, t: int) -> EngineOutputs:
         e = self.e
@@ -319,7 +320,7 @@ class Streamer:
 
     def _add_features(self, frames: np.ndarray) -> List[EngineOutputs]:
         out = []
-        for f in self.e.normalise(F.compute_frames(frames)):
+        for f in self.normalise(F.compute_frames(frames)):
             if self.first is None:
                 self.first = f
             self.feats.append(f)

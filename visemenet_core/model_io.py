@@ -4,6 +4,7 @@ A model is two files side by side:
   NAME.npz   fp16 weight arrays named like torch's state_dict ("shared.weight_ih_l0", ...)
   NAME.json  {"schema": "visemenet.model/1", "sha256": <of NAME.npz>, "config": NetConfig fields,
               "channels", "groups", "thresholds" (29), "norm_mean"/"norm_std" (65),
+              "feature_norm" (channel_norm.FEATURE_NORMS; "global" when absent),
               "training": {...data summary...}, "evaluation": {...}}
 The loader checks the schema version, the checksum, the required fields, every array's name and
 shape against the config (`expected_shapes`, the same layout as nets.VisemeNet's state_dict), that
@@ -18,11 +19,12 @@ import json
 import os
 import zipfile
 from dataclasses import dataclass, field
-from typing import Dict, Optional, Tuple
+from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
 
 from . import safe_io
+from .channel_norm import FEATURE_NORMS, RunningCMN
 from .features import CONTEXT_AFTER, CONTEXT_BEFORE, N_FEAT
 from .landmarks import N_COORDS
 from .schema import CHANNELS, N_GROUPS, N_RIG, PHONEME_GROUPS
@@ -48,10 +50,23 @@ class Model:
     norm_std: np.ndarray
     meta: Dict = field(default_factory=dict)
     path: Optional[str] = None
+    feature_norm: str = "global"        # channel_norm.FEATURE_NORMS: "running_cmn" first removes
+                                        # the clip's channel/speaker mean (causal), then the z-score
+
+    def normaliser(self) -> Callable[[np.ndarray], np.ndarray]:
+        """A fresh normaliser for one clip or stream: call it on successive (n, 65) blocks of raw
+        features in order; it returns the network's input (n, 65) float32. Blocks of any size give
+        the same rows as one call on the whole clip."""
+        cmn = RunningCMN(self.norm_mean) if self.feature_norm == "running_cmn" else None
+
+        def normalise(feats: np.ndarray) -> np.ndarray:
+            x = cmn(feats) if cmn is not None else feats
+            return ((x - self.norm_mean) / self.norm_std).astype(np.float32)
+        return normalise
 
     def normalise(self, feats: np.ndarray) -> np.ndarray:
-        """(T, 65) raw features -> the network's input: per-feature z-score, float32."""
-        return ((feats - self.norm_mean) / self.norm_std).astype(np.float32)
+        """(T, 65) raw features of one whole clip -> the network's input, float32."""
+        return self.normaliser()(feats)
 
 
 def default_path() -> str:
@@ -117,7 +132,7 @@ def expected_shapes(config: Dict) -> Dict[str, Tuple[int, ...]]:
 
 
 def save(path_json: str, weights: Dict[str, np.ndarray], config: Dict, thresholds, norm_mean,
-         norm_std, meta: Optional[Dict] = None) -> None:
+         norm_std, meta: Optional[Dict] = None, feature_norm: str = "global") -> None:
     """Write NAME.npz then NAME.json, each atomically (safe_io): a failed save leaves any earlier
     model as it was (the JSON, written last, names the checksum of the npz beside it)."""
     npz = os.path.splitext(path_json)[0] + ".npz"
@@ -126,7 +141,8 @@ def save(path_json: str, weights: Dict[str, np.ndarray], config: Dict, threshold
     doc = {"schema": MODEL_SCHEMA, "sha256": _sha256(npz), "weights_file": os.path.basename(npz),
            "config": config, "channels": list(CHANNELS), "groups": list(PHONEME_GROUPS),
            "thresholds": [round(float(t), 4) for t in thresholds],
-           "norm_mean": [float(x) for x in norm_mean], "norm_std": [float(x) for x in norm_std]}
+           "norm_mean": [float(x) for x in norm_mean], "norm_std": [float(x) for x in norm_std],
+           "feature_norm": feature_norm}
     doc.update(meta or {})
     with safe_io.atomic_write(path_json) as f:
         json.dump(doc, f, indent=1, allow_nan=False)
@@ -252,9 +268,14 @@ def load(path: Optional[str] = None) -> Model:
     if _sha256(npz) != doc["sha256"]:
         raise ModelError(f"{npz}: checksum mismatch, the weights file is corrupt or was changed; "
                          f"reinstall the model")
+    feature_norm = doc.get("feature_norm", "global")    # absent in models before issue 13
+    if feature_norm not in FEATURE_NORMS:
+        raise ModelError(f"{path}: feature_norm {feature_norm!r} is not one this version computes "
+                         f"({', '.join(FEATURE_NORMS)}); use a matching version or retrain")
     weights = _read_weights(npz, shapes)
-    meta = {k: v for k, v in doc.items() if k not in ("thresholds", "norm_mean", "norm_std", "config")}
-    return Model(weights, doc["config"], thr, mean, std, meta, path)
+    meta = {k: v for k, v in doc.items()
+            if k not in ("thresholds", "norm_mean", "norm_std", "config", "feature_norm")}
+    return Model(weights, doc["config"], thr, mean, std, meta, path, feature_norm)
 
 
 def available(path: Optional[str] = None) -> bool:

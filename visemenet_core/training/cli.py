@@ -19,6 +19,8 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
+from ..channel_norm import FEATURE_NORMS
+
 EVAL_SPLITS = ("test_voices", "test_texts", "real_dev", "realspeech_dev")
 TRAIN_SPLITS = ("train", "real_train", "realspeech_train")
 
@@ -58,6 +60,9 @@ def add_parser(sub) -> None:
     p.add_argument("--closure-weight", type=float, default=1.0,
                    help="weight of active lip-closure frames (MBP, lips_MMM) in the activation "
                         "loss (e.g. 3: a missed closure costs 3x)")
+    p.add_argument("--feature-norm", choices=tuple(FEATURE_NORMS), default=None,
+                   help="speaker/channel normalisation of the inputs (default: the --init model's, "
+                        "else global): " + "; ".join(f"{k}: {v}" for k, v in FEATURE_NORMS.items()))
     p.add_argument("--install", action="store_true", help="copy into the package if it beats it")
     p.set_defaults(func=cmd_train)
 
@@ -154,8 +159,8 @@ def cmd_train(args) -> int:
     import torch
     from .. import model_io
     from ..nets import NetConfig
-    from .train import (TrainConfig, grid_thresholds, norm_stats, predict, save_model,
-                        stack_utterances, train)
+    from .train import (TrainConfig, channel_normalised, grid_thresholds, norm_stats, predict,
+                        save_model, stack_utterances, train)
     os.makedirs(args.run, exist_ok=True)
     t0 = time.time()
     corpora = [args.corpus] + list(args.extra_corpus)
@@ -164,24 +169,28 @@ def cmd_train(args) -> int:
         raise ValueError(f"{args.corpus}: no training utterances found")
     if args.max_utts:
         utts = utts[:args.max_utts]
-    hold = [u for u in utts if _holdout(u.utt_id)]
-    fit = [u for u in utts if not _holdout(u.utt_id)] or utts
-    data = stack_utterances(fit)
-    init_model = None
+    init_model, init = None, None
     if args.init:
         # the warm start keeps the model's own normalisation: its first layer was fitted to it
         from ..nets import from_model
         init = model_io.load(args.init)
-        mean, std = init.norm_mean, init.norm_std
         init_model = from_model(init)
+    feature_norm = args.feature_norm or (init.feature_norm if init else "global")
+    if init is not None:
+        mean, std = init.norm_mean, init.norm_std
         net = init_model.cfg
     else:
-        mean, std = norm_stats(data.feats)
+        mean, std = norm_stats(stack_utterances(utts).feats)
         net = NetConfig(hidden=args.hidden, layers=args.layers, viseme_hidden=args.viseme_hidden,
                         viseme_layers=args.viseme_layers, cell=args.cell, fc=args.fc,
                         forget_bias=args.forget_bias,
                         viseme_inputs=args.viseme_inputs, context_before=args.context[0],
                         context_after=args.context[1])
+    # CMN re-centres the log features on the training mean, so the z-score statistics still fit
+    utts = channel_normalised(utts, feature_norm, mean)
+    hold = [u for u in utts if _holdout(u.utt_id)]
+    fit = [u for u in utts if not _holdout(u.utt_id)] or utts
+    data = stack_utterances(fit)
     data.feats = (data.feats - mean) / std
     data.norm_mean, data.norm_std = mean, std
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
@@ -201,7 +210,7 @@ def cmd_train(args) -> int:
     thr = grid_thresholds(np.concatenate(probs), np.concatenate(truth)) if hold else np.full(29, 0.5)
     evals = {"holdout": evaluate_split(model, hold, thr, mean, std)}
     for split in EVAL_SPLITS:
-        u = load_utterances(corpora, (split,))
+        u = channel_normalised(load_utterances(corpora, (split,)), feature_norm, mean)
         if u:
             evals[split] = evaluate_split(model, u, thr, mean, std)
     summary_path = os.path.join(args.corpus, "summary.json")
@@ -216,7 +225,7 @@ def cmd_train(args) -> int:
                                             if k in ("hours", "voices", "languages", "seed")}},
             "evaluation": {k: {m: v[m] for m in v if m != "per_control"} for k, v in evals.items()}}
     out_json = os.path.join(args.run, "model.json")
-    save_model(model, out_json, thr, mean, std, meta)
+    save_model(model, out_json, thr, mean, std, meta, feature_norm)
     with open(os.path.join(args.run, "eval.json"), "w") as f:
         json.dump(evals, f, indent=1, default=float)
     for k, v in evals.items():

@@ -284,11 +284,22 @@ def grid_thresholds(prob: np.ndarray, truth: np.ndarray, grid=np.linspace(0.02, 
 
 
 def save_model(model: VisemeNet, path_json: str, thresholds, norm_mean, norm_std,
-               meta: Optional[Dict] = None) -> None:
+               meta: Optional[Dict] = None, feature_norm: str = "global") -> None:
     """Write the model files (fp16 npz + JSON metadata) that model_io/engine read."""
     from .. import model_io
     weights = {k: v.detach().float().numpy() for k, v in model.state_dict().items()}
-    model_io.save(path_json, weights, model.cfg.to_dict(), thresholds, norm_mean, norm_std, meta)
+    model_io.save(path_json, weights, model.cfg.to_dict(), thresholds, norm_mean, norm_std, meta,
+                  feature_norm)
+
+
+def channel_normalised(utts: Sequence[Utterance], feature_norm: str, prior_mean) -> List[Utterance]:
+    """Apply a model's channel normalisation (channel_norm.FEATURE_NORMS) to each utterance's raw
+    features, from its first frame, exactly as inference does on a clip; "global" returns them as
+    they are (the z-score comes after, on all of them)."""
+    from ..channel_norm import RunningCMN, check
+    if check(feature_norm) == "global":
+        return list(utts)
+    return [u._replace(feats=RunningCMN(prior_mean)(u.feats)) for u in utts]
 
 
 def round_to_fp16_(model: VisemeNet) -> VisemeNet:
