@@ -48,3 +48,60 @@ def test_cli_errors(tmp_path, capsys):
     assert "file not found" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["export", "a.json", "--format", "nope", "-o", "x"])
+
+
+def test_live_link_face_csv(tmp_path):
+    """61 columns after Timecode and BlendShapeCount, one row per frame at 60 fps by default; the
+    lips close (MouthClose or the presses) during the M/B/P run, the jaw opens on Ah, and nothing
+    the lip sync does not drive (eyes, head) moves."""
+    src, out = tmp_path / "a.json", tmp_path / "face.csv"
+    a = anim()
+    a.dense[:, CHANNELS.index("JA")] = a.dense[:, CHANNELS.index("LI")] = 0.5    # neutral style
+    a.to_json(str(src))
+    assert main(["export", str(src), "--format", "livelink-csv", "-o", str(out)]) == 0
+    lines = out.read_text().splitlines()
+    head = lines[0].split(",")
+    assert head[:4] == ["Timecode", "BlendShapeCount", "EyeBlinkLeft", "EyeLookDownLeft"]
+    assert len(head) == 2 + 61 and head[-1] == "RightEyeRoll"
+    rows = [ln.split(",") for ln in lines[1:]]
+    assert len(rows) == 2 * 60 + 1                       # frames 0 .. 120 of a 2 s sound
+    assert rows[0][0] == "00:00:00:00.000" and rows[61][0] == "00:00:01:01.000"
+    assert all(r[1] == "61" and len(r) == len(head) for r in rows)
+    v = np.array([[float(x) for x in r[2:]] for r in rows])
+    col = {n: i - 2 for i, n in enumerate(head)}
+    closure = v[:, [col["MouthClose"], col["MouthPressLeft"], col["MouthRollLower"]]].max(1)
+    assert closure[21] > 0.3 and closure[int(0.7 * 60)] < closure[21]    # in MBP (0.35 s), not in Ah
+    assert v[int(0.7 * 60), col["JawOpen"]] > 0.3 and v[21, col["JawOpen"]] < v[int(0.7 * 60), col["JawOpen"]]
+    assert np.all(v[:, col["EyeBlinkLeft"]] == 0) and np.all(v[:, col["HeadYaw"]] == 0)
+    assert v.min() >= 0 and v.max() <= 1
+
+
+def test_rig_json_per_frame_values(tmp_path):
+    """The rig's own names (a template given by name or by file path), one row per frame at --fps;
+    the values follow the curves: the closure shape peaks in the M/B/P run."""
+    src, out = tmp_path / "a.json", tmp_path / "rig.json"
+    anim().to_json(str(src))
+    assert main(["export", str(src), "--format", "rig-json", "--template", "oculus15", "--fps", "30",
+                 "-o", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["format"] == "visemenet.rig_frames/1" and d["template"] == "oculus15" and d["fps"] == 30
+    assert "PP" in d["names"] and len(d["frames"]) == 61
+    assert all(len(r) == len(d["names"]) for r in d["frames"])
+    pp = np.array([r[d["names"].index("PP")] for r in d["frames"]])
+    assert pp[10] > 0.5 and pp[int(0.7 * 30)] < 0.2
+    # a template file path works the same, and matches the named template
+    path = exporters.rigmap.get("oculus15").path
+    out2 = tmp_path / "rig2.json"
+    assert main(["export", str(src), "--format", "rig-json", "--template", path, "--fps", "30",
+                 "-o", str(out2)]) == 0
+    assert json.loads(out2.read_text())["frames"] == d["frames"]
+
+
+def test_rig_json_bad_template_is_one_line(tmp_path, capsys):
+    src = tmp_path / "a.json"
+    anim().to_json(str(src))
+    assert main(["export", str(src), "--format", "rig-json", "--template", "no_such_rig",
+                 "-o", str(tmp_path / "r.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no_such_rig" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "r.json").exists()

@@ -1,5 +1,6 @@
-"""Exports beside Blender: Rhubarb-compatible mouth cues (TSV, JSON) and Moho/OpenToonz switch
-files (.dat), from an Animation (dense JALI curves).
+"""Exports beside Blender: Rhubarb-compatible mouth cues (TSV, JSON), Moho/OpenToonz switch
+files (.dat), a Live Link Face CSV (ARKit 52) and per-frame rig values, from an Animation (dense
+JALI curves).
 
 The mouth shape per moment comes from the `rhubarb` rig template (rigmap: one shape at a time,
 rest X below a threshold, minimum hold), turned into hold keys by keys/reduce.py (constant
@@ -11,12 +12,24 @@ Formats (as Rhubarb Lip Sync writes them):
                 times in seconds with 2 decimals.
   moho:         "MohoSwitch1" then "frame shape" per cue; frames are 1-based at --fps (24 by
                 default); --preston-blair writes Preston Blair names (MBP, etc, E, AI, O, U, FV, L, rest).
+  livelink-csv: what Epic's Live Link Face app records and Unreal's LiveLinkFaceImporter (MetaHuman)
+                reads: "Timecode,BlendShapeCount," then the 52 ARKit coefficients in the app's order
+                and 9 head/eye rotations; one row per frame at --fps (60 by default, as the app
+                records), Timecode HH:MM:SS:FF.mmm (FF the frame within the second, mmm 000),
+                BlendShapeCount 61. The coefficients are the `arkit52` rig template's values;
+                the rotations and the coefficients it does not drive (eyes, brows) are 0.
+  rig-json:     {"format": "visemenet.rig_frames/1", "template", "fps", "names": [the rig's own
+                control names], "frames": [[one value per name] per frame]}: frame i at i / fps
+                seconds, from 0 to the end of the sound; --template picks the rig (a name or a
+                template .json path, default jali).
+Per-frame values are the dense 100 fps curves sampled linearly at each frame's time.
 """
 from __future__ import annotations
 
 import json
 import math
-from typing import Callable, Dict, List, Optional, Tuple
+import os
+from typing import Callable, Dict, List, NamedTuple, Optional, Tuple
 
 import numpy as np
 
@@ -78,42 +91,137 @@ def to_moho(anim: Animation, fps: float = 24.0, preston_blair: bool = False) -> 
     return "\n".join(out) + "\n"
 
 
-# the export formats (`visemenet export --format`): name -> (anim, fps, preston_blair) -> file text
-FORMATS: Dict[str, Callable[[Animation, float, bool], str]] = {
-    "rhubarb-tsv": lambda anim, fps, pb: to_rhubarb_tsv(anim),
-    "rhubarb-json": lambda anim, fps, pb: to_rhubarb_json(anim),
-    "moho": to_moho,
+# Live Link Face's columns after Timecode and BlendShapeCount (the app's CSV header, as importers
+# of its takes read it): 52 ARKit coefficients, then head and eye rotations
+LIVE_LINK_FACE_COLUMNS = (
+    "EyeBlinkLeft EyeLookDownLeft EyeLookInLeft EyeLookOutLeft EyeLookUpLeft EyeSquintLeft "
+    "EyeWideLeft EyeBlinkRight EyeLookDownRight EyeLookInRight EyeLookOutRight EyeLookUpRight "
+    "EyeSquintRight EyeWideRight JawForward JawRight JawLeft JawOpen MouthClose MouthFunnel "
+    "MouthPucker MouthRight MouthLeft MouthSmileLeft MouthSmileRight MouthFrownLeft MouthFrownRight "
+    "MouthDimpleLeft MouthDimpleRight MouthStretchLeft MouthStretchRight MouthRollLower "
+    "MouthRollUpper MouthShrugLower MouthShrugUpper MouthPressLeft MouthPressRight "
+    "MouthLowerDownLeft MouthLowerDownRight MouthUpperUpLeft MouthUpperUpRight BrowDownLeft "
+    "BrowDownRight BrowInnerUp BrowOuterUpLeft BrowOuterUpRight CheekPuff CheekSquintLeft "
+    "CheekSquintRight NoseSneerLeft NoseSneerRight TongueOut HeadYaw HeadPitch HeadRoll "
+    "LeftEyeYaw LeftEyePitch LeftEyeRoll RightEyeYaw RightEyePitch RightEyeRoll").split()
+RIG_FRAMES_FORMAT = "visemenet.rig_frames/1"
+
+
+class ExportOptions(NamedTuple):
+    """What `visemenet export` passes to a format's writer (each format reads what it needs)."""
+    fps: float = 24.0                 # frames per second of a per-frame format (Moho, rig-json)
+    preston_blair: bool = False       # Moho: Preston Blair shape names instead of Rhubarb letters
+    template: Optional[str] = None    # rig-json: template name or .json path (None: the format's own)
+
+
+class ExportFormat(NamedTuple):
+    """One entry of FORMATS: the writer and the line `visemenet export --help` shows."""
+    write: Callable[[Animation, ExportOptions], str]   # (animation, options) -> the file's text
+    help: str
+    default_fps: float                                  # the fps when --fps is not given
+
+
+def _template(name_or_path: str) -> rigmap.Template:
+    if name_or_path.endswith(".json") or os.sep in name_or_path:
+        return rigmap.load(name_or_path)
+    return rigmap.get(name_or_path)
+
+
+def frame_values(anim: Animation, template: rigmap.Template, fps: float) -> np.ndarray:
+    """(n_frames, len(template.targets)) the template's control values at frames i / fps s,
+    i = 0 .. floor(duration * fps): the dense curves through the template, sampled linearly."""
+    vals = rigmap.apply_template(template, anim.dense, channels=anim.channels, fps=anim.fps)
+    n = int(np.floor(float(anim.duration) * fps + 1e-9)) + 1
+    t = np.arange(n) / fps * anim.fps              # in dense frames
+    if len(vals) == 0:
+        return np.zeros((n, len(template.targets)), np.float64)
+    src = np.arange(len(vals))
+    return np.stack([np.interp(t, src, vals[:, k]) for k in range(vals.shape[1])], axis=1)
+
+
+def _timecode(i: int, fps: float) -> str:
+    whole = int(round(fps)) or 1
+    sec, ff = divmod(i, whole)
+    return f"{sec // 3600:02d}:{sec // 60 % 60:02d}:{sec % 60:02d}:{ff:02d}.000"
+
+
+def to_live_link_csv(anim: Animation, fps: float = 60.0) -> str:
+    """Live Link Face CSV (see the module docstring) from the arkit52 template."""
+    t = rigmap.get("arkit52")
+    vals = frame_values(anim, t, fps)
+    col = {c.lower(): k for k, c in enumerate(LIVE_LINK_FACE_COLUMNS)}
+    rows = np.zeros((len(vals), len(LIVE_LINK_FACE_COLUMNS)))
+    for j, name in enumerate(t.targets):
+        k = col.get(name.lower())
+        if k is not None:                    # a template control that is no ARKit name is skipped
+            rows[:, k] = vals[:, j]
+    lines = ["Timecode,BlendShapeCount," + ",".join(LIVE_LINK_FACE_COLUMNS)]
+    lines += [f"{_timecode(i, fps)},{len(LIVE_LINK_FACE_COLUMNS)}," + ",".join(f"{v:.5f}" for v in r)
+              for i, r in enumerate(rows)]
+    return "\n".join(lines) + "\n"
+
+
+def to_rig_json(anim: Animation, fps: float = 24.0, template: Optional[str] = None) -> str:
+    """Per-frame values of a rig's own controls (see the module docstring)."""
+    t = _template(template or "jali")
+    vals = frame_values(anim, t, fps)
+    doc = {"format": RIG_FRAMES_FORMAT, "template": t.name, "fps": fps,
+           "duration": round(float(anim.duration), 4), "names": list(t.targets),
+           "frames": [[round(float(v), 4) for v in r] for r in vals]}
+    return json.dumps(doc, ensure_ascii=False, separators=(",", ":")) + "\n"
+
+
+# the export formats (`visemenet export --format`): the CLI's choices and help come from here
+FORMATS: Dict[str, ExportFormat] = {
+    "rhubarb-tsv": ExportFormat(lambda a, o: to_rhubarb_tsv(a), "Rhubarb mouth cues, TSV", 24.0),
+    "rhubarb-json": ExportFormat(lambda a, o: to_rhubarb_json(a), "Rhubarb mouth cues, JSON", 24.0),
+    "moho": ExportFormat(lambda a, o: to_moho(a, o.fps, o.preston_blair),
+                         "Moho / OpenToonz switch data (.dat) at --fps", 24.0),
+    "livelink-csv": ExportFormat(lambda a, o: to_live_link_csv(a, o.fps),
+                                 "Live Link Face CSV (ARKit 52) for Unreal / MetaHuman, at --fps", 60.0),
+    "rig-json": ExportFormat(lambda a, o: to_rig_json(a, o.fps, o.template),
+                             "per-frame values of a rig template's own control names, at --fps", 24.0),
 }
 
 
-def export(anim: Animation, fmt: str, path: str, fps: float = 24.0, preston_blair: bool = False) -> None:
-    """Write `anim` as FORMATS[fmt] to path (fps and preston_blair: Moho only)."""
+def export(anim: Animation, fmt: str, path: str, fps: Optional[float] = None,
+           preston_blair: bool = False, template: Optional[str] = None) -> None:
+    """Write `anim` as FORMATS[fmt] to path (fps None: the format's default)."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}; one of {', '.join(FORMATS)}")
-    text = FORMATS[fmt](anim, fps, preston_blair)
+    f = FORMATS[fmt]
+    text = f.write(anim, ExportOptions(f.default_fps if fps is None else fps, preston_blair, template))
     safe_io.write_text(path, text)       # atomic: an earlier export survives a failed one
 
 
 def _run(args) -> int:
     # options and the output first: a bad one fails before the animation is read
-    if not (math.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
+    if args.fps is not None and not (math.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
         raise ValueError(f"--fps must be a number in (0, {MAX_FPS:g}], got {args.fps}")
+    if args.template is not None:
+        _template(args.template)          # a bad template fails before the animation is read
     safe_io.check_output(args.output, [args.animation])
     anim = Animation.load(args.animation)
-    export(anim, args.format, args.output, args.fps, args.preston_blair)
-    print(f"wrote {args.output} ({args.format}, {len(mouth_cues(anim))} mouth cues)")
+    export(anim, args.format, args.output, args.fps, args.preston_blair, args.template)
+    print(f"wrote {args.output} ({args.format})")
     return 0
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
-        "export", help="export an animation as Rhubarb mouth cues or a Moho switch file",
-        description="Export ANIM.json (from `visemenet infer`) as Rhubarb-compatible mouth cues "
-                    "(TSV or JSON, shapes A-H and X) or a Moho/OpenToonz switch .dat.")
+        "export", help="export an animation for other tools (" + ", ".join(FORMATS) + ")",
+        description="Export ANIM.json (from `visemenet infer`) as: "
+                    + "; ".join(f"{k}: {f.help}" for k, f in FORMATS.items()) + ".")
     p.add_argument("animation", metavar="ANIM.json")
     p.add_argument("--format", "-f", required=True, choices=tuple(FORMATS))
     p.add_argument("-o", "--output", required=True, metavar="OUT")
-    p.add_argument("--fps", type=float, default=24.0, help="frame rate of a Moho .dat (default 24)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate of a per-frame format (default: " + ", ".join(
+                       f"{k} {f.default_fps:g}" for k, f in FORMATS.items()
+                       if k in ("moho", "livelink-csv", "rig-json")) + ")")
+    p.add_argument("--template", default=None, metavar="NAME|PATH.json",
+                   help="rig-json: the rig template (a name from rig_templates/ or a .json file; "
+                        "default jali)")
     p.add_argument("--preston-blair", action="store_true",
                    help="Moho: Preston Blair shape names instead of Rhubarb letters")
     p.set_defaults(func=_run)
