@@ -39,7 +39,9 @@ def build_parser():
     src.add_argument("--audio", help="a dialogue recording, added as a sound strip at --frame")
     src.add_argument("--strip", help="an existing sound strip")
     p.add_argument("--frame", type=int, default=1, help="start frame of the strip added for --audio")
-    p.add_argument("--template", default="auto", help="rig template name or 'auto'")
+    p.add_argument("--template", default="auto",
+                   help="rig template name, 'auto', or a template file PATH.json (e.g. one saved "
+                        "from the panel's mapping table)")
     p.add_argument("--strength", type=float, default=1.0)
     p.add_argument("--ja", type=float, default=1.0, help="jaw style gain")
     p.add_argument("--li", type=float, default=1.0, help="lip style gain")
@@ -146,11 +148,22 @@ def _run(args) -> int:
         s.source, s.filepath, s.file_frame = "FILE", os.path.abspath(args.audio), args.frame
     else:
         s.source, s.strip_name = "STRIP", args.strip
-    tmpl = "AUTO" if args.template.lower() == "auto" else args.template
-    try:
-        s.template = tmpl
-    except TypeError:
-        raise UserError(f"unknown rig template '{args.template}'") from None
+    if _is_template_file(args.template):
+        path = os.path.abspath(args.template)
+        if not os.path.isfile(path):
+            raise UserError(f"{args.template}: template file not found")
+        try:
+            _addon_module("rigs").template_from_file(path)        # one line when it is not one
+        except Exception as ex:
+            raise UserError(_first_line(ex)) from None
+        s.template, s.template_file = "AUTO", path
+    else:
+        tmpl = "AUTO" if args.template.lower() == "auto" else args.template
+        try:
+            s.template_file = ""
+            s.template = tmpl
+        except TypeError:
+            raise UserError(f"unknown rig template '{args.template}'") from None
     s.strength, s.ja_gain, s.li_gain = args.strength, args.ja, args.li
     s.density, s.frame_offset, s.use_drivers = args.density, args.offset, args.drivers
     s.extend_range = not args.no_extend_range
@@ -171,6 +184,11 @@ def _run(args) -> int:
         raise UserError(f"{args.output}: cannot save ({_first_line(ex)})") from None
     print(f"visemenet-blender: {report}, frames {scene.frame_start}-{scene.frame_end} -> {args.output}")
     return 0
+
+
+def _is_template_file(value: str) -> bool:
+    """--template names a file (PATH.json, or anything with a folder in it), not a template name."""
+    return value.lower().endswith(".json") or os.sep in value or (os.altsep or os.sep) in value
 
 
 def _first_line(ex) -> str:

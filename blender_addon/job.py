@@ -21,7 +21,7 @@ from visemenet_core.keys import frames as key_frames
 from visemenet_core.keys import reduce as keyreduce
 from visemenet_core.result import Animation, AnimationFormatError
 
-from . import sound
+from . import rigs, sound
 from .drivers import controller_of, key_path, prop_path
 from .rigs import RigMatch, category, resolve
 from .settings import LipSyncError, Settings
@@ -89,15 +89,26 @@ def prepare(scene, obj, settings: Settings, strip_name: Optional[str] = None,
     if obj.type != 'MESH':
         raise LipSyncError(f"Target '{obj.name}' is a {obj.type.lower()}, not a mesh: pick the face mesh")
     _check_editable(obj)
-    m = resolve(obj, settings.template)
+    if settings.mapping is not None:
+        # the panel's table: the rig's shape key per control, with weights and enables
+        m = rigs.mapped_match(obj, rigs.template_of(settings.mapping_template, settings.template_file),
+                                 settings.mapping)
+    else:
+        m = resolve(obj, settings.template, settings.template_file)
     if (controller_of(obj) is not None or m.extra) and not m.template.constant:
         # properties/bones, and rigs with our controller: drivers
         settings = dataclasses.replace(settings, use_drivers=True)
-    if m.matched == 0 and not m.extra:
+    # a table keys what its rows name (even one optional shape); a plain match needs a required one
+    if not m.extra and (not m.match.name_map or (settings.mapping is None and m.matched == 0)):
+        if obj.data.shape_keys is None or len(obj.data.shape_keys.key_blocks) < 2:
+            raise LipSyncError(f"'{obj.name}' has no shape keys: add the mouth shapes to it (or run "
+                               f"Add Demo Face for a rigged demo face)")
+        missing = m.missing or [c.target for c in m.template.controls if c.kind == "shape_key"]
         raise LipSyncError(
             f"'{obj.name}' has no shape keys of the {m.template.label} template; missing: "
-            f"{', '.join(m.missing[:12])}{' ...' if len(m.missing) > 12 else ''}. Add them (or run "
-            f"Add Demo Face), or pick the rig template that matches its shape-key names")
+            f"{', '.join(missing[:12])}{' ...' if len(missing) > 12 else ''}. Pick its shape keys "
+            f"in the Lip Sync panel's Shape-Key Mapping table, or choose the rig template that "
+            f"matches its names")
     if settings.animation_path:
         # resolved here: compute() runs in a worker thread and must not touch bpy
         settings = dataclasses.replace(settings, animation_path=bpy.path.abspath(settings.animation_path))

@@ -11,7 +11,8 @@ import traceback
 
 import bpy
 
-from . import writing
+from . import rigs, writing
+from .drivers import controller_of
 from .job import compute, prepare
 from .settings import LipSyncError
 
@@ -50,6 +51,7 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
         ob = getattr(context, "active_object", None)
         if s.target is None and ob is not None and ob.type == 'MESH':
             s.target = ob                      # no target picked: the selected face mesh
+        s.ensure_table()                       # the keys follow the panel's mapping table
         return prepare(context.scene, s.target, s.to_settings(), **_sources(s))
 
     def _say(self, context, level, msg):
@@ -59,6 +61,7 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
     def _done(self, context, job, res, seconds):
         info = writing.write(context.scene, job, res)
         context.window_manager.lipsync_state.record(info)     # for the batch CLI
+        _show_keys(context, job.obj_name)
         for w in info.warnings:
             self.report({'WARNING'}, w)
         self._say(context, 'INFO', f"Lip-sync: {info.keys} keys on {info.curves} curves in "
@@ -165,6 +168,86 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
         self._finish(context)
 
 
+def _show_keys(context, obj_name):
+    """Keys on a controller Empty show in the Dope Sheet only while it is selected: select it
+    beside the face (which stays active), so the face's selection shows the new keys."""
+    ob = bpy.data.objects.get(obj_name)
+    ctrl = controller_of(ob) if ob is not None else None
+    vl = context.view_layer
+    if ctrl is None or vl is None or vl.objects.get(ctrl.name) is None:
+        return
+    ctrl.select_set(True)
+    if vl.objects.get(ob.name) is not None:
+        ob.select_set(True)
+        vl.objects.active = ob
+
+
+class LIPSYNC_OT_mapping_detect(bpy.types.Operator):
+    """Fill the shape-key mapping table from the target's shape-key names (auto-detection);
+    replaces the rows' edits"""
+    bl_idname = "lipsync.mapping_detect"
+    bl_label = "Detect Mapping"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        s = context.scene.lipsync
+        if s.target is None:
+            self.report({'ERROR'}, "No target: pick the face mesh in the Lip Sync panel (Target)")
+            return {'CANCELLED'}
+        s.fill_table()
+        if s.mapping_note:
+            self.report({'ERROR'}, s.mapping_note)
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Mapping: {rigs.table_summary(s.table_rows())} ({s.mapping_template})")
+        return {'FINISHED'}
+
+
+class LIPSYNC_OT_mapping_save(bpy.types.Operator):
+    """Save the mapping table as a rig template (the rig's own shape-key names) in the user's
+    template folder; Auto-detect then picks it for this rig"""
+    bl_idname = "lipsync.mapping_save"
+    bl_label = "Save as Template"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    name: bpy.props.StringProperty(name="Name", description="Template name: lower-case letters, "
+                                                              "digits and _ (the file is <name>.json)")
+    label: bpy.props.StringProperty(name="Label", description="Shown in the Rig Template menu")
+
+    def invoke(self, context, event):
+        s = context.scene.lipsync
+        if not self.name and s.target is not None:
+            self.name = rigs.template_name(s.target.name)
+        if not self.label and s.target is not None:
+            self.label = s.target.name
+        if bpy.app.background:
+            return self.execute(context)
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, context):
+        s = context.scene.lipsync
+        ob = s.target
+        try:
+            if ob is None:
+                raise LipSyncError("No target: pick the face mesh in the Lip Sync panel (Target)")
+            s.ensure_table()
+            name = self.name or rigs.template_name(ob.name)
+            t = rigs.template_of(s.mapping_template, bpy.path.abspath(s.template_file)
+                                    if s.template_file else "")
+            path = rigs.save_table(ob, t, s.table_rows(), name, self.label or ob.name)
+        except LipSyncError as ex:
+            self.report({'ERROR'}, str(ex))
+            return {'CANCELLED'}
+        except Exception as ex:                # a bug: one line, not a traceback in the UI
+            self.report({'ERROR'}, _unexpected(ex))
+            return {'CANCELLED'}
+        # the saved template is what this rig uses from now on (the table shows its rows)
+        s.template_file = ""
+        s.template = name
+        context.window_manager.lipsync_state.last_template_file = path
+        self.report({'INFO'}, f"Saved rig template '{name}' to {path}")
+        return {'FINISHED'}
+
+
 class LIPSYNC_OT_demo_face(bpy.types.Operator):
     """Add the demo face (lips, jaw, teeth; a shape key per JALI viseme and co-articulation control)"""
     bl_idname = "lipsync.demo_face"
@@ -197,7 +280,8 @@ class LIPSYNC_OT_demo_face(bpy.types.Operator):
         return {'FINISHED'}
 
 
-classes = (LIPSYNC_OT_generate, LIPSYNC_OT_demo_face)
+classes = (LIPSYNC_OT_generate, LIPSYNC_OT_mapping_detect, LIPSYNC_OT_mapping_save,
+           LIPSYNC_OT_demo_face)
 
 
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -1,12 +1,13 @@
-"""Settings saved with the scene (Scene.lipsync) and transient job state (WindowManager.lipsync_state)."""
+"""Settings saved with the scene (Scene.lipsync, with its shape-key mapping table) and transient
+job state (WindowManager.lipsync_state)."""
 import bpy
-from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
-                       StringProperty)
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
+                       PointerProperty, StringProperty)
 
 from visemenet_core.keys.reduce import DEFAULT_DENSITY, DENSITIES
 
 from . import rigs
-from .settings import Settings
+from .settings import LipSyncError, Settings
 
 _items_cache = []
 
@@ -26,10 +27,42 @@ def _template_items(self, context):
 
 _DENSITY_ITEMS = [(name, d.label, d.help) for name, d in DENSITIES.items()]
 
+# True while fill_table writes rows: its own writes are not the animator's edits
+_filling = [False]
+
+
+def _row_edited(self, context):
+    if not _filling[0]:
+        self.id_data.lipsync.mapping_edited = True
+
+
+class LipSyncMapRow(bpy.types.PropertyGroup):
+    """One row of the mapping table: a template control -> one of the mesh's shape keys."""
+    control: StringProperty(name="Control", description="The lip-sync control (of the rig template)")
+    shape_key: StringProperty(name="Shape Key", update=_row_edited,
+                              description="The mesh's shape key that plays this control")
+    weight: FloatProperty(name="Weight", default=1.0, min=0.0, max=rigs.MAX_WEIGHT, soft_max=1.0,
+                          update=_row_edited,
+                          description="Scales this control (0.5: half way; above 1 it reaches full sooner)")
+    enabled: BoolProperty(name="Enabled", default=True, update=_row_edited,
+                          description="Key this control")
+
+
+def _refill(self, context):
+    # picking another target or template refills the table from auto-detection (setting the
+    # same one again keeps the animator's rows)
+    if not self.table_is_current():
+        self.fill_table()
+
+
+def _is_mesh(self, ob):
+    return ob.type == 'MESH'
+
 
 class LipSyncSettings(bpy.types.PropertyGroup):
-    # no poll= on the pointer: the bpy 4.2 wheel crashes at exit once such a poll was registered
-    target: PointerProperty(type=bpy.types.Object, name="Target",
+    # poll: the picker lists meshes only (the bpy 4.2 *wheel* crashes at interpreter exit once a
+    # poll was registered; every runner of ours ends with os._exit, and real Blender is fine)
+    target: PointerProperty(type=bpy.types.Object, name="Target", poll=_is_mesh, update=_refill,
                             description="Face mesh whose shape keys get the lip-sync keys")
     source: EnumProperty(name="Sound", items=[
         ("STRIP", "Sound Strip", "A sound strip of the Sequencer"),
@@ -38,8 +71,23 @@ class LipSyncSettings(bpy.types.PropertyGroup):
     strip_name: StringProperty(name="Strip", description="Sound strip with the dialogue")
     filepath: StringProperty(name="File", subtype='FILE_PATH', description="Dialogue recording")
     file_frame: IntProperty(name="Start Frame", default=1, description="Frame where the added strip starts")
-    template: EnumProperty(name="Rig Template", items=_template_items,
+    template: EnumProperty(name="Rig Template", items=_template_items, update=_refill,
                            description="How JALI curves map onto the rig's controls")
+    template_file: StringProperty(name="Template File", subtype='FILE_PATH', update=_refill,
+                                  description="Optional: a rig template .json file instead of the "
+                                              "Rig Template menu")
+    # the mapping table (filled by fill_table; the rows the animator edits)
+    mapping: CollectionProperty(type=LipSyncMapRow)
+    mapping_index: IntProperty(default=0)
+    mapping_object: StringProperty(default="")     # the target the table was filled for
+    mapping_choice: StringProperty(default="")     # the template choice it was filled for
+    mapping_template: StringProperty(default="")   # the template its rows are controls of
+    mapping_keys: StringProperty(default="")       # the target's shape-key names at fill time
+    mapping_unmatched: BoolProperty(default=False)  # no template matched: default rows
+    mapping_edited: BoolProperty(default=False)    # the animator changed a row since the fill
+    mapping_note: StringProperty(default="")       # why the table could not be filled
+    show_mapping: BoolProperty(name="Shape-Key Mapping", default=False,
+                               description="Show the table: which shape key plays each lip-sync control")
     strength: FloatProperty(name="Strength", default=1.0, min=0.0, soft_max=2.0,
                             description="Scales every mouth control")
     ja_gain: FloatProperty(name="Jaw (JA)", default=1.0, min=0.0, soft_max=2.0,
@@ -66,13 +114,66 @@ class LipSyncSettings(bpy.types.PropertyGroup):
     model_path: StringProperty(name="Model", subtype='FILE_PATH',
                                description="Optional: another trained model (.json) than the bundled one")
 
+    def _choice(self) -> str:
+        return ("file:" + bpy.path.abspath(self.template_file)) if self.template_file else self.template
+
+    def table_is_current(self) -> bool:
+        """The table was filled for this target and template choice (and it has rows)."""
+        ob = self.target
+        return (ob is not None and len(self.mapping) > 0 and self.mapping_object == ob.name
+                and self.mapping_choice == self._choice())
+
+    def fill_table(self) -> None:
+        """Refill the table from auto-detection for the target and template choice (empty, with
+        mapping_note saying why, when there is nothing to fill it from)."""
+        ob = self.target
+        _filling[0] = True
+        try:
+            self.mapping.clear()
+            self.mapping_index, self.mapping_edited, self.mapping_note = 0, False, ""
+            self.mapping_object = ob.name if ob is not None else ""
+            self.mapping_choice = self._choice()
+            self.mapping_keys = "\n".join(rigs.shape_key_names(ob))
+            self.mapping_template, self.mapping_unmatched = "", False
+            if ob is None or ob.type != 'MESH':
+                return
+            try:
+                path = bpy.path.abspath(self.template_file) if self.template_file else ""
+                table = rigs.fill(ob, self.template, path)
+            except LipSyncError as ex:
+                self.mapping_note = str(ex)
+                return
+            self.mapping_template, self.mapping_unmatched = table.template, table.unmatched
+            for r in table.rows:
+                row = self.mapping.add()
+                row.control, row.shape_key, row.weight, row.enabled = r
+        finally:
+            _filling[0] = False
+
+    def ensure_table(self) -> None:
+        """Before a generate: refill a table made for another target or template, or one whose
+        shape keys changed since while the animator left it alone (an edited table is kept)."""
+        ob = self.target
+        if ob is None:
+            return
+        stale_keys = self.mapping_keys != "\n".join(rigs.shape_key_names(ob))
+        if not self.table_is_current() or (stale_keys and not self.mapping_edited):
+            self.fill_table()
+
+    def table_rows(self):
+        return tuple(rigs.rows_of(self.mapping))
+
     def to_settings(self) -> Settings:
+        current = self.table_is_current()
         return Settings.for_density(
             self.density, template=self.template, strength=self.strength, ja_gain=self.ja_gain,
             li_gain=self.li_gain, frame_offset=self.frame_offset, use_drivers=self.use_drivers,
             animation_path=self.animation_path, extend_range=self.extend_range,
             channel={'MIX': None, 'LEFT': 0, 'RIGHT': 1}[self.channel],
-            model=bpy.path.abspath(self.model_path) if self.model_path else None)
+            model=bpy.path.abspath(self.model_path) if self.model_path else None,
+            template_file=bpy.path.abspath(self.template_file) if self.template_file else "",
+            mapping=self.table_rows() if current else None,
+            mapping_template=self.mapping_template if current else "")
 
 
 class LipSyncState(bpy.types.PropertyGroup):
@@ -88,6 +189,7 @@ class LipSyncState(bpy.types.PropertyGroup):
     last_kept: StringProperty(default="")           # the animator's edited Action kept, if any
     last_warnings: StringProperty(default="")       # the summary's warnings, one per line
     last_report: StringProperty(default="")         # the last generate's final one-line report
+    last_template_file: StringProperty(default="")  # the last Save as Template's file
 
     def record(self, summary) -> None:
         """Keep a writing.Summary of the last generate."""
@@ -97,7 +199,7 @@ class LipSyncState(bpy.types.PropertyGroup):
         self.last_warnings = "\n".join(summary.warnings)
 
 
-classes = (LipSyncSettings, LipSyncState)
+classes = (LipSyncMapRow, LipSyncSettings, LipSyncState)
 
 
 def register():

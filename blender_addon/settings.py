@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Tuple
 
 from visemenet_core.keys.reduce import DEFAULT_DENSITY, DENSITIES
 
@@ -27,6 +27,11 @@ class Settings:
     extend_range: bool = True        # move the scene's end to the last key when they run past it
     channel: Optional[int] = None    # which channel of a multi-channel sound (0 left, 1 right);
                                      # None: the mix (one channel instead if the mix cancels)
+    template_file: str = ""          # a rig template .json used instead of `template` (batch CLI)
+    # the panel's mapping table (rigs.MapRow tuples) and the template its rows belong to;
+    # None: key what `template` / `template_file` match on the rig's names
+    mapping: Optional[Tuple] = None
+    mapping_template: str = ""
 
     @classmethod
     def for_density(cls, density: str, **kw) -> "Settings":

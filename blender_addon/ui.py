@@ -6,6 +6,57 @@ from . import compat, rigs
 from .drivers import controller_of
 
 
+class LIPSYNC_UL_mapping(bpy.types.UIList):
+    """One row per lip-sync control: enable, control, the mesh's shape key, weight."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
+        ob = context.scene.lipsync.target
+        key = ob.data.shape_keys if ob is not None and ob.type == 'MESH' else None
+        row = layout.row(align=True)
+        row.prop(item, "enabled", text="")
+        split = row.split(factor=0.4, align=True)
+        split.active = item.enabled
+        split.label(text=item.control)
+        right = split.row(align=True)
+        if key is not None:
+            right.prop_search(item, "shape_key", key, "key_blocks", text="")
+        else:
+            right.prop(item, "shape_key", text="")
+        w = right.row(align=True)
+        w.ui_units_x = 2.6                      # a short number field: the names get the width
+        w.prop(item, "weight", text="")
+
+
+def draw_mapping(col, s):
+    """The mapping table: shown when opened, and always when no template matched the rig."""
+    ob = s.target
+    if ob is None or ob.type != 'MESH':
+        return
+    current = s.table_is_current()
+    rows = s.table_rows() if current else ()
+    box = col.box()
+    head = box.row(align=True)
+    open_ = s.show_mapping or (current and s.mapping_unmatched)
+    head.prop(s, "show_mapping", text="Mapping", emboss=False,
+              icon='TRIA_DOWN' if open_ else 'TRIA_RIGHT')
+    if current:
+        head.label(text=rigs.table_summary(rows))
+    head.operator("lipsync.mapping_detect", text="", icon='FILE_REFRESH')
+    if s.mapping_note:
+        box.label(text=s.mapping_note[:70], icon='ERROR')
+    if not current:
+        box.label(text="Press the refresh button to fill it", icon='INFO')
+        return
+    if s.mapping_unmatched:
+        box.label(text="No template matches: pick", icon='INFO')
+        box.label(text="a shape key for each control")
+    if not open_:
+        return
+    box.template_list("LIPSYNC_UL_mapping", "", s, "mapping", s, "mapping_index",
+                      rows=min(max(len(rows), 3), 8))
+    box.operator("lipsync.mapping_save", icon='FILE_TICK')
+
+
 def draw_panel(layout, context):
     s = context.scene.lipsync
     st = context.window_manager.lipsync_state
@@ -32,7 +83,12 @@ def draw_panel(layout, context):
         box.label(text=f"{ob.name} is not a mesh", icon='ERROR')
     else:
         try:
-            m = rigs.resolve(ob, s.template)
+            if s.table_is_current():            # what Generate will key: the table's mapping
+                m = rigs.mapped_match(ob, rigs.template_of(
+                    s.mapping_template, bpy.path.abspath(s.template_file) if s.template_file else ""),
+                    s.table_rows())
+            else:
+                m = rigs.resolve(ob, s.template, bpy.path.abspath(s.template_file) if s.template_file else "")
             if s.template == "AUTO":
                 # the check mark is earned: closure and open shapes both found
                 icon = 'CHECKMARK' if m.match.covers_mouth else 'INFO' if m.matched else 'ERROR'
@@ -44,6 +100,7 @@ def draw_panel(layout, context):
                 box.label(text=f"Keys go to {ctrl.name} (drives the shape keys)", icon='DRIVER')
         except Exception as ex:
             box.label(text=str(ex)[:80], icon='ERROR')
+    draw_mapping(col, s)
     col.separator()
     col.prop(s, "strength")
     r = col.row(align=True)
@@ -94,7 +151,7 @@ class SEQUENCER_PT_lipsync(bpy.types.Panel):
         draw_panel(self.layout, context)
 
 
-classes = (VIEW3D_PT_lipsync, SEQUENCER_PT_lipsync)
+classes = (LIPSYNC_UL_mapping, VIEW3D_PT_lipsync, SEQUENCER_PT_lipsync)
 
 
 register, unregister = bpy.utils.register_classes_factory(classes)

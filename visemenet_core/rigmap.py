@@ -481,3 +481,47 @@ def detect(names: Iterable[str], templates: Optional[Dict[str, Template]] = None
         return (m.covers_mouth, m.matched, m.score, not m.template.constant, len(norm_names & eco))
     ms = [match(t, names) for t in templates.values()]
     return max(ms, key=key)
+
+
+# --- writing ----------------------------------------------------------------------------------
+def template_to_dict(t: Template) -> Dict:
+    """A Template as the JSON object `parse` reads back into an equal Template (format
+    visemenet.rig_template/1); fields at their defaults are left out."""
+    controls = []
+    for c in t.controls:
+        d: Dict = {"target": c.target, "from": {ch: float(w) for ch, w in c.inputs}}
+        if c.kind != "shape_key":
+            d["kind"] = c.kind
+        if c.style is not None:
+            d["style"] = c.style
+        if tuple(c.clamp) != (0.0, 1.0):
+            d["clamp"] = [float(c.clamp[0]), float(c.clamp[1])]
+        if c.gamma != 1.0:
+            d["gamma"] = float(c.gamma)
+        if c.kind == "bone":
+            d.update(bone=c.bone, property=c.prop, index=int(c.index), scale=float(c.scale))
+        if c.optional:
+            d["optional"] = True
+        if c.aliases:
+            d["aliases"] = list(c.aliases)
+        controls.append(d)
+    out: Dict = {"format": TEMPLATE_FORMAT, "name": t.name, "label": t.label, "source": t.source,
+                 "interpolation": t.interpolation, "style_neutral": float(t.style_neutral),
+                 "names": list(t.names)}
+    if t.name_sets:
+        out["name_sets"] = {k: dict(v) for k, v in t.name_sets.items()}
+    if t.select is not None:
+        out["select"] = dict(t.select)
+    out["controls"] = controls
+    return out
+
+
+def save(t: Template, path: str) -> str:
+    """Write `t` as a template file, all or nothing (safe_io.atomic_write: a temporary file in the
+    same folder, then os.replace). The JSON is validated by `parse` first, so a file this writes
+    always loads; RigTemplateError names the problem, safe_io.OutputError a write failure."""
+    import json
+    d = template_to_dict(t)
+    parse(json.loads(json.dumps(d)), path)        # refuse to write what could not be read back
+    safe_io.write_text(path, json.dumps(d, indent=1, ensure_ascii=False) + "\n")
+    return path
