@@ -83,8 +83,11 @@ def test_installed_zip_is_enabled(addon):
     assert addon.pkg.__file__.startswith(os.environ["BLENDER_USER_RESOURCES"])
     # the engine and templates come from inside the extension, not from the source tree
     assert addon.rigs.rigmap.__name__ == addon.name + ".visemenet_core.rigmap"
-    assert set(addon.rigs.templates()) == {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair",
-                                          "vowels", "hand_named"}
+    assert set(addon.rigs.templates()) >= {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair",
+                                           "vowels", "hand_named", "character_creator", "iclone_direct"}
+    assert set(rigmap.load_all(addon.rigs.rigmap.template_dir())) == {
+        "jali", "arkit52", "oculus15", "rhubarb", "preston_blair", "vowels", "hand_named",
+        "character_creator", "iclone_direct"}
     assert hasattr(bpy.types, "VIEW3D_PT_lipsync") and hasattr(bpy.types, "SEQUENCER_PT_lipsync")
     assert bpy.types.VIEW3D_PT_lipsync.bl_category == "Lip Sync"
     # numpy engine only (no torch/training code) and the model weights when the tree has them

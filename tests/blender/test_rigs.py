@@ -10,6 +10,14 @@ VROID = ["Fcl_MTH_A", "Fcl_MTH_I", "Fcl_MTH_U", "Fcl_MTH_E", "Fcl_MTH_O", "Fcl_M
          "Fcl_MTH_Joy", "Fcl_EYE_Close", "Fcl_BRW_Angry"]
 VOWELS = ["A", "I", "U", "E", "O", "M"]
 HAND = ["MouthOpen", "Smile", "LipsTogether", "OO", "Wide"]
+# Character Creator 4 / CC3+ and CC3 lip shapes as CC/iC Blender Tools lists them (vars.py), with a
+# few of the other morphs such a head has; iClone's 15 '1:1 Direct' visemes
+CC4 = ["V_Open", "V_Explosive", "V_Dental_Lip", "V_Tight_O", "V_Tight", "V_Wide", "V_Affricate",
+       "V_Lip_Open", "V_Tongue_up", "V_Tongue_Out", "Jaw_Open", "Mouth_Smile_L", "Eye_Blink_L"]
+CC3 = ["Open", "Explosive", "Dental_Lip", "Tight-O", "Tight", "Wide", "Affricate", "Lip_Open",
+       "Tongue_up", "Tongue_Curl-U", "Eye_Blink_L"]
+DIRECT = ["AE", "Ah", "B_M_P", "Ch_J", "EE", "Er", "F_V", "IH", "K_G_H_NG", "Oh", "R", "S_Z",
+          "T_L_D_N", "TH", "W_OO"]
 
 
 def named_mesh(scene, name, keys):
@@ -46,6 +54,9 @@ def generate(scene, addon, speech, ob):
     (VROID, "vowels", "Fcl_MTH_Close", "Fcl_MTH_A"),
     (VOWELS, "vowels", "M", "A"),
     (HAND, "hand_named", "LipsTogether", "MouthOpen"),
+    (CC4, "character_creator", "V_Explosive", "V_Open"),
+    (CC3, "character_creator", "Explosive", "Open"),
+    (DIRECT, "iclone_direct", "B_M_P", "Ah"),
 ])
 def test_unmatched_rigs_detected_and_driven(scene, addon, speech, keys, template, closure, opening):
     ob = named_mesh(scene, "Char", keys)
@@ -56,8 +67,21 @@ def test_unmatched_rigs_detected_and_driven(scene, addon, speech, keys, template
     peaks = generate(scene, addon, speech, ob)
     # closure and open both really move; smooth keys (not 0/1 pops)
     assert peaks[closure] > 0.5 and peaks[opening] > 0.3
-    if template == "vowels":
-        assert peaks[keys[1]] > 0.1                               # I (spread) driven too
+    if template in ("vowels", "character_creator"):
+        assert peaks[keys[1 if template == "vowels" else 5]] > 0.1      # I / Wide (spread) driven too
         assert "Fcl_EYE_Close" not in peaks and "Joy" not in str(peaks)
     fc = next(iter(addon.compat.action_fcurves(ob.data.shape_keys.animation_data.action, ob.data.shape_keys)))
     assert fc.keyframe_points[0].interpolation == 'BEZIER'
+
+
+@pytest.mark.parametrize("keys,name_set", [(["aa", "ih", "ou", "ee", "oh", "blink"], "VRM 1.0"),
+                                           (["あ", "い", "う", "え", "お", "まばたき"], "MMD")])
+def test_vowel_sets_without_a_closure(scene, addon, speech, keys, name_set):
+    """VRM 1.0 expressions and MMD vowel morphs have no closure shape: detected as the vowels
+    template, the vowels keyed, and the panel says the lips will not close (no check mark)."""
+    ob = named_mesh(scene, "Char", keys)
+    m = addon.rigs.resolve(ob, "AUTO")
+    assert m.template.name == "vowels" and m.name_set == name_set and m.matched == 5
+    assert not m.match.covers_mouth and "No lip-closure shape: M/B/P stay open" in addon.rigs.describe(m)
+    peaks = generate(scene, addon, speech, ob)
+    assert set(peaks) == set(keys[:5]) and peaks[keys[0]] > 0.3 and peaks[keys[1]] > 0.1
