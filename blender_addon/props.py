@@ -190,6 +190,7 @@ class LipSyncState(bpy.types.PropertyGroup):
     last_warnings: StringProperty(default="")       # the summary's warnings, one per line
     last_report: StringProperty(default="")         # the last generate's final one-line report
     last_template_file: StringProperty(default="")  # the last Save as Template's file
+    last_active: StringProperty(default="")         # the active object the Target pre-fill last saw
 
     def record(self, summary) -> None:
         """Keep a writing.Summary of the last generate."""

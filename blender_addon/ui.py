@@ -151,7 +151,39 @@ class SEQUENCER_PT_lipsync(bpy.types.Panel):
         draw_panel(self.layout, context)
 
 
+@bpy.app.handlers.persistent
+def prefill_target(scene, depsgraph=None):
+    """Pre-fill an empty Target with the mesh the animator makes active (one with shape keys: not
+    the default cube). Only on a change of the active object, so a Target cleared on purpose
+    stays empty."""
+    try:
+        vl = depsgraph.view_layer if depsgraph is not None else bpy.context.view_layer
+        ob = vl.objects.active
+        wm = bpy.context.window_manager
+        st = getattr(wm, "lipsync_state", None) if wm is not None else None
+        name = ob.name if ob is not None else ""
+        if st is None or st.last_active == name:
+            return
+        st.last_active = name
+        s = getattr(scene, "lipsync", None)
+        if s is not None and s.target is None and ob is not None and ob.type == 'MESH' \
+                and ob.data.shape_keys is not None:
+            s.target = ob
+    except (AttributeError, ReferenceError, RuntimeError):
+        pass                                    # never let a handler break the depsgraph update
+
+
 classes = (LIPSYNC_UL_mapping, VIEW3D_PT_lipsync, SEQUENCER_PT_lipsync)
 
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
 
-register, unregister = bpy.utils.register_classes_factory(classes)
+
+def register():
+    _register_classes()
+    bpy.app.handlers.depsgraph_update_post.append(prefill_target)
+
+
+def unregister():
+    if prefill_target in bpy.app.handlers.depsgraph_update_post:
+        bpy.app.handlers.depsgraph_update_post.remove(prefill_target)
+    _unregister_classes()
