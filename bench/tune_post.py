@@ -3,14 +3,14 @@
     .venv/bin/python bench/tune_post.py [--model M] [--labels corpus/realspeech] [--split realspeech_train]
 
 The network runs once per utterance (numpy engine, as shipped); each setting of the closure
-post-processing (postprocess: MBP/lips_MMM threshold scale, MIN_RUN_CLOSURE, SNAP_PEAK) is then
-scored with the shape, lip-closure, false-closure and rest measures. Tune on the training
+post-processing (postprocess.ClosureSettings: closure events' activation and group posterior,
+the minimum closure run, the snap peak) is then scored with the shape, lip-closure,
+false-closure and rest measures. Tune on the training
 speakers' gold labels (the default split), report on realspeech_dev (bench/real_dev.py).
 """
 from __future__ import annotations
 
 import argparse
-import itertools
 import os
 import sys
 
@@ -21,10 +21,8 @@ sys.path.insert(0, ROOT)
 
 from visemenet_core import features, mouth_measures as mm, pipeline, postprocess as P  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
-from visemenet_core.schema import CHANNEL_INDEX  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
 
-CLOSURE = [CHANNEL_INDEX["MBP"], CHANNEL_INDEX["lips_MMM"]]
 
 
 def outputs(labels, model):
@@ -45,20 +43,17 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     cache = list(outputs(realspeech.read_labels(a.labels, a.split), a.model))
     print(f"{len(cache)} utterances")
-    base = (P.MIN_RUN_CLOSURE, P.SNAP_PEAK)
-    rows = []
-    for scale, run, snap in itertools.product((1.0, 0.8, 0.6), (6, 4, 3), (0.7, 0.5)):
-        P.MIN_RUN_CLOSURE, P.SNAP_PEAK = run, snap
+    grid = [P.ClosureSettings(min_run=run, snap_peak=snap, event_act=act, event_group=group)
+            for run, snap in ((4, 0.7), (6, 0.7))
+            for act, group in ((1.01, 1.01), (0.3, 0.1), (0.3, 0.2), (0.5, 0.1), (0.5, 0.2),
+                               (0.5, 0.3), (0.6, 0.2))]          # act 1.01: no closure events
+    for cs in grid:
         c = mm.MouthCounts()
         for phones, out, thr in cache:
-            t = np.array(thr, np.float64)
-            t[CLOSURE] *= scale
-            c.add(mm.measure_curves(phones, P.to_dense(out, t)))
+            c.add(mm.measure_curves(phones, P.to_dense(out, np.asarray(thr), cs)))
         s = c.scores()
-        rows.append((scale, run, snap, s))
-        print(f"threshold x{scale} min_run {run} snap {snap}: shape {s['shape']:.3f} closure "
-              f"{s['closure']:.3f} false {s['false_closure']:.3f} rest {s['rest']:.3f}", flush=True)
-    P.MIN_RUN_CLOSURE, P.SNAP_PEAK = base
+        print(f"{cs}: shape {s['shape']:.3f} closure {s['closure']:.3f} "
+              f"false {s['false_closure']:.3f} rest {s['rest']:.3f}", flush=True)
     return 0
 
 

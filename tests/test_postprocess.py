@@ -134,3 +134,34 @@ def test_output_range_and_jali_smooth():
     d = P.to_dense(o, np.full(29, 0.5))
     assert d.min() >= 0 and d.max() <= 1 and d.shape == (300, 31)
     assert np.abs(np.diff(d[:, -2:], axis=0)).max() < 0.2
+
+
+def _closure_case(act_peak, group_logit):
+    """A 3-frame MBP activation bump of act_peak (under the 0.72 threshold a real voice leaves it
+    at) with the phoneme-group stage's MBP logit at group_logit against 0 for the 20 others."""
+    o = outputs()
+    o["v"][:, C["MBP"]] = 0.95
+    o["a"][49:52, C["MBP"]] = [act_peak * 0.9, act_peak, act_peak * 0.9]
+    o["z"] = np.zeros((100, 21))
+    o["z"][47:54, P.MBP_GROUP] = group_logit
+    thr = np.full(29, 0.72)
+    return P.to_dense(o, thr)
+
+
+def test_weak_closure_both_stages_agree_closes_the_lips():
+    d = _closure_case(0.65, 3.0)              # group posterior e^3 / (e^3 + 20) = 0.50
+    assert d[50, C["MBP"]] == 1.0 and d[50, C["lips_MMM"]] == 1.0
+    on = np.flatnonzero(d[:, C["MBP"]] >= 0.5)
+    assert 3 <= len(on) <= 10 and on[0] >= 44 and on[-1] <= 56      # a short closure, not a hold
+    assert d[30, C["MBP"]] == 0 and d[70, C["MBP"]] == 0
+
+
+def test_closure_needs_both_stages():
+    # the activation alone (a nasal the group stage calls N) and a too-weak activation stay open
+    assert _closure_case(0.6, -1.0)[:, C["MBP"]].max() < 0.5           # posterior 0.018
+    assert _closure_case(0.5, 3.0)[:, C["MBP"]].max() < 0.5
+    # without group outputs (e.g. a caller that skipped them) the step is skipped
+    o = outputs()
+    o["v"][:, C["MBP"]] = 0.95
+    o["a"][49:52, C["MBP"]] = 0.6
+    assert P.to_dense(o, np.full(29, 0.72))[:, C["MBP"]].max() < 0.5

@@ -13,16 +13,24 @@
 3. Closures: on MBP/FV and their co-articulation controls the unsmoothed gated value wins where it
    is larger, and a closure whose peak reaches 0.7 is snapped to full contact, so short lip
    closures are never smoothed away.
-4. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
+4. Closure events: where the MBP activation reaches CLOSURE_EVENT_ACT while the phoneme-group
+   stage gives the MBP group at least CLOSURE_EVENT_GROUP, the lips close fully (MBP and lips_MMM
+   at 1 for the event, at least 3 frames, with 40 ms ramps), even when the activation stays under
+   its threshold. On real voices the network is unsure of short closures (peaks of 0.45-0.8 against
+   a threshold of 0.72, fitted on TTS), and the two stages agree on a bilabial far more often than
+   on the nasals and stops the activation alone confuses with it. Tuned on the training speakers'
+   gold labels (bench/tune_post.py): lip closure 0.876 -> 0.923, shape 0.894 -> 0.883, false
+   closures 0.296 -> 0.405.
+5. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
 """
 from __future__ import annotations
 
-from typing import Dict
+from typing import Dict, NamedTuple, Optional
 
 import numpy as np
 
 from .keys.poses import true_runs
-from .schema import CHANNEL_INDEX, N_CHANNELS, N_RIG
+from .schema import CHANNEL_INDEX, N_CHANNELS, N_RIG, PHONEME_GROUPS
 
 CLOSURE_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "FV", "lips_MMM", "lips_FFF")]
 SNAP_PEAK = 0.7
@@ -33,6 +41,23 @@ MIN_RUN_CLOSURE = 4  # ... except on the closure channels: a real M/B/P contact 
 VALUE_SMOOTH = 15    # Hann window (frames) on rig values
 MASK_SMOOTH = 21     # Hann window (frames) softening the activation mask
 JALI_SMOOTH = 25     # Hann window (frames) on JA/LI
+CLOSURE_EVENT_ACT = 0.6     # MBP activation probability ...
+CLOSURE_EVENT_GROUP = 0.2   # ... and MBP phoneme-group posterior, at the same frame: a closure
+CLOSURE_EVENT_HOLD = 1      # frames at full contact either side of the event's centre (at least)
+CLOSURE_EVENT_RAMP = 4      # frames of the linear ramp in and out
+EVENT_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
+
+
+class ClosureSettings(NamedTuple):
+    """The closure steps' settings (bench/tune_post.py grids them; defaults are the tuned ones)."""
+    min_run: int = MIN_RUN_CLOSURE          # frames: shortest activation run kept on a closure channel
+    snap_peak: float = SNAP_PEAK            # a closure segment peaking here is raised to full contact
+    event_act: float = CLOSURE_EVENT_ACT    # step 4: MBP activation probability ...
+    event_group: float = CLOSURE_EVENT_GROUP  # ... and MBP group posterior for a closure event
+
+
+DEFAULT_CLOSURES = ClosureSettings()
+MBP_GROUP = PHONEME_GROUPS.index("MBP")
 
 
 def _hann(y: np.ndarray, n: int) -> np.ndarray:
@@ -67,24 +92,61 @@ def _drop_short_runs(b: np.ndarray, n) -> np.ndarray:
     return out
 
 
-def _snap_closures(v: np.ndarray) -> np.ndarray:
-    """Segments of a closure channel whose peak is >= SNAP_PEAK get their peak raised to 1."""
+def _snap_closures(v: np.ndarray, snap_peak: float = SNAP_PEAK) -> np.ndarray:
+    """Segments of a closure channel whose peak is >= snap_peak get their peak raised to 1."""
     on = v > 0.05
     if not on.any():
         return v
     out = v.copy()
     for a, b in zip(*true_runs(on)):
         peak = v[a:b].max()
-        if peak >= SNAP_PEAK:
+        if peak >= snap_peak:
             out[a:b] = np.clip(v[a:b] / peak, 0, 1)
     return out
 
 
-def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray) -> np.ndarray:
-    """Engine outputs (a: (T,29) probabilities, v: (T,29), j: (T,2)) -> dense (T, 31) in [0, 1]."""
+def _softmax(z: np.ndarray) -> np.ndarray:
+    e = np.exp(z - z.max(axis=1, keepdims=True))
+    return e / e.sum(axis=1, keepdims=True)
+
+
+def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray, act: float = CLOSURE_EVENT_ACT,
+                   group_min: float = CLOSURE_EVENT_GROUP) -> np.ndarray:
+    """(T,) MBP activation probabilities and (T, 21) phoneme-group logits -> (T,) float32 closure
+    track: 1 over each event (frames where both stages point to a bilabial, see step 4), held at
+    least 2 * CLOSURE_EVENT_HOLD + 1 frames around its most confident frame, ramped over
+    CLOSURE_EVENT_RAMP frames either side; 0 elsewhere."""
+    T = len(prob_mbp)
+    track = np.zeros(T, np.float32)
+    if T == 0:
+        return track
+    group = _softmax(np.asarray(group_logits, np.float64))[:, MBP_GROUP]
+    on = (prob_mbp >= act) & (group >= group_min)
+    t = np.arange(T)
+    for a, b in zip(*true_runs(on)):
+        centre = a + int(np.argmax(prob_mbp[a:b] * group[a:b]))
+        half = max(CLOSURE_EVENT_HOLD, (b - a) // 2)
+        dist = np.abs(t - centre) - half                    # <= 0 inside the hold
+        pulse = np.clip(1.0 - dist / float(CLOSURE_EVENT_RAMP + 1), 0.0, 1.0)
+        np.maximum(track, pulse.astype(np.float32), out=track)
+    return track
+
+
+def _field(out, key: str) -> Optional[np.ndarray]:
+    """out[key] of an EngineOutputs or a dict, None when absent or not computed."""
+    try:
+        return out[key]
+    except KeyError:
+        return None
+
+
+def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
+             closures: ClosureSettings = DEFAULT_CLOSURES) -> np.ndarray:
+    """Engine outputs (a: (T,29) probabilities, v: (T,29), j: (T,2), z: (T,21) group logits,
+    optional: without it step 4 is skipped) -> dense (T, 31) in [0, 1], 100 fps."""
     prob, val, jl = out["a"], out["v"], out["j"]
     min_run = np.full(N_RIG, MIN_RUN)
-    min_run[CLOSURE_CHANNELS] = MIN_RUN_CLOSURE
+    min_run[CLOSURE_CHANNELS] = closures.min_run
     active = _drop_short_runs(_median5(prob > thresholds[None, :]), min_run)
     vals = np.clip(val, 0.0, 1.0)
     gated = vals * active
@@ -92,6 +154,12 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray) -> np.ndarray:
     dense[:, :N_RIG] = _hann(vals, VALUE_SMOOTH)
     dense[:, :N_RIG] *= _hann(active.astype(np.float32), MASK_SMOOTH)
     for c in CLOSURE_CHANNELS:
-        dense[:, c] = _snap_closures(np.maximum(dense[:, c], gated[:, c]))
+        dense[:, c] = _snap_closures(np.maximum(dense[:, c], gated[:, c]), closures.snap_peak)
+    groups = _field(out, "z")
+    if groups is not None:
+        events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures.event_act,
+                                closures.event_group)
+        for c in EVENT_CHANNELS:
+            dense[:, c] = np.maximum(dense[:, c], events)
     dense[:, N_RIG:] = _hann(np.clip(jl, 0.0, 1.0), JALI_SMOOTH)
     return np.clip(dense, 0.0, 1.0).astype(np.float32)
