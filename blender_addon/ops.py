@@ -115,7 +115,7 @@ class LIPSYNC_OT_generate(bpy.types.Operator):
             except Exception as ex:            # surface engine bugs instead of hanging the modal
                 self._err = _unexpected(ex)
         st = context.window_manager.lipsync_state
-        st.running, st.progress, st.status = True, 0.0, "Analysing speech (Esc to cancel)"
+        st.running, st.progress, st.status = True, 0.0, "Analysing (Esc cancels)"
         self._thread = threading.Thread(target=work, daemon=True)
         self._thread.start()
         wm = context.window_manager

@@ -7,6 +7,8 @@ Two steps (Debian's blender 3.4 under Xvfb works; any Blender >= 3.4 does):
       --python blender_addon/screenshot.py -- --out docs
 (Opening a file skips the splash screen.) For the picture only, the other 3D View sidebar panels
 are unregistered, because Blender 3.4 cannot select a sidebar tab from Python.
+--rig vroid prepares a VRoid-named face (the demo face's mouth shapes renamed Fcl_MTH_*) with the
+mapping table open; its shot (--rig vroid again) is docs/blender_mapping.png, the panel only.
 """
 import argparse
 import os
@@ -22,13 +24,31 @@ SHOWN = {'["Ah"]', '["U"]', '["MBP"]', '["lips_FFF"]', '["JA"]'}
 
 
 
-def prepare(path, audio, animation):
+# the ARKit demo face's mouth shapes as a VRoid face names them (the rest are removed)
+VROID = {"jawOpen": "Fcl_MTH_A", "mouthStretchLeft": "Fcl_MTH_I", "mouthPucker": "Fcl_MTH_U",
+         "mouthLowerDownLeft": "Fcl_MTH_E", "mouthFunnel": "Fcl_MTH_O", "mouthClose": "Fcl_MTH_Close",
+         "mouthSmileLeft": "Fcl_MTH_Joy", "eyeBlinkLeft": "Fcl_EYE_Close"}
+
+
+def vroid_face(sc):
+    from blender_addon import demo_face
+    ob = demo_face.build(sc, naming="arkit52", name="Face")
+    kb = ob.data.shape_keys.key_blocks
+    for k in list(kb)[1:]:
+        if k.name in VROID:
+            k.name = VROID[k.name]
+        else:
+            ob.shape_key_remove(k)
+    return ob
+
+
+def prepare(path, audio, animation, rig="jali"):
     from blender_addon import compat, demo_face, drivers, sound
     sc = bpy.context.scene
     for o in list(bpy.data.objects):
         bpy.data.objects.remove(o)
     sc.render.fps = 24
-    ob = demo_face.build(sc)
+    ob = demo_face.build(sc) if rig == "jali" else vroid_face(sc)
     s = sc.lipsync
     s.target, s.source, s.filepath, s.file_frame = ob, "FILE", os.path.abspath(audio), 1
     s.animation_path = os.path.abspath(animation) if animation else ""
@@ -38,6 +58,11 @@ def prepare(path, audio, animation):
     strip = sound.find_strip(sc, last_strip)
     sc.frame_start, sc.frame_end = 1, int(strip.frame_final_end)
     sc.frame_set(40)
+    if rig != "jali":
+        s.show_mapping = True
+        s.mapping_index = 1
+        bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(path))
+        return
     ctrl = drivers.controller_of(ob)
     for fc in compat.action_fcurves(ctrl.animation_data.action, ctrl):
         fc.hide = fc.data_path not in SHOWN          # a readable handful of curves
@@ -47,7 +72,7 @@ def prepare(path, audio, animation):
     bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(path))
 
 
-def shoot(out):
+def shoot(out, rig="jali"):
     for cls in list(bpy.types.Panel.__subclasses__()):
         if getattr(cls, "bl_space_type", "") == 'VIEW_3D' and getattr(cls, "bl_region_type", "") == 'UI' \
                 and getattr(cls, "bl_category", "") != "Lip Sync":
@@ -55,7 +80,7 @@ def shoot(out):
                 bpy.utils.unregister_class(cls)
             except RuntimeError:
                 pass
-    ctrl = bpy.data.objects["Face_LipSync"]
+    ctrl = bpy.data.objects.get("Face_LipSync")
     win = lambda: bpy.context.window_manager.windows[0]   # noqa: E731
 
     def step1():
@@ -68,6 +93,9 @@ def shoot(out):
         with bpy.context.temp_override(window=w, area=v3d, region=reg):
             for o in bpy.context.view_layer.objects:
                 o.select_set(False)
+            # no active object: the sidebar then has no Item tab (C-defined, it cannot be
+            # unregistered) and shows Lip Sync
+            bpy.context.view_layer.objects.active = None
             bpy.ops.view3d.view_axis(type='FRONT')
         sp.region_3d.view_location = (0.0, 0.0, -0.05)
         sp.region_3d.view_distance = 0.9
@@ -75,7 +103,10 @@ def shoot(out):
     def step2():
         w = win()
         with bpy.context.temp_override(window=w):
-            bpy.ops.screen.screenshot(filepath=os.path.join(out, "blender_panel.png"))
+            bpy.ops.screen.screenshot(filepath=os.path.join(
+                out, "blender_panel.png" if rig == "jali" else "blender_mapping.png"))
+        if rig != "jali":
+            done()
         v3d = next(a for a in w.screen.areas if a.type == 'VIEW_3D')
         v3d.type = 'GRAPH_EDITOR'
         for o in bpy.context.view_layer.objects:
@@ -112,13 +143,14 @@ def main():
     ap.add_argument("--audio")
     ap.add_argument("--animation")
     ap.add_argument("--out", default=os.path.join(ROOT, "docs"))
+    ap.add_argument("--rig", choices=("jali", "vroid"), default="jali")
     a = ap.parse_args(argv)
     if not hasattr(bpy.types.Scene, "lipsync"):
         blender_addon.register()
     if a.prepare:
-        prepare(a.prepare, a.audio, a.animation)
+        prepare(a.prepare, a.audio, a.animation, a.rig)
     else:
-        shoot(a.out)
+        shoot(a.out, a.rig)
 
 
 main()

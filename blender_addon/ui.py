@@ -1,30 +1,54 @@
 """Panels: 3D View sidebar (tab "Lip Sync") and Sequencer sidebar. They show what will be keyed
 before the click."""
+import textwrap
+
 import bpy
 
 from . import compat, rigs
 from .drivers import controller_of
 
 
+# Characters of label text that fit one line at the default sidebar width (about 220 px at UI
+# scale 1, less the panel's and a box's margins and an icon): longer lines are wrapped, not cut.
+WRAP = 30
+WRAP_BOX = 27
+
+
+def text_lines(text: str, width: int = WRAP):
+    """`text` wrapped into lines of at most `width` characters (a longer word stays whole)."""
+    return textwrap.wrap(text, width=width, break_long_words=False, break_on_hyphens=False) or [""]
+
+
+def wrapped(layout, text: str, icon: str = 'NONE', width: int = WRAP):
+    """Labels for `text`, wrapped; the first line has the icon, the others are indented under it
+    and set closer together (one paragraph, not a list of rows)."""
+    lines = text_lines(text, width)
+    if len(lines) > 1:
+        layout = layout.column(align=True)
+        layout.scale_y = 0.8
+    for i, line in enumerate(lines):
+        layout.label(text=line, icon=icon if i == 0 else ('BLANK1' if icon != 'NONE' else 'NONE'))
+
+
+def row_text(control: str, shape_key: str, weight: float) -> str:
+    """A table row as one label: 'MouthOpen > Jaw_Drop', the name once when the rig uses the
+    control's own name, '(none)' when unmapped, '×0.5' for a weight other than 1."""
+    text = control if shape_key == control else f"{control} > {shape_key or '(none)'}"
+    return text if weight == 1.0 else f"{text} ×{weight:.2g}"
+
+
 class LIPSYNC_UL_mapping(bpy.types.UIList):
-    """One row per lip-sync control: enable, control, the mesh's shape key, weight."""
+    """One row per lip-sync control: its enable and 'control > shape key'. The selected row's
+    shape key and weight are edited under the list, full width: at sidebar width a row has no
+    room for two names and a number field."""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
-        ob = context.scene.lipsync.target
-        key = ob.data.shape_keys if ob is not None and ob.type == 'MESH' else None
         row = layout.row(align=True)
         row.prop(item, "enabled", text="")
-        split = row.split(factor=0.4, align=True)
-        split.active = item.enabled
-        split.label(text=item.control)
-        right = split.row(align=True)
-        if key is not None:
-            right.prop_search(item, "shape_key", key, "key_blocks", text="")
-        else:
-            right.prop(item, "shape_key", text="")
-        w = right.row(align=True)
-        w.ui_units_x = 2.6                      # a short number field: the names get the width
-        w.prop(item, "weight", text="")
+        sub = row.row()
+        sub.active = item.enabled and bool(item.shape_key)
+        sub.label(text=row_text(item.control, item.shape_key, item.weight),
+                  icon='SHAPEKEY_DATA' if item.shape_key else 'DOT')
 
 
 def draw_mapping(col, s):
@@ -37,24 +61,36 @@ def draw_mapping(col, s):
     box = col.box()
     head = box.row(align=True)
     open_ = s.show_mapping or (current and s.mapping_unmatched)
-    head.prop(s, "show_mapping", text="Mapping", emboss=False,
-              icon='TRIA_DOWN' if open_ else 'TRIA_RIGHT')
-    if current:
-        head.label(text=rigs.table_summary(rows))
+    n = sum(1 for r in rows if r.enabled and r.shape_key and r.weight > 0)
+    head.prop(s, "show_mapping", text=f"Mapping ({n}/{len(rows)})" if current else "Mapping",
+              emboss=False, icon='TRIA_DOWN' if open_ else 'TRIA_RIGHT')
     head.operator("lipsync.mapping_detect", text="", icon='FILE_REFRESH')
     if s.mapping_note:
-        box.label(text=s.mapping_note[:70], icon='ERROR')
+        wrapped(box, s.mapping_note, 'ERROR', WRAP_BOX)
     if not current:
-        box.label(text="Press the refresh button to fill it", icon='INFO')
+        wrapped(box, "Press the refresh button to fill the table from the shape-key names", 'INFO', WRAP_BOX)
         return
     if s.mapping_unmatched:
-        box.label(text="No template matches: pick", icon='INFO')
-        box.label(text="a shape key for each control")
+        wrapped(box, "No template matches: pick a shape key for each control", 'INFO', WRAP_BOX)
     if not open_:
         return
     box.template_list("LIPSYNC_UL_mapping", "", s, "mapping", s, "mapping_index",
                       rows=min(max(len(rows), 3), 8))
+    if 0 <= s.mapping_index < len(s.mapping):
+        sel = s.mapping[s.mapping_index]
+        key = ob.data.shape_keys
+        sub = box.column(align=True)
+        sub.label(text=f"{sel.control} is played by:"[:WRAP_BOX + 4])
+        if key is not None:
+            sub.prop_search(sel, "shape_key", key, "key_blocks", text="")
+        else:
+            sub.prop(sel, "shape_key", text="")
+        sub.prop(sel, "weight", slider=True)
     box.operator("lipsync.mapping_save", icon='FILE_TICK')
+
+
+def _template_paths(s):
+    return bpy.path.abspath(s.template_file) if s.template_file else ""
 
 
 def draw_panel(layout, context):
@@ -69,57 +105,56 @@ def draw_panel(layout, context):
         if se is not None:
             col.prop_search(s, "strip_name", se, compat.strips_all_attr(se), text="Strip")
         else:
-            col.label(text="No sound strips: add one, or use a sound file", icon='INFO')
+            wrapped(col, "No sound strips: add one, or use a sound file", 'INFO')
     else:
-        col.prop(s, "filepath")
-        col.prop(s, "file_frame")
+        col.prop(s, "filepath", text="File")
+        col.prop(s, "file_frame", text="Start")
     col.separator()
-    col.prop(s, "template")
+    col.prop(s, "template", text="Rig")           # short labels: no "Rig T..." at sidebar width
     box = col.box()
     ob = s.target
     if ob is None:
         box.label(text="Pick the face mesh", icon='INFO')
     elif ob.type != 'MESH':
-        box.label(text=f"{ob.name} is not a mesh", icon='ERROR')
+        wrapped(box, f"{ob.name} is not a mesh", 'ERROR', WRAP_BOX)
     else:
         try:
             if s.table_is_current():            # what Generate will key: the table's mapping
-                m = rigs.mapped_match(ob, rigs.template_of(
-                    s.mapping_template, bpy.path.abspath(s.template_file) if s.template_file else ""),
-                    s.table_rows())
+                m = rigs.mapped_match(ob, rigs.template_of(s.mapping_template, _template_paths(s)),
+                                      s.table_rows())
             else:
-                m = rigs.resolve(ob, s.template, bpy.path.abspath(s.template_file) if s.template_file else "")
+                m = rigs.resolve(ob, s.template, _template_paths(s))
             if s.template == "AUTO":
                 # the check mark is earned: closure and open shapes both found
                 icon = 'CHECKMARK' if m.match.covers_mouth else 'INFO' if m.matched else 'ERROR'
-                box.label(text=m.template.label, icon=icon)
+                wrapped(box, m.template.label, icon, WRAP_BOX)
             for i, line in enumerate(rigs.describe(m)):
-                box.label(text=line, icon='SHAPEKEY_DATA' if i == 0 else 'NONE')
+                wrapped(box, line, 'SHAPEKEY_DATA' if i == 0 else 'NONE', WRAP_BOX)
             ctrl = controller_of(ob)
             if ctrl is not None and not m.template.constant:
-                box.label(text=f"Keys go to {ctrl.name} (drives the shape keys)", icon='DRIVER')
+                wrapped(box, f"Keys go to {ctrl.name} (drives the shape keys)", 'DRIVER', WRAP_BOX)
         except Exception as ex:
-            box.label(text=str(ex)[:80], icon='ERROR')
+            wrapped(box, str(ex), 'ERROR', WRAP_BOX)
     draw_mapping(col, s)
     col.separator()
     col.prop(s, "strength")
     r = col.row(align=True)
-    r.prop(s, "ja_gain")
-    r.prop(s, "li_gain")
-    col.prop(s, "density")
-    col.prop(s, "frame_offset")
+    r.prop(s, "ja_gain", text="Jaw")
+    r.prop(s, "li_gain", text="Lip")
+    col.prop(s, "density", text="Keys")
+    col.prop(s, "frame_offset", text="Offset")
     col.prop(s, "use_drivers")
-    col.prop(s, "extend_range")
-    col.prop(s, "channel")
-    col.prop(s, "animation_path")
+    col.prop(s, "extend_range", text="Extend Range")
+    col.row().prop(s, "channel", expand=True)      # Mix | Left | Right: no cut "Chann..." label
+    col.prop(s, "animation_path", text="Anim")
     col.separator()
     if st.running:
         if compat.has_progress_widget():
             col.progress(factor=st.progress, type='BAR', text=st.status or "Working...")
         else:                                   # 3.x: no progress widget; a label, not a slider
-            col.label(text=f"{int(100 * st.progress)}%  {st.status or 'Working...'}", icon='TIME')
+            wrapped(col, f"{int(100 * st.progress)}%  {st.status or 'Working...'}", 'TIME')
     elif st.last_report:                        # the last Generate's one-line result
-        col.label(text=st.last_report[:90], icon='INFO')
+        wrapped(col, st.last_report, 'INFO')
     row = col.row()
     row.scale_y = 1.4
     row.operator("lipsync.generate", text="Generate lip-sync", icon='SPEAKER')
