@@ -111,6 +111,8 @@ def draw_panel(layout, context):
         col.prop(s, "file_frame", text="Start")
     col.separator()
     col.prop(s, "template", text="Rig")           # short labels: no "Rig T..." at sidebar width
+    if s.template_file:                           # a template file (batch --template PATH) wins
+        col.prop(s, "template_file", text="File")
     box = col.box()
     ob = s.target
     if ob is None:
