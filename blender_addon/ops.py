@@ -195,10 +195,11 @@ class LIPSYNC_OT_mapping_detect(bpy.types.Operator):
             self.report({'ERROR'}, "No target: pick the face mesh in the Lip Sync panel (Target)")
             return {'CANCELLED'}
         s.fill_table()
-        if s.mapping_note:
-            self.report({'ERROR'}, s.mapping_note)
+        t = s.table()
+        if t is None or t.note:
+            self.report({'ERROR'}, t.note if t is not None else f"'{s.target.name}' is not a mesh")
             return {'CANCELLED'}
-        self.report({'INFO'}, f"Mapping: {rigs.table_summary(s.table_rows())} ({s.mapping_template})")
+        self.report({'INFO'}, f"Mapping: {rigs.table_summary(s.table_rows())} ({t.template})")
         return {'FINISHED'}
 
 
@@ -231,8 +232,10 @@ class LIPSYNC_OT_mapping_save(bpy.types.Operator):
                 raise LipSyncError("No target: pick the face mesh in the Lip Sync panel (Target)")
             s.ensure_table()
             name = self.name or rigs.template_name(ob.name)
-            t = rigs.template_of(s.mapping_template, bpy.path.abspath(s.template_file)
-                                    if s.template_file else "")
+            if s.table() is None:
+                raise LipSyncError(f"Target '{ob.name}' is not a mesh: pick the face mesh")
+            t = rigs.template_of(s.table().template, bpy.path.abspath(s.template_file)
+                                 if s.template_file else "")
             path = rigs.save_table(ob, t, s.table_rows(), name, self.label or ob.name)
         except LipSyncError as ex:
             self.report({'ERROR'}, str(ex))

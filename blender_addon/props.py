@@ -1,5 +1,6 @@
-"""Settings saved with the scene (Scene.lipsync, with its shape-key mapping table) and transient
-job state (WindowManager.lipsync_state)."""
+"""Settings saved with the scene (Scene.lipsync), each face's shape-key mapping table (saved with
+the face object: Object.lipsync_mapping, so every character keeps its own) and transient job
+state (WindowManager.lipsync_state)."""
 import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
@@ -33,7 +34,7 @@ _filling = [False]
 
 def _row_edited(self, context):
     if not _filling[0]:
-        self.id_data.lipsync.mapping_edited = True
+        self.id_data.lipsync_mapping.edited = True      # id_data: the face object
 
 
 class LipSyncMapRow(bpy.types.PropertyGroup):
@@ -46,6 +47,18 @@ class LipSyncMapRow(bpy.types.PropertyGroup):
                           description="Scales this control (0.5: half way; above 1 it reaches full sooner)")
     enabled: BoolProperty(name="Enabled", default=True, update=_row_edited,
                           description="Key this control")
+
+
+class LipSyncMapping(bpy.types.PropertyGroup):
+    """A face's mapping table (Object.lipsync_mapping), filled by LipSyncSettings.fill_table."""
+    rows: CollectionProperty(type=LipSyncMapRow)
+    index: IntProperty(default=0)
+    choice: StringProperty(default="")       # the template choice it was filled for
+    template: StringProperty(default="")     # the template its rows are controls of
+    keys: StringProperty(default="")         # the face's shape-key names at fill time
+    unmatched: BoolProperty(default=False)   # no template matched: the default rows
+    edited: BoolProperty(default=False)      # the animator changed a row since the fill
+    note: StringProperty(default="")         # why the table could not be filled
 
 
 def _refill(self, context):
@@ -76,16 +89,6 @@ class LipSyncSettings(bpy.types.PropertyGroup):
     template_file: StringProperty(name="Template File", subtype='FILE_PATH', update=_refill,
                                   description="Optional: a rig template .json file instead of the "
                                               "Rig Template menu")
-    # the mapping table (filled by fill_table; the rows the animator edits)
-    mapping: CollectionProperty(type=LipSyncMapRow)
-    mapping_index: IntProperty(default=0)
-    mapping_object: StringProperty(default="")     # the target the table was filled for
-    mapping_choice: StringProperty(default="")     # the template choice it was filled for
-    mapping_template: StringProperty(default="")   # the template its rows are controls of
-    mapping_keys: StringProperty(default="")       # the target's shape-key names at fill time
-    mapping_unmatched: BoolProperty(default=False)  # no template matched: default rows
-    mapping_edited: BoolProperty(default=False)    # the animator changed a row since the fill
-    mapping_note: StringProperty(default="")       # why the table could not be filled
     show_mapping: BoolProperty(name="Shape-Key Mapping", default=False,
                                description="Show the table: which shape key plays each lip-sync control")
     strength: FloatProperty(name="Strength", default=1.0, min=0.0, soft_max=2.0,
@@ -117,51 +120,55 @@ class LipSyncSettings(bpy.types.PropertyGroup):
     def _choice(self) -> str:
         return ("file:" + bpy.path.abspath(self.template_file)) if self.template_file else self.template
 
-    def table_is_current(self) -> bool:
-        """The table was filled for this target and template choice (and it has rows)."""
+    def table(self):
+        """The target's mapping table (LipSyncMapping), or None without a mesh target."""
         ob = self.target
-        return (ob is not None and len(self.mapping) > 0 and self.mapping_object == ob.name
-                and self.mapping_choice == self._choice())
+        return ob.lipsync_mapping if ob is not None and ob.type == 'MESH' else None
+
+    def table_is_current(self) -> bool:
+        """The target's table was filled for the current template choice (and it has rows)."""
+        t = self.table()
+        return t is not None and len(t.rows) > 0 and t.choice == self._choice()
 
     def fill_table(self) -> None:
-        """Refill the table from auto-detection for the target and template choice (empty, with
-        mapping_note saying why, when there is nothing to fill it from)."""
+        """Refill the target's table from auto-detection for the template choice (empty, with
+        its note saying why, when there is nothing to fill it from)."""
+        t = self.table()
         ob = self.target
+        if t is None or ob.library is not None:
+            return                      # a linked face cannot store a table (Generate refuses it)
         _filling[0] = True
         try:
-            self.mapping.clear()
-            self.mapping_index, self.mapping_edited, self.mapping_note = 0, False, ""
-            self.mapping_object = ob.name if ob is not None else ""
-            self.mapping_choice = self._choice()
-            self.mapping_keys = "\n".join(rigs.shape_key_names(ob))
-            self.mapping_template, self.mapping_unmatched = "", False
-            if ob is None or ob.type != 'MESH':
-                return
+            t.rows.clear()
+            t.index, t.edited, t.note, t.template, t.unmatched = 0, False, "", "", False
+            t.choice = self._choice()
+            t.keys = "\n".join(rigs.shape_key_names(ob))
             try:
                 path = bpy.path.abspath(self.template_file) if self.template_file else ""
                 table = rigs.fill(ob, self.template, path)
             except LipSyncError as ex:
-                self.mapping_note = str(ex)
+                t.note = str(ex)
                 return
-            self.mapping_template, self.mapping_unmatched = table.template, table.unmatched
+            t.template, t.unmatched = table.template, table.unmatched
             for r in table.rows:
-                row = self.mapping.add()
+                row = t.rows.add()
                 row.control, row.shape_key, row.weight, row.enabled = r
         finally:
             _filling[0] = False
 
     def ensure_table(self) -> None:
-        """Before a generate: refill a table made for another target or template, or one whose
+        """Before a generate: refill a table made for another template choice, or one whose
         shape keys changed since while the animator left it alone (an edited table is kept)."""
-        ob = self.target
-        if ob is None:
+        t = self.table()
+        if t is None:
             return
-        stale_keys = self.mapping_keys != "\n".join(rigs.shape_key_names(ob))
-        if not self.table_is_current() or (stale_keys and not self.mapping_edited):
+        stale_keys = t.keys != "\n".join(rigs.shape_key_names(self.target))
+        if not self.table_is_current() or (stale_keys and not t.edited):
             self.fill_table()
 
     def table_rows(self):
-        return tuple(rigs.rows_of(self.mapping))
+        t = self.table()
+        return tuple(rigs.rows_of(t.rows)) if t is not None else ()
 
     def to_settings(self) -> Settings:
         current = self.table_is_current()
@@ -173,7 +180,7 @@ class LipSyncSettings(bpy.types.PropertyGroup):
             model=bpy.path.abspath(self.model_path) if self.model_path else None,
             template_file=bpy.path.abspath(self.template_file) if self.template_file else "",
             mapping=self.table_rows() if current else None,
-            mapping_template=self.mapping_template if current else "")
+            mapping_template=self.table().template if current else "")
 
 
 class LipSyncState(bpy.types.PropertyGroup):
@@ -200,12 +207,13 @@ class LipSyncState(bpy.types.PropertyGroup):
         self.last_warnings = "\n".join(summary.warnings)
 
 
-classes = (LipSyncMapRow, LipSyncSettings, LipSyncState)
+classes = (LipSyncMapRow, LipSyncMapping, LipSyncSettings, LipSyncState)
 
 
 def register():
     for c in classes:
         bpy.utils.register_class(c)
+    bpy.types.Object.lipsync_mapping = PointerProperty(type=LipSyncMapping)
     bpy.types.Scene.lipsync = PointerProperty(type=LipSyncSettings)
     bpy.types.WindowManager.lipsync_state = PointerProperty(type=LipSyncState)
 
@@ -213,5 +221,6 @@ def register():
 def unregister():
     del bpy.types.WindowManager.lipsync_state
     del bpy.types.Scene.lipsync
+    del bpy.types.Object.lipsync_mapping
     for c in reversed(classes):
         bpy.utils.unregister_class(c)

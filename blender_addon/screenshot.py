@@ -60,7 +60,7 @@ def prepare(path, audio, animation, rig="jali"):
     sc.frame_set(40)
     if rig != "jali":
         s.show_mapping = True
-        s.mapping_index = 1
+        ob.lipsync_mapping.index = 1
         bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(path))
         return
     ctrl = drivers.controller_of(ob)

@@ -56,28 +56,29 @@ def draw_mapping(col, s):
     ob = s.target
     if ob is None or ob.type != 'MESH':
         return
+    t = s.table()
     current = s.table_is_current()
     rows = s.table_rows() if current else ()
     box = col.box()
     head = box.row(align=True)
-    open_ = s.show_mapping or (current and s.mapping_unmatched)
+    open_ = s.show_mapping or (current and t.unmatched)
     n = sum(1 for r in rows if r.enabled and r.shape_key and r.weight > 0)
     head.prop(s, "show_mapping", text=f"Mapping ({n}/{len(rows)})" if current else "Mapping",
               emboss=False, icon='TRIA_DOWN' if open_ else 'TRIA_RIGHT')
     head.operator("lipsync.mapping_detect", text="", icon='FILE_REFRESH')
-    if s.mapping_note:
-        wrapped(box, s.mapping_note, 'ERROR', WRAP_BOX)
+    if t.note:
+        wrapped(box, t.note, 'ERROR', WRAP_BOX)
     if not current:
         wrapped(box, "Press the refresh button to fill the table from the shape-key names", 'INFO', WRAP_BOX)
         return
-    if s.mapping_unmatched:
+    if t.unmatched:
         wrapped(box, "No template matches: pick a shape key for each control", 'INFO', WRAP_BOX)
     if not open_:
         return
-    box.template_list("LIPSYNC_UL_mapping", "", s, "mapping", s, "mapping_index",
+    box.template_list("LIPSYNC_UL_mapping", "", t, "rows", t, "index",
                       rows=min(max(len(rows), 3), 8))
-    if 0 <= s.mapping_index < len(s.mapping):
-        sel = s.mapping[s.mapping_index]
+    if 0 <= t.index < len(t.rows):
+        sel = t.rows[t.index]
         key = ob.data.shape_keys
         sub = box.column(align=True)
         sub.label(text=f"{sel.control} is played by:"[:WRAP_BOX + 4])
@@ -122,7 +123,7 @@ def draw_panel(layout, context):
     else:
         try:
             if s.table_is_current():            # what Generate will key: the table's mapping
-                m = rigs.mapped_match(ob, rigs.template_of(s.mapping_template, _template_paths(s)),
+                m = rigs.mapped_match(ob, rigs.template_of(s.table().template, _template_paths(s)),
                                       s.table_rows())
             else:
                 m = rigs.resolve(ob, s.template, _template_paths(s))

@@ -29,7 +29,7 @@ def run_cli(args):
 
 
 def row(s, control):
-    return next(r for r in s.mapping if r.control == control)
+    return next(r for r in s.table().rows if r.control == control)
 
 
 def keys_by_shape(addon, key):
@@ -56,9 +56,10 @@ def test_unmatched_rig_mapped_saved_and_used_by_the_cli(scene, addon, speech, tm
     s = scene.lipsync
     s.template = "AUTO"
     s.target = ob                                                 # picking it fills the table
-    assert s.table_is_current() and s.mapping_unmatched and s.mapping_template == "hand_named"
-    assert [r.control for r in s.mapping] == [c.target for c in rigmap.get("hand_named").controls]
-    assert all(r.shape_key == "" for r in s.mapping) and not s.mapping_edited
+    t = ob.lipsync_mapping                                        # the table lives on the face
+    assert s.table() == t and s.table_is_current() and t.unmatched and t.template == "hand_named"
+    assert [r.control for r in t.rows] == [c.target for c in rigmap.get("hand_named").controls]
+    assert all(r.shape_key == "" for r in t.rows) and not t.edited
     # nothing mapped yet: one line that points at the table, nothing written
     strip = addon.compat.strips_top(scene).new_sound(name="ada", filepath=speech["wav"], channel=1,
                                                      frame_start=1)
@@ -71,7 +72,7 @@ def test_unmatched_rig_mapped_saved_and_used_by_the_cli(scene, addon, speech, tm
         addon.compat.strips_top(scene).remove(st)
 
     map_odd_rig(s)
-    assert s.mapping_edited
+    assert t.edited
     peaks = generate(scene, addon, speech, ob)                    # Generate through the operator
     assert set(peaks) == {"Jaw_Drop", "Lips_Seal", "Ooh", "Ee_Spread"}       # Brow_Up, Smile: not keyed
     assert peaks["Lips_Seal"] > 0.5 and peaks["Jaw_Drop"] > 0.3 and peaks["Ooh"] > 0.1
@@ -100,8 +101,8 @@ def test_unmatched_rig_mapped_saved_and_used_by_the_cli(scene, addon, speech, tm
     # from now on auto-detection knows this rig, and the panel uses the saved template
     m = addon.rigs.resolve(ob, "AUTO")
     assert m.template.name == "odd_char" and m.match.covers_mouth and not m.missing
-    assert s.template == "odd_char" and s.mapping_template == "odd_char"
-    assert all(r.shape_key == r.control for r in s.mapping)
+    assert s.template == "odd_char" and t.template == "odd_char"
+    assert all(r.shape_key == r.control for r in t.rows)
 
     # the batch CLI with that file gives the same keys as the panel's table
     for st in list(addon.compat.strips(scene)):
@@ -139,7 +140,7 @@ def test_table_prefilled_by_detection_and_user_errors(scene, addon, speech):
     ob = addon.demo_face.build(scene, naming="arkit52", controller=False)
     s = scene.lipsync
     s.template, s.target = "AUTO", ob
-    assert s.mapping_template == "arkit52" and not s.mapping_unmatched
+    assert s.table().template == "arkit52" and not s.table().unmatched
     assert row(s, "jawOpen").shape_key == "jawOpen" and row(s, "mouthClose").shape_key == "mouthClose"
     # the keys of an untouched table are exactly those of plain detection
     table = addon.job.prepare(scene, ob, s.to_settings(), filepath=speech["wav"])
@@ -162,8 +163,30 @@ def test_table_prefilled_by_detection_and_user_errors(scene, addon, speech):
     assert ob.data.shape_keys.animation_data is None and not bpy.data.actions
     # Detect Mapping puts the detected names back
     assert bpy.ops.lipsync.mapping_detect() == {'FINISHED'}
-    assert row(s, "mouthFunnel").shape_key == "mouthFunnel" and not s.mapping_edited
+    assert row(s, "mouthFunnel").shape_key == "mouthFunnel" and not s.table().edited
     assert bpy.ops.lipsync.generate() == {'FINISHED'}
+
+
+def test_each_face_keeps_its_own_table(scene, addon, tmp_path):
+    """Two characters in one scene: switching the Target back and forth keeps each face's
+    edited rows (the table is saved with the face object), also through save and reload."""
+    a = named_mesh(scene, "A", ODD)
+    b = named_mesh(scene, "B", ["MouthOpen", "LipsTogether", "Wide", "OO"])
+    s = scene.lipsync
+    s.template, s.target = "hand_named", a      # (AUTO would find the template saved above)
+    map_odd_rig(s)
+    s.target = b
+    assert s.table().template == "hand_named" and row(s, "MouthOpen").shape_key == "MouthOpen"
+    row(s, "OO").enabled = False
+    s.target = a
+    assert row(s, "MouthOpen").shape_key == "Jaw_Drop" and row(s, "Wide").weight == 0.5
+    path = str(tmp_path / "two.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    s = bpy.context.scene.lipsync
+    assert s.target.name == "A" and row(s, "LipsTogether").shape_key == "Lips_Seal"
+    s.target = bpy.data.objects["B"]
+    assert not row(s, "OO").enabled and s.table().edited
 
 
 def test_template_dict_round_trip():

@@ -30,7 +30,7 @@ def test_target_prefilled_from_the_active_mesh(scene, addon):
     vl.objects.active = face
     vl.update()
     assert s.target == face                                    # the active face mesh
-    assert s.table_is_current() and s.mapping_template == "hand_named"   # and its table filled
+    assert s.table_is_current() and s.table().template == "hand_named"   # and its table filled
     s.target = None                                            # cleared on purpose: stays empty
     vl.update()
     scene.frame_set(2)
