@@ -203,6 +203,38 @@ class LIPSYNC_OT_mapping_detect(bpy.types.Operator):
         return {'FINISHED'}
 
 
+class LIPSYNC_OT_mapping_set(bpy.types.Operator):
+    """Set one row of the mapping table: which of the target's shape keys plays a control, its
+    weight and whether it is keyed (what the panel's row does, for scripts)"""
+    bl_idname = "lipsync.mapping_set"
+    bl_label = "Set Mapping Row"
+    bl_options = {'REGISTER', 'UNDO', 'INTERNAL'}
+
+    control: bpy.props.StringProperty(name="Control", description="The template control (a row of the table)")
+    shape_key: bpy.props.StringProperty(name="Shape Key", description="The target's shape key ('' = none)")
+    weight: bpy.props.FloatProperty(name="Weight", default=1.0, min=0.0, max=rigs.MAX_WEIGHT)
+    enabled: bpy.props.BoolProperty(name="Enabled", default=True)
+
+    def execute(self, context):
+        s = context.scene.lipsync
+        try:
+            if s.table() is None:
+                raise LipSyncError("No target: pick the face mesh in the Lip Sync panel (Target)")
+            s.ensure_table()
+            t = s.table()
+            row = next((r for r in t.rows if r.control == self.control), None)
+            if row is None:
+                raise LipSyncError(f"No row '{self.control}' in the mapping table ({t.template}): rows are "
+                                   f"{', '.join(r.control for r in t.rows)[:200]}")
+            if self.shape_key and self.shape_key not in rigs.shape_key_names(s.target):
+                raise LipSyncError(f"'{self.shape_key}' is not a shape key of '{s.target.name}'")
+            row.shape_key, row.weight, row.enabled = self.shape_key, self.weight, self.enabled
+        except LipSyncError as ex:
+            self.report({'ERROR'}, str(ex))
+            return {'CANCELLED'}
+        return {'FINISHED'}
+
+
 class LIPSYNC_OT_mapping_save(bpy.types.Operator):
     """Save the mapping table as a rig template (the rig's own shape-key names) in the user's
     template folder; Auto-detect then picks it for this rig"""
@@ -283,7 +315,7 @@ class LIPSYNC_OT_demo_face(bpy.types.Operator):
         return {'FINISHED'}
 
 
-classes = (LIPSYNC_OT_generate, LIPSYNC_OT_mapping_detect, LIPSYNC_OT_mapping_save,
+classes = (LIPSYNC_OT_generate, LIPSYNC_OT_mapping_detect, LIPSYNC_OT_mapping_set, LIPSYNC_OT_mapping_save,
            LIPSYNC_OT_demo_face)
 
 

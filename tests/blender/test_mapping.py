@@ -42,8 +42,9 @@ def keys_by_shape(addon, key):
 
 
 def map_odd_rig(s):
-    row(s, "MouthOpen").shape_key = "Jaw_Drop"
-    row(s, "LipsTogether").shape_key = "Lips_Seal"
+    # the operator (as a script would) and the row properties (as the panel's fields do)
+    assert bpy.ops.lipsync.mapping_set(control="MouthOpen", shape_key="Jaw_Drop") == {'FINISHED'}
+    assert bpy.ops.lipsync.mapping_set(control="LipsTogether", shape_key="Lips_Seal") == {'FINISHED'}
     row(s, "OO").shape_key = "Ooh"
     row(s, "Wide").shape_key = "Ee_Spread"
     row(s, "Wide").weight = 0.5
@@ -157,6 +158,12 @@ def test_table_prefilled_by_detection_and_user_errors(scene, addon, speech):
     with pytest.raises(RuntimeError) as e:
         bpy.ops.lipsync.generate()
     assert "'noSuchKey' (for mouthFunnel) is not a shape key of" in str(e.value)
+    with pytest.raises(RuntimeError) as e:
+        bpy.ops.lipsync.mapping_set(control="NoSuchControl", shape_key="jawOpen")
+    assert "No row 'NoSuchControl'" in str(e.value)
+    with pytest.raises(RuntimeError) as e:
+        bpy.ops.lipsync.mapping_set(control="jawOpen", shape_key="Typo")
+    assert "'Typo' is not a shape key of" in str(e.value)
     with pytest.raises(RuntimeError) as e:
         bpy.ops.lipsync.mapping_save(name="jali")                 # a bundled name
     assert "bundled" in str(e.value)
