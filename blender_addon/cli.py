@@ -5,8 +5,9 @@ Inside Blender:
       --object Face --audio voice.wav --template auto -o out.blend
 With the bpy module (pip install bpy):
   python -m blender_addon.cli --blend scene.blend --object Face --audio voice.wav --template auto -o out.blend
-Either form takes --strip NAME (an existing sound strip) instead of --audio, and --demo-face
-(add the demo face first; no .blend needed):
+Either form takes --strip NAME (an existing sound strip) instead of --audio, --template auto |
+NAME | PATH.json (a template file, e.g. one saved from the panel's mapping table), and
+--demo-face (add the demo face first; no .blend needed):
   python -m blender_addon.cli --demo-face --audio examples/hello.wav -o hello.blend
 Exit 0 on success; a problem the user can fix (a file that is not a .blend, a missing object,
 -o into a missing folder or onto a folder, ...) exits 2 with one line "visemenet-blender: error:

@@ -236,8 +236,8 @@ def describe(m: RigMatch) -> List[str]:
 
 # --- the mapping table --------------------------------------------------------------------------
 # Each lip-sync control of a template -> one of the rig's own shape keys, with a weight and an
-# enable. Filled from auto-detection (fill), edited in the panel (the rows live in
-# Scene.lipsync.mapping), turned into what a job keys (mapped_match) and saved as a template of
+# enable. Filled from auto-detection (fill), edited in the panel (the rows live on the face:
+# Object.lipsync_mapping), turned into what a job keys (mapped_match) and saved as a template of
 # the rig's own names (as_template, save_table).
 #
 # A row's weight w (0..2): the control's value becomes w times what the template gives, for
@@ -252,7 +252,7 @@ class MapRow(NamedTuple):
     """One row of the table."""
     control: str                     # the template control's target (e.g. 'MouthOpen', 'Ah')
     shape_key: str                   # the rig's shape key that plays it ('' = none)
-    weight: float = 1.0              # see the module docstring
+    weight: float = 1.0              # the weight contract above
     enabled: bool = True
 
 
@@ -291,7 +291,7 @@ def template_of(name: str, path: str = "") -> rigmap.Template:
 
 
 def weighted(c: rigmap.Control, w: float) -> rigmap.Control:
-    """Control c scaled by weight w (module docstring); w == 1 gives c itself."""
+    """Control c scaled by weight w (the contract above); w == 1 gives c itself."""
     if w == 1.0:
         return c
     k = min(w, 1.0)
@@ -301,8 +301,8 @@ def weighted(c: rigmap.Control, w: float) -> rigmap.Control:
 
 @dataclasses.dataclass
 class MappedMatch(rigmap.Match):
-    """A Match made by the mapping table. Closure and open roles come from the unweighted template, so
-    a lowered weight never turns a closure into 'no closure'."""
+    """A Match made by the mapping table. Closure and open roles come from the unweighted template,
+    so a lowered weight never turns a closure into "no closure"."""
     roles: Optional[rigmap.Template] = None
 
     @property
