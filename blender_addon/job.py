@@ -106,9 +106,9 @@ def prepare(scene, obj, settings: Settings, strip_name: Optional[str] = None,
         missing = m.missing or [c.target for c in m.template.controls if c.kind == "shape_key"]
         raise LipSyncError(
             f"'{obj.name}' has no shape keys of the {m.template.label} template; missing: "
-            f"{', '.join(missing[:12])}{' ...' if len(missing) > 12 else ''}. Pick its shape keys "
-            f"in the Lip Sync panel's Shape-Key Mapping table, or choose the rig template that "
-            f"matches its names")
+            f"{', '.join(missing[:12])}{f' (+{len(missing) - 12} more)' if len(missing) > 12 else ''}. "
+            f"Pick its shape keys in the Mapping table of the Lip Sync panel, or choose the rig "
+            f"template that matches its names")
     if settings.animation_path:
         # resolved here: compute() runs in a worker thread and must not touch bpy
         settings = dataclasses.replace(settings, animation_path=bpy.path.abspath(settings.animation_path))
