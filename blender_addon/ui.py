@@ -71,8 +71,6 @@ def draw_mapping(col, s):
     if not current:
         wrapped(box, "Press the refresh button to fill the table from the shape-key names", 'INFO', WRAP_BOX)
         return
-    if t.unmatched:
-        wrapped(box, "No template matches: pick a shape key for each control", 'INFO', WRAP_BOX)
     if not open_:
         return
     box.template_list("LIPSYNC_UL_mapping", "", t, "rows", t, "index",
@@ -127,11 +125,20 @@ def draw_panel(layout, context):
                                       s.table_rows())
             else:
                 m = rigs.resolve(ob, s.template, _template_paths(s))
-            if s.template == "AUTO":
+            t = s.table()
+            if s.table_is_current() and t.unmatched and not m.match.name_map:
+                # not an error: the table below is where this rig gets its mapping
+                wrapped(box, f"No rig template matches the shape keys of {ob.name}: map them in "
+                             f"the table below", 'INFO', WRAP_BOX)
+                lines = []
+            elif s.template == "AUTO":
                 # the check mark is earned: closure and open shapes both found
                 icon = 'CHECKMARK' if m.match.covers_mouth else 'INFO' if m.matched else 'ERROR'
                 wrapped(box, m.template.label, icon, WRAP_BOX)
-            for i, line in enumerate(rigs.describe(m)):
+                lines = rigs.describe(m)
+            else:
+                lines = rigs.describe(m)
+            for i, line in enumerate(lines):
                 wrapped(box, line, 'SHAPEKEY_DATA' if i == 0 else 'NONE', WRAP_BOX)
             ctrl = controller_of(ob)
             if ctrl is not None and not m.template.constant:
