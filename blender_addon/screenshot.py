@@ -9,6 +9,8 @@ Two steps (Debian's blender 3.4 under Xvfb works; any Blender >= 3.4 does):
 are unregistered, because Blender 3.4 cannot select a sidebar tab from Python.
 --rig vroid prepares a VRoid-named face (the demo face's mouth shapes renamed Fcl_MTH_*) with the
 mapping table open; its shot (--rig vroid again) is docs/blender_mapping.png, the panel only.
+--rig odd: a face whose names no template knows (the table open with its default rows, one
+mapped), shot to blender_mapping.png as well (the tests draw it in a real UI).
 """
 import argparse
 import os
@@ -30,13 +32,18 @@ VROID = {"jawOpen": "Fcl_MTH_A", "mouthStretchLeft": "Fcl_MTH_I", "mouthPucker":
          "mouthSmileLeft": "Fcl_MTH_Joy", "eyeBlinkLeft": "Fcl_EYE_Close"}
 
 
-def vroid_face(sc):
+# ... and as names no template knows
+ODD = {"jawOpen": "Jaw_Drop", "mouthClose": "Lips_Seal", "mouthPucker": "Ooh",
+       "mouthStretchLeft": "Ee_Spread", "eyeBlinkLeft": "Blink"}
+
+
+def renamed_face(sc, names):
     from blender_addon import demo_face
     ob = demo_face.build(sc, naming="arkit52", name="Face")
     kb = ob.data.shape_keys.key_blocks
     for k in list(kb)[1:]:
-        if k.name in VROID:
-            k.name = VROID[k.name]
+        if k.name in names:
+            k.name = names[k.name]
         else:
             ob.shape_key_remove(k)
     return ob
@@ -48,7 +55,14 @@ def prepare(path, audio, animation, rig="jali"):
     for o in list(bpy.data.objects):
         bpy.data.objects.remove(o)
     sc.render.fps = 24
-    ob = demo_face.build(sc) if rig == "jali" else vroid_face(sc)
+    ob = demo_face.build(sc) if rig == "jali" else renamed_face(sc, VROID if rig == "vroid" else ODD)
+    if rig == "odd":                             # nothing matches: map one row, no keys yet
+        s = sc.lipsync
+        s.target = ob
+        ob.lipsync_mapping.rows[0].shape_key = "Jaw_Drop"
+        s.source, s.filepath = "FILE", os.path.abspath(audio)
+        bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(path))
+        return
     s = sc.lipsync
     s.target, s.source, s.filepath, s.file_frame = ob, "FILE", os.path.abspath(audio), 1
     s.animation_path = os.path.abspath(animation) if animation else ""
@@ -143,7 +157,7 @@ def main():
     ap.add_argument("--audio")
     ap.add_argument("--animation")
     ap.add_argument("--out", default=os.path.join(ROOT, "docs"))
-    ap.add_argument("--rig", choices=("jali", "vroid"), default="jali")
+    ap.add_argument("--rig", choices=("jali", "vroid", "odd"), default="jali")
     a = ap.parse_args(argv)
     if not hasattr(bpy.types.Scene, "lipsync"):
         blender_addon.register()

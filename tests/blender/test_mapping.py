@@ -4,6 +4,7 @@ Generate keys the mapped shapes, Save as Template writes a template file that au
 and the batch CLI (--template PATH.json) then use with the same keys."""
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -203,3 +204,49 @@ def test_template_dict_round_trip():
         back = rigmap.parse(json.loads(json.dumps(rigmap.template_to_dict(t))))
         back.path = t.path
         assert back == t, name
+
+
+def test_2d_chart_mapped_and_saved_keeps_one_shape_at_a_time(scene, addon, speech):
+    """A 2D mouth chart with its own names, mapped on the Rhubarb template: the saved template's
+    rest shape and short-hold list are the rig's names, and it still holds one shape at a time."""
+    names = [f"Mouth_{c}" for c in "ABCDEFGHX"]
+    ob = named_mesh(scene, "Chart", names)
+    s = scene.lipsync
+    s.template, s.target = "rhubarb", ob
+    for c in "ABCDEFGHX":
+        assert bpy.ops.lipsync.mapping_set(control=c, shape_key=f"Mouth_{c}") == {'FINISHED'}
+    assert bpy.ops.lipsync.mapping_save(name="chart_2d") == {'FINISHED'}
+    saved = rigmap.load(bpy.context.window_manager.lipsync_state.last_template_file)
+    assert saved.constant and saved.select["rest"] == "Mouth_X"
+    assert set(saved.select.get("keep_short", [])) <= set(names) and saved.select.get("keep_short")
+    assert addon.rigs.resolve(ob, "AUTO").template.name == "chart_2d"
+    s.source, s.filepath, s.animation_path = "FILE", speech["wav"], speech["anim_path"]
+    assert bpy.ops.lipsync.generate() == {'FINISHED'}
+    key = ob.data.shape_keys
+    for f in range(1, int(speech["seconds"] * 24), 3):
+        scene.frame_set(f)
+        vals = [key.key_blocks[n].value for n in names]
+        assert sorted(vals)[-1] == 1.0 and sum(vals) == 1.0
+
+BLENDER, XVFB = shutil.which("blender"), shutil.which("xvfb-run")
+
+
+@pytest.mark.skipif(not (BLENDER and XVFB), reason="needs Debian's `blender` binary and xvfb-run")
+def test_panel_with_the_table_draws_in_a_real_ui(tmp_path):
+    """Debian's Blender 3.4 UI under Xvfb draws the Lip Sync panel of an unmatched rig (the
+    table open, one row mapped) without a Python error, and the screenshot is written."""
+    script = os.path.join(ROOT, "blender_addon", "screenshot.py")
+    blend, out = str(tmp_path / "odd.blend"), tmp_path / "shot"
+    out.mkdir()
+    env = dict(os.environ)
+    env.pop("BLENDER_USER_RESOURCES", None)
+    r = subprocess.run([BLENDER, "-b", "--factory-startup", "--python-exit-code", "1", "--python", script,
+                        "--", "--prepare", blend, "--audio", os.path.join(ROOT, "examples", "hello.wav"),
+                        "--rig", "odd"], capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    r = subprocess.run([XVFB, "-a", "-s", "-screen 0 1500x950x24", BLENDER, blend, "-p", "0", "0", "1500",
+                        "950", "--python", script, "--", "--out", str(out), "--rig", "odd"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    log = r.stdout + r.stderr
+    assert "screenshots written" in log and "Traceback" not in log and "Error" not in log, log[-3000:]
+    assert (out / "blender_mapping.png").stat().st_size > 10000
