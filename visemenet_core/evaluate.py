@@ -1,7 +1,8 @@
 """The paper's evaluation measures (section 6), plus phoneme-group accuracy and a per-control table.
 
-- activation precision = sum[m_hat=1 & m=1] / sum[m=1] over all (control, frame) pairs of the 29
-  rig controls; recall = the same true positives / sum[m_hat=1]. A control is active where its
+- activation precision = sum[m_hat=1 & m=1] / sum[m_hat=1] over all (control, frame) pairs of the
+  29 rig controls (the share of predicted activity that is right); recall = the same true
+  positives / sum[m=1] (the share of true activity found). A control is active where its
   value exceeds schema.ACTIVE_THRESHOLD (or where given activations say so).
 - motion-curve difference = mean |v - v_hat| over the (control, frame) pairs where the control is
   active in the truth or in the prediction; all 31 channels (visemes, co-articulation, JA/LI).

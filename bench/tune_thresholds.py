@@ -1,0 +1,120 @@
+"""Per-control activation thresholds that trade recall for precision, with post-processing as shipped.
+
+    .venv/bin/python bench/tune_thresholds.py MODEL.json --corpus corpus/v3 --beta 0.8 [--write OUT.json]
+
+Training picks each control's threshold for the best F1 of the raw activation on the training
+hold-out. What ships is the post-processed curves (median, minimum runs, smoothing, closure
+events), and the paper's precision is what an animator sees as wrong keys: this script runs the
+numpy engine once on the hold-out utterances of the corpus's train split (the same 10% the
+training CLI holds out, never test_voices) and picks, per control, the threshold of the best
+F-beta of the post-processed curves (beta < 1 weighs precision more). Columns are independent in
+postprocess.to_dense, so one pass per grid value scores every control at once. Prints the pooled
+precision / recall / curve difference before and after; --write saves a copy of the model file
+with the new thresholds (weights and everything else as they were).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+from visemenet_core import evaluate, model_io, postprocess as P, safe_io  # noqa: E402
+from visemenet_core.engine import Engine  # noqa: E402
+from visemenet_core.schema import ACTIVE_THRESHOLD, N_RIG  # noqa: E402
+from visemenet_core.training.cli import _holdout  # noqa: E402
+from visemenet_core.training.corpus.dataset import iter_split  # noqa: E402
+
+GRID = np.round(np.arange(0.1, 0.96, 0.05), 2)
+
+
+def cache(eng: Engine, corpus: str, max_utts: int):
+    out = []
+    for u in iter_split(corpus, "train"):
+        if _holdout(u.utt_id):
+            res = eng.run(u.feats, outputs=("z", "a", "v", "j"))
+            out.append((res, u.rig.astype(np.float32), u.act))
+            if len(out) >= max_utts:
+                break
+    return out
+
+
+def per_control(cached, thresholds_for_all: float):
+    """(tp, n_pred, n_true) per control with every control at one threshold."""
+    tp = np.zeros(N_RIG)
+    npred = np.zeros(N_RIG)
+    ntrue = np.zeros(N_RIG)
+    thr = np.full(N_RIG, thresholds_for_all)
+    for res, rig, act in cached:
+        d = P.to_dense(res, thr)
+        pa = d[:, :N_RIG] > ACTIVE_THRESHOLD
+        ta = act[:len(d)] > 0.5
+        tp += (pa & ta).sum(0)
+        npred += pa.sum(0)
+        ntrue += ta.sum(0)
+    return tp, npred, ntrue
+
+
+def pooled(cached, thr) -> evaluate.Scores:
+    total = evaluate.Counts()
+    for res, rig, act in cached:
+        total.add(evaluate.counts(P.to_dense(res, thr), rig, true_active=act))
+    return evaluate.scores(total)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("model")
+    ap.add_argument("--corpus", default="corpus/v3")
+    ap.add_argument("--beta", type=float, default=0.8)
+    ap.add_argument("--max-utts", type=int, default=250)
+    ap.add_argument("--write", default=None, metavar="OUT.json")
+    a = ap.parse_args(argv)
+    if a.write and os.path.abspath(a.write) == os.path.abspath(a.model):
+        ap.error("--write must name a new file, not the model itself")
+    m = model_io.load(a.model)
+    cached = cache(Engine(m), a.corpus, a.max_utts)
+    print(f"{len(cached)} hold-out utterances")
+    stats = {g: per_control(cached, g) for g in GRID}
+    b2 = a.beta ** 2
+    new = np.array(m.thresholds, np.float64)
+    for c in range(N_RIG):
+        best, arg = -1.0, new[c]
+        for g in GRID:
+            tp, npred, ntrue = (s[c] for s in stats[g])
+            if ntrue == 0:
+                continue
+            f = (1 + b2) * tp / max((1 + b2) * tp + b2 * (ntrue - tp) + (npred - tp), 1)
+            if f > best:
+                best, arg = f, g
+        new[c] = arg
+    for name, thr in (("model's thresholds", m.thresholds), (f"F{a.beta:g} thresholds", new)):
+        s = pooled(cached, np.asarray(thr))
+        print(f"{name}: precision {s.precision:.3f} recall {s.recall:.3f} "
+              f"curve diff {s.curve_difference:.3f}")
+    print("thresholds:", [round(float(x), 2) for x in new])
+    if a.write:
+        doc = json.load(open(a.model))
+        doc["thresholds"] = [round(float(t), 4) for t in new]
+        doc.setdefault("tuning", {})["thresholds"] = (
+            f"bench/tune_thresholds.py --beta {a.beta:g} on {len(cached)} hold-out utterances of "
+            f"{os.path.basename(os.path.normpath(a.corpus))}")
+        out_dir = os.path.dirname(os.path.abspath(a.write))
+        npz = os.path.join(out_dir, doc["weights_file"])
+        src_npz = os.path.join(os.path.dirname(os.path.abspath(a.model)), doc["weights_file"])
+        if os.path.abspath(npz) != os.path.abspath(src_npz):
+            shutil.copyfile(src_npz, npz)
+        safe_io.write_text(a.write, json.dumps(doc, indent=1) + "\n")
+        model_io.load(a.write)              # the copy loads (checksum, schema)
+        print("wrote", a.write)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
