@@ -27,7 +27,8 @@ def T():
 
 
 def test_names_are_the_ecosystems(T):
-    assert set(T) == {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair", "vowels", "hand_named"}
+    assert set(T) == {"jali", "arkit52", "oculus15", "rhubarb", "preston_blair", "vowels", "hand_named",
+                      "character_creator", "iclone_direct"}
     assert list(T["jali"].targets) == list(VISEMES + COARTIC)
     assert sorted(T["arkit52"].names) == sorted(ARKIT52) and len(ARKIT52) == 52
     assert "ARFaceAnchor.BlendShapeLocation" in T["arkit52"].source
