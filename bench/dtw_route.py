@@ -1,0 +1,74 @@
+"""The espeak_dtw label route measured where the truth is known (issue 13).
+
+    nice .venv/bin/python bench/dtw_route.py [--labels corpus/realspeech] [--limit N] [--json F]
+
+Runs the route (visemenet_core/training/corpus/dtw_align.py: espeak-ng en-us rendering of the
+transcript, DTW onto the real audio) on every transcribed English utterance of a `label-real`
+folder and scores it against that utterance's pocketsphinx alignment (`gold_phones`):
+  * the kit's measures (mouth_measures) of the procedural animator's curves from the DTW phones,
+    next to the same for the recognised route (`recognised_phones`) and transcript mode (gold);
+  * boundary error: |start difference| of the phones both sequences share (edit-matched labels),
+    median and share within 50 ms.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+from visemenet_core import features, mouth_measures as mm  # noqa: E402
+from visemenet_core.audio import load  # noqa: E402
+from visemenet_core.procedural import animator  # noqa: E402
+from visemenet_core.training.corpus import dtw_align, realspeech  # noqa: E402
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--labels", default="corpus/realspeech")
+    ap.add_argument("--limit", type=int, default=None)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    lines = [ln for ln in realspeech.read_labels(a.labels) if ln.get("gold_phones") and ln["text"]]
+    lines = lines[:a.limit] if a.limit else lines
+    counts = {k: mm.MouthCounts() for k in ("espeak_dtw", "recognised", "transcript")}
+    errs, failed, costs, t0 = [], [], [], time.time()
+    for ln in lines:
+        x = load(realspeech.audio_path(ln)).samples
+        T = features.n_frames(len(x))
+        gold = realspeech.phones_of(ln["gold_phones"])
+        try:
+            al = dtw_align.align(x, ln["text"], "en")
+        except dtw_align.DtwError as ex:
+            failed.append((ln["file"], str(ex)))
+            continue
+        costs.append(al.cost)
+        counts["espeak_dtw"].add(mm.measure_curves(gold, animator.animate(al.phones, x, 16000, n_frames=T).dense))
+        counts["transcript"].add(mm.measure_curves(gold, animator.animate(gold, x, 16000, n_frames=T).dense))
+        rec = realspeech.phones_of(ln.get("recognised_phones") or [])
+        counts["recognised"].add(mm.measure_curves(gold, animator.animate(rec, x, 16000, n_frames=T).dense))
+        errs.append(dtw_align.boundary_errors(al.phones, gold))
+    e = np.concatenate(errs) if errs else np.zeros(0)
+    out = {"utterances": len(lines) - len(failed), "failed": failed,
+           "boundary_median_ms": round(float(np.median(e)) * 1000, 1) if len(e) else None,
+           "boundary_within_50ms": round(float(np.mean(e <= 0.05)), 4) if len(e) else None,
+           "matched_boundaries": int(len(e)), "cost_median": round(float(np.median(costs)), 3),
+           "seconds": round(time.time() - t0, 1),
+           **{k: c.scores() for k, c in counts.items()}}
+    print(json.dumps(out, indent=1))
+    if a.json:
+        tmp = a.json + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(out, f, indent=1)
+        os.replace(tmp, a.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,388 @@
+"""Known text -> phone labels on real speech in any espeak-ng language, without an acoustic model.
+
+The one job of this module: align a transcript to a real recording when no aligner of that
+language exists here (pocketsphinx has en-us only). Route "espeak_dtw" (issue 13):
+
+1. render the text with espeak-ng in the utterance's language (tts/espeak.py: audio plus the exact
+   start of every phoneme, IPA), resampled to 16 kHz. The speaking rate is matched to the
+   recording in a second rendering (rate x espeak speech span / recorded speech span, clipped to
+   espeak's 80..450 wpm) so that the warp stays near the diagonal;
+2. features of both (visemenet_core.features, 10 ms frames): MFCC 1..12 with per-utterance mean
+   and variance removed over the speech frames (the channel and the speaker's vocal tract differ
+   between espeak and the recording, CMVN removes the constant part), their deltas, and log
+   energy relative to the utterance's loudest frames (speech vs pause);
+3. dynamic time warping on the speech spans (plus DTW_MARGIN frames of pause each side), numpy
+   only: symmetric steps (diagonal weight 2), a Sakoe-Chiba band around the line between the two
+   ends, one row at a time with the horizontal recursion solved by a prefix-minimum
+   (np.minimum.accumulate), then a backtrack;
+4. every espeak phone boundary is carried through the warping path onto the recording (between
+   the last recorded frame the path gives the reference frame before the boundary and the first it
+   gives the frame after), each phone keeps at least MIN_PHONE_S.
+
+Times: seconds in every Phone; DTW works on 10 ms feature frames, frame t centred at
+0.01 t + 0.0125 s (features.py), and the mapping uses that centre on both sides.
+
+Phones come out twice: `ipa` (espeak's own IPA phones with the warped times, phone_set "ipa")
+and `phones` (ARPAbet, phone_set "arpabet", pauses "SIL"), the labels realspeech.py stores and the
+kit's measures (mouth_measures.phone_key / PHONE_MOUTHS) are defined on.
+
+IPA -> ARPAbet (IPA_ARPABET), one rule: the ARPAbet phone whose schema phoneme group
+(schema.GROUP_IPA) is the IPA segment's own group, so the animator gives the same visemes from
+the ARPAbet label as from the IPA; within the group the phonetically nearest. Choices:
+  * monophthongs e, o (it/fr/ru) -> EH, AO (not the diphthongs EY, OW); a, ä, ɒ -> AA; ɐ -> AH;
+  * front rounded ø, œ, ɵ, ɞ -> ER (group Eu, mouth E); y, ʏ -> UW (rounded close: mouth F);
+  * unrounded back ɤ -> AH, ɯ -> IH (their group Uh has no ARPAbet member: nearest mouth);
+  * nasal vowels drop the nasalisation (French ɑ̃ -> AA); palatalisation ʲ and length ː dropped;
+  * affricates ts, dz -> S, Z (group S); ɕ ʂ ç -> SH, ʑ ʐ ʝ -> ZH, tɕ -> CH, dʑ -> JH;
+  * palatal ʎ, ɲ -> Y (group JY); flaps/taps ɾ -> D; c, ɟ -> T, D; velar/uvular x, χ, q -> K;
+    ɣ, ɢ -> G; ɴ -> NG; glottal/pharyngeal ʔ, ħ, ʕ, ɦ -> HH;
+  * uvular/trilled r (ʁ, ʀ, r) -> R; ɱ -> V, ɸ -> F, β -> W (group WA_PEDAL: lenited b has no
+    closure, a B label would demand one);
+  * diphthongs aɪ aʊ eɪ oʊ ɔɪ əʊ -> AY AW EY OW OY OW; any other multi-segment phone is split
+    into equal parts, one ARPAbet phone per segment.
+"""
+from __future__ import annotations
+
+from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ... import features
+from ...audio import SAMPLE_RATE, resample
+from ...phones import Phone
+from ...schema import SILENCE_PHONES, PhoneSetError, ipa_segments
+
+ROUTE = "espeak_dtw"
+FPS = 100
+# espeak-ng voice per language code (the manifest's / package's language)
+VOICES: Dict[str, str] = {"en": "en-us", "fr": "fr-fr", "it": "it", "ru": "ru", "es": "es-419",
+                          "de": "de", "pt": "pt-br", "pl": "pl", "ja": "ja", "zh": "cmn"}
+SPEECH_DB = 35.0          # frames within this of the loudest (99th percentile) are speech
+DTW_MARGIN = 10           # frames of pause kept each side of the speech span
+BAND_FRACTION = 0.2       # Sakoe-Chiba half-width: this share of the longer side ...
+BAND_MIN = 25             # ... and at least this many frames
+MIN_PHONE_S = 0.01        # every phone keeps at least one frame
+NOISE_DBFS = -70.0        # noise floor added to the espeak rendering (its pauses are digital zero)
+ENERGY_WEIGHT = 2.0       # weight of the relative log energy among the CMVN'd cepstra
+DEFAULT_WPM = 175
+
+IPA_ARPABET: Dict[str, str] = {
+    # vowels
+    "ɑ": "AA", "a": "AA", "ɒ": "AA", "ä": "AA", "ɐ": "AH", "æ": "AE", "ɶ": "AE",
+    "ɛ": "EH", "e": "EH", "i": "IY", "ɪ": "IH", "ɨ": "IH", "ɘ": "IH", "o": "AO", "ɔ": "AO",
+    "ɤ": "AH", "ɯ": "IH", "u": "UW", "ʊ": "UH", "ʉ": "UW", "ɜ": "ER", "ɝ": "ER", "ɚ": "ER",
+    "ø": "ER", "œ": "ER", "ɵ": "ER", "ɞ": "ER", "y": "UW", "ʏ": "UW", "ə": "AH", "ʌ": "AH",
+    # consonants
+    "ɹ": "R", "r": "R", "ʁ": "R", "ɻ": "R", "ʀ": "R", "ɽ": "R",
+    "s": "S", "z": "Z", "ts": "S", "dz": "Z",
+    "ʃ": "SH", "ʒ": "ZH", "tʃ": "CH", "dʒ": "JH", "ɕ": "SH", "ʑ": "ZH", "ʂ": "SH", "ʐ": "ZH",
+    "tɕ": "CH", "dʑ": "JH", "ç": "SH", "ʝ": "ZH", "tʂ": "CH", "dʐ": "JH",
+    "θ": "TH", "ð": "DH", "j": "Y", "ʎ": "Y", "ɲ": "Y",
+    "l": "L", "n": "N", "t": "T", "d": "D", "ɫ": "L", "ɾ": "D", "ɬ": "L", "ɮ": "L", "ʈ": "T",
+    "ɖ": "D", "ɳ": "N", "ɭ": "L", "c": "T", "ɟ": "D",
+    "k": "K", "g": "G", "ŋ": "NG", "x": "K", "ɣ": "G", "q": "K", "ɢ": "G", "χ": "K", "h": "HH",
+    "ɦ": "HH", "ʔ": "HH", "ħ": "HH", "ʕ": "HH", "ɴ": "NG",
+    "m": "M", "b": "B", "p": "P", "f": "F", "v": "V", "ɱ": "V", "ʋ": "V", "ɸ": "F", "pf": "F",
+    "w": "W", "ʍ": "W", "ɥ": "W", "β": "W",
+}
+DIPHTHONGS: Dict[Tuple[str, ...], str] = {
+    ("a", "ɪ"): "AY", ("a", "ʊ"): "AW", ("e", "ɪ"): "EY", ("ɛ", "ɪ"): "EY", ("o", "ʊ"): "OW",
+    ("ə", "ʊ"): "OW", ("ɔ", "ɪ"): "OY", ("ɑ", "ɪ"): "AY", ("ɑ", "ʊ"): "AW",
+}
+
+
+class DtwError(ValueError):
+    """The text could not be rendered or warped onto the audio (the message says why)."""
+
+
+class DtwAlignment(NamedTuple):
+    phones: List[Phone]       # ARPAbet (phone_set "arpabet", pauses "SIL"), seconds on the recording
+    ipa: List[Phone]          # espeak's IPA phones with the warped times (phone_set "ipa")
+    cost: float               # mean local feature distance per path step (outlier measure)
+    rate_wpm: int             # espeak speaking rate of the reference rendering
+    path: np.ndarray          # (K, 2) int: (recorded frame, reference frame), 10 ms frames
+
+
+# ---------------------------------------------------------------------------------------------
+# phone labels
+def ipa_to_arpabet(label: str) -> Tuple[str, ...]:
+    """One espeak IPA phone -> ARPAbet phones (() for a pause; see the module docstring)."""
+    if label in SILENCE_PHONES or label.strip() in SILENCE_PHONES:
+        return ()
+    try:
+        segs = ipa_segments(label)
+    except PhoneSetError as ex:
+        raise DtwError(f"{ex}: add the segment to schema.GROUP_IPA and dtw_align.IPA_ARPABET") from None
+    segs = tuple(s for k, s in enumerate(segs) if k == 0 or s != segs[k - 1])
+    if segs in DIPHTHONGS:
+        return (DIPHTHONGS[segs],)
+    missing = [s for s in segs if s not in IPA_ARPABET]
+    if missing:
+        raise DtwError(f"IPA segment {missing[0]!r} of {label!r} has no ARPAbet phone in "
+                       f"dtw_align.IPA_ARPABET: add the nearest one")
+    out = tuple(IPA_ARPABET[s] for s in segs)
+    return tuple(p for k, p in enumerate(out) if k == 0 or p != out[k - 1])
+
+
+def to_arpabet(ipa: Sequence[Phone]) -> List[Phone]:
+    """IPA phones -> ARPAbet phones with the same times (multi-segment phones split evenly;
+    adjacent pauses merged into one "SIL")."""
+    out: List[Phone] = []
+    for p in ipa:
+        labels = ipa_to_arpabet(p.label) or ("SIL",)
+        step = (p.end - p.start) / len(labels)
+        for k, lab in enumerate(labels):
+            a, b = p.start + k * step, (p.end if k == len(labels) - 1 else p.start + (k + 1) * step)
+            if lab == "SIL" and out and out[-1].label == "SIL":
+                out[-1] = Phone("SIL", out[-1].start, b, "arpabet")
+            else:
+                out.append(Phone(lab, a, b, "arpabet", None if lab == "SIL" else p.word))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# features and the speech span
+def _speech_mask(c0: np.ndarray) -> np.ndarray:
+    """Frames within SPEECH_DB of the loudest frames (c0 is natural-log energy)."""
+    if len(c0) == 0:
+        return np.zeros(0, bool)
+    smooth = np.convolve(c0, np.ones(3) / 3.0, mode="same") if len(c0) >= 3 else c0
+    return smooth > np.percentile(c0, 99) - SPEECH_DB * np.log(10) / 10.0
+
+
+def speech_span(x: np.ndarray) -> Tuple[int, int]:
+    """(first, last + 1) 10 ms frame of speech in 16 kHz audio (energy within SPEECH_DB of its
+    loudest frames); (0, 0) when there is none."""
+    m = _speech_mask(features.compute(x)[:, 0].astype(np.float64))
+    idx = np.flatnonzero(m)
+    return (int(idx[0]), int(idx[-1]) + 1) if len(idx) else (0, 0)
+
+
+def dtw_features(x: np.ndarray) -> np.ndarray:
+    """(T, 25) float64 per 10 ms frame of 16 kHz audio: MFCC 1..12 (CMVN over the speech frames),
+    their deltas (+-2 frames), and ENERGY_WEIGHT x log energy relative to the loudest frames in
+    units of SPEECH_DB (clipped at -1: every pause looks alike)."""
+    f = features.compute(x).astype(np.float64)
+    c0, cep = f[:, 0], f[:, 1:13]
+    speech = _speech_mask(c0)
+    ref = cep[speech] if speech.sum() >= 5 else cep
+    cep = (cep - ref.mean(axis=0)) / (ref.std(axis=0) + 1e-6)
+    pad = np.pad(cep, ((2, 2), (0, 0)), mode="edge")
+    delta = (2 * (pad[4:] - pad[:-4]) + (pad[3:-1] - pad[1:-3])) / 10.0
+    energy = np.clip((c0 - np.percentile(c0, 99)) / (SPEECH_DB * np.log(10) / 10.0), -1.0, 0.0)
+    return np.concatenate([cep, delta, ENERGY_WEIGHT * energy[:, None]], axis=1)
+
+
+# ---------------------------------------------------------------------------------------------
+# dynamic time warping
+def band_limits(n: int, m: int, band: Optional[int] = None) -> Tuple[np.ndarray, np.ndarray]:
+    """Per row i of an (n, m) grid, the allowed columns [lo_i, hi_i): a Sakoe-Chiba band of
+    half-width `band` (default max(BAND_MIN, BAND_FRACTION * max(n, m))) around the line from
+    (0, 0) to (n - 1, m - 1); rows overlap so a monotone connected path always exists."""
+    w = int(band if band is not None else max(BAND_MIN, BAND_FRACTION * max(n, m)))
+    centre = np.arange(n) * ((m - 1) / max(n - 1, 1))
+    step = (m - 1) / max(n - 1, 1)
+    w = max(w, int(np.ceil(step)) + 1)
+    lo = np.clip(np.floor(centre - w), 0, m - 1).astype(int)
+    hi = np.clip(np.ceil(centre + w) + 1, 1, m).astype(int)
+    return lo, hi
+
+
+def dtw_path(a: np.ndarray, b: np.ndarray, band: Optional[int] = None) -> Tuple[np.ndarray, float]:
+    """Warp feature rows a (n, d) onto b (m, d) (Euclidean local distance, symmetric steps:
+    diagonal 2x, vertical and horizontal 1x, both ends fixed). Returns (path (K, 2) int of
+    (row of a, row of b) from (0, 0) to (n - 1, m - 1), accumulated cost / (n + m))."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    n, m = len(a), len(b)
+    if n == 0 or m == 0:
+        raise DtwError("dtw_path: an empty feature sequence (no audio?)")
+    dist = np.sqrt(np.maximum((a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * a @ b.T, 0.0))
+    lo, hi = band_limits(n, m, band)
+    D = np.full((n, m), np.inf)
+    c = dist[0, lo[0]:hi[0]]
+    D[0, lo[0]:hi[0]] = np.cumsum(c) if lo[0] == 0 else np.inf
+    for i in range(1, n):
+        l, h = lo[i], hi[i]
+        c = dist[i, l:h]
+        prev = D[i - 1]
+        up = prev[l:h] + c
+        diag = (np.concatenate([[np.inf], prev[:h - 1]]) if l == 0 else prev[l - 1:h - 1]) + 2.0 * c
+        enter = np.minimum(up, diag)
+        # horizontal steps inside the row: D[j] = min(enter[j], D[j-1] + c[j])
+        #   = S[j] + min_{k <= j} (enter[k] - S[k]),  S = cumsum(c)
+        s = np.cumsum(c)
+        D[i, l:h] = np.minimum.accumulate(enter - s) + s
+    total = D[n - 1, m - 1]
+    if not np.isfinite(total):
+        raise DtwError(f"dtw_path: no path inside the band ({n} x {m} frames): widen the band")
+    # backtrack
+    i, j = n - 1, m - 1
+    path = [(i, j)]
+    while i > 0 or j > 0:
+        if i == 0:
+            j -= 1
+        elif j == 0:
+            i -= 1
+        else:
+            dd = D[i - 1, j - 1] + dist[i, j]        # diagonal (2c) vs 1c steps: compare D + step
+            du = D[i - 1, j]
+            dl = D[i, j - 1]
+            k = int(np.argmin((dd, du, dl)))
+            if k == 0:
+                i, j = i - 1, j - 1
+            elif k == 1:
+                i -= 1
+            else:
+                j -= 1
+        path.append((i, j))
+    return np.array(path[::-1], int), float(total / (n + m))
+
+
+def warp_function(path: np.ndarray, n: int, m: int):
+    """The monotone map (reference frame coordinate u -> recorded frame coordinate) a path
+    defines: the boundary between reference frames j and j + 1 goes between the last recorded
+    frame matched to j and the first matched to j + 1; linear in between; u = -0.5 -> -0.5,
+    u = m - 0.5 -> n - 0.5. Frame coordinates: frame t has its centre at t."""
+    i, j = path[:, 0], path[:, 1]
+    lo = np.full(m, np.inf)
+    hi = np.full(m, -np.inf)
+    np.minimum.at(lo, j, i)
+    np.maximum.at(hi, j, i)
+    knots_u = np.concatenate([[-0.5], np.arange(m - 1) + 0.5, [m - 0.5]])
+    knots_v = np.concatenate([[-0.5], (hi[:-1] + lo[1:]) / 2.0, [n - 0.5]])
+    knots_v = np.maximum.accumulate(knots_v)
+    return lambda u: np.interp(u, knots_u, knots_v)
+
+
+# ---------------------------------------------------------------------------------------------
+# the route
+def _frame_coord(t_s):
+    return (np.asarray(t_s, np.float64) - 0.0125) * FPS
+
+
+def _seconds(u):
+    return np.asarray(u, np.float64) / FPS + 0.0125
+
+
+def _enforce_min(bounds: np.ndarray, total_s: float) -> np.ndarray:
+    """Boundaries b_0 = 0 <= ... <= b_K = total with every gap >= MIN_PHONE_S where possible."""
+    b = np.array(bounds, np.float64)
+    b[0], b[-1] = 0.0, total_s
+    d = min(MIN_PHONE_S, total_s / max(len(b) - 1, 1))
+    for k in range(1, len(b)):
+        b[k] = max(b[k], b[k - 1] + d)
+    b[-1] = total_s
+    for k in range(len(b) - 2, -1, -1):
+        b[k] = min(b[k], b[k + 1] - d)
+    b[0] = 0.0
+    return b
+
+
+def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phone],
+                       rate_wpm: int = DEFAULT_WPM, band: Optional[int] = None) -> DtwAlignment:
+    """Carry the phones of a reference rendering `ref` (16 kHz, phones in seconds on it, IPA)
+    onto the recording `x` (16 kHz) through the DTW path between their features."""
+    x = np.asarray(x, np.float32)
+    if len(x) < features.WIN:
+        raise DtwError(f"recording of {len(x) / SAMPLE_RATE:.3f} s is too short to align")
+    phones = [p for p in ref_phones if p.end > p.start]
+    if not phones or all(p.label == "sil" or p.label in SILENCE_PHONES for p in phones):
+        raise DtwError("the reference has no phones (empty text?)")
+    fa, fb = dtw_features(x), dtw_features(ref)
+    ra, rb = speech_span(x)
+    if rb - ra < 3:
+        raise DtwError("no speech found in the recording (all frames more than "
+                       f"{SPEECH_DB:.0f} dB under its loudest)")
+    sp = [p for p in phones if ipa_to_arpabet(p.label)]
+    ea, eb = int(np.floor(_frame_coord(sp[0].start))), int(np.ceil(_frame_coord(sp[-1].end))) + 1
+    ra, rb = max(ra - DTW_MARGIN, 0), min(rb + DTW_MARGIN, len(fa))
+    ea, eb = max(ea - DTW_MARGIN, 0), min(eb + DTW_MARGIN, len(fb))
+    path, cost = dtw_path(fa[ra:rb], fb[ea:eb], band)
+    warp = warp_function(path, rb - ra, eb - ea)
+    total = len(x) / SAMPLE_RATE
+    bounds = [0.0] + [float(_seconds(warp(_frame_coord(p.end) - ea) + ra)) for p in phones[:-1]] + [total]
+    bounds = _enforce_min(np.clip(bounds, 0.0, total), total)
+    ipa = [Phone(p.label, float(bounds[k]), float(bounds[k + 1]), "ipa", p.word)
+           for k, p in enumerate(phones)]
+    path = path + np.array([ra, ea])
+    return DtwAlignment(to_arpabet(ipa), ipa, cost, int(rate_wpm), path)
+
+
+def voice_for(language: str) -> str:
+    lang = language.split("-")[0].split("_")[0].lower()
+    if lang not in VOICES:
+        raise DtwError(f"no espeak-ng voice for language {language!r}: add it to dtw_align.VOICES "
+                       f"(see `espeak-ng --voices`)")
+    return VOICES[lang]
+
+
+def render(text: str, language: str, rate_wpm: int = DEFAULT_WPM) -> Tuple[np.ndarray, List[Phone]]:
+    """espeak-ng rendering of `text` in `language`: (16 kHz float32 with a NOISE_DBFS floor,
+    IPA phones in seconds)."""
+    from ..tts import espeak
+    try:
+        y, sr, phones = espeak.synthesize(text, voice_for(language), rate_wpm=int(rate_wpm))
+    except espeak.EspeakError as ex:
+        raise DtwError(str(ex)) from None
+    y = resample(y, sr, SAMPLE_RATE)
+    noise = np.random.default_rng(len(y)).standard_normal(len(y)).astype(np.float32)
+    return y + noise * np.float32(10 ** (NOISE_DBFS / 20.0)), phones
+
+
+def _speech_seconds(phones: Sequence[Phone]) -> float:
+    sp = [p for p in phones if ipa_to_arpabet(p.label)]
+    return sp[-1].end - sp[0].start if sp else 0.0
+
+
+def align(x: np.ndarray, text: str, language: str, band: Optional[int] = None) -> DtwAlignment:
+    """Phones of `text` on the 16 kHz recording `x` (route "espeak_dtw"): render, match the
+    speaking rate, warp. Raises DtwError when the text, voice or audio cannot be aligned."""
+    x = np.asarray(x, np.float32)
+    ra, rb = speech_span(x)
+    if rb - ra < 3:
+        raise DtwError("no speech found in the recording")
+    y, phones = render(text, language, DEFAULT_WPM)
+    esp = _speech_seconds(phones)
+    if esp <= 0:
+        raise DtwError(f"espeak-ng spoke no phones for {text!r}")
+    rate = int(np.clip(round(DEFAULT_WPM * esp / ((rb - ra) / FPS)), 80, 450))
+    if abs(rate - DEFAULT_WPM) > 5:
+        y, phones = render(text, language, rate)
+    return align_to_reference(x, y, phones, rate, band)
+
+
+# ---------------------------------------------------------------------------------------------
+# measuring a route against a known alignment
+def boundary_errors(pred: Sequence[Phone], gold: Sequence[Phone]) -> np.ndarray:
+    """|start difference| (s) of the phones the two ARPAbet sequences share, matched by an edit
+    alignment of their labels (pauses excluded; substitutions do not count as matches)."""
+    from ...mouth_measures import phone_key
+    p = [q for q in pred if phone_key(q.label)]
+    g = [q for q in gold if phone_key(q.label)]
+    n, m = len(p), len(g)
+    if not n or not m:
+        return np.zeros(0)
+    pk = [phone_key(q.label) for q in p]
+    gk = [phone_key(q.label) for q in g]
+    cost = np.zeros((n + 1, m + 1))
+    cost[:, 0] = np.arange(n + 1)
+    cost[0, :] = np.arange(m + 1)
+    for i in range(1, n + 1):
+        sub = cost[i - 1, :-1] + np.array([0.0 if pk[i - 1] == k else 1.0 for k in gk])
+        row = np.minimum(sub, cost[i - 1, 1:] + 1.0)
+        # left steps: row[j] = min(row[j], row[j-1] + 1)  ->  prefix minimum of row - j, plus j
+        full = np.concatenate([[cost[i, 0]], row])
+        ar = np.arange(m + 1)
+        cost[i] = np.minimum.accumulate(full - ar) + ar
+    out, i, j = [], n, m
+    while i > 0 and j > 0:
+        if pk[i - 1] == gk[j - 1] and cost[i, j] == cost[i - 1, j - 1]:
+            out.append(abs(p[i - 1].start - g[j - 1].start))
+            i, j = i - 1, j - 1
+        elif cost[i, j] == cost[i - 1, j - 1] + 1:
+            i, j = i - 1, j - 1
+        elif cost[i, j] == cost[i - 1, j] + 1:
+            i -= 1
+        else:
+            j -= 1
+    return np.array(out[::-1])
