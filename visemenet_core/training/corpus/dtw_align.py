@@ -57,13 +57,17 @@ FPS = 100
 # espeak-ng voice per language code (the manifest's / package's language)
 VOICES: Dict[str, str] = {"en": "en-us", "fr": "fr-fr", "it": "it", "ru": "ru", "es": "es-419",
                           "de": "de", "pt": "pt-br", "pl": "pl", "ja": "ja", "zh": "cmn"}
-SPEECH_DB = 35.0          # frames within this of the loudest (99th percentile) are speech
+SPEECH_DB = 35.0          # frames more than this under the speech level are pause-like, and ...
+PAUSE_SPLIT = 0.35        # ... so are those this share of the way from the quiet to the loud level
+MIN_PAUSE_S = 0.25        # a quiet run this long is a pause the text did not mark (see add_pauses)
+REF_PAD_S = 0.15          # pause padded around the espeak rendering (it starts at once)
 DTW_MARGIN = 10           # frames of pause kept each side of the speech span
 BAND_FRACTION = 0.2       # Sakoe-Chiba half-width: this share of the longer side ...
 BAND_MIN = 25             # ... and at least this many frames
 MIN_PHONE_S = 0.01        # every phone keeps at least one frame
 NOISE_DBFS = -70.0        # noise floor added to the espeak rendering (its pauses are digital zero)
-ENERGY_WEIGHT = 2.0       # weight of the relative log energy among the CMVN'd cepstra
+ENERGY_WEIGHT = 4.0       # weight of the relative log energy among the CMVN'd cepstra
+DELTA_WEIGHT = 2.0        # weight of the cepstral deltas
 DEFAULT_WPM = 175
 
 IPA_ARPABET: Dict[str, str] = {
@@ -142,35 +146,71 @@ def to_arpabet(ipa: Sequence[Phone]) -> List[Phone]:
 
 # ---------------------------------------------------------------------------------------------
 # features and the speech span
-def _speech_mask(c0: np.ndarray) -> np.ndarray:
-    """Frames within SPEECH_DB of the loudest frames (c0 is natural-log energy)."""
-    if len(c0) == 0:
-        return np.zeros(0, bool)
-    smooth = np.convolve(c0, np.ones(3) / 3.0, mode="same") if len(c0) >= 3 else c0
-    return smooth > np.percentile(c0, 99) - SPEECH_DB * np.log(10) / 10.0
+class Levels(NamedTuple):
+    """Per-utterance energy levels of natural-log frame energy c0 (features [:, 0])."""
+    loud: float               # 99th percentile: the speech level
+    quiet: float              # 5th percentile: the pause / noise-floor level (when it has pauses)
+    threshold: float          # frames under this are pause-like (see levels)
+
+
+def levels(c0: np.ndarray) -> Levels:
+    """Speech and pause levels of one utterance: the pause threshold sits PAUSE_SPLIT of the way
+    from the quiet to the loud level, and never lower than SPEECH_DB under the loud level."""
+    c0 = np.asarray(c0, np.float64)
+    loud, quiet = float(np.percentile(c0, 99)), float(np.percentile(c0, 5))
+    thr = max(quiet + PAUSE_SPLIT * (loud - quiet), loud - SPEECH_DB * np.log(10) / 10.0)
+    return Levels(loud, quiet, thr)
+
+
+def _smooth(c0: np.ndarray, k: int = 3) -> np.ndarray:
+    return np.convolve(c0, np.ones(k) / k, mode="same") if len(c0) >= k else c0
 
 
 def speech_span(x: np.ndarray) -> Tuple[int, int]:
-    """(first, last + 1) 10 ms frame of speech in 16 kHz audio (energy within SPEECH_DB of its
-    loudest frames); (0, 0) when there is none."""
-    m = _speech_mask(features.compute(x)[:, 0].astype(np.float64))
-    idx = np.flatnonzero(m)
+    """(first, last + 1) 10 ms frame of speech in 16 kHz audio (3-frame mean energy above the
+    utterance's pause threshold, `levels`); (0, 0) when there is none."""
+    c0 = features.compute(x)[:, 0].astype(np.float64)
+    idx = np.flatnonzero(_smooth(c0) > levels(c0).threshold)
     return (int(idx[0]), int(idx[-1]) + 1) if len(idx) else (0, 0)
+
+
+def pause_runs(x: np.ndarray, min_s: float = None) -> List[Tuple[float, float]]:
+    """(start_s, end_s) of the runs of at least `min_s` (default MIN_PAUSE_S) whose 5-frame median
+    energy is under the utterance's pause threshold; frame t spans [0.01 t, 0.01 (t + 1))."""
+    min_s = MIN_PAUSE_S if min_s is None else min_s
+    c0 = features.compute(x)[:, 0].astype(np.float64)
+    if len(c0) < 5:
+        return []
+    med = np.median(np.lib.stride_tricks.sliding_window_view(np.pad(c0, 2, mode="edge"), 5), axis=1)
+    quiet = med < levels(c0).threshold
+    out, t, n = [], 0, len(quiet)
+    while t < n:
+        if not quiet[t]:
+            t += 1
+            continue
+        u = t
+        while u < n and quiet[u]:
+            u += 1
+        if (u - t) / FPS >= min_s - 1e-9:
+            out.append((t / FPS, min(u / FPS, len(x) / SAMPLE_RATE)))
+        t = u
+    return out
 
 
 def dtw_features(x: np.ndarray) -> np.ndarray:
     """(T, 25) float64 per 10 ms frame of 16 kHz audio: MFCC 1..12 (CMVN over the speech frames),
-    their deltas (+-2 frames), and ENERGY_WEIGHT x log energy relative to the loudest frames in
-    units of SPEECH_DB (clipped at -1: every pause looks alike)."""
+    their deltas (+-2 frames), and ENERGY_WEIGHT x the log energy placed between the pause
+    threshold (0) and the speech level (1) of the utterance (`levels`), clipped to [-1, 1]."""
     f = features.compute(x).astype(np.float64)
     c0, cep = f[:, 0], f[:, 1:13]
-    speech = _speech_mask(c0)
+    lv = levels(c0)
+    speech = _smooth(c0) > lv.threshold
     ref = cep[speech] if speech.sum() >= 5 else cep
     cep = (cep - ref.mean(axis=0)) / (ref.std(axis=0) + 1e-6)
     pad = np.pad(cep, ((2, 2), (0, 0)), mode="edge")
     delta = (2 * (pad[4:] - pad[:-4]) + (pad[3:-1] - pad[1:-3])) / 10.0
-    energy = np.clip((c0 - np.percentile(c0, 99)) / (SPEECH_DB * np.log(10) / 10.0), -1.0, 0.0)
-    return np.concatenate([cep, delta, ENERGY_WEIGHT * energy[:, None]], axis=1)
+    energy = np.clip((c0 - lv.threshold) / max(lv.loud - lv.threshold, 1e-6), -1.0, 1.0)
+    return np.concatenate([cep, DELTA_WEIGHT * delta, ENERGY_WEIGHT * energy[:, None]], axis=1)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -278,6 +318,75 @@ def _enforce_min(bounds: np.ndarray, total_s: float) -> np.ndarray:
     return b
 
 
+_CLOSURE_STOPS = frozenset({"P", "B", "T", "D", "K", "G", "CH", "JH"})
+
+
+def _merge_sil(labels: List[str], bounds: np.ndarray) -> Tuple[List[str], np.ndarray]:
+    keep_l, keep_b = [labels[0]], [bounds[0]]
+    for k in range(1, len(labels)):
+        if labels[k] == "sil" and keep_l[-1] == "sil":
+            continue
+        keep_l.append(labels[k])
+        keep_b.append(bounds[k])
+    return keep_l, np.array(keep_b + [bounds[-1]], np.float64)
+
+
+def add_pauses(labels: List[str], bounds: np.ndarray, runs: Sequence[Tuple[float, float]],
+               total_s: float) -> Tuple[List[str], np.ndarray]:
+    """Pauses the speaker made where the text has none (espeak pauses only at punctuation).
+
+    labels: K IPA labels ("sil" for pauses); bounds: K + 1 boundaries (s). For each quiet run
+    [s, e) (pause_runs) boundaries inside it move to its nearer edge; the phone then spanning
+    the run becomes "sil" there when it is a pause already, or is cut at the run, keeping the side
+    that holds more of it, with a "sil" inserted; not when that phone is a stop or affricate (a
+    long closure, e.g. an Italian geminate, is silent but belongs to its consonant)."""
+    labels, b = list(labels), np.array(bounds, np.float64)
+    for s, e in runs:
+        mid = 0.5 * (s + e)
+        inside = (b > s) & (b < e)
+        b = np.where(inside & (b < mid), s, np.where(inside, e, b))
+        k = int(np.searchsorted(b, s, side="right")) - 1          # phone k spans [b_k <= s, b_k+1 >= e]
+        k = min(max(k, 0), len(labels) - 1)
+        if not (b[k] <= s and b[k + 1] >= e):
+            continue
+        if labels[k] == "sil":
+            continue
+        arpa = ipa_to_arpabet(labels[k])
+        if arpa and arpa[0] in _CLOSURE_STOPS:
+            continue
+        last = k == len(labels) - 1
+        if s - b[k] >= b[k + 1] - e:        # keep the part before the pause; the next phone starts at e
+            tail = [b[k + 1]] if last else [e]
+            b = np.concatenate([b[:k + 1], [s], tail, b[k + 2:]])
+            labels = labels[:k + 1] + ["sil"] + labels[k + 1:]
+        else:                               # keep the part after it; the phone before ends at s
+            head = [b[0]] if k == 0 else [s]
+            b = np.concatenate([b[:k], head, [e], b[k + 1:]])
+            labels = labels[:k] + ["sil"] + labels[k:]
+    labels, b = _merge_sil(labels, b)
+    return labels, _enforce_min(b, total_s)
+
+
+def absorb_sounding_pauses(labels: List[str], bounds: np.ndarray,
+                           x: np.ndarray) -> Tuple[List[str], np.ndarray]:
+    """An internal "sil" (a comma espeak paused at) where more than half of the recording's frames
+    are above its pause threshold (the speaker went on) is split between its neighbours."""
+    c0 = features.compute(x)[:, 0].astype(np.float64)
+    loud = _smooth(c0) > levels(c0).threshold
+    labels, b = list(labels), np.array(bounds, np.float64)
+    k = 1
+    while k < len(labels) - 1:
+        if labels[k] == "sil" and labels[k - 1] != "sil" and labels[k + 1] != "sil":
+            a, z = int(round(b[k] * FPS)), int(round(b[k + 1] * FPS))
+            if z > a and loud[a:z].mean() > 0.5:
+                m = 0.5 * (b[k] + b[k + 1])
+                b = np.concatenate([b[:k], [m], b[k + 2:]])
+                labels.pop(k)
+                continue
+        k += 1
+    return labels, b
+
+
 def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phone],
                        rate_wpm: int = DEFAULT_WPM, band: Optional[int] = None) -> DtwAlignment:
     """Carry the phones of a reference rendering `ref` (16 kHz, phones in seconds on it, IPA)
@@ -302,8 +411,10 @@ def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phon
     total = len(x) / SAMPLE_RATE
     bounds = [0.0] + [float(_seconds(warp(_frame_coord(p.end) - ea) + ra)) for p in phones[:-1]] + [total]
     bounds = _enforce_min(np.clip(bounds, 0.0, total), total)
-    ipa = [Phone(p.label, float(bounds[k]), float(bounds[k + 1]), "ipa", p.word)
-           for k, p in enumerate(phones)]
+    labels = ["sil" if not ipa_to_arpabet(p.label) else p.label for p in phones]
+    labels, bounds = add_pauses(labels, bounds, pause_runs(x), total)
+    labels, bounds = absorb_sounding_pauses(labels, bounds, x)
+    ipa = [Phone(lab, float(bounds[k]), float(bounds[k + 1]), "ipa") for k, lab in enumerate(labels)]
     path = path + np.array([ra, ea])
     return DtwAlignment(to_arpabet(ipa), ipa, cost, int(rate_wpm), path)
 
@@ -317,16 +428,22 @@ def voice_for(language: str) -> str:
 
 
 def render(text: str, language: str, rate_wpm: int = DEFAULT_WPM) -> Tuple[np.ndarray, List[Phone]]:
-    """espeak-ng rendering of `text` in `language`: (16 kHz float32 with a NOISE_DBFS floor,
-    IPA phones in seconds)."""
+    """espeak-ng rendering of `text` in `language`: (16 kHz float32 with REF_PAD_S of pause
+    each side and a NOISE_DBFS floor, IPA phones in seconds, starting and ending with "sil")."""
     from ..tts import espeak
     try:
         y, sr, phones = espeak.synthesize(text, voice_for(language), rate_wpm=int(rate_wpm))
     except espeak.EspeakError as ex:
         raise DtwError(str(ex)) from None
     y = resample(y, sr, SAMPLE_RATE)
+    pad = int(REF_PAD_S * SAMPLE_RATE)
+    y = np.concatenate([np.zeros(pad, np.float32), y, np.zeros(pad, np.float32)])
     noise = np.random.default_rng(len(y)).standard_normal(len(y)).astype(np.float32)
-    return y + noise * np.float32(10 ** (NOISE_DBFS / 20.0)), phones
+    y = y + noise * np.float32(10 ** (NOISE_DBFS / 20.0))
+    shifted = [Phone(p.label, p.start + REF_PAD_S, p.end + REF_PAD_S, p.phone_set, p.word) for p in phones]
+    total = len(y) / SAMPLE_RATE
+    return y, ([Phone("sil", 0.0, REF_PAD_S, "ipa")] + shifted
+               + [Phone("sil", shifted[-1].end, total, "ipa")] if shifted else [])
 
 
 def _speech_seconds(phones: Sequence[Phone]) -> float:
