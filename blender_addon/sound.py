@@ -43,10 +43,13 @@ def is_temporary(strip) -> bool:
 
 
 def read_audio(path: str, channel: Optional[int] = None) -> Tuple[np.ndarray, int]:
-    """Any sound Blender can play -> (mono float32 samples, core_audio.SAMPLE_RATE). aud first
-    (Blender's own decoder); the bpy 4.2 wheel has no aud: soundfile (bundled wheel), then WAV
-    through the stdlib, resampled by the core. channel: one channel of a multi-channel sound
-    (0 = left); None: the core's downmix (which takes one channel when the mix cancels)."""
+    """Any sound Blender can play -> (mono float32 samples, core_audio.SAMPLE_RATE). Decoded at
+    the file's own rate by aud first (Blender's own decoder); the bpy 4.2 wheel has no aud:
+    soundfile (bundled wheel), then WAV through the stdlib. Resampled by the core's numpy
+    resampler (core_audio.resample_fft) in every form, not by aud: Blender 3.4's and 5.0's aud
+    resample differently, and the UI, `blender -b` and the bpy module must give the same keys.
+    channel: one channel of a multi-channel sound (0 = left); None: the core's downmix (which
+    takes one channel when the mix cancels)."""
     shown = os.path.basename(path) or path
     if not path or not os.path.isfile(path):
         raise LipSyncError(f"Sound file not found: {path or '(empty)'}; pick an existing audio file")
@@ -62,9 +65,10 @@ def read_audio(path: str, channel: Optional[int] = None) -> Tuple[np.ndarray, in
             snd.specs
             if snd.length == 0:
                 raise LipSyncError(f"Sound '{shown}' is empty: pick a dialogue recording")
-            rate = core_audio.SAMPLE_RATE
-            # all channels: the core downmixes (and catches a phase-cancelled mix) or picks one
-            x = np.asarray(snd.resample(rate, True).data(), np.float32)
+            rate = int(round(snd.specs[0]))
+            # all channels at the file's rate: the core downmixes (and catches a phase-cancelled
+            # mix) or picks one, then resamples
+            x = np.asarray(snd.data(), np.float32)
         else:
             x, rate = _read_without_aud(path)
     except LipSyncError:
@@ -73,7 +77,7 @@ def read_audio(path: str, channel: Optional[int] = None) -> Tuple[np.ndarray, in
         raise LipSyncError(f"Cannot read sound '{shown}' ({str(ex).strip() or type(ex).__name__}): "
                            f"use a WAV, FLAC, OGG or MP3 file") from None
     try:
-        a = core_audio.from_array(x, rate, shown, channel=channel)
+        a = core_audio.from_array(x, rate, shown, channel=channel, resampler=core_audio.resample_fft)
     except core_audio.AudioError as ex:          # empty, under one analysis window, NaN ...
         raise LipSyncError(f"Sound '{shown}' is unusable ({ex}): pick a dialogue recording") from None
     return a.samples, a.rate

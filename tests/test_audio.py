@@ -207,3 +207,23 @@ def test_fifo_and_device_are_not_regular_files(tmp_path):
     assert str(fifo) in msg and "not a regular file" in msg
     if os.path.exists("/dev/null"):
         assert "not a regular file" in _err(audio.load, "/dev/null")
+
+
+def test_numpy_resampler_matches_soxr_across_blocks():
+    """resample_fft (the add-on's resampler: numpy only) against soxr HQ on 40 s of tones at
+    44.1 kHz (three FFT blocks): the same length, within 2e-4 away from the clip's ends, the
+    12 kHz tone above the new Nyquist removed; 8 kHz telephone audio up to 16 kHz keeps its tone."""
+    import soxr
+    from visemenet_core.audio import resample_fft
+    t = np.arange(44100 * 40) / 44100
+    x = (0.5 * np.sin(2 * np.pi * 440 * t) + 0.3 * np.sin(2 * np.pi * 3000 * t * (1 + t / 80))
+         + 0.2 * np.sin(2 * np.pi * 12000 * t)).astype(np.float32)
+    y, z = resample_fft(x, 44100, 16000), soxr.resample(x, 44100, 16000, quality="HQ")
+    assert len(y) == len(z) == 640000
+    assert np.abs(y[2000:-2000] - z[2000:-2000]).max() < 2e-4
+    spec = np.abs(np.fft.rfft(y[:160000]))
+    assert spec[int(12000 * 10) % 80000] < 1e-3 * spec[4400]       # 12 kHz folds to 4 kHz: gone
+    tt = np.arange(8000 * 3) / 8000
+    up = resample_fft(np.sin(2 * np.pi * 1000 * tt).astype(np.float32), 8000, 16000)
+    ti = np.arange(len(up)) / 16000
+    assert len(up) == 48000 and np.abs(up[100:-100] - np.sin(2 * np.pi * 1000 * ti[100:-100])).max() < 1e-3

@@ -14,10 +14,11 @@ Only regular files are read (a FIFO or device would block or never end).
 """
 from __future__ import annotations
 
+import math
 import os
 import struct
 from dataclasses import dataclass, field
-from typing import List, Optional, Tuple, Union
+from typing import Callable, List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -72,9 +73,12 @@ def _check_rate(rate, where: str) -> int:
 
 
 def from_array(samples: np.ndarray, rate: int, source: Optional[str] = None,
-               channel: Optional[int] = None) -> Audio:
+               channel: Optional[int] = None,
+               resampler: Optional[Callable[[np.ndarray, int, int], np.ndarray]] = None) -> Audio:
     """Array input (how Blender hands audio over): (n,) or (n, channels), any float/int dtype.
-    channel: as in load (None: downmix, with the same cancelled-mix fallback and warning)."""
+    channel: as in load (None: downmix, with the same cancelled-mix fallback and warning).
+    resampler: (mono, rate_in, rate_out) -> mono; default `resample` (soxr); the Blender add-on
+    passes `resample_fft` (numpy only), the same in every Blender it runs in."""
     where = source or "array input"
     rate = _check_rate(rate, where)
     x = np.asarray(samples)
@@ -104,7 +108,7 @@ def from_array(samples: np.ndarray, rate: int, source: Optional[str] = None,
                     mono = np.ascontiguousarray(x[:, loudest])
             x = mono
     _check_samples(x, rate, where)
-    return Audio(resample(x, rate, SAMPLE_RATE), SAMPLE_RATE, source, rate, warnings)
+    return Audio((resampler or resample)(x, rate, SAMPLE_RATE), SAMPLE_RATE, source, rate, warnings)
 
 
 def resample(x: np.ndarray, rate_in: int, rate_out: int = SAMPLE_RATE) -> np.ndarray:
@@ -113,6 +117,67 @@ def resample(x: np.ndarray, rate_in: int, rate_out: int = SAMPLE_RATE) -> np.nda
         return np.ascontiguousarray(x, dtype=np.float32)
     import soxr
     return soxr.resample(np.ascontiguousarray(x, dtype=np.float32), rate_in, rate_out, quality="HQ")
+
+
+_FFT_MARGIN = 4096        # input samples each side of a block whose output is discarded (wrap-around)
+_FFT_BLOCK_OUT = 1 << 18  # output samples per block (about 16 s at 16 kHz): bounds memory on long clips
+_TAPER_FROM = 0.91        # of the lower Nyquist: a raised-cosine roll-off above it (soxr HQ's passband)
+
+
+def _smooth_at_least(n: int) -> int:
+    """The smallest 2^a 3^b 5^c >= n (FFT sizes numpy transforms fast)."""
+    best = 1 << max(n - 1, 0).bit_length()
+    f5 = 1
+    while f5 < 2 * n:
+        f35 = f5
+        while f35 < 2 * n:
+            f = f35
+            while f < n:
+                f *= 2
+            best = min(best, f)
+            f35 *= 3
+        f5 *= 5
+    return best
+
+
+def resample_fft(x: np.ndarray, rate_in: int, rate_out: int = SAMPLE_RATE) -> np.ndarray:
+    """Band-limited resampling of mono float32 with numpy alone (Blender's Python has no soxr): the
+    clip in blocks of _FFT_BLOCK_OUT output samples, each transformed with a margin of
+    _FFT_MARGIN input samples either side (discarded after, so the FFT's wrap-around never shows),
+    its spectrum cut at the lower Nyquist with a raised-cosine roll-off from 0.91 of it, and
+    transformed back at the new rate. Output sample k is at time k / rate_out, as input sample
+    k' is at k' / rate_in; length ceil(len(x) * rate_out / rate_in). Deterministic: the same
+    samples give the same output whatever Blender or numpy build runs it (to float rounding)."""
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    if rate_in == rate_out or len(x) == 0:
+        return x.copy()
+    g = math.gcd(int(rate_in), int(rate_out))
+    up, down = int(rate_out) // g, int(rate_in) // g
+    n_out = -(-len(x) * up // down)
+    units_margin = -(-_FFT_MARGIN // down)          # margin in units of `down` input samples
+    units_block = max(1, _FFT_BLOCK_OUT // up)      # each unit: `down` samples in, `up` out
+    units_fft = _smooth_at_least(units_block + 2 * units_margin)
+    units_block = units_fft - 2 * units_margin
+    n_fft_in, n_fft_out = units_fft * down, units_fft * up
+    bins_in, bins_out = n_fft_in // 2 + 1, n_fft_out // 2 + 1
+    keep = min(bins_in, bins_out)
+    f = np.arange(keep) / (keep - 1)                 # 0 .. the lower Nyquist
+    taper = np.where(f <= _TAPER_FROM, 1.0,
+                     0.5 * (1 + np.cos(np.pi * (f - _TAPER_FROM) / (1 - _TAPER_FROM))))
+    gain = n_fft_out / n_fft_in
+    out = np.empty(n_out, np.float32)
+    pad = units_margin * down
+    xp = np.concatenate([np.zeros(pad, np.float32), x, np.zeros(pad + n_fft_in, np.float32)])
+    for b0 in range(0, n_out, units_block * up):
+        start = (b0 // up) * down                   # block start in x (and pad ahead of it in xp)
+        X = np.fft.rfft(xp[start:start + n_fft_in].astype(np.float64))
+        Y = np.zeros(bins_out, np.complex128)
+        Y[:keep] = X[:keep] * taper
+        y = np.fft.irfft(Y, n_fft_out) * gain
+        first = units_margin * up
+        n = min(units_block * up, n_out - b0)
+        out[b0:b0 + n] = y[first:first + n]
+    return out
 
 
 def _wav_data_sizes(path: str) -> Optional[Tuple[int, int, int]]:

@@ -780,3 +780,45 @@ def test_numpy_evaluator_matches_blender_fcurves(scene, addon):
         keys = np.stack([fr.astype(np.float32), v.astype(np.float32)], 1).astype(float)
         worst = max(worst, float(np.abs(got - bezier.evaluate_keys(keys, q)).max()))
     assert worst < 1e-4, worst
+
+
+@pytest.mark.skipif(BLENDER is None, reason="no `blender` binary on PATH (Debian: apt-get install blender)")
+def test_both_batch_forms_read_a_44k_stereo_file_the_same(addon, speech, tmp_path):
+    """The network path from the sound file itself (no precomputed animation): a 44.1 kHz stereo
+    WAV through `blender -b` (Blender 3.4's audio module) and through the bpy 5.0 module gives the
+    same keys: both decode and resample with Blender's own audio module (aud), so the batch
+    forms and the UI (the same code in the same binary) give one answer."""
+    import wave
+    from visemenet_core import audio as core_audio
+    x = core_audio.load(speech["wav"]).samples
+    y = core_audio.resample(x, 16000, 44100)
+    st = np.stack([y, 0.5 * y], axis=1)
+    wav = str(tmp_path / "voice44k.wav")
+    with wave.open(wav, "wb") as w:
+        w.setnchannels(2)
+        w.setsampwidth(2)
+        w.setframerate(44100)
+        w.writeframes((np.clip(st, -1, 1) * 32767).astype("<i2").tobytes())
+    args = ["--demo-face", "--audio", wav, "--template", "auto"]
+    out_bin, out_mod = str(tmp_path / "bin.blend"), str(tmp_path / "mod.blend")
+    r = subprocess.run([BLENDER, "-b", "--factory-startup", "--python-exit-code", "1", "--python",
+                        os.path.join(ROOT, "blender_addon", "cli.py"), "--"] + args + ["-o", out_bin],
+                       capture_output=True, text=True, timeout=180, cwd=ROOT)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    r = _run_cli(args + ["-o", out_mod])
+    assert r.returncode == 0, r.stderr
+    got = {}
+    for name, path in (("bin", out_bin), ("mod", out_mod)):
+        bpy.ops.wm.open_mainfile(filepath=path)
+        ctrl = bpy.data.objects["Face_LipSync"]
+        got[name] = {fc.data_path: keys_of(fc) for fc in fcurves(addon, ctrl)}
+    assert got["bin"].keys() == got["mod"].keys() and len(got["bin"]) == 31
+    n = sum(len(v) for v in got["bin"].values())
+    assert n > 50
+    # the same keys on the same frames; values agree to float rounding (Blender 3.4 and the bpy
+    # module bundle different numpy/BLAS builds, so the network's sums round differently)
+    for k in got["bin"]:
+        a, b = got["bin"][k], got["mod"][k]
+        assert a.shape == b.shape, (k, a.shape, b.shape)
+        assert np.array_equal(a[:, 0], b[:, 0]), k
+        assert np.abs(a[:, 1] - b[:, 1]).max() <= 1e-3, (k, np.abs(a[:, 1] - b[:, 1]).max())
