@@ -1,9 +1,14 @@
 """The real-speech dev set on the kit's three measures (issue 13), per speaker and overall.
 
-    .venv/bin/python bench/real_dev.py --labels corpus/realspeech [--methods transcript,network,...]
-        [--split realspeech_dev] [--model M] [--json docs/real_dev.json] [--confusions]
+    .venv/bin/python bench/real_dev.py [--labels corpus/realspeech --labels corpus/realspeech_debian]
+        [--methods transcript,network,...] [--split realspeech_dev] [--model M]
+        [--json docs/real_dev.json] [--confusions]
 
-Truth: the forced alignment of each utterance's transcript (labels.jsonl `gold_phones`).
+--labels may repeat (default: corpus/realspeech, plus corpus/realspeech_debian when it exists).
+Truth: the forced alignment of each utterance's transcript (labels.jsonl `gold_phones`); for a
+language without an aligner (the held-out Debian voice, route espeak_dtw) the route's own phones,
+silver truth (its quality against gold on English: docs/corpus.md). Methods an utterance has no
+input for (recognised on espeak_dtw lines) leave that speaker's cell "-".
 Methods:
   network       the packaged (or --model) network, numpy engine + post-processing, as shipped
   rhubarb       the network's curves through the Rhubarb exporter (mouth cues per frame)
@@ -45,13 +50,23 @@ def _rhubarb_mouths(anim, T):
     return mm.mouths_from_cues(exporters.mouth_cues(anim), T)
 
 
+DEFAULT_LABELS = ("corpus/realspeech", "corpus/realspeech_debian")
+
+
+def truth_rows(ln: Dict) -> List:
+    """The truth alignment of a label line: gold_phones, or an espeak_dtw line's own phones."""
+    if ln.get("gold_phones"):
+        return ln["gold_phones"]
+    return ln["phones"] if ln.get("route") == "espeak_dtw" else []
+
+
 def score(labels: List[Dict], methods, model=None, confusions: bool = False, previous=None):
     per = {m: defaultdict(mm.MouthCounts) for m in methods}
     conf = Counter()
     for ln in labels:
-        if not ln.get("gold_phones"):
+        if not truth_rows(ln):
             continue
-        gold = realspeech.phones_of(ln["gold_phones"])
+        gold = realspeech.phones_of(truth_rows(ln))
         x = load(realspeech.audio_path(ln)).samples
         T = features.n_frames(len(x))
         spk = ln["speaker"]
@@ -73,6 +88,8 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
             elif m == "transcript_rhubarb":
                 c = mm.measure_mouths(gold, _rhubarb_mouths(tr, T))
             elif m == "recognised":
+                if "recognised_phones" not in ln:
+                    continue                  # no recognition for this route (espeak_dtw)
                 rp = realspeech.phones_of(ln.get("recognised_phones") or [])
                 c = mm.measure_curves(gold, animator.animate(rp, x, 16000, n_frames=T).dense)
             per[m][spk].add(c)
@@ -105,25 +122,28 @@ def table(per: Dict) -> str:
     """One markdown table per measure: speakers as rows, methods as columns."""
     res = pooled(per)
     methods = list(res)
-    speakers = [s for s in next(iter(res.values())) if s != "all"] + ["all"]
+    speakers = sorted({s for r in res.values() for s in r if s != "all"}) + ["all"]
     f = lambda v: "-" if v is None else f"{v:.3f}"
+    cell = lambda m, s, key: f(res[m].get(s, {}).get(key))
     out = []
     for key, title in MEASURES:
         out += [f"**{title}**", "",
                 "| speaker | frames | M/B/P | " + " | ".join(LABELS.get(m, m) for m in methods) + " |",
                 "|---|---|---|" + "---|" * len(methods)]
         for s in speakers:
-            r0 = res[methods[0]][s]
+            r0 = next(res[m][s] for m in methods if s in res[m])
             name = "**all**" if s == "all" else s
             out.append(f"| {name} | {r0['frames']} | {r0['bilabials']} | "
-                       + " | ".join(f(res[m][s][key]) for m in methods) + " |")
+                       + " | ".join(cell(m, s, key) for m in methods) + " |")
         out.append("")
     return "\n".join(out)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--labels", default="corpus/realspeech")
+    ap.add_argument("--labels", action="append", default=None, metavar="DIR",
+                    help="a label-real folder; repeat for several (default: "
+                         + " + ".join(DEFAULT_LABELS) + " where they exist)")
     ap.add_argument("--split", default="realspeech_dev")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--model", default=None)
@@ -132,7 +152,9 @@ def main(argv=None) -> int:
     ap.add_argument("--confusions", action="store_true")
     a = ap.parse_args(argv)
     methods = [m for m in a.methods.split(",") if m]
-    labels = realspeech.read_labels(a.labels, None if a.split == "all" else a.split)
+    dirs = a.labels or [d for d in DEFAULT_LABELS if os.path.exists(os.path.join(d, "labels.jsonl"))
+                        or d == DEFAULT_LABELS[0]]
+    labels = [ln for d in dirs for ln in realspeech.read_labels(d, None if a.split == "all" else a.split)]
     if "previous" in methods and not a.previous:
         methods.remove("previous")
     per, conf = score(labels, methods, a.model, a.confusions, a.previous)

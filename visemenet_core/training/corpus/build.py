@@ -24,7 +24,7 @@ import random
 import sys
 import time
 from collections import Counter, defaultdict
-from typing import Dict, Iterable, List, Optional, Sequence
+from typing import Dict, Iterable, List, Optional, Sequence, Union
 
 import numpy as np
 
@@ -162,15 +162,31 @@ def _voices_tiny(vs: Sequence, per_engine: int) -> List:
     return out
 
 
-def _realspeech_specs(labels_dir: str, rng: random.Random, tiny: bool) -> Dict[str, List[Dict]]:
-    """realspeech_dev / realspeech_train specs from `visemenet corpus label-real` labels."""
+def _label_dirs(real_labels) -> List[str]:
+    """--real-labels: one folder (str) or several (list) -> list of folders."""
+    if not real_labels:
+        return []
+    return [real_labels] if isinstance(real_labels, str) else list(real_labels)
+
+
+def _realspeech_specs(real_labels, rng: random.Random, tiny: bool) -> Dict[str, List[Dict]]:
+    """realspeech_dev / realspeech_train specs from `visemenet corpus label-real` folders (one
+    or several, in order); a speaker may not be dev in one folder and train in another."""
     from . import realspeech
     out: Dict[str, List[Dict]] = {s: [] for s in realspeech.SPLITS}
-    for ln in realspeech.read_labels(labels_dir):
+    lines = [ln for d in _label_dirs(real_labels) for ln in realspeech.read_labels(d)]
+    splits_of: Dict[str, set] = {}
+    for ln in lines:
+        splits_of.setdefault(ln["speaker"], set()).add(ln["split"])
+    both = sorted(s for s, v in splits_of.items() if len(v) > 1)
+    if both:
+        raise CorpusError(f"speakers in both realspeech splits across --real-labels folders: "
+                          f"{', '.join(both[:5])}: relabel so each speaker is in one split")
+    for ln in lines:
         if not ln["phones"] or (tiny and len(out[ln["split"]]) >= 2):
             continue
-        if ln["split"] == "realspeech_dev" and ln["route"] != "transcript":
-            continue         # the dev set is scored against gold (transcript) labels only
+        if ln["split"] == "realspeech_dev" and ln["route"] not in realspeech.DEV_ROUTES:
+            continue         # the dev set's truth: gold alignments, or the only route of a language
         base = {"kind": "realspeech", "engine": "human", "voice": ln["speaker"], "variant": "",
                 "language": ln["language"], "text": ln["text"], "text_source": ln["route"],
                 "wav": realspeech.audio_path(ln), "prompt": ln["file"],
@@ -184,9 +200,11 @@ def _realspeech_specs(labels_dir: str, rng: random.Random, tiny: bool) -> Dict[s
     return out
 
 
-def make_plan(seed: int, hours: float, tiny: bool = False, real_labels: Optional[str] = None) -> Dict:
+def make_plan(seed: int, hours: float, tiny: bool = False,
+              real_labels: Union[None, str, Sequence[str]] = None) -> Dict:
     """Every utterance of the corpus, from the seed alone. tiny: a few utterances per engine.
-    real_labels: a `corpus label-real` folder; its utterances become the realspeech splits."""
+    real_labels: a `corpus label-real` folder (or a list of them); their utterances become the
+    realspeech splits."""
     only_real = hours == 0 and bool(real_labels) and not tiny
     if not tiny and not hours > 0 and not only_real:
         raise CorpusError(f"--hours must be positive (or 0 with --real-labels: only the realspeech "
@@ -274,7 +292,8 @@ def make_plan(seed: int, hours: float, tiny: bool = False, real_labels: Optional
             n += 1
         shards.append({"index": k, "split": split, "utts": chunk})
     return {"version": PLAN_VERSION, "seed": seed, "hours": hours, "tiny": tiny,
-            "real_labels": real_labels, "n_utts": n, "shards": shards}
+            "real_labels": (lambda d: d[0] if len(d) == 1 else (d or None))(_label_dirs(real_labels)),
+            "n_utts": n, "shards": shards}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -525,9 +544,9 @@ def _write_json(path: str, obj) -> None:
 
 def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = None,
           tiny: bool = False, nice: int = 0, log=print, max_shards: Optional[int] = None,
-          real_labels: Optional[str] = None) -> Dict:
+          real_labels: Union[None, str, Sequence[str]] = None) -> Dict:
     """Build (or resume) the corpus in out_dir. Returns the summary dict.
-    real_labels: a `corpus label-real` folder for the realspeech splits (none without it)."""
+    real_labels: a `corpus label-real` folder (or a list) for the realspeech splits (none without it)."""
     t0 = time.time()
     plan = make_plan(seed, hours, tiny, real_labels)          # bad options fail before anything is written
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):

@@ -15,14 +15,20 @@ def add_parser(subparsers) -> None:
     b.add_argument("--tiny", action="store_true",
                    help="a few utterances per engine and split (CI); --hours is ignored")
     b.add_argument("--nice", type=int, default=0, help="niceness of the worker processes")
-    b.add_argument("--real-labels", default=None,
-                   help="a `corpus label-real` folder: adds the realspeech_dev/_train splits")
+    b.add_argument("--real-labels", action="append", default=None, metavar="DIR",
+                   help="a `corpus label-real` folder: adds the realspeech_dev/_train splits "
+                        "(repeat for several, e.g. corpus/realspeech and corpus/realspeech_debian)")
     b.set_defaults(func=_build)
     r = sub.add_parser("label-real", help="phone labels for the shared real speech (forced "
-                       "alignment, or recognition then alignment); resumable")
+                       "alignment, or recognition then alignment), or with --debian for the Debian "
+                       "fr/it/ru asterisk voices (espeak-ng rendering + DTW); resumable")
     r.add_argument("--out", required=True, help="output folder (labels.jsonl)")
     r.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     r.add_argument("--root", default=None, help="the realspeech folder (default: shared/data/realspeech)")
+    r.add_argument("--debian", action="store_true",
+                   help="label the Debian asterisk-core-sounds-{fr,it,ru}-g722 voices instead "
+                        "(route espeak_dtw; needs those packages and ffmpeg), e.g. --out "
+                        "corpus/realspeech_debian --workers 1")
     r.set_defaults(func=_label_real)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
@@ -41,7 +47,20 @@ def _build(args) -> int:
 def _label_real(args) -> int:
     from . import realspeech
     log = lambda msg: print(msg, file=sys.stderr, flush=True)
-    lines = realspeech.label_all(args.out, args.workers, args.root or realspeech.REALSPEECH_DIR, log)
+    if args.debian:
+        try:
+            lines = realspeech.label_debian(args.out, args.workers, log)
+        except FileNotFoundError as ex:
+            print(f"visemenet corpus label-real --debian: {ex}", file=sys.stderr)
+            return 2
+        by = {}
+        for ln in lines:
+            n, ok = by.get((ln["speaker"], ln["split"]), (0, 0))
+            by[(ln["speaker"], ln["split"])] = (n + 1, ok + bool(ln["phones"]))
+        for (spk, split), (n, ok) in sorted(by.items()):
+            print(f"  {spk} ({split}): {ok} of {n} prompts labelled")
+    else:
+        lines = realspeech.label_all(args.out, args.workers, args.root or realspeech.REALSPEECH_DIR, log)
     ok = sum(1 for ln in lines if ln["phones"])
     print(f"{args.out}/labels.jsonl: {ok} of {len(lines)} utterances labelled")
     return 0

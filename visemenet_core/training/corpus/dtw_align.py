@@ -55,7 +55,7 @@ from ...schema import SILENCE_PHONES, PhoneSetError, ipa_segments
 ROUTE = "espeak_dtw"
 FPS = 100
 # espeak-ng voice per language code (the manifest's / package's language)
-VOICES: Dict[str, str] = {"en": "en-us", "fr": "fr-fr", "it": "it", "ru": "ru", "es": "es-419",
+VOICES: Dict[str, str] = {"en": "en-us", "fr": "fr", "it": "it", "ru": "ru", "es": "es-419",
                           "de": "de", "pt": "pt-br", "pl": "pl", "ja": "ja", "zh": "cmn"}
 SPEECH_DB = 35.0          # frames more than this under the speech level are pause-like, and ...
 PAUSE_SPLIT = 0.35        # ... so are those this share of the way from the quiet to the loud level

@@ -16,7 +16,21 @@ Routes (issue 13), chosen per utterance:
                the transcribed utterances. Kept only when recognition covers at least
                MIN_SPEECH_SHARE of the utterance with words (filters music, noise, other
                languages).
-Only English utterances are labelled (the aligner's acoustic model and dictionary are en-us).
+  espeak_dtw   other languages (no acoustic model here): espeak-ng renders the known text, DTW
+               warps its phone boundaries onto the recording (dtw_align.py); silver labels,
+               measured against the transcript route on the English gold utterances
+               (bench/dtw_route.py, docs/corpus.md).
+The shared folder's non-English utterances are not labelled; the Debian voices are:
+
+    visemenet corpus label-real --debian --out corpus/realspeech_debian [--workers 1]
+
+decodes the G.722 prompts of the Debian asterisk-core-sounds-{fr,it,ru}-g722 packages with
+ffmpeg to 16 kHz WAV under OUT/audio/ and labels each prompt text (core-sounds-LANG.txt) by
+espeak_dtw into OUT/labels.jsonl (same line schema, plus licence, dtw_cost, ipa_phones,
+rate_wpm). Kept out (phones empty, error says why): prompts shorter than DEBIAN_MIN_S, and
+outliers of the warp, a dtw_cost above the voice's median + COST_MADS x 1.4826 x MAD (a text
+the recording does not say, or a recording that is not only speech). DEBIAN_DEV_SPEAKER (the
+Italian male voice) is the held-out realspeech_dev voice; the others are realspeech_train.
 
 The split is by speaker (DEV_SPEAKERS): no voice of the dev set is ever trained on.
 """
@@ -26,14 +40,17 @@ import csv
 import json
 import multiprocessing as mp
 import os
-from typing import Dict, Iterable, List, Optional
+from typing import Dict, Iterable, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 
 REALSPEECH_DIR = os.path.normpath(os.environ.get("VISEMENET_REALSPEECH",
                                 os.path.join(os.path.dirname(__file__), "..", "..", "..", "..", "shared",
                                              "data", "realspeech")))
-ROUTES = ("transcript", "recognised")
+ROUTES = ("transcript", "recognised", "espeak_dtw")
+# routes whose labels may be a dev set's truth: gold alignment, and the only route of a language
+# without an aligner (the held-out Debian voice)
+DEV_ROUTES = ("transcript", "espeak_dtw")
 SPLITS = ("realspeech_dev", "realspeech_train")
 # Held-out speakers with a transcript (gold truth): two full VCTK speakers (m, f), an American
 # author, a 1961 public address, a third of the VCTK speakers with one utterance, Common Voice.
@@ -183,4 +200,168 @@ def label_all(out_dir: str, workers: int = 2, root: str = REALSPEECH_DIR, log=pr
             f.flush()
             if (i + 1) % 20 == 0:
                 log(f"label-real: {i + 1}/{len(rows)}")
+    return read_labels(out_dir)
+
+
+
+# ----------------------------------------------------------------------------------------------
+# Debian asterisk voices in other languages (route espeak_dtw)
+class DebianVoice(NamedTuple):
+    language: str             # espeak / manifest language code
+    package: str              # the Debian package with the G.722 prompts
+    folder: str               # its sounds folder
+    speaker: str
+    licence: str              # as /usr/share/doc/<package>/copyright states it
+    attribution: str
+
+
+ASTERISK_SOUNDS = "/usr/share/asterisk/sounds"
+DEBIAN_VOICES = (
+    DebianVoice("fr", "asterisk-core-sounds-fr-g722", "fr_CA_f_June", "asterisk-fr-CA-f-June",
+                "CC BY-SA 3.0", "Asterisk core sounds (French), recorded by June Wallack, translated by "
+                "Clod Patry, Kristopher Lalletti and June Wallack; Digium, Inc."),
+    DebianVoice("it", "asterisk-core-sounds-it-g722", "it_IT_m_Carlo", "asterisk-it-IT-m-Carlo",
+                "CC BY 3.0", "Asterisk core sounds (Italian), recorded by Carlo Flora, translated by "
+                "Silvia Petrin (segreterietelefoniche.it)"),
+    DebianVoice("ru", "asterisk-core-sounds-ru-g722", "ru_RU_f_IvrvoiceRU", "asterisk-ru-RU-f-IvrvoiceRU",
+                "CC BY 3.0", "Asterisk core sounds (Russian), provided by Maxim Topal (ivrvoice.ru)"),
+)
+DEBIAN_DEV_SPEAKER = "asterisk-it-IT-m-Carlo"
+DEBIAN_MIN_S = 0.5            # prompts shorter than this (single words) are kept out
+COST_MADS = 3.0               # dtw_cost outlier: above median + COST_MADS x 1.4826 x MAD per voice
+
+
+def debian_prompts(voice: DebianVoice) -> List[Dict]:
+    """(name, g722 path, text) of the voice's prompts that have speech text and a sound file."""
+    import gzip
+    txt = f"/usr/share/doc/asterisk-core-sounds-{voice.language}/core-sounds-{voice.language}.txt.gz"
+    folder = os.path.join(ASTERISK_SOUNDS, voice.folder)
+    if not os.path.exists(txt) or not os.path.isdir(folder):
+        raise FileNotFoundError(f"{voice.package}: prompts or texts missing ({folder}, {txt}): "
+                                f"apt-get install {voice.package} ffmpeg")
+    out = []
+    with gzip.open(txt, "rt", encoding="utf-8-sig", errors="replace") as f:
+        for line in f:
+            if line.startswith(";") or ":" not in line:
+                continue
+            name, _, text = line.partition(":")
+            name, text = name.strip(), text.strip()
+            path = os.path.join(folder, name + ".g722")
+            if not text or "[" in text or not os.path.exists(path):
+                continue
+            out.append({"name": name, "g722": path, "text": text})
+    return out
+
+
+def decode_g722(src: str, dst: str) -> None:
+    """G.722 -> 16 kHz mono 16-bit WAV with ffmpeg, written atomically (temp file, os.replace)."""
+    import shutil
+    import subprocess
+    import tempfile
+    if not shutil.which("ffmpeg"):
+        raise FileNotFoundError("ffmpeg not found: apt-get install ffmpeg (it decodes G.722)")
+    os.makedirs(os.path.dirname(dst), exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(dst), prefix="." + os.path.basename(dst), suffix=".tmp")
+    os.close(fd)
+    try:
+        r = subprocess.run(["ffmpeg", "-nostdin", "-hide_banner", "-loglevel", "error", "-y", "-f", "g722",
+                            "-i", src, "-ar", "16000", "-ac", "1", "-c:a", "pcm_s16le", "-f", "wav", tmp],
+                           capture_output=True, text=True, timeout=120)
+        if r.returncode != 0:
+            raise RuntimeError(f"ffmpeg could not decode {src}: {r.stderr.strip()[:300]}")
+        os.replace(tmp, dst)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def label_debian_one(voice: DebianVoice, prompt: Dict, out_dir: str,
+                     dev_speaker: str = DEBIAN_DEV_SPEAKER) -> Dict:
+    """One Debian prompt -> its label line (decoded audio under out_dir/audio/LANG/)."""
+    from ...audio import AudioError, load
+    from . import dtw_align
+    wav = os.path.join(out_dir, "audio", voice.language, prompt["name"] + ".wav")
+    out = {"file": f"{voice.folder}/{prompt['name']}", "path": os.path.abspath(wav),
+           "speaker": voice.speaker, "language": voice.language, "duration": 0.0,
+           "split": "realspeech_dev" if voice.speaker == dev_speaker else "realspeech_train",
+           "route": dtw_align.ROUTE, "text": prompt["text"], "phones": [], "gold_phones": [],
+           "error": "", "licence": voice.licence, "source": voice.package, "dtw_phones": [],
+           "ipa_phones": [], "dtw_cost": None, "rate_wpm": None}
+    try:
+        if not os.path.exists(wav):
+            decode_g722(prompt["g722"], wav)
+        x = load(wav).samples
+    except (RuntimeError, AudioError, OSError) as ex:
+        out["error"] = str(ex)
+        return out
+    out["duration"] = round(len(x) / 16000.0, 3)
+    if out["duration"] < DEBIAN_MIN_S:
+        out["error"] = f"shorter than {DEBIAN_MIN_S} s"
+        return out
+    try:
+        al = dtw_align.align(x, prompt["text"], voice.language)
+    except dtw_align.DtwError as ex:
+        out["error"] = f"espeak_dtw: {ex}"
+        return out
+    out.update(dtw_phones=_rows(al.phones), ipa_phones=_rows(al.ipa), dtw_cost=round(al.cost, 4),
+               rate_wpm=al.rate_wpm)
+    return out
+
+
+def apply_cost_rule(lines: List[Dict]) -> List[Dict]:
+    """Per speaker: phones = dtw_phones unless the dtw_cost is an outlier (above median +
+    COST_MADS x 1.4826 x MAD of the speaker's costs); idempotent (reads dtw_phones)."""
+    by: Dict[str, List[float]] = {}
+    for ln in lines:
+        if ln.get("dtw_cost") is not None:
+            by.setdefault(ln["speaker"], []).append(ln["dtw_cost"])
+    limit = {}
+    for spk, cs in by.items():
+        c = np.asarray(cs)
+        med = float(np.median(c))
+        limit[spk] = med + COST_MADS * 1.4826 * float(np.median(np.abs(c - med)))
+    for ln in lines:
+        if ln.get("dtw_cost") is None:
+            continue
+        if ln["dtw_cost"] > limit[ln["speaker"]]:
+            ln["phones"] = []
+            ln["error"] = f"dtw_cost {ln['dtw_cost']:.3f} above the voice's outlier limit {limit[ln['speaker']]:.3f}"
+        else:
+            ln["phones"], ln["error"] = ln["dtw_phones"], ""
+    return lines
+
+
+def _write_lines(path: str, lines: List[Dict]) -> None:
+    from ...safe_io import atomic_write
+    with atomic_write(path) as f:
+        for ln in lines:
+            f.write(json.dumps(ln, ensure_ascii=False) + "\n")
+
+
+def _debian_job(args) -> Dict:
+    voice, prompt, out_dir, dev_speaker = args
+    return label_debian_one(voice, prompt, out_dir, dev_speaker)
+
+
+def label_debian(out_dir: str, workers: int = 1, log=print, voices: Sequence[DebianVoice] = DEBIAN_VOICES,
+                 limit: Optional[int] = None, dev_speaker: str = DEBIAN_DEV_SPEAKER) -> List[Dict]:
+    """Label the Debian voices into out_dir/labels.jsonl (resumes; the file is rewritten
+    atomically every 25 utterances and at the end, with the cost rule applied)."""
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, "labels.jsonl")
+    lines = read_labels(out_dir) if os.path.exists(path) else []
+    done = {ln["file"] for ln in lines}
+    jobs = []
+    for v in voices:
+        ps = [p for p in debian_prompts(v) if f"{v.folder}/{p['name']}" not in done]
+        jobs += [(v, p, out_dir, dev_speaker) for p in (ps[:limit] if limit is not None else ps)]
+    log(f"label-real --debian: {len(done)} labelled, {len(jobs)} to go with {workers} workers")
+    results = (map(_debian_job, jobs) if workers <= 1 else
+               mp.get_context("fork").Pool(workers).imap_unordered(_debian_job, jobs))
+    for i, r in enumerate(results):
+        lines.append(r)
+        if (i + 1) % 25 == 0:
+            _write_lines(path, apply_cost_rule(lines))
+            log(f"label-real --debian: {i + 1}/{len(jobs)}")
+    _write_lines(path, apply_cost_rule(lines))
     return read_labels(out_dir)
