@@ -29,9 +29,10 @@ kit's measures (mouth_measures.phone_key / PHONE_MOUTHS) are defined on.
 IPA -> ARPAbet (IPA_ARPABET), one rule: the ARPAbet phone whose schema phoneme group
 (schema.GROUP_IPA) is the IPA segment's own group, so the animator gives the same visemes from
 the ARPAbet label as from the IPA; within the group the phonetically nearest. Choices:
-  * monophthongs e, o (it/fr/ru) -> EH, AO (not the diphthongs EY, OW); a, ä, ɒ -> AA; ɐ -> AH;
+  * monophthongs e, o (it/fr/ru) -> EH, AO (not the diphthongs EY, OW); a, ä, ɒ, ɐ -> AA;
   * front rounded ø, œ, ɵ, ɞ -> ER (group Eu, mouth E); y, ʏ -> UW (rounded close: mouth F);
   * unrounded back ɤ -> AH, ɯ -> IH (their group Uh has no ARPAbet member: nearest mouth);
+  * r-coloured schwa ɚ -> ER, as the CMU dictionary spells it (pocketsphinx's gold says ER);
   * nasal vowels drop the nasalisation (French ɑ̃ -> AA); palatalisation ʲ and length ː dropped;
   * affricates ts, dz -> S, Z (group S); ɕ ʂ ç -> SH, ʑ ʐ ʝ -> ZH, tɕ -> CH, dʑ -> JH;
   * palatal ʎ, ɲ -> Y (group JY); flaps/taps ɾ -> D; c, ɟ -> T, D; velar/uvular x, χ, q -> K;
@@ -72,7 +73,7 @@ DEFAULT_WPM = 175
 
 IPA_ARPABET: Dict[str, str] = {
     # vowels
-    "ɑ": "AA", "a": "AA", "ɒ": "AA", "ä": "AA", "ɐ": "AH", "æ": "AE", "ɶ": "AE",
+    "ɑ": "AA", "a": "AA", "ɒ": "AA", "ä": "AA", "ɐ": "AA", "æ": "AE", "ɶ": "AE",
     "ɛ": "EH", "e": "EH", "i": "IY", "ɪ": "IH", "ɨ": "IH", "ɘ": "IH", "o": "AO", "ɔ": "AO",
     "ɤ": "AH", "ɯ": "IH", "u": "UW", "ʊ": "UH", "ʉ": "UW", "ɜ": "ER", "ɝ": "ER", "ɚ": "ER",
     "ø": "ER", "œ": "ER", "ɵ": "ER", "ɞ": "ER", "y": "UW", "ʏ": "UW", "ə": "AH", "ʌ": "AH",

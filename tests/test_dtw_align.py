@@ -1,0 +1,183 @@
+"""The espeak_dtw label route (corpus/dtw_align.py) and the Debian label lines (realspeech.py).
+
+No network and no ffmpeg: audio comes from the repo's espeak-ng rendering and the English asterisk
+prompts the realspeech tests use (a real voice with known text, pocketsphinx aligns it)."""
+import json
+import os
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from visemenet_core import features, mouth_measures as mm
+from visemenet_core.align import Aligner
+from visemenet_core.audio import load
+from visemenet_core.phones import Phone
+from visemenet_core.procedural import animator
+from visemenet_core.schema import GROUP_IPA, VISEMES, phone_to_groups
+from visemenet_core.training.corpus import build as B, dtw_align as D, realspeech as R
+from visemenet_core.training.tts import scale_phones, sox_tempo_pitch
+
+TEXT = "Please enter your password, followed by the pound key."
+# self-stretch: espeak against its own rendering slowed by sox tempo 0.8 (timings x 1.25).
+# Measured 2026-12-15: median 9 ms, 90th percentile 13 ms, largest 16 ms (10 ms frames). Tolerances:
+STRETCH_MEDIAN_S, STRETCH_P90_S = 0.015, 0.03
+PROMPTS = ("agent-pass", "cannot-complete-as-dialed", "check-number-dial-again", "auth-incorrect")
+# route vs pocketsphinx on these four real prompts (one professional US female voice), measured
+# 2026-12-15: shape 0.89, lip closure 13 of 15, median boundary error 38 ms; on 74 utterances of
+# 31 real speakers shape 0.88, 26 ms (docs/corpus.md). Floors:
+ROUTE_SHAPE_FLOOR = 0.80
+ROUTE_BOUNDARY_MEDIAN_S = 0.06
+# IPA segments whose ARPAbet phone is deliberately of another group (module docstring)
+GROUP_EXCEPTIONS = {"ɤ", "ɯ", "y", "ʏ", "ɚ"}
+
+
+# --- the warp itself -------------------------------------------------------------------------
+def test_dtw_path_recovers_a_known_warp():
+    rng = np.random.default_rng(0)
+    a = np.cumsum(rng.standard_normal((150, 6)), axis=0)           # smooth, distinct rows
+    # b: a played non-uniformly (slow, fast, slow), each row of b is a row of a plus noise
+    src = np.concatenate([np.repeat(np.arange(0, 50), 2), np.arange(50, 100, 2), np.arange(100, 150)])
+    b = a[src] + 0.05 * rng.standard_normal((len(src), 6))
+    path, cost = D.dtw_path(b, a)
+    assert tuple(path[0]) == (0, 0) and tuple(path[-1]) == (len(b) - 1, len(a) - 1)
+    steps = np.diff(path, axis=0)
+    assert ((steps >= 0) & (steps <= 1)).all() and (steps.sum(axis=1) >= 1).all()
+    # every row of b is matched to (a row next to) its source row
+    got = np.zeros(len(b))
+    for i, j in path:
+        got[i] = j
+    assert np.mean(np.abs(got - src) <= 1) >= 0.95
+    # and a wrong reference costs more
+    _, cost_wrong = D.dtw_path(b, a[::-1])
+    assert cost_wrong > 3 * cost
+
+
+def test_band_keeps_a_path():
+    lo, hi = D.band_limits(300, 90, band=5)
+    assert lo[0] == 0 and hi[-1] == 90 and (lo[1:] <= hi[:-1]).all()
+    with pytest.raises(D.DtwError, match="empty"):
+        D.dtw_path(np.zeros((0, 3)), np.zeros((4, 3)))
+
+
+def test_self_stretched_recovers_boundaries():
+    y, phones = D.render(TEXT, "en")
+    z = sox_tempo_pitch(y, 16000, 0.8)
+    truth = scale_phones(phones, len(z) / len(y), len(z) / 16000)
+    al = D.align_to_reference(z, y, phones)
+    err = D.boundary_errors(al.phones, D.to_arpabet(truth))
+    n_true = sum(1 for p in D.to_arpabet(truth) if p.label != "SIL")
+    assert len(err) >= 0.9 * n_true
+    assert np.median(err) <= STRETCH_MEDIAN_S and np.percentile(err, 90) <= STRETCH_P90_S, err
+    # the unwarped reference times would be far off: the test can fail
+    err0 = D.boundary_errors(D.to_arpabet(phones), D.to_arpabet(truth))
+    assert np.median(err0) > 3 * STRETCH_MEDIAN_S
+
+
+# --- phone labels ----------------------------------------------------------------------------
+def test_every_ipa_segment_has_an_arpabet_phone_of_its_group():
+    for group, segs in GROUP_IPA.items():
+        for s in segs:
+            arpa = D.ipa_to_arpabet(s)
+            assert arpa and all(a in mm.PHONE_MOUTHS for a in arpa), (s, arpa)
+            if s in GROUP_EXCEPTIONS or len(arpa) != 1:
+                continue
+            got = VISEMES[phone_to_groups(arpa[0], "arpabet")[0]]
+            assert got == group, (s, arpa, got, group)
+    assert D.ipa_to_arpabet("aɪ") == ("AY",) and D.ipa_to_arpabet("ɑɹ") == ("AA", "R")
+    assert D.ipa_to_arpabet("tʲ") == ("T",) and D.ipa_to_arpabet("ɑ̃") == ("AA",)
+    assert D.ipa_to_arpabet("sil") == ()
+    split = D.to_arpabet([Phone("sil", 0, 0.1), Phone("ɑɹ", 0.1, 0.3), Phone("sil", 0.3, 0.4)])
+    assert [(p.label, round(p.start, 3), round(p.end, 3)) for p in split] == \
+        [("SIL", 0, 0.1), ("AA", 0.1, 0.2), ("R", 0.2, 0.3), ("SIL", 0.3, 0.4)]
+
+
+def test_pause_the_text_does_not_mark_is_added():
+    labels = ["sil", "a", "n", "o", "sil"]
+    b = np.array([0.0, 0.1, 0.5, 0.9, 1.3, 1.4])
+    # the speaker paused 0.55-0.85 inside what the warp gave to "n"/"o"
+    lab, nb = D.add_pauses(labels, b, [(0.55, 0.85)], 1.4)
+    assert lab == ["sil", "a", "n", "sil", "o", "sil"]
+    assert nb[3] == pytest.approx(0.55) and nb[4] == pytest.approx(0.85)
+    # not inside a stop's closure (a long silent geminate belongs to its consonant)
+    lab2, _ = D.add_pauses(["sil", "a", "p", "a", "sil"], b, [(0.55, 0.85)], 1.4)
+    assert lab2 == ["sil", "a", "p", "a", "sil"]
+
+
+# --- the route on real speech with known text ------------------------------------------------
+@pytest.fixture(scope="module")
+def prompts():
+    by_name = {p["name"]: p for p in B.asterisk_prompts()}
+    return [by_name[n] for n in PROMPTS]
+
+
+def test_route_agrees_with_forced_alignment(prompts):
+    aligner = Aligner()
+    total, blank, errs = mm.MouthCounts(), mm.MouthCounts(), []
+    for p in prompts:
+        x = load(p["wav"]).samples
+        T = features.n_frames(len(x))
+        gold = aligner.align(x, p["text"])
+        al = D.align(x, p["text"], "en")
+        assert al.phones[0].start == 0 and al.phones[-1].end == pytest.approx(len(x) / 16000)
+        assert all(a.end == pytest.approx(b.start) for a, b in zip(al.phones, al.phones[1:]))
+        assert all(q.end - q.start >= D.MIN_PHONE_S - 1e-9 for q in al.phones)
+        total.add(mm.measure_curves(gold, animator.animate(al.phones, x, 16000, n_frames=T).dense))
+        blank.add(mm.measure_curves(gold, np.zeros((T, 31))))
+        errs.append(D.boundary_errors(al.phones, gold))
+    s = total.scores()
+    assert s["shape"] >= ROUTE_SHAPE_FLOOR, s
+    assert np.median(np.concatenate(errs)) <= ROUTE_BOUNDARY_MEDIAN_S
+    assert blank.scores()["shape"] < 0.3          # the measure is not trivially satisfied
+
+
+# --- the label line schema (Debian voices) ---------------------------------------------------
+LINE_KEYS = {"file", "path", "speaker", "language", "duration", "split", "route", "text", "phones",
+             "gold_phones", "error"}
+
+
+def test_debian_label_lines(prompts, tmp_path):
+    # a stand-in "Debian voice": the decoded audio is already there, so no ffmpeg is needed
+    voice = R.DebianVoice("en", "test-package", "en_test", "test-en-f", "CC BY-SA 3.0", "test")
+    out = str(tmp_path / "deb")
+    lines = []
+    for p in prompts[:2]:
+        wav = os.path.join(out, "audio", "en", p["name"] + ".wav")
+        os.makedirs(os.path.dirname(wav), exist_ok=True)
+        sf.write(wav, load(p["wav"]).samples, 16000, subtype="PCM_16")
+        lines.append(R.label_debian_one(voice, {"name": p["name"], "g722": "/nonexistent.g722",
+                                                "text": p["text"]}, out, dev_speaker="test-en-f"))
+    short = os.path.join(out, "audio", "en", "short.wav")
+    sf.write(short, np.zeros(4800, np.float32), 16000, subtype="PCM_16")
+    lines.append(R.label_debian_one(voice, {"name": "short", "g722": "/x.g722", "text": "yes"}, out,
+                                    dev_speaker="test-en-f"))
+    R.apply_cost_rule(lines)
+    for ln in lines:
+        assert LINE_KEYS <= set(ln) and json.loads(json.dumps(ln)) == ln
+        assert ln["route"] == "espeak_dtw" and ln["licence"] == "CC BY-SA 3.0"
+        assert ln["speaker"] == "test-en-f" and ln["language"] == "en"
+    good, bad = lines[:2], lines[2]
+    for ln in good:
+        assert ln["split"] == "realspeech_dev" and not ln["error"] and ln["gold_phones"] == []
+        assert ln["phones"] == ln["dtw_phones"] and ln["dtw_cost"] > 0
+        ph = R.phones_of(ln["phones"])
+        assert ph[-1].end == pytest.approx(ln["duration"], abs=0.01)
+        assert {mm.phone_key(q.label) for q in ph} - {""} <= set(mm.PHONE_MOUTHS)
+    assert bad["phones"] == [] and "shorter than" in bad["error"] and bad["split"] == "realspeech_dev"
+    # the cost rule: an outlier is kept out, and the rule is idempotent
+    many = [dict(good[0], file=f"f{k}", dtw_cost=3.0 + 0.01 * k) for k in range(20)]
+    many.append(dict(good[0], file="odd", dtw_cost=6.0))
+    R.apply_cost_rule(many)
+    assert [ln["file"] for ln in many if not ln["phones"]] == ["odd"]
+    assert R.apply_cost_rule(many) == many
+    # a Debian dev line is a dev utterance of the corpus (its route is the language's only one)
+    R._write_lines(os.path.join(out, "labels.jsonl"), lines)
+    plan = B.make_plan(0, 0.0, real_labels=[out])
+    dev = [u for sh in plan["shards"] if sh["split"] == "realspeech_dev" for u in sh["utts"]]
+    assert len(dev) == 2 and {u["text_source"] for u in dev} == {"espeak_dtw"}
+    # one speaker in both splits across two label folders is refused
+    other = str(tmp_path / "other")
+    os.makedirs(other)
+    R._write_lines(os.path.join(other, "labels.jsonl"), [dict(good[0], split="realspeech_train")])
+    with pytest.raises(B.CorpusError, match="both realspeech splits"):
+        B.make_plan(0, 0.0, real_labels=[out, other])
