@@ -70,6 +70,7 @@ NOISE_DBFS = -70.0        # noise floor added to the espeak rendering (its pause
 ENERGY_WEIGHT = 4.0       # weight of the relative log energy among the CMVN'd cepstra
 DELTA_WEIGHT = 2.0        # weight of the cepstral deltas
 DEFAULT_WPM = 175
+RATE_RANGE = (100, 320)     # espeak rates the reference rendering may use (wpm)
 
 IPA_ARPABET: Dict[str, str] = {
     # vowels
@@ -167,11 +168,19 @@ def _smooth(c0: np.ndarray, k: int = 3) -> np.ndarray:
     return np.convolve(c0, np.ones(k) / k, mode="same") if len(c0) >= k else c0
 
 
+def _median(c0: np.ndarray, k: int) -> np.ndarray:
+    if len(c0) < k:
+        return c0
+    h = k // 2
+    return np.median(np.lib.stride_tricks.sliding_window_view(np.pad(c0, h, mode="edge"), k), axis=1)
+
+
 def speech_span(x: np.ndarray) -> Tuple[int, int]:
-    """(first, last + 1) 10 ms frame of speech in 16 kHz audio (3-frame mean energy above the
-    utterance's pause threshold, `levels`); (0, 0) when there is none."""
+    """(first, last + 1) 10 ms frame of speech in 16 kHz audio (9-frame running median of the
+    energy above the utterance's pause threshold, `levels`: noise bursts in a pause do not
+    count); (0, 0) when there is none."""
     c0 = features.compute(x)[:, 0].astype(np.float64)
-    idx = np.flatnonzero(_smooth(c0) > levels(c0).threshold)
+    idx = np.flatnonzero(_median(c0, 9) > levels(c0).threshold)
     return (int(idx[0]), int(idx[-1]) + 1) if len(idx) else (0, 0)
 
 
@@ -182,8 +191,7 @@ def pause_runs(x: np.ndarray, min_s: float = None) -> List[Tuple[float, float]]:
     c0 = features.compute(x)[:, 0].astype(np.float64)
     if len(c0) < 5:
         return []
-    med = np.median(np.lib.stride_tricks.sliding_window_view(np.pad(c0, 2, mode="edge"), 5), axis=1)
-    quiet = med < levels(c0).threshold
+    quiet = _median(c0, 5) < levels(c0).threshold
     out, t, n = [], 0, len(quiet)
     while t < n:
         if not quiet[t]:
@@ -452,18 +460,29 @@ def _speech_seconds(phones: Sequence[Phone]) -> float:
     return sp[-1].end - sp[0].start if sp else 0.0
 
 
+def speech_frames(x: np.ndarray) -> int:
+    """Number of 10 ms frames above the utterance's pause threshold (speech, pauses excluded)."""
+    c0 = features.compute(x)[:, 0].astype(np.float64)
+    return int((_smooth(c0) > levels(c0).threshold).sum())
+
+
 def align(x: np.ndarray, text: str, language: str, band: Optional[int] = None) -> DtwAlignment:
     """Phones of `text` on the 16 kHz recording `x` (route "espeak_dtw"): render, match the
-    speaking rate, warp. Raises DtwError when the text, voice or audio cannot be aligned."""
+    speaking rate, warp. The rate is the geometric mean of two estimates, each fragile alone:
+    the ratio of the speech spans (first to last speech frame; long pauses count) and of the
+    speech frames (pauses excluded; a loud burst raising the threshold counts), clipped to
+    RATE_RANGE wpm. Raises DtwError when the text, voice or audio cannot be aligned."""
     x = np.asarray(x, np.float32)
     ra, rb = speech_span(x)
-    if rb - ra < 3:
+    n_real = speech_frames(x)
+    if rb - ra < 3 or n_real < 3:
         raise DtwError("no speech found in the recording")
     y, phones = render(text, language, DEFAULT_WPM)
-    esp = _speech_seconds(phones)
-    if esp <= 0:
+    if _speech_seconds(phones) <= 0:
         raise DtwError(f"espeak-ng spoke no phones for {text!r}")
-    rate = int(np.clip(round(DEFAULT_WPM * esp / ((rb - ra) / FPS)), 80, 450))
+    ya, yb = speech_span(y)
+    ratio = np.sqrt((yb - ya) / (rb - ra) * speech_frames(y) / n_real)
+    rate = int(np.clip(round(DEFAULT_WPM * ratio), *RATE_RANGE))
     if abs(rate - DEFAULT_WPM) > 5:
         y, phones = render(text, language, rate)
     return align_to_reference(x, y, phones, rate, band)
