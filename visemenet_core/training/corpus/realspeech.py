@@ -28,8 +28,8 @@ decodes the G.722 prompts of the Debian asterisk-core-sounds-{fr,it,ru}-g722 pac
 ffmpeg to 16 kHz WAV under OUT/audio/ and labels each prompt text (core-sounds-LANG.txt) by
 espeak_dtw into OUT/labels.jsonl (same line schema, plus licence, dtw_cost, ipa_phones,
 rate_wpm). Kept out (phones empty, error says why): prompts shorter than DEBIAN_MIN_S, and
-outliers of the warp, a dtw_cost above the voice's median + COST_MADS x 1.4826 x MAD (a text
-the recording does not say, or a recording that is not only speech). DEBIAN_DEV_SPEAKER (the
+outliers of the warp (apply_cost_rule: dtw_cost high for the prompt's length, a text the
+recording does not say or a recording that is not only speech). DEBIAN_DEV_SPEAKER (the
 Italian male voice) is the held-out realspeech_dev voice; the others are realspeech_train.
 
 The split is by speaker (DEV_SPEAKERS): no voice of the dev set is ever trained on.
@@ -228,7 +228,7 @@ DEBIAN_VOICES = (
 )
 DEBIAN_DEV_SPEAKER = "asterisk-it-IT-m-Carlo"
 DEBIAN_MIN_S = 0.5            # prompts shorter than this (single words) are kept out
-COST_MADS = 3.0               # dtw_cost outlier: above median + COST_MADS x 1.4826 x MAD per voice
+COST_MADS = 3.0               # dtw_cost outlier: residual above median + COST_MADS x 1.4826 x MAD
 
 
 def debian_prompts(voice: DebianVoice) -> List[Dict]:
@@ -309,25 +309,30 @@ def label_debian_one(voice: DebianVoice, prompt: Dict, out_dir: str,
 
 
 def apply_cost_rule(lines: List[Dict]) -> List[Dict]:
-    """Per speaker: phones = dtw_phones unless the dtw_cost is an outlier (above median +
-    COST_MADS x 1.4826 x MAD of the speaker's costs); idempotent (reads dtw_phones)."""
-    by: Dict[str, List[float]] = {}
+    """Per speaker: phones = dtw_phones unless the warp is an outlier. The DTW cost falls with
+    the length of a prompt (edges and pauses weigh more in a short one), so the rule is on the
+    residual of a straight-line least-squares fit of dtw_cost on log(duration) over the voice's
+    prompts: residual above median + COST_MADS x 1.4826 x MAD of the residuals -> kept out.
+    Idempotent (reads dtw_phones and dtw_cost only)."""
+    by: Dict[str, List[Dict]] = {}
     for ln in lines:
         if ln.get("dtw_cost") is not None:
-            by.setdefault(ln["speaker"], []).append(ln["dtw_cost"])
-    limit = {}
-    for spk, cs in by.items():
-        c = np.asarray(cs)
-        med = float(np.median(c))
-        limit[spk] = med + COST_MADS * 1.4826 * float(np.median(np.abs(c - med)))
-    for ln in lines:
-        if ln.get("dtw_cost") is None:
-            continue
-        if ln["dtw_cost"] > limit[ln["speaker"]]:
-            ln["phones"] = []
-            ln["error"] = f"dtw_cost {ln['dtw_cost']:.3f} above the voice's outlier limit {limit[ln['speaker']]:.3f}"
-        else:
-            ln["phones"], ln["error"] = ln["dtw_phones"], ""
+            by.setdefault(ln["speaker"], []).append(ln)
+    for spk, group in by.items():
+        c = np.array([ln["dtw_cost"] for ln in group], np.float64)
+        d = np.log(np.maximum([ln["duration"] for ln in group], 1e-3))
+        design = np.vstack([np.ones_like(d), d]).T
+        coef = np.linalg.lstsq(design, c, rcond=None)[0] if len(group) >= 3 else np.array([c.mean(), 0.0])
+        resid = c - design @ coef
+        med = float(np.median(resid))
+        limit = med + COST_MADS * 1.4826 * float(np.median(np.abs(resid - med)))
+        for ln, r in zip(group, resid):
+            if len(group) >= 3 and r > limit:
+                ln["phones"] = []
+                ln["error"] = (f"dtw_cost {ln['dtw_cost']:.3f} is an outlier for its length (residual "
+                               f"{r:.3f} above the voice's limit {limit:.3f})")
+            else:
+                ln["phones"], ln["error"] = ln["dtw_phones"], ""
     return lines
 
 
