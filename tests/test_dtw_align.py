@@ -175,6 +175,13 @@ def test_debian_label_lines(prompts, tmp_path):
     plan = B.make_plan(0, 0.0, real_labels=[out])
     dev = [u for sh in plan["shards"] if sh["split"] == "realspeech_dev" for u in sh["utts"]]
     assert len(dev) == 2 and {u["text_source"] for u in dev} == {"espeak_dtw"}
+    # bench/real_dev.py scores an espeak_dtw line against its own phones (no gold exists) and
+    # leaves the recognised cell empty; a gold line of another folder scores beside it
+    from bench import real_dev
+    assert real_dev.truth_rows(good[0]) == good[0]["phones"] and real_dev.truth_rows(bad) == []
+    per, _ = real_dev.score(good, ["transcript", "recognised"])
+    assert per["transcript"]["test-en-f"].shape_n > 0 and "test-en-f" not in per["recognised"]
+    assert "| test-en-f |" in real_dev.table(per) and " - |" in real_dev.table(per)
     # one speaker in both splits across two label folders is refused
     other = str(tmp_path / "other")
     os.makedirs(other)
