@@ -8,7 +8,8 @@
 Truth: the forced alignment of each utterance's transcript (labels.jsonl `gold_phones`); for a
 language without an aligner (the held-out Debian voice, route espeak_dtw) the route's own phones,
 silver truth (its quality against gold on English: docs/corpus.md). Methods an utterance has no
-input for (recognised on espeak_dtw lines) leave that speaker's cell "-".
+input for (recognised on espeak_dtw lines) leave that speaker's cell "-". With both kinds of
+truth the table adds a row "(all, gold truth)" pooled over the gold-truth utterances only.
 Methods:
   network       the packaged (or --model) network, numpy engine + post-processing, as shipped
   rhubarb       the network's curves through the Rhubarb exporter (mouth cues per frame)
@@ -60,9 +61,13 @@ def truth_rows(ln: Dict) -> List:
     return ln["phones"] if ln.get("route") == "espeak_dtw" else []
 
 
+GOLD_ROW = "(all, gold truth)"        # pooled over the gold-truth utterances, when silver ones are scored too
+
+
 def score(labels: List[Dict], methods, model=None, confusions: bool = False, previous=None):
     per = {m: defaultdict(mm.MouthCounts) for m in methods}
     conf = Counter()
+    mixed = any(not ln.get("gold_phones") and truth_rows(ln) for ln in labels)
     for ln in labels:
         if not truth_rows(ln):
             continue
@@ -93,6 +98,8 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
                 rp = realspeech.phones_of(ln.get("recognised_phones") or [])
                 c = mm.measure_curves(gold, animator.animate(rp, x, 16000, n_frames=T).dense)
             per[m][spk].add(c)
+            if mixed and ln.get("gold_phones"):
+                per[m][GOLD_ROW].add(c)
     return per, conf
 
 
@@ -112,8 +119,9 @@ def pooled(per: Dict) -> Dict:
     out = {}
     for m, by in per.items():
         allc = mm.MouthCounts()
-        for c in by.values():
-            allc.add(c)
+        for s, c in by.items():
+            if s != GOLD_ROW:
+                allc.add(c)
         out[m] = {**{s: c.scores() for s, c in sorted(by.items())}, "all": allc.scores()}
     return out
 
@@ -122,7 +130,8 @@ def table(per: Dict) -> str:
     """One markdown table per measure: speakers as rows, methods as columns."""
     res = pooled(per)
     methods = list(res)
-    speakers = sorted({s for r in res.values() for s in r if s != "all"}) + ["all"]
+    speakers = sorted({s for r in res.values() for s in r if s not in ("all", GOLD_ROW)})
+    speakers += [GOLD_ROW] * any(GOLD_ROW in r for r in res.values()) + ["all"]
     f = lambda v: "-" if v is None else f"{v:.3f}"
     cell = lambda m, s, key: f(res[m].get(s, {}).get(key))
     out = []

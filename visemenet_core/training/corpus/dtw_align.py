@@ -5,8 +5,10 @@ language exists here (pocketsphinx has en-us only). Route "espeak_dtw" (issue 13
 
 1. render the text with espeak-ng in the utterance's language (tts/espeak.py: audio plus the exact
    start of every phoneme, IPA), resampled to 16 kHz. The speaking rate is matched to the
-   recording in a second rendering (rate x espeak speech span / recorded speech span, clipped to
-   espeak's 80..450 wpm) so that the warp stays near the diagonal;
+   recording in a second rendering (see `align`) so that the warp stays near the diagonal; the
+   voice and 4 of its variants (VARIANTS, other speakers of the same phones) are each warped and
+   every boundary is the median of the 5 (measured on English: median boundary error 25 -> 22 ms,
+   lip closure 0.84 -> 0.87 against one rendering);
 2. features of both (visemenet_core.features, 10 ms frames): MFCC 1..12 with per-utterance mean
    and variance removed over the speech frames (the channel and the speaker's vocal tract differ
    between espeak and the recording, CMVN removes the constant part), their deltas, and log
@@ -70,6 +72,7 @@ NOISE_DBFS = -70.0        # noise floor added to the espeak rendering (its pause
 ENERGY_WEIGHT = 4.0       # weight of the relative log energy among the CMVN'd cepstra
 DELTA_WEIGHT = 2.0        # weight of the cepstral deltas
 DEFAULT_WPM = 175
+VARIANTS: Tuple[str, ...] = ("+f3", "+m3", "+m7", "+f4")   # more espeak voice variants: median of 5 warps
 RATE_RANGE = (100, 320)     # espeak rates the reference rendering may use (wpm)
 
 IPA_ARPABET: Dict[str, str] = {
@@ -396,36 +399,53 @@ def absorb_sounding_pauses(labels: List[str], bounds: np.ndarray,
     return labels, b
 
 
+def _warp_bounds(x: np.ndarray, fa: np.ndarray, span: Tuple[int, int], ref: np.ndarray,
+                 phones: Sequence[Phone], band: Optional[int]) -> Tuple[np.ndarray, float, np.ndarray]:
+    """(K + 1 boundaries in s on the recording, cost, path) for one reference rendering."""
+    fb = dtw_features(ref)
+    sp = [p for p in phones if ipa_to_arpabet(p.label)]
+    ea, eb = int(np.floor(_frame_coord(sp[0].start))), int(np.ceil(_frame_coord(sp[-1].end))) + 1
+    ra, rb = max(span[0] - DTW_MARGIN, 0), min(span[1] + DTW_MARGIN, len(fa))
+    ea, eb = max(ea - DTW_MARGIN, 0), min(eb + DTW_MARGIN, len(fb))
+    path, cost = dtw_path(fa[ra:rb], fb[ea:eb], band)
+    warp = warp_function(path, rb - ra, eb - ea)
+    total = len(x) / SAMPLE_RATE
+    bounds = [0.0] + [float(_seconds(warp(_frame_coord(p.end) - ea) + ra)) for p in phones[:-1]] + [total]
+    return np.clip(bounds, 0.0, total), cost, path + np.array([ra, ea])
+
+
 def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phone],
-                       rate_wpm: int = DEFAULT_WPM, band: Optional[int] = None) -> DtwAlignment:
+                       rate_wpm: int = DEFAULT_WPM, band: Optional[int] = None,
+                       more_refs: Sequence[Tuple[np.ndarray, Sequence[Phone]]] = ()) -> DtwAlignment:
     """Carry the phones of a reference rendering `ref` (16 kHz, phones in seconds on it, IPA)
-    onto the recording `x` (16 kHz) through the DTW path between their features."""
+    onto the recording `x` (16 kHz) through the DTW path between their features.
+    more_refs: further renderings of the same phones (other espeak voice variants); each is
+    warped on its own and every boundary is the median over all references (cost: the mean;
+    path: the first reference's). A rendering whose phone labels differ is refused."""
     x = np.asarray(x, np.float32)
     if len(x) < features.WIN:
         raise DtwError(f"recording of {len(x) / SAMPLE_RATE:.3f} s is too short to align")
     phones = [p for p in ref_phones if p.end > p.start]
     if not phones or all(p.label == "sil" or p.label in SILENCE_PHONES for p in phones):
         raise DtwError("the reference has no phones (empty text?)")
-    fa, fb = dtw_features(x), dtw_features(ref)
-    ra, rb = speech_span(x)
-    if rb - ra < 3:
-        raise DtwError("no speech found in the recording (all frames more than "
-                       f"{SPEECH_DB:.0f} dB under its loudest)")
-    sp = [p for p in phones if ipa_to_arpabet(p.label)]
-    ea, eb = int(np.floor(_frame_coord(sp[0].start))), int(np.ceil(_frame_coord(sp[-1].end))) + 1
-    ra, rb = max(ra - DTW_MARGIN, 0), min(rb + DTW_MARGIN, len(fa))
-    ea, eb = max(ea - DTW_MARGIN, 0), min(eb + DTW_MARGIN, len(fb))
-    path, cost = dtw_path(fa[ra:rb], fb[ea:eb], band)
-    warp = warp_function(path, rb - ra, eb - ea)
+    span = speech_span(x)
+    if span[1] - span[0] < 3:
+        raise DtwError("no speech found in the recording (all frames under its pause threshold)")
+    fa = dtw_features(x)
+    runs = [_warp_bounds(x, fa, span, ref, phones, band)]
+    for y, ph in more_refs:
+        ph = [p for p in ph if p.end > p.start]
+        if [p.label for p in ph] != [p.label for p in phones]:
+            raise DtwError("more_refs: a rendering with other phones than the first")
+        runs.append(_warp_bounds(x, fa, span, y, ph, band))
     total = len(x) / SAMPLE_RATE
-    bounds = [0.0] + [float(_seconds(warp(_frame_coord(p.end) - ea) + ra)) for p in phones[:-1]] + [total]
-    bounds = _enforce_min(np.clip(bounds, 0.0, total), total)
+    bounds = _enforce_min(np.median(np.array([r[0] for r in runs]), axis=0), total)
+    cost = float(np.mean([r[1] for r in runs]))
     labels = ["sil" if not ipa_to_arpabet(p.label) else p.label for p in phones]
     labels, bounds = add_pauses(labels, bounds, pause_runs(x), total)
     labels, bounds = absorb_sounding_pauses(labels, bounds, x)
     ipa = [Phone(lab, float(bounds[k]), float(bounds[k + 1]), "ipa") for k, lab in enumerate(labels)]
-    path = path + np.array([ra, ea])
-    return DtwAlignment(to_arpabet(ipa), ipa, cost, int(rate_wpm), path)
+    return DtwAlignment(to_arpabet(ipa), ipa, cost, int(rate_wpm), runs[0][2])
 
 
 def voice_for(language: str) -> str:
@@ -436,12 +456,13 @@ def voice_for(language: str) -> str:
     return VOICES[lang]
 
 
-def render(text: str, language: str, rate_wpm: int = DEFAULT_WPM) -> Tuple[np.ndarray, List[Phone]]:
+def render(text: str, language: str, rate_wpm: int = DEFAULT_WPM,
+           variant: str = "") -> Tuple[np.ndarray, List[Phone]]:
     """espeak-ng rendering of `text` in `language`: (16 kHz float32 with REF_PAD_S of pause
     each side and a NOISE_DBFS floor, IPA phones in seconds, starting and ending with "sil")."""
     from ..tts import espeak
     try:
-        y, sr, phones = espeak.synthesize(text, voice_for(language), rate_wpm=int(rate_wpm))
+        y, sr, phones = espeak.synthesize(text, voice_for(language) + variant, rate_wpm=int(rate_wpm))
     except espeak.EspeakError as ex:
         raise DtwError(str(ex)) from None
     y = resample(y, sr, SAMPLE_RATE)
@@ -485,7 +506,12 @@ def align(x: np.ndarray, text: str, language: str, band: Optional[int] = None) -
     rate = int(np.clip(round(DEFAULT_WPM * ratio), *RATE_RANGE))
     if abs(rate - DEFAULT_WPM) > 5:
         y, phones = render(text, language, rate)
-    return align_to_reference(x, y, phones, rate, band)
+    more = []
+    for v in VARIANTS:
+        yv, pv = render(text, language, rate, v)
+        if [p.label for p in pv if p.end > p.start] == [p.label for p in phones if p.end > p.start]:
+            more.append((yv, pv))
+    return align_to_reference(x, y, phones, rate, band, more)
 
 
 # ---------------------------------------------------------------------------------------------
