@@ -24,10 +24,11 @@ TEXT = "Please enter your password, followed by the pound key."
 STRETCH_MEDIAN_S, STRETCH_P90_S = 0.015, 0.03
 PROMPTS = ("agent-pass", "cannot-complete-as-dialed", "check-number-dial-again", "auth-incorrect")
 # route vs pocketsphinx on these four real prompts (one professional US female voice), measured
-# 2026-12-15: shape 0.89, lip closure 13 of 15, median boundary error 38 ms; on 74 utterances of
-# 31 real speakers shape 0.88, 26 ms (docs/corpus.md). Floors:
-ROUTE_SHAPE_FLOOR = 0.80
-ROUTE_BOUNDARY_MEDIAN_S = 0.06
+# 2026-12-15: shape 0.957, lip closure 15 of 15, median boundary error 30 ms; on 74 utterances of
+# 31 real speakers shape 0.888, 22.5 ms (docs/corpus.md). Floors:
+ROUTE_SHAPE_FLOOR = 0.85
+ROUTE_CLOSURE_FLOOR = 0.8
+ROUTE_BOUNDARY_MEDIAN_S = 0.05
 # IPA segments whose ARPAbet phone is deliberately of another group (module docstring)
 GROUP_EXCEPTIONS = {"ɤ", "ɯ", "y", "ʏ", "ɚ"}
 
@@ -126,7 +127,7 @@ def test_route_agrees_with_forced_alignment(prompts):
         blank.add(mm.measure_curves(gold, np.zeros((T, 31))))
         errs.append(D.boundary_errors(al.phones, gold))
     s = total.scores()
-    assert s["shape"] >= ROUTE_SHAPE_FLOOR, s
+    assert s["shape"] >= ROUTE_SHAPE_FLOOR and s["closure"] >= ROUTE_CLOSURE_FLOOR, s
     assert np.median(np.concatenate(errs)) <= ROUTE_BOUNDARY_MEDIAN_S
     assert blank.scores()["shape"] < 0.3          # the measure is not trivially satisfied
 
