@@ -11,15 +11,20 @@ language exists here (pocketsphinx has en-us only). Route "espeak_dtw" (issue 13
    lip closure 0.84 -> 0.87 against one rendering);
 2. features of both (visemenet_core.features, 10 ms frames): MFCC 1..12 with per-utterance mean
    and variance removed over the speech frames (the channel and the speaker's vocal tract differ
-   between espeak and the recording, CMVN removes the constant part), their deltas, and log
-   energy relative to the utterance's loudest frames (speech vs pause);
+   between espeak and the recording, CMVN removes the constant part), their deltas (weight
+   DELTA_WEIGHT), and log energy placed between the utterance's pause threshold and its speech
+   level (weight ENERGY_WEIGHT; speech vs pause). Labelling is offline, so the whole utterance's
+   statistics are used, not channel_norm's causal running CMN (which starts from a training prior
+   and lags for the first second: fine for streaming, worse for a short prompt);
 3. dynamic time warping on the speech spans (plus DTW_MARGIN frames of pause each side), numpy
    only: symmetric steps (diagonal weight 2), a Sakoe-Chiba band around the line between the two
    ends, one row at a time with the horizontal recursion solved by a prefix-minimum
    (np.minimum.accumulate), then a backtrack;
 4. every espeak phone boundary is carried through the warping path onto the recording (between
    the last recorded frame the path gives the reference frame before the boundary and the first it
-   gives the frame after), each phone keeps at least MIN_PHONE_S.
+   gives the frame after), each phone keeps at least MIN_PHONE_S; quiet runs of MIN_PAUSE_S the
+   text did not mark become pauses (add_pauses), espeak pauses over sounding audio are given to
+   their neighbours (absorb_sounding_pauses).
 
 Times: seconds in every Phone; DTW works on 10 ms feature frames, frame t centred at
 0.01 t + 0.0125 s (features.py), and the mapping uses that centre on both sides.
