@@ -67,3 +67,18 @@ def test_context_window_order_and_edges():
 def test_rejects_wrong_rate():
     with pytest.raises(ValueError, match="16000 Hz"):
         F.compute(np.zeros(1000, np.float32), rate=44100)
+
+
+def test_compute_can_be_cancelled_between_blocks():
+    """A cancel callback is asked between blocks (an hour of features takes seconds): True stops
+    the computation with InterruptedError; False changes nothing."""
+    x = np.random.default_rng(3).standard_normal(16000 * 20).astype(np.float32) * 0.1
+    calls = []
+
+    def stop_after_two():
+        calls.append(1)
+        return len(calls) > 2
+    with pytest.raises(InterruptedError):
+        F.compute(x, cancel=stop_after_two)
+    assert len(calls) == 3
+    assert np.array_equal(F.compute(x, cancel=lambda: False), F.compute(x))

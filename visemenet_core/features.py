@@ -17,6 +17,7 @@ Unlike the original release we always resample to 16 kHz first (at 44.1 kHz the 
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -34,7 +35,8 @@ CONTEXT_BEFORE, CONTEXT_AFTER = 12, 11
 CONTEXT = CONTEXT_BEFORE + 1 + CONTEXT_AFTER   # 24 frames
 N_WINDOWED = N_FEAT * CONTEXT                  # 1560
 _EPS = np.finfo(float).eps
-_BLOCK = 8192      # frames per FFT block: bounds memory on long clips
+_BLOCK = 512       # frames per FFT block: bounds memory on long clips, and how long one numpy
+                   # call holds the GIL (Blender's UI thread waits on it while the worker runs)
 
 
 def n_frames(n_samples: int) -> int:
@@ -88,17 +90,27 @@ def _dct_lifter_matrix(n_in: int = N_FILT, n_out: int = N_CEP, lifter: int = LIF
     return m * lift[None, :]
 
 
-def _rfft_power(frames: np.ndarray) -> np.ndarray:
-    try:  # scipy's pocketfft keeps float32 (faster); Blender has no scipy, numpy is the fallback
+@lru_cache(maxsize=1)
+def _rfft():
+    """scipy's pocketfft keeps float32 (faster); Blender has no scipy, numpy is the fallback.
+    Looked up once: a failed import searches sys.path again on every call."""
+    try:
         from scipy.fft import rfft
-        spec = rfft(frames, NFFT, axis=1, workers=1)
+        return lambda frames: rfft(frames, NFFT, axis=1, workers=1)
     except ImportError:
-        spec = np.fft.rfft(frames, NFFT, axis=1)
+        return lambda frames: np.fft.rfft(frames, NFFT, axis=1)
+
+
+def _rfft_power(frames: np.ndarray) -> np.ndarray:
+    spec = _rfft()(frames)
     return (spec.real ** 2 + spec.imag ** 2) * (1.0 / NFFT)
 
 
-def compute(samples: np.ndarray, rate: int = SAMPLE_RATE) -> np.ndarray:
-    """65 features per 10 ms frame: float32 (n_frames, 65). `samples`: mono float at 16 kHz."""
+def compute(samples: np.ndarray, rate: int = SAMPLE_RATE,
+            cancel: Optional[Callable[[], bool]] = None) -> np.ndarray:
+    """65 features per 10 ms frame: float32 (n_frames, 65). `samples`: mono float at 16 kHz.
+    cancel: asked between blocks of _BLOCK frames; True raises InterruptedError("cancelled")
+    (an hour of audio takes a second or more here)."""
     if rate != SAMPLE_RATE:
         raise ValueError(f"features need {SAMPLE_RATE} Hz audio, got {rate} Hz: resample first")
     x = np.asarray(samples, dtype=np.float32)
@@ -110,15 +122,24 @@ def compute(samples: np.ndarray, rate: int = SAMPLE_RATE) -> np.ndarray:
     view = np.lib.stride_tricks.sliding_window_view(sig, WIN)[::HOP]
     out = np.empty((T, N_FEAT), np.float32)
     for s in range(0, T, _BLOCK):
+        if cancel is not None and cancel():
+            raise InterruptedError("cancelled")
         out[s:s + _BLOCK] = compute_frames(view[s:s + _BLOCK])
     return out
+
+
+@lru_cache(maxsize=1)
+def _filterbanks32() -> tuple:
+    """The mel filterbank and its frequency-weighted copy (for the SSC), float32, made once."""
+    fb = mel_filterbank().astype(np.float32)
+    fb_r = fb * np.linspace(1, SAMPLE_RATE / 2, NFFT // 2 + 1).astype(np.float32)[None, :]
+    return fb, fb_r
 
 
 def compute_frames(frames: np.ndarray) -> np.ndarray:
     """(n, 400) pre-emphasised windows -> (n, 65) features (the per-frame core of `compute`;
     the streaming engine calls it one frame at a time)."""
-    fb = mel_filterbank().astype(np.float32)
-    fb_r = fb * np.linspace(1, SAMPLE_RATE / 2, NFFT // 2 + 1).astype(np.float32)[None, :]
+    fb, fb_r = _filterbanks32()
     p = _rfft_power(np.asarray(frames, np.float32)).astype(np.float32)
     energy = p.sum(axis=1, dtype=np.float64)
     energy = np.where(energy == 0, _EPS, energy)

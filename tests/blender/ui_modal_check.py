@@ -1,7 +1,9 @@
 """Run inside a Blender UI (xvfb-run blender FILE --python this -- OUT.json [esc]): clicks Generate
 the way the button does ('INVOKE_DEFAULT': worker thread + modal timer), records the progress
-while it runs and what was written at the end. With "esc", presses Escape (a real X key press via
-xdotool) 1.5 s after the click."""
+while it runs and what was written at the end. With "esc", presses Escape 1.5 s after the click: a
+real X key event through the XTEST extension (libXtst via ctypes, what xdotool uses), sent from
+this process so the press time is known to the millisecond (spawning xdotool under load took
+0.3-0.5 s, which the earlier measure counted as cancel latency)."""
 import json
 import os
 import sys
@@ -39,9 +41,23 @@ def start():
 
 
 def press_esc():
-    import subprocess
-    subprocess.Popen(["xdotool", "mousemove", "600", "400", "key", "Escape"])
-    log["esc_at"] = round(time.time() - log["t0"], 2)
+    import ctypes
+    x11 = ctypes.cdll.LoadLibrary("libX11.so.6")
+    xtst = ctypes.cdll.LoadLibrary("libXtst.so.6")
+    x11.XOpenDisplay.restype = ctypes.c_void_p
+    x11.XOpenDisplay.argtypes = [ctypes.c_char_p]
+    x11.XKeysymToKeycode.argtypes = [ctypes.c_void_p, ctypes.c_ulong]
+    x11.XFlush.argtypes = [ctypes.c_void_p]
+    xtst.XTestFakeMotionEvent.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_ulong]
+    xtst.XTestFakeKeyEvent.argtypes = [ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_ulong]
+    d = x11.XOpenDisplay(None)
+    esc = x11.XKeysymToKeycode(d, 0xFF1B)                  # XK_Escape
+    xtst.XTestFakeMotionEvent(d, -1, 600, 400, 0)           # over the 3D View
+    x11.XFlush(d)
+    xtst.XTestFakeKeyEvent(d, esc, 1, 0)
+    xtst.XTestFakeKeyEvent(d, esc, 0, 0)
+    x11.XFlush(d)
+    log["esc_at"] = round(time.time() - log["t0"], 3)
     return None
 
 
@@ -55,8 +71,8 @@ def watch():
     act = ctrl.animation_data.action if ctrl and ctrl.animation_data else None
     log["action"] = act.name if act else None
     log["keys"] = st.last_keys if st.last_template else None     # None: no write recorded
-    log["seconds"] = round(time.time() - log["t0"], 2)
-    if "esc_at" in log:                 # Esc to the modal's end (the key press itself included)
+    log["seconds"] = round(time.time() - log["t0"], 3)
+    if "esc_at" in log:                 # the key press to the modal's end (watch polls every 20 ms)
         log["cancel_latency"] = round(log["seconds"] - log["esc_at"], 3)
     log["report"] = st.last_report
     log["actions"] = [a.name for a in bpy.data.actions]
