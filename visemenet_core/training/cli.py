@@ -60,6 +60,9 @@ def add_parser(sub) -> None:
     p.add_argument("--closure-weight", type=float, default=1.0,
                    help="weight of active lip-closure frames (MBP, lips_MMM) in the activation "
                         "loss (e.g. 3: a missed closure costs 3x)")
+    p.add_argument("--confuser-weight", type=float, default=1.0,
+                   help="activation-loss weight of the lip-closure controls' inactive frames on "
+                        "N/T/D/L, TH/DH and F/V (where real voices get false closures)")
     p.add_argument("--feature-norm", choices=tuple(FEATURE_NORMS), default=None,
                    help="speaker/channel normalisation of the inputs (default: the --init model's, "
                         "else global): " + "; ".join(f"{k}: {v}" for k, v in FEATURE_NORMS.items()))
@@ -196,7 +199,8 @@ def cmd_train(args) -> int:
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
                       batch=args.batch, crop=args.crop, lr=args.lr, threads=args.threads,
                       max_minutes=args.minutes, warp=args.warp, tilt=args.tilt,
-                      closure_weight=args.closure_weight, net=net)
+                      closure_weight=args.closure_weight, confuser_weight=args.confuser_weight,
+                      net=net)
     print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
     model = train(data, cfg, args.run, model=init_model)

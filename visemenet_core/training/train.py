@@ -30,12 +30,15 @@ import torch
 import torch.nn.functional as F
 
 from ..nets import NetConfig, VisemeNet, window
-from ..schema import CHANNEL_INDEX, N_RIG
+from ..schema import CHANNEL_INDEX, N_RIG, PHONEME_GROUPS
 from .corpus.dataset import Utterance
 
 W_PRE = {"c": 0.75, "q": 0.25, "dq": 0.1}
 W_JOINT = {"a": 0.1, "v": 0.2, "j": 0.2, "dv": 0.15, "dj": 0.15}
 CLOSURE_CONTROLS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
+# the phoneme groups whose frames the network most often closes the lips on in real speech (N, T,
+# D, L; DH, TH; F, V: bench/real_dev.py confusions on the dev set)
+CONFUSER_GROUPS = [PHONEME_GROUPS.index(g) for g in ("LNTD", "Th", "FV")]
 
 
 @dataclass
@@ -54,6 +57,8 @@ class TrainConfig:
     max_minutes: float = 1e9     # wall-clock budget; when set, the schedule follows time, not steps
     warp: float = 0.0            # voicewarp: max |alpha - 1| of the per-crop spectral warp (0: off)
     tilt: float = 0.0            # voicewarp: max spectral tilt and gain, log units
+    confuser_weight: float = 1.0  # weight of the closure controls' inactive frames on the phones
+                                  # that real voices make it close on (LNTD, FV, Th groups: N, DH, V)
     closure_weight: float = 1.0  # weight of the frames where a lip closure (MBP, lips_MMM) is
                                  # active in the activation loss: a missed closure costs this much more
     net: NetConfig = field(default_factory=NetConfig)
@@ -103,7 +108,7 @@ def _ddt(x: torch.Tensor) -> torch.Tensor:
 
 
 def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
-           closure_weight: float = 1.0) -> Dict[str, torch.Tensor]:
+           closure_weight: float = 1.0, confuser_weight: float = 1.0) -> Dict[str, torch.Tensor]:
     z, q = out["z"].float(), out["q"].float()
     L = {"c": F.cross_entropy(z.reshape(-1, z.shape[-1]), groups.reshape(-1)),
          "q": (q - lmk).abs().mean(),
@@ -112,9 +117,15 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
     if joint:
         a, v, j = out["a"].float(), out["v"].float(), out["j"].float()
         w = None
-        if closure_weight != 1.0:
+        if closure_weight != 1.0 or confuser_weight != 1.0:
             w = torch.ones_like(act)
-            w[..., CLOSURE_CONTROLS] += (closure_weight - 1.0) * act[..., CLOSURE_CONTROLS]
+            on = act[..., CLOSURE_CONTROLS]
+            w[..., CLOSURE_CONTROLS] += (closure_weight - 1.0) * on
+            if confuser_weight != 1.0:
+                conf = torch.zeros_like(groups, dtype=act.dtype)
+                for g in CONFUSER_GROUPS:
+                    conf = conf + (groups == g).to(act.dtype)
+                w[..., CLOSURE_CONTROLS] += (confuser_weight - 1.0) * (1 - on) * conf[..., None]
         L["a"] = F.binary_cross_entropy_with_logits(a, act, weight=w)
         m = act                                              # (B, T, 29) truth activity
         n_act = m.sum(dim=(0, 1))                            # per control
@@ -225,7 +236,7 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
             else:
                 z, q = model.shared_stage(xw)
                 out = {"z": z, "q": q}
-        L = losses(out, groups, rig, act, lmk, joint, cfg.closure_weight)
+        L = losses(out, groups, rig, act, lmk, joint, cfg.closure_weight, cfg.confuser_weight)
         opt.zero_grad(set_to_none=True)
         L["total"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters() if joint else pre_params, 1.0)
