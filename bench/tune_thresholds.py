@@ -68,11 +68,32 @@ def pooled(cached, thr) -> evaluate.Scores:
     return evaluate.scores(total)
 
 
+def pick(stats, beta: float, start: np.ndarray) -> np.ndarray:
+    """Per control, the grid threshold of the best F-beta (start's value where it has no truth)."""
+    b2 = beta ** 2
+    new = start.copy()
+    for c in range(N_RIG):
+        best = -1.0
+        for g in GRID:
+            tp, npred, ntrue = (s[c] for s in stats[g])
+            if ntrue == 0:
+                continue
+            f = (1 + b2) * tp / max((1 + b2) * tp + b2 * (ntrue - tp) + (npred - tp), 1)
+            if f > best:
+                best, new[c] = f, g
+    return new
+
+
+def _line(s: evaluate.Scores) -> str:
+    return f"precision {s.precision:.3f} recall {s.recall:.3f} curve diff {s.curve_difference:.3f}"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("model")
     ap.add_argument("--corpus", default="corpus/v3")
-    ap.add_argument("--beta", type=float, default=0.8)
+    ap.add_argument("--beta", type=float, nargs="+", default=[0.8],
+                    help="F-beta weights to try (the first is written)")
     ap.add_argument("--max-utts", type=int, default=250)
     ap.add_argument("--write", default=None, metavar="OUT.json")
     a = ap.parse_args(argv)
@@ -82,28 +103,18 @@ def main(argv=None) -> int:
     cached = cache(Engine(m), a.corpus, a.max_utts)
     print(f"{len(cached)} hold-out utterances")
     stats = {g: per_control(cached, g) for g in GRID}
-    b2 = a.beta ** 2
-    new = np.array(m.thresholds, np.float64)
-    for c in range(N_RIG):
-        best, arg = -1.0, new[c]
-        for g in GRID:
-            tp, npred, ntrue = (s[c] for s in stats[g])
-            if ntrue == 0:
-                continue
-            f = (1 + b2) * tp / max((1 + b2) * tp + b2 * (ntrue - tp) + (npred - tp), 1)
-            if f > best:
-                best, arg = f, g
-        new[c] = arg
-    for name, thr in (("model's thresholds", m.thresholds), (f"F{a.beta:g} thresholds", new)):
-        s = pooled(cached, np.asarray(thr))
-        print(f"{name}: precision {s.precision:.3f} recall {s.recall:.3f} "
-              f"curve diff {s.curve_difference:.3f}")
-    print("thresholds:", [round(float(x), 2) for x in new])
+    print(f"model's thresholds: {_line(pooled(cached, np.asarray(m.thresholds)))}")
+    chosen = {}
+    for beta in a.beta:
+        chosen[beta] = pick(stats, beta, np.array(m.thresholds, np.float64))
+        print(f"F{beta:g} thresholds: {_line(pooled(cached, chosen[beta]))}")
+        print("  thresholds:", [round(float(x), 2) for x in chosen[beta]])
+    new = chosen[a.beta[0]]
     if a.write:
         doc = json.load(open(a.model))
         doc["thresholds"] = [round(float(t), 4) for t in new]
         doc.setdefault("tuning", {})["thresholds"] = (
-            f"bench/tune_thresholds.py --beta {a.beta:g} on {len(cached)} hold-out utterances of "
+            f"bench/tune_thresholds.py --beta {a.beta[0]:g} on {len(cached)} hold-out utterances of "
             f"{os.path.basename(os.path.normpath(a.corpus))}")
         out_dir = os.path.dirname(os.path.abspath(a.write))
         npz = os.path.join(out_dir, doc["weights_file"])
