@@ -232,8 +232,10 @@ COST_MADS = 3.0               # dtw_cost outlier: residual above median + COST_M
 
 
 def debian_prompts(voice: DebianVoice) -> List[Dict]:
-    """(name, g722 path, text) of the voice's prompts that have speech text and a sound file."""
+    """(name, g722 path, text) of the voice's prompts that have speech text and a sound file
+    (skipped: texts in brackets or wholly in parentheses, the silence/ files)."""
     import gzip
+    import re
     txt = f"/usr/share/doc/asterisk-core-sounds-{voice.language}/core-sounds-{voice.language}.txt.gz"
     folder = os.path.join(ASTERISK_SOUNDS, voice.folder)
     if not os.path.exists(txt) or not os.path.isdir(folder):
@@ -247,7 +249,9 @@ def debian_prompts(voice: DebianVoice) -> List[Dict]:
             name, _, text = line.partition(":")
             name, text = name.strip(), text.strip()
             path = os.path.join(folder, name + ".g722")
-            if not text or "[" in text or not os.path.exists(path):
+            # no speech text: "[ascending tones]", "(beep)", "(10 secondi di silenzio)", silence/N
+            if (not text or "[" in text or re.fullmatch(r"\(.*\)", text) or name.startswith("silence/")
+                    or not os.path.exists(path)):
                 continue
             out.append({"name": name, "g722": path, "text": text})
     return out
@@ -354,11 +358,14 @@ def label_debian(out_dir: str, workers: int = 1, log=print, voices: Sequence[Deb
     atomically every 25 utterances and at the end, with the cost rule applied)."""
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, "labels.jsonl")
-    lines = read_labels(out_dir) if os.path.exists(path) else []
+    prompts = {v: debian_prompts(v) for v in voices}
+    wanted = {f"{v.folder}/{p['name']}" for v, ps in prompts.items() for p in ps}
+    # lines of prompts the code no longer labels (e.g. a no-speech rule added) are dropped
+    lines = [ln for ln in (read_labels(out_dir) if os.path.exists(path) else []) if ln["file"] in wanted]
     done = {ln["file"] for ln in lines}
     jobs = []
     for v in voices:
-        ps = [p for p in debian_prompts(v) if f"{v.folder}/{p['name']}" not in done]
+        ps = [p for p in prompts[v] if f"{v.folder}/{p['name']}" not in done]
         jobs += [(v, p, out_dir, dev_speaker) for p in (ps[:limit] if limit is not None else ps)]
     log(f"label-real --debian: {len(done)} labelled, {len(jobs)} to go with {workers} workers")
     results = (map(_debian_job, jobs) if workers <= 1 else
