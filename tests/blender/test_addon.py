@@ -738,19 +738,23 @@ def test_cancel_writes_nothing(scene, addon, speech, monkeypatch, source):
 @pytest.mark.skipif(not (UI_OK and __import__("shutil").which("xdotool")),
                     reason="needs a `blender` binary, xvfb-run, xdotool and a trained model")
 def test_ui_escape_cancels(tmp_path):
-    """Escape pressed while the engine runs: the operator cancels and writes nothing."""
+    """Escape pressed while the engine runs on a 10-minute clip (the machine busy with this test
+    suite, and in CI whatever else runs): the operator cancels within 0.5 s of the key press and
+    writes nothing."""
     import wave
     with wave.open(os.path.join(ROOT, "examples", "hello.wav"), "rb") as w:
         params, frames = w.getparams(), w.readframes(w.getnframes())
+        secs = w.getnframes() / w.getframerate()
     long_wav = str(tmp_path / "long.wav")
-    with wave.open(long_wav, "wb") as w:            # ~30 s: the engine is still busy at the key press
+    reps = int(np.ceil(600 / secs))
+    with wave.open(long_wav, "wb") as w:            # 10 minutes: the engine is busy at the key press
         w.setparams(params)
-        w.writeframes(frames * 5)
+        w.writeframes(frames * reps)
     log = _ui_run(tmp_path, long_wav, esc=True)
     assert log["invoke"] == ["RUNNING_MODAL"] and "esc_at" in log
     assert log["actions"] == [] and not log["running"] and log["keys"] is None
     # the modal ends at the key press, not when the engine's chunk finishes; and says so
-    assert log["cancel_latency"] < 1.5, log       # measured 0.58-0.64 s incl. starting xdotool
+    assert log["cancel_latency"] < 0.5, log       # the issue's goal; measured: docs/addon.md
     assert log["report"] == "Lip-sync cancelled: nothing was changed"
 
 
