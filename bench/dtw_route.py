@@ -23,7 +23,7 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from visemenet_core import features, mouth_measures as mm  # noqa: E402
+from visemenet_core import features, mouth_measures as mm, safe_io  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
 from visemenet_core.procedural import animator  # noqa: E402
 from visemenet_core.training.corpus import dtw_align, realspeech  # noqa: E402
@@ -63,10 +63,7 @@ def main(argv=None) -> int:
            **{k: c.scores() for k, c in counts.items()}}
     print(json.dumps(out, indent=1))
     if a.json:
-        tmp = a.json + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(out, f, indent=1)
-        os.replace(tmp, a.json)
+        safe_io.write_text(a.json, json.dumps(out, indent=1))      # atomic
     return 0
 
 

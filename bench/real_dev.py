@@ -32,7 +32,7 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from visemenet_core import exporters, features, mouth_measures as mm, pipeline  # noqa: E402
+from visemenet_core import exporters, features, mouth_measures as mm, pipeline, safe_io  # noqa: E402
 from visemenet_core.procedural import animator  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
@@ -171,11 +171,7 @@ def main(argv=None) -> int:
     if conf:
         print("top failing (phone, dominant viseme) frames:", conf.most_common(25))
     if a.json:
-        out = pooled(per)
-        tmp = a.json + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(out, f, indent=1)
-        os.replace(tmp, a.json)
+        safe_io.write_text(a.json, json.dumps(pooled(per), indent=1))      # atomic
     return 0
 
 

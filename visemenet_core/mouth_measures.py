@@ -22,6 +22,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .keys.poses import true_runs
 from .phones import Phone
 from .schema import DENSE_FPS, N_VISEMES, SILENCE_PHONES, VISEMES
 
@@ -183,17 +184,9 @@ def measure(phones: Sequence[Phone], mouths: np.ndarray, closed: np.ndarray, res
             c.closure_n += 1
             c.closure_hit += bool(b > a and closed[a:b].any())
     # false closures: predicted closure runs that meet no bilabial span
-    t = 0
-    while t < T:
-        if not closed[t]:
-            t += 1
-            continue
-        u = t
-        while u < T and closed[u]:
-            u += 1
+    for t, u in zip(*true_runs(closed)):
         c.closure_runs += 1
         c.false_closure += not any(a < u and t < b for a, b in spans)
-        t = u
     # rest in pauses
     edge = int(round(PAUSE_EDGE_S * fps))
     for a, b in _pauses(truth, fps):

@@ -57,6 +57,7 @@ import numpy as np
 
 from ... import features
 from ...audio import SAMPLE_RATE, resample
+from ...keys.poses import true_runs
 from ...phones import Phone
 from ...schema import SILENCE_PHONES, PhoneSetError, ipa_segments
 
@@ -200,18 +201,8 @@ def pause_runs(x: np.ndarray, min_s: float = None) -> List[Tuple[float, float]]:
     if len(c0) < 5:
         return []
     quiet = _median(c0, 5) < levels(c0).threshold
-    out, t, n = [], 0, len(quiet)
-    while t < n:
-        if not quiet[t]:
-            t += 1
-            continue
-        u = t
-        while u < n and quiet[u]:
-            u += 1
-        if (u - t) / FPS >= min_s - 1e-9:
-            out.append((t / FPS, min(u / FPS, len(x) / SAMPLE_RATE)))
-        t = u
-    return out
+    return [(t / FPS, min(u / FPS, len(x) / SAMPLE_RATE)) for t, u in zip(*true_runs(quiet))
+            if (u - t) / FPS >= min_s - 1e-9]
 
 
 def dtw_features(x: np.ndarray) -> np.ndarray:
