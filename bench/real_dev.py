@@ -54,11 +54,7 @@ def _rhubarb_mouths(anim, T):
 DEFAULT_LABELS = ("corpus/realspeech", "corpus/realspeech_debian")
 
 
-def truth_rows(ln: Dict) -> List:
-    """The truth alignment of a label line: gold_phones, or an espeak_dtw line's own phones."""
-    if ln.get("gold_phones"):
-        return ln["gold_phones"]
-    return ln["phones"] if ln.get("route") == "espeak_dtw" else []
+truth_rows = realspeech.truth_rows
 
 
 GOLD_ROW = "(all, gold truth)"        # pooled over the gold-truth utterances, when silver ones are scored too

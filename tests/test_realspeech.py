@@ -94,3 +94,24 @@ def test_realspeech_corpus_splits(labelled, tmp_path):
         assert u.feats.shape[0] == u.rig.shape[0] and u.rig.max() > 0.5
     with pytest.raises(B.CorpusError, match="--hours must be positive"):
         B.make_plan(0, 0.0)
+
+
+def test_score_reports_the_kit_measures_on_the_dev_split(labelled, tmp_path, capsys):
+    """`visemenet score --real-labels DIR` adds the kit's three measures of the packaged model on
+    the folder's realspeech_dev utterances (here the one dev prompt), per speaker and pooled, as
+    kit_scores computes them through the shipped pipeline."""
+    from visemenet_core.cli import main
+    from visemenet_core.training.cli import kit_scores
+    _, out, _ = labelled
+    corpus = tmp_path / "c"
+    assert B.build(str(corpus), 0.0, seed=3, workers=1, log=lambda m: None, real_labels=out)["complete"]
+    js = tmp_path / "s.json"
+    assert main(["score", "--corpus", str(corpus), "--splits", "realspeech_dev", "--real-labels", out,
+                 "--json", str(js)]) == 0
+    text = capsys.readouterr().out
+    assert "real-speech dev set, kit measures" in text and "dev-a: shape" in text
+    kit = json.load(open(js))["realspeech_kit"]
+    assert set(kit) == {"dev-a", "all", "all gold"}
+    direct = kit_scores(None, [out])
+    assert kit["all"]["shape"] == pytest.approx(direct["all"]["shape"])
+    assert 0.3 < kit["all"]["shape"] <= 1.0 and kit["all"]["frames"] > 100

@@ -74,6 +74,10 @@ def add_parser(sub) -> None:
     p.add_argument("--corpus", required=True)
     p.add_argument("--splits", nargs="+", default=list(EVAL_SPLITS))
     p.add_argument("--json", dest="json_out", help="write the scores (with per-control rows) here")
+    p.add_argument("--real-labels", action="append", default=None, metavar="DIR",
+                   help="label-real folders whose realspeech_dev utterances are scored with the "
+                        "real-speech kit's measures too (default: corpus/realspeech and "
+                        "corpus/realspeech_debian where they exist; 'none' to skip)")
     p.add_argument("--install", action="store_true",
                    help="copy the model into the package if it beats the packaged one here")
     p.set_defaults(func=cmd_score)
@@ -140,6 +144,43 @@ def score_model(model_json: Optional[str], corpus: str, splits=EVAL_SPLITS) -> D
     return res
 
 
+DEFAULT_REAL_LABELS = ("corpus/realspeech", "corpus/realspeech_debian")
+
+
+def kit_scores(model_json: Optional[str], label_dirs) -> Dict:
+    """The real-speech kit's measures (mouth_measures: shape, lip closure, false closures, rest)
+    of a model file through what ships (pipeline.animate: numpy engine + post-processing) on the
+    realspeech_dev utterances of label-real folders, per speaker and pooled ("all"; "all gold":
+    the utterances with gold, transcript-aligned truth)."""
+    from .. import mouth_measures as mm, pipeline
+    from ..audio import load
+    from .corpus import realspeech
+    per: Dict[str, mm.MouthCounts] = {}
+    gold = mm.MouthCounts()
+    for d in label_dirs:
+        for ln in realspeech.read_labels(d, "realspeech_dev"):
+            rows = realspeech.truth_rows(ln)
+            if not rows:
+                continue
+            anim = pipeline.animate(load(realspeech.audio_path(ln)), model=model_json, keys=False)
+            c = mm.measure_curves(realspeech.phones_of(rows), anim.dense)
+            per.setdefault(ln["speaker"], mm.MouthCounts()).add(c)
+            if ln.get("gold_phones"):
+                gold.add(c)
+    allc = mm.MouthCounts()
+    for c in per.values():
+        allc.add(c)
+    out = {s: c.scores() for s, c in sorted(per.items())}
+    out["all"], out["all gold"] = allc.scores(), gold.scores()
+    return out
+
+
+def _kit_line(name: str, s: Dict) -> str:
+    f = lambda k: "-" if s.get(k) is None else f"{s[k]:.3f}"
+    return (f"  {name}: shape {f('shape')} lip closure {f('closure')} false closures "
+            f"{f('false_closure')} rest {f('rest')}")
+
+
 def cmd_score(args) -> int:
     res = score_model(args.model, args.corpus, args.splits)
     if not res:
@@ -148,6 +189,15 @@ def cmd_score(args) -> int:
         print(f"{k}: precision {v['precision']:.3f} recall {v['recall']:.3f} "
               f"curve diff {v['curve_difference']:.3f} group acc {v['group_accuracy']:.3f} "
               f"({v['utterances']} utterances)")
+    dirs = args.real_labels or [d for d in DEFAULT_REAL_LABELS
+                                if os.path.exists(os.path.join(d, "labels.jsonl"))]
+    dirs = [d for d in dirs if d != "none"]
+    if dirs:
+        kit = kit_scores(args.model, dirs)
+        print(f"real-speech dev set, kit measures ({', '.join(dirs)}):")
+        for name, s in kit.items():
+            print(_kit_line(name, s))
+        res["realspeech_kit"] = kit
     if args.json_out:
         with open(args.json_out, "w") as f:
             json.dump(res, f, indent=1, default=float)

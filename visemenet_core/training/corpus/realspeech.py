@@ -169,6 +169,14 @@ def _label_one(args) -> Dict:
     return _worker["l"].label(row)
 
 
+def truth_rows(line: Dict) -> List[list]:
+    """The truth alignment of a label line for the kit's measures: its gold_phones (transcript
+    route), or an espeak_dtw line's own phones (silver); [] for a line with neither."""
+    if line.get("gold_phones"):
+        return line["gold_phones"]
+    return line["phones"] if line.get("route") == "espeak_dtw" else []
+
+
 def read_labels(out_dir: str, split: Optional[str] = None) -> List[Dict]:
     """Label lines of labels.jsonl (of one split, or all), in file order."""
     path = os.path.join(out_dir, "labels.jsonl")
