@@ -735,8 +735,8 @@ def test_cancel_writes_nothing(scene, addon, speech, monkeypatch, source):
         assert after["strips:" + scene.name] != before["strips:" + scene.name]
 
 
-@pytest.mark.skipif(not (UI_OK and __import__("shutil").which("xdotool")),
-                    reason="needs a `blender` binary, xvfb-run, xdotool and a trained model")
+@pytest.mark.skipif(not (UI_OK and __import__("ctypes.util").util.find_library("Xtst")),
+                    reason="needs a `blender` binary, xvfb-run, libXtst (the key event) and a trained model")
 def test_ui_escape_cancels(tmp_path):
     """Escape pressed while the engine runs on a 10-minute clip (the machine busy with this test
     suite, and in CI whatever else runs): the operator cancels within 0.5 s of the key press and
