@@ -7,7 +7,7 @@ mean normalisation (CMN) removes that offset with a causal estimate, so a live s
 offline run of the same clip give identical inputs:
 
     speech_s = c0_s > max(c0_0 .. c0_s) - GATE            (log energy within 30 dB of the loudest
-               and c0_s > mu_c0 - FLOOR                     frame so far, and not 40 dB under the
+               and c0_s > mu_c0 - FLOOR                     frame so far, and not 22 dB under the
                                                             training average: silence and room tone
                                                             before the first word do not count)
     m_t      = (PRIOR_FRAMES * mu + sum of x_s over speech frames s <= t)
@@ -31,7 +31,9 @@ import numpy as np
 LOG_DIMS = 39            # features [0:39] are log-domain (MFCC incl. log energy, log mel)
 PRIOR_FRAMES = 100.0     # weight of the training mean, in frames (1 s of speech)
 GATE = 6.9               # natural-log energy below the running peak that counts as silence (30 dB)
-FLOOR = 9.2              # ... and below the training mean log energy (40 dB): digital silence, hum
+FLOOR = 5.0              # ... and below the training mean log energy (22 dB): room tone before the
+                         # first word (at 40 dB, 2 s of it became the clip's mean and the network
+                         # closed the lips in it: dev-set rest 0.921 -> 0.952 with 22 dB)
 
 FEATURE_NORMS: Dict[str, str] = {
     "global": "per-feature z-score with the training statistics (models before issue 13)",
