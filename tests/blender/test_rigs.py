@@ -57,6 +57,7 @@ def generate(scene, addon, speech, ob):
     (CC4, "character_creator", "V_Explosive", "V_Open"),
     (CC3, "character_creator", "Explosive", "Open"),
     (DIRECT, "iclone_direct", "B_M_P", "Ah"),
+    (["あ", "い", "う", "え", "お", "ん", "まばたき"], "vowels", "ん", "あ"),   # an MMD model with ん
 ])
 def test_unmatched_rigs_detected_and_driven(scene, addon, speech, keys, template, closure, opening):
     ob = named_mesh(scene, "Char", keys)
