@@ -324,10 +324,11 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
     new["evaluation"]["test_voices"]["corpus"] = os.path.basename(os.path.normpath(corpus))
     src_npz = os.path.splitext(model_json)[0] + ".npz"
     dst_npz = os.path.splitext(dst)[0] + ".npz"
-    shutil.copy(src_npz, dst_npz)
+    from .. import safe_io
+    with safe_io.atomic_write(dst_npz, "wb") as f, open(src_npz, "rb") as src:
+        shutil.copyfileobj(src, f)
     new["weights_file"] = os.path.basename(dst_npz)
-    with open(dst, "w") as f:
-        json.dump(new, f, indent=1)
+    safe_io.write_text(dst, json.dumps(new, indent=1))
     model_io.load(dst)      # checks checksum and shapes
     print(f"installed {model_json} as {dst}")
     return True
