@@ -60,15 +60,17 @@ def test_removes_a_recording_channel(hello, prior):
 
 @pytest.mark.parametrize("noise", [0.0, 0.00016])
 def test_leading_silence_does_not_count(hello, prior, noise):
-    """Two seconds of digital silence or of room tone (noise at the level a quiet studio's pause
-    has, log energy about -11.5) before the speech leave its normalised features as they are
-    without it: those frames are not speech, so the running mean never sees them."""
-    lead = noise * np.random.default_rng(1).standard_normal(32000).astype(np.float32)
+    """41 s of digital silence or of room tone (noise at the level a quiet studio's pause has, log
+    energy about -11.5) before the speech leave its normalised features as they are without it:
+    those frames are not speech, so the running mean never sees them. (655360 samples: a whole
+    number of frames and of features.DITHER's table, so both clips get the same dither.)"""
+    n = 655360
+    lead = noise * np.random.default_rng(1).standard_normal(n).astype(np.float32)
     pad = np.concatenate([lead, hello])
     f0, f1 = F.compute(hello), F.compute(pad)
     lag = len(f1) - len(f0)
-    if noise:
-        assert -13 < np.median(f1[:lag, 0]) < -10
+    assert lag == n // 160
+    assert -15 < np.median(f1[:lag, 0]) < -10
     n0, n1 = RunningCMN(prior)(f0), RunningCMN(prior)(f1)
     assert np.abs(n1[lag + 5:, :LOG_DIMS] - n0[5:, :LOG_DIMS]).max() < 1e-3
 

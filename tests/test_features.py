@@ -7,7 +7,8 @@ from visemenet_core import features as F
 
 
 def _psf(x):
-    x = x.astype(np.float64)
+    """The reference on the same signal the core analyses: the samples plus its fixed dither."""
+    x = F.dither(x).astype(np.float64)
     return np.hstack([psf.mfcc(x, 16000), psf.logfbank(x, 16000), psf.ssc(x, 16000)])
 
 
@@ -30,6 +31,16 @@ def test_parity_on_noise_with_digital_silence():
     assert _reldiff(F.compute(x), _psf(x)) <= 1e-4
 
 
+def test_digital_silence_stays_in_the_trained_range():
+    """Exact zeros (a muted channel, padding) carry the -86 dBFS dither: log energy about -14, near
+    the quietest training frames (-12.5), not log(eps) = -36; the same positions always get the
+    same dither, so a stream and the offline run agree."""
+    f = F.compute(np.zeros(16000, np.float32))
+    assert -16 < np.median(f[:, 0]) < -12
+    x = np.random.default_rng(2).standard_normal(1000).astype(np.float32)
+    assert np.array_equal(F.dither(x[300:], 300), F.dither(x)[300:])
+
+
 # worked by hand: 25 ms windows (400 samples) every 10 ms (160), the last window zero-padded
 # (python_speech_features' framing): 1 frame up to 400 samples, then one more per started 160
 @pytest.mark.parametrize("n,frames", [(400, 1), (401, 2), (560, 2), (561, 3), (720, 3), (721, 4),
@@ -46,7 +57,7 @@ def test_frame_t_covers_samples_160t_to_160t_plus_400():
     x = np.zeros(16000, np.float32)
     x[k] = 1.0
     c0 = F.compute(x)[:, 0]
-    hit = np.flatnonzero(c0 > np.log(1e-6))
+    hit = np.flatnonzero(c0 > -8.0)          # the dither alone: about -14
     expect = [t for t in range(F.n_frames(16000))
               if F.frame_span(t)[0] <= k + 1 and k < F.frame_span(t)[1]]
     assert list(hit) == expect

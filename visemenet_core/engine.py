@@ -334,6 +334,7 @@ class Streamer:
         x = np.asarray(samples, np.float32)
         if len(x) == 0:
             return []
+        x = F.dither(x, self.n_samples)          # the offline features' dither at these positions
         pe = np.empty_like(x)
         pe[0] = x[0] - F.PREEMPH * self.prev_sample if self.prev_sample is not None else x[0]
         pe[1:] = x[1:] - F.PREEMPH * x[:-1]

@@ -4,7 +4,8 @@ Per frame (python_speech_features 0.6 conventions, which the original VisemeNet 
   [0:13]  MFCC 13 (26 mel filters, DCT-II ortho, lifter 22; c0 replaced by log frame energy)
   [13:39] log mel filterbank energies, 26 filters
   [39:65] spectral subband centroids (Hz), 26 filters
-Signal: 16 kHz mono, pre-emphasis 0.97 over the whole signal, rectangular 25 ms windows
+Signal: 16 kHz mono plus a fixed -86 dBFS dither (DITHER: digital silence stays in the range the
+network knows), pre-emphasis 0.97 over the whole signal, rectangular 25 ms windows
 (400 samples) every 10 ms (160 samples), FFT 512, power spectrum |X|^2 / 512.
 
 Timing: frame t covers pre-emphasised samples [160 t, 160 t + 400) (zero-padded past the end), i.e.
@@ -35,6 +36,10 @@ CONTEXT_BEFORE, CONTEXT_AFTER = 12, 11
 CONTEXT = CONTEXT_BEFORE + 1 + CONTEXT_AFTER   # 24 frames
 N_WINDOWED = N_FEAT * CONTEXT                  # 1560
 _EPS = np.finfo(float).eps
+DITHER = 5e-5      # amplitude of the fixed dither added to every sample (-86 dBFS, 16-bit LSB level):
+                   # digital silence (exact zeros) gave log energies of -36, far below anything the
+                   # network was trained on (-12.5), and the packaged model opened the mouth on it
+_DITHER_LEN = 1 << 16
 _BLOCK = 512       # frames per FFT block: bounds memory on long clips, and how long one numpy
                    # call holds the GIL (Blender's UI thread waits on it while the worker runs)
 
@@ -106,6 +111,19 @@ def _rfft_power(frames: np.ndarray) -> np.ndarray:
     return (spec.real ** 2 + spec.imag ** 2) * (1.0 / NFFT)
 
 
+@lru_cache(maxsize=1)
+def _dither_table() -> np.ndarray:
+    return (DITHER * np.random.default_rng(20261215).standard_normal(_DITHER_LEN)).astype(np.float32)
+
+
+def dither(x: np.ndarray, start: int = 0) -> np.ndarray:
+    """x + the fixed dither of samples start .. start+len(x)-1 (a 65536-sample table repeated, so a
+    stream adds exactly what the offline run adds at the same positions)."""
+    x = np.asarray(x, np.float32)
+    idx = (np.arange(len(x)) + start) % _DITHER_LEN
+    return x + _dither_table()[idx]
+
+
 def compute(samples: np.ndarray, rate: int = SAMPLE_RATE,
             cancel: Optional[Callable[[], bool]] = None) -> np.ndarray:
     """65 features per 10 ms frame: float32 (n_frames, 65). `samples`: mono float at 16 kHz.
@@ -113,7 +131,7 @@ def compute(samples: np.ndarray, rate: int = SAMPLE_RATE,
     (an hour of audio takes a second or more here)."""
     if rate != SAMPLE_RATE:
         raise ValueError(f"features need {SAMPLE_RATE} Hz audio, got {rate} Hz: resample first")
-    x = np.asarray(samples, dtype=np.float32)
+    x = dither(samples)
     T = n_frames(len(x))
     pad = (T - 1) * HOP + WIN
     sig = np.zeros(pad, np.float32)

@@ -269,7 +269,7 @@ def load(path: Optional[str] = None) -> Model:
         raise ModelError(f"{npz}: checksum mismatch, the weights file is corrupt or was changed; "
                          f"reinstall the model")
     feature_norm = doc.get("feature_norm", "global")    # absent in models before issue 13
-    if feature_norm not in FEATURE_NORMS:
+    if not isinstance(feature_norm, str) or feature_norm not in FEATURE_NORMS:
         raise ModelError(f"{path}: feature_norm {feature_norm!r} is not one this version computes "
                          f"({', '.join(FEATURE_NORMS)}); use a matching version or retrain")
     weights = _read_weights(npz, shapes)

@@ -75,9 +75,9 @@ def add_parser(sub) -> None:
     p.add_argument("--splits", nargs="+", default=list(EVAL_SPLITS))
     p.add_argument("--json", dest="json_out", help="write the scores (with per-control rows) here")
     p.add_argument("--real-labels", action="append", default=None, metavar="DIR",
-                   help="label-real folders whose realspeech_dev utterances are scored with the "
-                        "real-speech kit's measures too (default: corpus/realspeech and "
-                        "corpus/realspeech_debian where they exist; 'none' to skip)")
+                   help="a label-real folder (repeatable, e.g. corpus/realspeech and "
+                        "corpus/realspeech_debian) whose realspeech_dev utterances are scored with "
+                        "the real-speech kit's measures too")
     p.add_argument("--install", action="store_true",
                    help="copy the model into the package if it beats the packaged one here")
     p.set_defaults(func=cmd_score)
@@ -144,9 +144,6 @@ def score_model(model_json: Optional[str], corpus: str, splits=EVAL_SPLITS) -> D
     return res
 
 
-DEFAULT_REAL_LABELS = ("corpus/realspeech", "corpus/realspeech_debian")
-
-
 def kit_scores(model_json: Optional[str], label_dirs) -> Dict:
     """The real-speech kit's measures (mouth_measures: shape, lip closure, false closures, rest)
     of a model file through what ships (pipeline.animate: numpy engine + post-processing) on the
@@ -189,9 +186,7 @@ def cmd_score(args) -> int:
         print(f"{k}: precision {v['precision']:.3f} recall {v['recall']:.3f} "
               f"curve diff {v['curve_difference']:.3f} group acc {v['group_accuracy']:.3f} "
               f"({v['utterances']} utterances)")
-    dirs = args.real_labels or [d for d in DEFAULT_REAL_LABELS
-                                if os.path.exists(os.path.join(d, "labels.jsonl"))]
-    dirs = [d for d in dirs if d != "none"]
+    dirs = args.real_labels or []
     if dirs:
         kit = kit_scores(args.model, dirs)
         print(f"real-speech dev set, kit measures ({', '.join(dirs)}):")
