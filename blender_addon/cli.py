@@ -27,6 +27,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if not __package__:             # run as a file (blender --python blender_addon/cli.py): the repo's core
     sys.path.insert(0, ROOT)
 
+from visemenet_core import rigmap  # noqa: E402
 from visemenet_core.keys.reduce import DEFAULT_DENSITY, DENSITIES, density_help  # noqa: E402
 
 
@@ -149,7 +150,7 @@ def _run(args) -> int:
         s.source, s.filepath, s.file_frame = "FILE", os.path.abspath(args.audio), args.frame
     else:
         s.source, s.strip_name = "STRIP", args.strip
-    if _is_template_file(args.template):
+    if rigmap.is_template_path(args.template):
         path = os.path.abspath(args.template)
         if not os.path.isfile(path):
             raise UserError(f"{args.template}: template file not found")
@@ -185,11 +186,6 @@ def _run(args) -> int:
         raise UserError(f"{args.output}: cannot save ({_first_line(ex)})") from None
     print(f"visemenet-blender: {report}, frames {scene.frame_start}-{scene.frame_end} -> {args.output}")
     return 0
-
-
-def _is_template_file(value: str) -> bool:
-    """--template names a file (PATH.json, or anything with a folder in it), not a template name."""
-    return value.lower().endswith(".json") or os.sep in value or (os.altsep or os.sep) in value
 
 
 def _first_line(ex) -> str:

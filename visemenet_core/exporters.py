@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from typing import Callable, Dict, List, NamedTuple, Optional, Tuple
 
 import numpy as np
@@ -122,9 +121,7 @@ class ExportFormat(NamedTuple):
 
 
 def _template(name_or_path: str) -> rigmap.Template:
-    if name_or_path.endswith(".json") or os.sep in name_or_path:
-        return rigmap.load(name_or_path)
-    return rigmap.get(name_or_path)
+    return rigmap.load(name_or_path) if rigmap.is_template_path(name_or_path) else rigmap.get(name_or_path)
 
 
 def frame_values(anim: Animation, template: rigmap.Template, fps: float) -> np.ndarray:

@@ -246,6 +246,12 @@ def load_all(directory: Optional[str] = None) -> Dict[str, Template]:
     return out
 
 
+def is_template_path(value: str) -> bool:
+    """A --template value names a file (PATH.json, or anything with a folder in it), not a template
+    name (the CLIs accept both)."""
+    return value.lower().endswith(".json") or os.sep in value or (os.altsep or os.sep) in value
+
+
 def get(name: str, directory: Optional[str] = None) -> Template:
     allt = load_all(directory)
     if name not in allt:
