@@ -28,6 +28,11 @@ sys.path.insert(0, ROOT)
 from visemenet_core import evaluate, model_io, postprocess as P, safe_io  # noqa: E402
 from visemenet_core.engine import Engine  # noqa: E402
 from visemenet_core.schema import ACTIVE_THRESHOLD, N_RIG  # noqa: E402
+
+# the closure controls keep the model's thresholds: on TTS the closure events already carry MBP,
+# so its curve-F1 threshold goes to 0.95 and real voices lose their closures (the closure steps,
+# bench/tune_post.py on real speech, own these)
+KEEP = sorted(P.CLOSURE_CHANNELS)
 from visemenet_core.training.cli import _holdout  # noqa: E402
 from visemenet_core.training.corpus.dataset import iter_split  # noqa: E402
 
@@ -73,6 +78,8 @@ def pick(stats, beta: float, start: np.ndarray) -> np.ndarray:
     b2 = beta ** 2
     new = start.copy()
     for c in range(N_RIG):
+        if c in KEEP:
+            continue
         best = -1.0
         for g in GRID:
             tp, npred, ntrue = (s[c] for s in stats[g])
