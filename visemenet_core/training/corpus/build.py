@@ -115,24 +115,17 @@ class _TextCursor:
 
 def asterisk_prompts() -> List[Dict]:
     """(name, wav path, text) of every asterisk prompt that has speech and a wav file."""
-    import gzip
     src = next((p for p in ASTERISK_TEXTS if os.path.exists(p)), None)
     if src is None:
         raise CorpusError(f"asterisk prompt texts not found ({ASTERISK_TEXTS[0]}): install the "
                           f"Debian package asterisk-core-sounds-en")
-    opener = gzip.open if src.endswith(".gz") else open
     out = []
-    with opener(src, "rt", encoding="utf-8", errors="replace") as f:
-        for line in f:
-            if line.startswith(";") or ":" not in line:
-                continue
-            name, _, txt = line.partition(":")
-            name, txt = name.strip(), txt.strip()
-            wav = os.path.join(ASTERISK_DIR, name + ".wav")
-            # "[beep]"-style entries and the "N seconds of silence" files have no speech
-            if not txt or "[" in txt or "of silence" in txt or not os.path.exists(wav):
-                continue
-            out.append({"name": name, "wav": wav, "text": txt})
+    for name, txt in textsrc.asterisk_prompt_lines(src):
+        wav = os.path.join(ASTERISK_DIR, name + ".wav")
+        # "[beep]"-style entries and the "N seconds of silence" files have no speech
+        if not txt or "[" in txt or "of silence" in txt or not os.path.exists(wav):
+            continue
+        out.append({"name": name, "wav": wav, "text": txt})
     if not out:
         raise CorpusError(f"no asterisk prompt wavs under {ASTERISK_DIR}: install "
                           f"asterisk-core-sounds-en-wav")

@@ -44,6 +44,8 @@ from typing import Dict, Iterable, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 
+from . import text as textsrc
+
 REALSPEECH_DIR = os.path.normpath(os.environ.get("VISEMENET_REALSPEECH",
                                 os.path.join(os.path.dirname(__file__), "..", "..", "..", "..", "shared",
                                              "data", "realspeech")))
@@ -242,7 +244,6 @@ COST_MADS = 3.0               # dtw_cost outlier: residual above median + COST_M
 def debian_prompts(voice: DebianVoice) -> List[Dict]:
     """(name, g722 path, text) of the voice's prompts that have speech text and a sound file
     (skipped: texts in brackets or wholly in parentheses, the silence/ files)."""
-    import gzip
     import re
     txt = f"/usr/share/doc/asterisk-core-sounds-{voice.language}/core-sounds-{voice.language}.txt.gz"
     folder = os.path.join(ASTERISK_SOUNDS, voice.folder)
@@ -250,18 +251,13 @@ def debian_prompts(voice: DebianVoice) -> List[Dict]:
         raise FileNotFoundError(f"{voice.package}: prompts or texts missing ({folder}, {txt}): "
                                 f"apt-get install {voice.package} ffmpeg")
     out = []
-    with gzip.open(txt, "rt", encoding="utf-8-sig", errors="replace") as f:
-        for line in f:
-            if line.startswith(";") or ":" not in line:
-                continue
-            name, _, text = line.partition(":")
-            name, text = name.strip(), text.strip()
-            path = os.path.join(folder, name + ".g722")
-            # no speech text: "[ascending tones]", "(beep)", "(10 secondi di silenzio)", silence/N
-            if (not text or "[" in text or re.fullmatch(r"\(.*\)", text) or name.startswith("silence/")
-                    or not os.path.exists(path)):
-                continue
-            out.append({"name": name, "g722": path, "text": text})
+    for name, text in textsrc.asterisk_prompt_lines(txt):
+        path = os.path.join(folder, name + ".g722")
+        # no speech text: "[ascending tones]", "(beep)", "(10 secondi di silenzio)", silence/N
+        if (not text or "[" in text or re.fullmatch(r"\(.*\)", text) or name.startswith("silence/")
+                or not os.path.exists(path)):
+            continue
+        out.append({"name": name, "g722": path, "text": text})
     return out
 
 

@@ -162,3 +162,19 @@ def fortune_texts(language: str) -> Tuple[TextItem, ...]:
 
 def grid_texts() -> Tuple[TextItem, ...]:
     return tuple(TextItem(grid_sentence(i), "grid_grammar", "en") for i in range(N_GRID))
+
+
+def asterisk_prompt_lines(path: str) -> List[Tuple[str, str]]:
+    """(prompt name, text) of an asterisk core-sounds-LANG.txt (optionally .gz): one "name: text"
+    per line, ";" starts a comment; names are paths under the language's sound folder without the
+    extension. Texts are as written (callers drop the ones without speech)."""
+    import gzip
+    opener = gzip.open if path.endswith(".gz") else open
+    out = []
+    with opener(path, "rt", encoding="utf-8-sig", errors="replace") as f:
+        for line in f:
+            if line.startswith(";") or ":" not in line:
+                continue
+            name, _, text = line.partition(":")
+            out.append((name.strip(), text.strip()))
+    return out
