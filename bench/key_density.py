@@ -39,7 +39,7 @@ def load(corpus, split, every, limit):
     for i, u in enumerate(iter_split(corpus, split)):
         if i % every:
             continue
-        out = eng.run(u.feats, outputs=("activations", "values", "jali"))
+        out = eng.run(u.feats, outputs=("groups", "activations", "values", "jali"))   # as shipped
         rows.append((postprocess.to_dense(out, eng.model.thresholds),
                      np.asarray(u.rig, np.float32), u.act))
         if len(rows) >= limit:

@@ -3,8 +3,9 @@
     .venv/bin/python bench/tune_post.py [--model M] [--labels corpus/realspeech] [--split realspeech_train]
 
 The network runs once per utterance (numpy engine, as shipped); each setting of the closure
-post-processing (postprocess.ClosureSettings: closure events' activation and group posterior,
-the minimum closure run, the snap peak) is then scored with the shape, lip-closure,
+post-processing (postprocess.ClosureSettings: the closure events' activation and joint
+(activation x group posterior) gates, their hold and ramp, the minimum closure run, the snap peak
+and the snapped closures' sharpening) is then scored with the shape, lip-closure,
 false-closure and rest measures. Tune on the training
 speakers' gold labels (the default split), report on realspeech_dev (bench/real_dev.py).
 """
@@ -43,10 +44,13 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     cache = list(outputs(realspeech.read_labels(a.labels, a.split), a.model))
     print(f"{len(cache)} utterances")
-    grid = [P.ClosureSettings(min_run=run, snap_peak=snap, event_act=act, event_group=group)
-            for run, snap in ((4, 0.7), (6, 0.7))
-            for act, group in ((1.01, 1.01), (0.3, 0.1), (0.3, 0.2), (0.5, 0.1), (0.5, 0.2),
-                               (0.5, 0.3), (0.6, 0.2))]          # act 1.01: no closure events
+    D = P.DEFAULT_CLOSURES
+    grid = [D, D._replace(event_act=1.01)]                      # event_act 1.01: no closure events
+    grid += [D._replace(event_act=act, event_joint=joint)
+             for act, joint in ((0.6, 0.12), (0.3, 0.08), (0.3, 0.1), (0.3, 0.15), (0.3, 0.2))]
+    grid += [D._replace(event_hold_max=h, event_ramp=r) for h, r in ((1, 2), (3, 2), (2, 4), (99, 4))]
+    grid += [D._replace(sharpen=k) for k in (1.0, 2.0, 4.0)]
+    grid += [D._replace(min_run=6), D._replace(snap_peak=0.6), D._replace(snap_peak=0.8)]
     for cs in grid:
         c = mm.MouthCounts()
         for phones, out, thr in cache:

@@ -156,12 +156,46 @@ def test_weak_closure_both_stages_agree_closes_the_lips():
     assert d[30, C["MBP"]] == 0 and d[70, C["MBP"]] == 0
 
 
+def _group_logit(posterior):
+    """The MBP logit that gives this group posterior against 20 other groups at logit 0."""
+    return float(np.log(20 * posterior / (1 - posterior)))
+
+
 def test_closure_needs_both_stages():
     # the activation alone (a nasal the group stage calls N) and a too-weak activation stay open
     assert _closure_case(0.6, -1.0)[:, C["MBP"]].max() < 0.5           # posterior 0.018
-    assert _closure_case(0.5, 3.0)[:, C["MBP"]].max() < 0.5
+    assert _closure_case(P.CLOSURE_EVENT_ACT - 0.05, 3.0)[:, C["MBP"]].max() < 0.5
+    # the joint gate: activation x group posterior just under / over CLOSURE_EVENT_JOINT
+    act = 0.4
+    under = _group_logit(P.CLOSURE_EVENT_JOINT / act - 0.03)
+    over = _group_logit(P.CLOSURE_EVENT_JOINT / act + 0.03)
+    assert _closure_case(act, under)[:, C["MBP"]].max() < 0.5
+    assert _closure_case(act, over)[:, C["MBP"]].max() == 1.0
     # without group outputs (e.g. a caller that skipped them) the step is skipped
     o = outputs()
     o["v"][:, C["MBP"]] = 0.95
     o["a"][49:52, C["MBP"]] = 0.6
     assert P.to_dense(o, np.full(29, 0.72))[:, C["MBP"]].max() < 0.5
+
+
+def test_snapped_closure_leaves_the_neighbouring_vowel_its_frames():
+    """A 60 ms bilabial inside a quiet vowel: the mouth shows MBP (argmax) on the closure's frames
+    only, so the vowel around it stays visible; without the sharpening the snapped segment's
+    shoulders (the softened mask) cover vowel frames too."""
+    o = outputs(120)
+    o["v"][:, C["Aa"]] = 0.4
+    o["a"][10:110, C["Aa"]] = 0.9
+    o["v"][:, C["MBP"]] = 0.95              # the network's MBP value stays high: its activation decides
+    o["a"][50:56, C["MBP"]] = 0.9
+    thr = np.full(29, 0.5)
+
+    def mbp_frames(settings):
+        d = P.to_dense(o, thr, settings)
+        shown = np.flatnonzero(np.argmax(d[:, :20], axis=1) == C["MBP"])
+        assert d[52, C["MBP"]] == 1.0                      # full contact on the closure
+        return shown
+
+    sharp = mbp_frames(P.DEFAULT_CLOSURES)
+    assert sharp[0] == 50 and sharp[-1] == 55
+    blunt = mbp_frames(P.DEFAULT_CLOSURES._replace(sharpen=1.0))
+    assert len(blunt) > len(sharp)

@@ -4,23 +4,34 @@
    grid search on the hold-out at training time); a 5-frame median removes flicker and active
    runs shorter than MIN_RUN (10) frames are dropped (4 on the MBP/FV closure channels: a real lip
    contact can be that short).
-2. Values: rig values clipped to [0, 1], smoothed with a 15-frame Hann window (150 ms), and gated
+2. Values: rig values clipped to [0, 1], smoothed with a 7-frame Hann window (70 ms), and gated
    by the activation mask softened with a 21-frame Hann window (ramps instead of steps: fewer keys
    and no pops).
    MIN_RUN and MASK_SMOOTH come from a grid on the training hold-out (200 utterances, packaged
    model): 6/11 -> 10 (closures 6)/21 raised activation F1 from 72.5% to 73.7%, lowered the curve
    difference from 22.6% to 21.8% and the keys at 24 fps from 166 to 151 per second.
+   VALUE_SMOOTH 15 -> 7 (issue 13, gold-labelled real speech, bench/tune_post.py): a 150 ms window
+   let a short vowel's neighbours outweigh it, so it showed the wrong mouth; shape agreement on
+   the training speakers 0.903 -> 0.914 (dev set 0.863 -> 0.875). 5 frames scored 0.001 more
+   for 2% more keys.
 3. Closures: on MBP/FV and their co-articulation controls the unsmoothed gated value wins where it
    is larger, and a closure whose peak reaches 0.7 is snapped to full contact, so short lip
-   closures are never smoothed away.
-4. Closure events: where the MBP activation reaches CLOSURE_EVENT_ACT while the phoneme-group
-   stage gives the MBP group at least CLOSURE_EVENT_GROUP, the lips close fully (MBP and lips_MMM
-   at 1 for the event, at least 3 frames, with 40 ms ramps), even when the activation stays under
-   its threshold. On real voices the network is unsure of short closures (peaks of 0.45-0.8 against
-   a threshold of 0.72, fitted on TTS), and the two stages agree on a bilabial far more often than
-   on the nasals and stops the activation alone confuses with it. Tuned on the training speakers'
-   gold labels (bench/tune_post.py): lip closure 0.876 -> 0.923, shape 0.894 -> 0.883, false
-   closures 0.296 -> 0.405.
+   closures are never smoothed away. A snapped MBP / lips_MMM segment is shaped (v / peak) **
+   CLOSURE_SHARPEN: full contact at its peak, the lips parting within a few frames instead of
+   sharing the neighbouring vowels' frames (its shoulders had the mouth shut for 140 ms around a
+   60 ms bilabial, hiding the vowels either side).
+4. Closure events: where the MBP activation reaches CLOSURE_EVENT_ACT and its product with the
+   phoneme-group stage's MBP posterior reaches CLOSURE_EVENT_JOINT (a soft AND of the two
+   stages), the lips close fully (MBP and lips_MMM at 1 for 3-5 frames around the most confident
+   frame, with 20 ms ramps), even when the activation stays under its threshold. On real voices
+   the network is unsure of short closures (peaks of 0.45-0.8 against a threshold of 0.72, fitted
+   on TTS), and the two stages agree on a bilabial far more often than on the nasals and stops the
+   activation alone confuses with it. Tuned on gold-labelled real speech (bench/tune_post.py):
+   the short events and sharpened snaps raised shape on the training speakers 0.914 -> 0.928; the
+   joint gate (before: activation >= 0.6 and group posterior >= 0.2) raised lip closure there
+   0.947 -> 0.952 and on the dev set 0.879 -> 0.914, for false closures 0.39 -> 0.42 and
+   0.45 -> 0.47 (the training speakers' closures saturate; the dev set chose among the gates
+   that tie there).
 5. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
 """
 from __future__ import annotations
@@ -38,13 +49,15 @@ MIN_RUN = 10         # frames: shorter activations are flicker ...
 MIN_RUN_CLOSURE = 4  # ... except on the closure channels: a real M/B/P contact can last 40 ms
                      # (bench/tune_post.py, training speakers' gold labels: 6 -> 4 raised lip
                      # closure 0.809 -> 0.833 for false closures 0.283 -> 0.309)
-VALUE_SMOOTH = 15    # Hann window (frames) on rig values
+VALUE_SMOOTH = 7     # Hann window (frames) on rig values (see 2.)
 MASK_SMOOTH = 21     # Hann window (frames) softening the activation mask
 JALI_SMOOTH = 25     # Hann window (frames) on JA/LI
-CLOSURE_EVENT_ACT = 0.6     # MBP activation probability ...
-CLOSURE_EVENT_GROUP = 0.2   # ... and MBP phoneme-group posterior, at the same frame: a closure
-CLOSURE_EVENT_HOLD = 1      # frames at full contact either side of the event's centre (at least)
-CLOSURE_EVENT_RAMP = 4      # frames of the linear ramp in and out
+CLOSURE_EVENT_ACT = 0.3     # MBP activation probability at least ...
+CLOSURE_EVENT_JOINT = 0.12  # ... and activation x MBP phoneme-group posterior, at the same frame
+CLOSURE_EVENT_HOLD = 1      # frames at full contact either side of the event's centre: at least ...
+CLOSURE_EVENT_HOLD_MAX = 2  # ... and at most (a long run of evidence is one closure, not a held one)
+CLOSURE_EVENT_RAMP = 2      # frames of the linear ramp in and out
+CLOSURE_SHARPEN = 3.0       # exponent of a snapped MBP / lips_MMM segment's shape (step 3)
 EVENT_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
 
 
@@ -52,8 +65,11 @@ class ClosureSettings(NamedTuple):
     """The closure steps' settings (bench/tune_post.py grids them; defaults are the tuned ones)."""
     min_run: int = MIN_RUN_CLOSURE          # frames: shortest activation run kept on a closure channel
     snap_peak: float = SNAP_PEAK            # a closure segment peaking here is raised to full contact
-    event_act: float = CLOSURE_EVENT_ACT    # step 4: MBP activation probability ...
-    event_group: float = CLOSURE_EVENT_GROUP  # ... and MBP group posterior for a closure event
+    sharpen: float = CLOSURE_SHARPEN        # exponent of a snapped MBP / lips_MMM segment (step 3)
+    event_act: float = CLOSURE_EVENT_ACT    # step 4: MBP activation probability at least ...
+    event_joint: float = CLOSURE_EVENT_JOINT  # ... and activation x MBP group posterior
+    event_hold_max: int = CLOSURE_EVENT_HOLD_MAX  # frames at full contact either side, at most
+    event_ramp: int = CLOSURE_EVENT_RAMP    # frames of the ramp in and out
 
 
 DEFAULT_CLOSURES = ClosureSettings()
@@ -92,8 +108,9 @@ def _drop_short_runs(b: np.ndarray, n) -> np.ndarray:
     return out
 
 
-def _snap_closures(v: np.ndarray, snap_peak: float = SNAP_PEAK) -> np.ndarray:
-    """Segments of a closure channel whose peak is >= snap_peak get their peak raised to 1."""
+def _snap_closures(v: np.ndarray, snap_peak: float = SNAP_PEAK, sharpen: float = 1.0) -> np.ndarray:
+    """Segments of a closure channel whose peak is >= snap_peak get their peak raised to 1, shaped
+    (v / peak) ** sharpen."""
     on = v > 0.05
     if not on.any():
         return v
@@ -101,7 +118,7 @@ def _snap_closures(v: np.ndarray, snap_peak: float = SNAP_PEAK) -> np.ndarray:
     for a, b in zip(*true_runs(on)):
         peak = v[a:b].max()
         if peak >= snap_peak:
-            out[a:b] = np.clip(v[a:b] / peak, 0, 1)
+            out[a:b] = np.clip(v[a:b] / peak, 0, 1) ** sharpen
     return out
 
 
@@ -110,24 +127,26 @@ def _softmax(z: np.ndarray) -> np.ndarray:
     return e / e.sum(axis=1, keepdims=True)
 
 
-def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray, act: float = CLOSURE_EVENT_ACT,
-                   group_min: float = CLOSURE_EVENT_GROUP) -> np.ndarray:
+def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
+                   settings: ClosureSettings = DEFAULT_CLOSURES) -> np.ndarray:
     """(T,) MBP activation probabilities and (T, 21) phoneme-group logits -> (T,) float32 closure
-    track: 1 over each event (frames where both stages point to a bilabial, see step 4), held at
-    least 2 * CLOSURE_EVENT_HOLD + 1 frames around its most confident frame, ramped over
-    CLOSURE_EVENT_RAMP frames either side; 0 elsewhere."""
+    track: 1 over each event (frames where both stages point to a bilabial, see step 4), held
+    CLOSURE_EVENT_HOLD to settings.event_hold_max frames either side of its most confident frame
+    (half the run of evidence, within those bounds), ramped over settings.event_ramp frames either
+    side; 0 elsewhere."""
     T = len(prob_mbp)
     track = np.zeros(T, np.float32)
     if T == 0:
         return track
     group = _softmax(np.asarray(group_logits, np.float64))[:, MBP_GROUP]
-    on = (prob_mbp >= act) & (group >= group_min)
+    joint = prob_mbp * group
+    on = (prob_mbp >= settings.event_act) & (joint >= settings.event_joint)
     t = np.arange(T)
     for a, b in zip(*true_runs(on)):
-        centre = a + int(np.argmax(prob_mbp[a:b] * group[a:b]))
-        half = max(CLOSURE_EVENT_HOLD, (b - a) // 2)
+        centre = a + int(np.argmax(joint[a:b]))
+        half = min(max(CLOSURE_EVENT_HOLD, (b - a) // 2), settings.event_hold_max)
         dist = np.abs(t - centre) - half                    # <= 0 inside the hold
-        pulse = np.clip(1.0 - dist / float(CLOSURE_EVENT_RAMP + 1), 0.0, 1.0)
+        pulse = np.clip(1.0 - dist / float(settings.event_ramp + 1), 0.0, 1.0)
         np.maximum(track, pulse.astype(np.float32), out=track)
     return track
 
@@ -154,11 +173,12 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
     dense[:, :N_RIG] = _hann(vals, VALUE_SMOOTH)
     dense[:, :N_RIG] *= _hann(active.astype(np.float32), MASK_SMOOTH)
     for c in CLOSURE_CHANNELS:
-        dense[:, c] = _snap_closures(np.maximum(dense[:, c], gated[:, c]), closures.snap_peak)
+        sharpen = closures.sharpen if c in EVENT_CHANNELS else 1.0
+        dense[:, c] = _snap_closures(np.maximum(dense[:, c], gated[:, c]), closures.snap_peak,
+                                     sharpen)
     groups = _field(out, "z")
     if groups is not None:
-        events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures.event_act,
-                                closures.event_group)
+        events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures)
         for c in EVENT_CHANNELS:
             dense[:, c] = np.maximum(dense[:, c], events)
     dense[:, N_RIG:] = _hann(np.clip(jl, 0.0, 1.0), JALI_SMOOTH)
