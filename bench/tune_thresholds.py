@@ -1,6 +1,8 @@
 """Per-control activation thresholds that trade recall for precision, with post-processing as shipped.
 
     .venv/bin/python bench/tune_thresholds.py MODEL.json --corpus corpus/v3 --beta 0.8 [--write OUT.json]
+    .venv/bin/python bench/tune_thresholds.py MODEL.json --corpus corpus/v3 \
+        --real-labels corpus/realspeech [--write OUT.json]
 
 Training picks each control's threshold for the best F1 of the raw activation on the training
 hold-out. What ships is the post-processed curves (median, minimum runs, smoothing, closure
@@ -11,6 +13,13 @@ F-beta of the post-processed curves (beta < 1 weighs precision more). Columns ar
 postprocess.to_dense, so one pass per grid value scores every control at once. Prints the pooled
 precision / recall / curve difference before and after; --write saves a copy of the model file
 with the new thresholds (weights and everything else as they were).
+
+--real-labels (issue 13): the viseme thresholds are fitted instead to the real-speech kit's
+measures on the gold-labelled utterances of those folders' realspeech_train split (the training
+speakers; the dev set is only reported, by bench/real_dev.py): coordinate ascent, two sweeps over
+REAL_GRID, maximising shape + 0.5 x lip closure + rest in pauses, a change kept only while the
+TTS hold-out's precision stays within PRECISION_SLACK of where it started (real voices want
+lower thresholds on some vowels; TTS precision is the guard against a mouth that never rests).
 """
 from __future__ import annotations
 
@@ -37,6 +46,8 @@ from visemenet_core.training.cli import _holdout  # noqa: E402
 from visemenet_core.training.corpus.dataset import iter_split  # noqa: E402
 
 GRID = np.round(np.arange(0.1, 0.96, 0.05), 2)
+REAL_GRID = np.round(np.arange(0.2, 0.81, 0.1), 2)
+PRECISION_SLACK = 0.015
 
 
 def cache(eng: Engine, corpus: str, max_utts: int):
@@ -91,6 +102,50 @@ def pick(stats, beta: float, start: np.ndarray) -> np.ndarray:
     return new
 
 
+def real_cache(eng: Engine, label_dirs):
+    """(phones, engine outputs) of the gold-labelled training-speaker utterances."""
+    from visemenet_core.audio import load
+    from visemenet_core import features
+    from visemenet_core.training.corpus import realspeech
+    out = []
+    for d in label_dirs:
+        for ln in realspeech.read_labels(d, "realspeech_train"):
+            if ln.get("route") == "transcript" and ln.get("gold_phones"):
+                x = load(realspeech.audio_path(ln)).samples
+                out.append((realspeech.phones_of(ln["gold_phones"]),
+                            eng.run(features.compute(x), outputs=("z", "a", "v", "j"))))
+    return out
+
+
+def kit(cached_real, thr) -> dict:
+    """The kit's measures pooled over the cached real utterances."""
+    from visemenet_core import mouth_measures as mm
+    c = mm.MouthCounts()
+    for phones, res in cached_real:
+        c.add(mm.measure_curves(phones, P.to_dense(res, thr)))
+    return c.scores()
+
+
+def fit_real(cached_real, cached_tts, start: np.ndarray) -> np.ndarray:
+    """Viseme thresholds by coordinate ascent on the kit's measures (see the module docstring)."""
+    from visemenet_core.schema import N_VISEMES
+    objective = lambda s: s["shape"] + 0.5 * (s["closure"] or 0) + (s["rest"] or 0)
+    floor = pooled(cached_tts, start).precision - PRECISION_SLACK
+    thr, best = start.copy(), objective(kit(cached_real, start))
+    for sweep in range(2):
+        for c in range(N_VISEMES):
+            if c in KEEP:
+                continue
+            for g in REAL_GRID:
+                t = thr.copy()
+                t[c] = g
+                o = objective(kit(cached_real, t))
+                if o > best + 1e-4 and pooled(cached_tts, t).precision >= floor:
+                    thr, best = t, o
+        print(f"  sweep {sweep + 1}: {kit(cached_real, thr)}", flush=True)
+    return thr
+
+
 def _line(s: evaluate.Scores) -> str:
     return f"precision {s.precision:.3f} recall {s.recall:.3f} curve diff {s.curve_difference:.3f}"
 
@@ -103,25 +158,38 @@ def main(argv=None) -> int:
                     help="F-beta weights to try (the first is written)")
     ap.add_argument("--max-utts", type=int, default=250)
     ap.add_argument("--write", default=None, metavar="OUT.json")
+    ap.add_argument("--real-labels", action="append", default=None, metavar="DIR",
+                    help="fit the viseme thresholds to the kit's measures on these label-real "
+                         "folders' gold-labelled training speakers (repeatable)")
     a = ap.parse_args(argv)
     if a.write and os.path.abspath(a.write) == os.path.abspath(a.model):
         ap.error("--write must name a new file, not the model itself")
     m = model_io.load(a.model)
     cached = cache(Engine(m), a.corpus, a.max_utts)
     print(f"{len(cached)} hold-out utterances")
-    stats = {g: per_control(cached, g) for g in GRID}
-    print(f"model's thresholds: {_line(pooled(cached, np.asarray(m.thresholds)))}")
-    chosen = {}
-    for beta in a.beta:
-        chosen[beta] = pick(stats, beta, np.array(m.thresholds, np.float64))
-        print(f"F{beta:g} thresholds: {_line(pooled(cached, chosen[beta]))}")
-        print("  thresholds:", [round(float(x), 2) for x in chosen[beta]])
-    new = chosen[a.beta[0]]
+    start = np.array(m.thresholds, np.float64)
+    print(f"model's thresholds: {_line(pooled(cached, start))}")
+    if a.real_labels:
+        reals = real_cache(Engine(m), a.real_labels)
+        print(f"{len(reals)} gold-labelled real utterances; model's thresholds: {kit(reals, start)}")
+        new = fit_real(reals, cached, start)
+        print(f"fitted: {_line(pooled(cached, new))}; real: {kit(reals, new)}")
+        print("  thresholds:", [round(float(x), 2) for x in new])
+        how = f"bench/tune_thresholds.py --real-labels {' '.join(a.real_labels)}"
+    else:
+        stats = {g: per_control(cached, g) for g in GRID}
+        chosen = {}
+        for beta in a.beta:
+            chosen[beta] = pick(stats, beta, start)
+            print(f"F{beta:g} thresholds: {_line(pooled(cached, chosen[beta]))}")
+            print("  thresholds:", [round(float(x), 2) for x in chosen[beta]])
+        new = chosen[a.beta[0]]
+        how = f"bench/tune_thresholds.py --beta {a.beta[0]:g}"
     if a.write:
         doc = json.load(open(a.model))
         doc["thresholds"] = [round(float(t), 4) for t in new]
         doc.setdefault("tuning", {})["thresholds"] = (
-            f"bench/tune_thresholds.py --beta {a.beta[0]:g} on {len(cached)} hold-out utterances of "
+            f"{how}, TTS guard: {len(cached)} hold-out utterances of "
             f"{os.path.basename(os.path.normpath(a.corpus))}")
         out_dir = os.path.dirname(os.path.abspath(a.write))
         npz = os.path.join(out_dir, doc["weights_file"])

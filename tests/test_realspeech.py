@@ -115,3 +115,34 @@ def test_score_reports_the_kit_measures_on_the_dev_split(labelled, tmp_path, cap
     direct = kit_scores(None, [out])
     assert kit["all"]["shape"] == pytest.approx(direct["all"]["shape"])
     assert 0.3 < kit["all"]["shape"] <= 1.0 and kit["all"]["frames"] > 100
+
+
+def test_install_on_real_speech_ranks_by_the_dev_set(labelled, tmp_path):
+    """`score --install --real-labels`: the packaged model (lips close, shapes follow the speech)
+    replaces a never-on model (always at rest) and a never-on model does not replace it; the TTS
+    voices guard the comparison (beats_on_real refuses a real-speech gain that costs more than
+    TTS_F1_SLACK of held-out TTS F1)."""
+    from test_corpus import _constant_model
+    from visemenet_core import model_io
+    from visemenet_core.training import cli as train_cli
+    _, out, _ = labelled
+    corpus = str(tmp_path / "c")
+    assert B.build(corpus, 0.0, seed=3, workers=1, tiny=True, log=lambda m: None,
+                   real_labels=out)["complete"]
+    never = _constant_model(str(tmp_path / "never.json"), on=False)
+    packaged = str(tmp_path / "packaged.json")
+    assert train_cli.install_if_better(model_io.default_path(), corpus, packaged)   # a copy
+    dst = str(tmp_path / "pkg" / "visemenet_default.json")
+    os.makedirs(os.path.dirname(dst))
+    assert train_cli.install_if_better(never, corpus, dst, real_labels=[out])       # nothing there
+    assert train_cli.install_if_better(packaged, corpus, dst, real_labels=[out])
+    assert model_io.load(dst).meta.get("name") != "never-on"
+    assert not train_cli.install_if_better(never, corpus, dst, real_labels=[out])
+    # the guard, on the two models' own measured scores
+    kit_p, kit_n = train_cli.kit_scores(packaged, [out]), train_cli.kit_scores(never, [out])
+    tts_p = train_cli.score_model(packaged, corpus, ("test_voices",))["test_voices"]
+    assert train_cli.beats_on_real(kit_p, kit_n, tts_p, tts_p).better
+    assert not train_cli.beats_on_real(kit_n, kit_p, tts_p, tts_p).better
+    worse_tts = dict(tts_p, precision=tts_p["precision"] / 2)
+    v = train_cli.beats_on_real(kit_p, kit_n, worse_tts, tts_p)
+    assert not v.better and "TTS F1" in v.reason

@@ -15,7 +15,7 @@ import os
 import shutil
 import time
 from dataclasses import asdict
-from typing import Dict, List, Optional
+from typing import Dict, List, NamedTuple, Optional
 
 import numpy as np
 
@@ -79,7 +79,10 @@ def add_parser(sub) -> None:
                         "corpus/realspeech_debian) whose realspeech_dev utterances are scored with "
                         "the real-speech kit's measures too")
     p.add_argument("--install", action="store_true",
-                   help="copy the model into the package if it beats the packaged one here")
+                   help="copy the model into the package if it beats the packaged one here: on "
+                        "the held-out TTS voices, or with --real-labels on the real-speech dev "
+                        "set (gold truth; the TTS voices' F1 may fall at most "
+                        f"{TTS_F1_SLACK})")
     p.set_defaults(func=cmd_score)
 
 
@@ -199,7 +202,8 @@ def cmd_score(args) -> int:
     if args.install:
         if not args.model:
             raise ValueError("--install needs the model file to install")
-        install_if_better(args.model, args.corpus, new_scores=res.get("test_voices"))
+        install_if_better(args.model, args.corpus, new_scores=res.get("test_voices"),
+                          real_labels=dirs or None)
     return 0
 
 
@@ -292,11 +296,41 @@ def _score(e: Dict) -> tuple:
     return (round(f1, 3), -(e.get("curve_difference") or 1))
 
 
+TTS_F1_SLACK = 0.01     # real-speech installs: the held-out TTS voices' F1 may fall this much
+
+
+def _real_rank(kit: Dict) -> float:
+    """Ranking of kit_scores on the gold-truth dev utterances: shape + lip closure + rest."""
+    g = kit.get("all gold") or {}
+    return sum(g.get(k) or 0.0 for k in ("shape", "closure", "rest"))
+
+
+class Verdict(NamedTuple):
+    """An install comparison's outcome."""
+    better: bool    # the new model replaces the installed one
+    reason: str     # one line: both rankings, for the log
+
+
+def beats_on_real(new_kit: Dict, old_kit: Dict, new_tts: Dict, old_tts: Dict) -> Verdict:
+    """The new model wins when it ranks higher on the real-speech dev set (_real_rank) and
+    its held-out TTS F1 is at most TTS_F1_SLACK under the old one's."""
+    rn, ro = _real_rank(new_kit), _real_rank(old_kit)
+    fn, fo = _score(new_tts)[0], _score(old_tts)[0]
+    if rn <= ro:
+        return Verdict(False, f"real-speech dev {rn:.4f} does not beat {ro:.4f}")
+    if fn < fo - TTS_F1_SLACK:
+        return Verdict(False, f"real-speech dev {rn:.4f} beats {ro:.4f}, but TTS F1 {fn} < {fo} "
+                              f"- {TTS_F1_SLACK}")
+    return Verdict(True, f"real-speech dev {rn:.4f} beats {ro:.4f} (TTS F1 {fn} against {fo})")
+
+
 def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
-                      new_scores: Optional[Dict] = None) -> bool:
+                      new_scores: Optional[Dict] = None, real_labels=None) -> bool:
     """Copy the model into the package (or to `dst`) when it beats the model there on the held-out
     voices of `corpus`, both scored now by score_model (same data, engine and post-processing;
-    new_scores: the new model's test_voices scores when already measured)."""
+    new_scores: the new model's test_voices scores when already measured). With real_labels
+    (label-real folders) the comparison is the real-speech dev set instead (beats_on_real: the
+    kit's measures on the gold-truth utterances, the TTS voices as a guard)."""
     from .. import model_io
     new = json.load(open(model_json))
     dst = dst or model_io.default_path()
@@ -306,21 +340,29 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
         return False
     if os.path.exists(dst):
         old_sc = score_model(dst, corpus, ("test_voices",)).get("test_voices")
-        if old_sc and _score(new_sc) <= _score(old_sc):
+        if real_labels and old_sc:
+            ok, why = beats_on_real(kit_scores(model_json, real_labels), kit_scores(dst, real_labels),
+                                    new_sc, old_sc)
+            print(("" if ok else "not installed: ") + why)
+            if not ok:
+                return False
+        elif old_sc and _score(new_sc) <= _score(old_sc):
             print(f"not installed: {_score(new_sc)} does not beat the packaged model's "
                   f"{_score(old_sc)} on {corpus} test_voices")
             return False
-        if old_sc:
+        elif old_sc:
             print(f"{model_json} {_score(new_sc)} beats the packaged model's {_score(old_sc)}")
     # the recorded held-out-voices score is the one just measured (engine + post-processing as
     # shipped), so the next comparison starts from it
     new.setdefault("evaluation", {})["test_voices"] = {k: v for k, v in new_sc.items()
                                                        if k != "per_control"}
     new["evaluation"]["test_voices"]["corpus"] = os.path.basename(os.path.normpath(corpus))
-    src_npz = os.path.splitext(model_json)[0] + ".npz"
+    # the weights file the model file names (a copy from bench/tune_thresholds.py keeps the
+    # original's name), opened before the write so a missing one is reported as itself
+    src_npz = os.path.join(os.path.dirname(os.path.abspath(model_json)), new["weights_file"])
     dst_npz = os.path.splitext(dst)[0] + ".npz"
     from .. import safe_io
-    with safe_io.atomic_write(dst_npz, "wb") as f, open(src_npz, "rb") as src:
+    with open(src_npz, "rb") as src, safe_io.atomic_write(dst_npz, "wb") as f:
         shutil.copyfileobj(src, f)
     new["weights_file"] = os.path.basename(dst_npz)
     safe_io.write_text(dst, json.dumps(new, indent=1))
