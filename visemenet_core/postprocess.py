@@ -141,13 +141,14 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
     group = _softmax(np.asarray(group_logits, np.float64))[:, MBP_GROUP]
     joint = prob_mbp * group
     on = (prob_mbp >= settings.event_act) & (joint >= settings.event_joint)
-    t = np.arange(T)
+    ramp = settings.event_ramp
     for a, b in zip(*true_runs(on)):
         centre = a + int(np.argmax(joint[a:b]))
         half = min(max(CLOSURE_EVENT_HOLD, (b - a) // 2), settings.event_hold_max)
-        dist = np.abs(t - centre) - half                    # <= 0 inside the hold
-        pulse = np.clip(1.0 - dist / float(settings.event_ramp + 1), 0.0, 1.0)
-        np.maximum(track, pulse.astype(np.float32), out=track)
+        lo, hi = max(centre - half - ramp - 1, 0), min(centre + half + ramp + 2, T)
+        dist = np.abs(np.arange(lo, hi) - centre) - half    # <= 0 inside the hold
+        pulse = np.clip(1.0 - dist / float(ramp + 1), 0.0, 1.0).astype(np.float32)
+        np.maximum(track[lo:hi], pulse, out=track[lo:hi])   # the pulse is 0 outside [lo, hi)
     return track
 
 
