@@ -93,9 +93,24 @@ def test_rhubarb_one_shape_at_a_time(T):
     out = rh.apply(d)
     assert np.all(out.sum(axis=1) == 1)
     seq = rigmap.shape_sequence(rh, d)
-    # the G merges into the D before it; the short A stays; rest from frame 43
+    # the short A stays; the short G shows for the minimum hold, over the start of the rest
     assert seq == [(0.0, "X"), (pytest.approx(0.10), "D"), (pytest.approx(0.20), "A"),
-                   (pytest.approx(0.23), "D"), (pytest.approx(0.43), "X")]
+                   (pytest.approx(0.23), "D"), (pytest.approx(0.40), "G"), (pytest.approx(0.44), "X")]
+
+
+def test_rhubarb_short_shape_between_two_others(T):
+    """A 20 ms shape between two longer ones shows for the minimum hold (its frames, then the
+    next shape's first frames); before a closure, which must not lose frames, it merges into the
+    shape before it."""
+    rh = T["rhubarb"]
+    d = anim_with(Ah=0.9)                             # D over frames 10-40
+    d[25:27, CHANNELS.index("Eh")] = 1.0              # 20 ms of C inside it
+    seq = rigmap.shape_sequence(rh, d)
+    assert (pytest.approx(0.25), "C") in seq and (pytest.approx(0.29), "D") in seq
+    d[27:30, CHANNELS.index("MBP")] = 1.0             # a closure right after the C
+    seq = rigmap.shape_sequence(rh, d)
+    assert not any(name == "C" for _, name in seq)
+    assert (pytest.approx(0.27), "A") in seq
 
 
 def test_rhubarb_shape_is_the_strongest_input_not_the_sum(T):

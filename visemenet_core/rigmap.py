@@ -342,18 +342,34 @@ def select_shapes(t: Template, base: np.ndarray, fps: float = DENSE_FPS) -> np.n
     keep = {t.targets.index(k) for k in sel.get("keep_short", [])}
     T = base.shape[0]
     choice = np.where(base.max(axis=1) >= thr, np.argmax(base, axis=1), rest) if T else np.zeros(0, int)
-    # runs shorter than the minimum hold merge into the previous shape (first run: into the next)
+    # a run shorter than the minimum hold is extended over the start of the next run, so every
+    # shape shows for at least min_hold_s (a 24 fps frame at 0.04 s) and a short vowel between two
+    # others is not lost (issue 13: merging it into the previous shape instead cost the Rhubarb
+    # export 0.019 of shape agreement on real voices). A next run left short by it is extended in
+    # turn. Where the next run is a keep_short shape (a closure) or would have no frame left, or
+    # the clip ends, it merges into the previous shape; a first run is kept.
+    def run_end(a: int) -> int:
+        b = a
+        while b < T and out[b] == out[a]:
+            b += 1
+        return b
+
     if T:
-        starts = np.flatnonzero(np.r_[True, choice[1:] != choice[:-1]])
-        ends = np.r_[starts[1:], T]
-        out = choice.copy()
-        prev_val = None
-        for a, b in zip(starts, ends):
-            if b - a < hold and prev_val is not None and out[a] not in keep:
-                out[a:b] = prev_val
+        out = choice.tolist()
+        t, prev = 0, None
+        while t < T:
+            u = run_end(t)                                # this run: [t, u)
+            if u - t >= hold or out[t] in keep or prev is None:
+                prev, t = out[t], u
+                continue
+            v = run_end(u) if u < T else u                # the next run: [u, v)
+            if u < T and out[u] not in keep and v - t > hold:
+                out[u:t + hold] = [out[t]] * (t + hold - u)   # extend into the next run
+                prev, t = out[t], t + hold
             else:
-                prev_val = out[a]
-        choice = out
+                out[t:u] = [prev] * (u - t)               # merge into the previous shape
+                t = u
+        choice = np.asarray(out, dtype=int)
     onehot = np.zeros_like(base)
     if T:
         onehot[np.arange(T), choice] = 1.0
