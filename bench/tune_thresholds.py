@@ -102,19 +102,13 @@ def pick(stats, beta: float, start: np.ndarray) -> np.ndarray:
     return new
 
 
-def real_cache(eng: Engine, label_dirs):
-    """(phones, engine outputs) of the gold-labelled training-speaker utterances."""
-    from visemenet_core.audio import load
-    from visemenet_core import features
+def real_cache(model_path: str, label_dirs):
+    """(phones, engine outputs) of the gold-labelled training-speaker utterances (the set
+    bench/tune_post.py tunes on)."""
+    from bench.tune_post import outputs
     from visemenet_core.training.corpus import realspeech
-    out = []
-    for d in label_dirs:
-        for ln in realspeech.read_labels(d, "realspeech_train"):
-            if ln.get("route") == "transcript" and ln.get("gold_phones"):
-                x = load(realspeech.audio_path(ln)).samples
-                out.append((realspeech.phones_of(ln["gold_phones"]),
-                            eng.run(features.compute(x), outputs=("z", "a", "v", "j"))))
-    return out
+    return [(phones, res) for d in label_dirs
+            for phones, res, _ in outputs(realspeech.read_labels(d, "realspeech_train"), model_path)]
 
 
 def kit(cached_real, thr) -> dict:
@@ -170,7 +164,7 @@ def main(argv=None) -> int:
     start = np.array(m.thresholds, np.float64)
     print(f"model's thresholds: {_line(pooled(cached, start))}")
     if a.real_labels:
-        reals = real_cache(Engine(m), a.real_labels)
+        reals = real_cache(a.model, a.real_labels)
         print(f"{len(reals)} gold-labelled real utterances; model's thresholds: {kit(reals, start)}")
         new = fit_real(reals, cached, start)
         print(f"fitted: {_line(pooled(cached, new))}; real: {kit(reals, new)}")
