@@ -165,6 +165,9 @@ def main(argv=None) -> int:
     print(f"model's thresholds: {_line(pooled(cached, start))}")
     if a.real_labels:
         reals = real_cache(a.model, a.real_labels)
+        if not reals:
+            ap.error(f"{', '.join(a.real_labels)}: no gold-labelled realspeech_train utterance "
+                     f"(route transcript) to fit on")
         print(f"{len(reals)} gold-labelled real utterances; model's thresholds: {kit(reals, start)}")
         new = fit_real(reals, cached, start)
         print(f"fitted: {_line(pooled(cached, new))}; real: {kit(reals, new)}")

@@ -230,3 +230,21 @@ def test_aliases_validated(tmp_path):
     d = {"format": rigmap.TEMPLATE_FORMAT, "name": "x", "controls": [{"target": "a", "from": {"Ah": 1}, "aliases": "b"}]}
     with pytest.raises(rigmap.RigTemplateError, match="aliases"):
         rigmap.parse(d, "x.json")
+
+
+def _shapes(T, letters):
+    """The rhubarb template's choice for a frame-per-letter base (one input at 1 per frame)."""
+    rh = T["rhubarb"]
+    base = np.zeros((len(letters), len(rh.controls)))
+    for i, ch in enumerate(letters):
+        base[i, rh.targets.index(ch)] = 1.0
+    return "".join(rh.targets[k] for k in rigmap.select_shapes(rh, base, 100.0).argmax(axis=1))
+
+
+def test_rhubarb_minimum_hold_keeps_long_shapes_whole(T):
+    """Short runs merged or extended never cost a run that was long enough its frames (hold: 4
+    frames at 100 fps): a merge joins the run after it, and the clip's last run keeps a hold."""
+    assert _shapes(T, "DDDDDDDDDCDEEEEXXXXXXXX") == "DDDDDDDDDDDEEEEXXXXXXXX"
+    assert _shapes(T, "DDDDDDDDDDCCDDEEEEE").endswith("EEEEE")
+    assert _shapes(T, "XXXXXXXXXXBCCCC") == "XXXXXXXXXXXCCCC"
+    assert _shapes(T, "DDDDDDDDBBCCCCCCCC") == "DDDDDDDDBBBBCCCCCC"     # extended into a long run

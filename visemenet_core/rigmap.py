@@ -346,8 +346,9 @@ def select_shapes(t: Template, base: np.ndarray, fps: float = DENSE_FPS) -> np.n
     # shape shows for at least min_hold_s (a 24 fps frame at 0.04 s) and a short vowel between two
     # others is not lost (issue 13: merging it into the previous shape instead cost the Rhubarb
     # export 0.019 of shape agreement on real voices). A next run left short by it is extended in
-    # turn. Where the next run is a keep_short shape (a closure) or would have no frame left, or
-    # the clip ends, it merges into the previous shape; a first run is kept.
+    # turn. Where the next run is a keep_short shape (a closure) or would have no frame left (the
+    # last run: fewer than min_hold_s left), or the clip ends, it merges into the previous shape;
+    # a first run is kept.
     def run_end(a: int) -> int:
         b = a
         while b < T and out[b] == out[a]:
@@ -363,12 +364,15 @@ def select_shapes(t: Template, base: np.ndarray, fps: float = DENSE_FPS) -> np.n
                 prev, t = out[t], u
                 continue
             v = run_end(u) if u < T else u                # the next run: [u, v)
-            if u < T and out[u] not in keep and v - t > hold:
+            # the next run must keep a frame (a whole hold when it ends the clip: no run after it
+            # could give it frames back)
+            spare = v - t > hold if v < T else v - t >= 2 * hold
+            if u < T and out[u] not in keep and spare:
                 out[u:t + hold] = [out[t]] * (t + hold - u)   # extend into the next run
                 prev, t = out[t], t + hold
             else:
                 out[t:u] = [prev] * (u - t)               # merge into the previous shape
-                t = u
+                t = run_end(u) if u < T and out[u] == prev else u   # past a run it joined
         choice = np.asarray(out, dtype=int)
     onehot = np.zeros_like(base)
     if T:

@@ -341,8 +341,12 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
     if os.path.exists(dst):
         old_sc = score_model(dst, corpus, ("test_voices",)).get("test_voices")
         if real_labels and old_sc:
-            ok, why = beats_on_real(kit_scores(model_json, real_labels), kit_scores(dst, real_labels),
-                                    new_sc, old_sc)
+            new_kit = kit_scores(model_json, real_labels)
+            if not (new_kit.get("all gold") or {}).get("frames"):
+                raise ValueError(f"{', '.join(real_labels)}: no realspeech_dev utterance with gold "
+                                 f"(transcript-aligned) truth to rank on; label them with "
+                                 f"`visemenet corpus label-real` or install without --real-labels")
+            ok, why = beats_on_real(new_kit, kit_scores(dst, real_labels), new_sc, old_sc)
             print(("" if ok else "not installed: ") + why)
             if not ok:
                 return False
