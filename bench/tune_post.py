@@ -36,6 +36,16 @@ def outputs(labels, model):
         yield realspeech.phones_of(ln["gold_phones"]), out, eng.model.thresholds
 
 
+def kit(cache, thresholds=None, closures: P.ClosureSettings = P.DEFAULT_CLOSURES) -> dict:
+    """The kit's measures pooled over cached (phones, outputs, model thresholds) rows, post-processed
+    with `closures` and `thresholds` (default: each row's model thresholds)."""
+    c = mm.MouthCounts()
+    for phones, out, thr in cache:
+        thr = np.asarray(thr if thresholds is None else thresholds)
+        c.add(mm.measure_curves(phones, P.to_dense(out, thr, closures)))
+    return c.scores()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model", default=None)
@@ -52,10 +62,7 @@ def main(argv=None) -> int:
     grid += [D._replace(sharpen=k) for k in (1.0, 2.0, 4.0)]
     grid += [D._replace(min_run=6), D._replace(snap_peak=0.6), D._replace(snap_peak=0.8)]
     for cs in grid:
-        c = mm.MouthCounts()
-        for phones, out, thr in cache:
-            c.add(mm.measure_curves(phones, P.to_dense(out, np.asarray(thr), cs)))
-        s = c.scores()
+        s = kit(cache, closures=cs)
         print(f"{cs}: shape {s['shape']:.3f} closure {s['closure']:.3f} "
               f"false {s['false_closure']:.3f} rest {s['rest']:.3f}", flush=True)
     return 0

@@ -44,6 +44,7 @@ from visemenet_core.schema import ACTIVE_THRESHOLD, N_RIG  # noqa: E402
 KEEP = sorted(P.CLOSURE_CHANNELS)
 from visemenet_core.training.cli import _holdout  # noqa: E402
 from visemenet_core.training.corpus.dataset import iter_split  # noqa: E402
+from bench.tune_post import kit, outputs  # noqa: E402  (the real-speech fit's utterances and measures)
 
 GRID = np.round(np.arange(0.1, 0.96, 0.05), 2)
 REAL_GRID = np.round(np.arange(0.2, 0.81, 0.1), 2)
@@ -103,21 +104,11 @@ def pick(stats, beta: float, start: np.ndarray) -> np.ndarray:
 
 
 def real_cache(model_path: str, label_dirs):
-    """(phones, engine outputs) of the gold-labelled training-speaker utterances (the set
-    bench/tune_post.py tunes on)."""
-    from bench.tune_post import outputs
+    """(phones, engine outputs, model thresholds) of the gold-labelled training-speaker utterances
+    (the set bench/tune_post.py tunes on)."""
     from visemenet_core.training.corpus import realspeech
-    return [(phones, res) for d in label_dirs
-            for phones, res, _ in outputs(realspeech.read_labels(d, "realspeech_train"), model_path)]
-
-
-def kit(cached_real, thr) -> dict:
-    """The kit's measures pooled over the cached real utterances."""
-    from visemenet_core import mouth_measures as mm
-    c = mm.MouthCounts()
-    for phones, res in cached_real:
-        c.add(mm.measure_curves(phones, P.to_dense(res, thr)))
-    return c.scores()
+    return [row for d in label_dirs
+            for row in outputs(realspeech.read_labels(d, "realspeech_train"), model_path)]
 
 
 def fit_real(cached_real, cached_tts, start: np.ndarray) -> np.ndarray:

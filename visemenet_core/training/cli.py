@@ -203,7 +203,7 @@ def cmd_score(args) -> int:
         if not args.model:
             raise ValueError("--install needs the model file to install")
         install_if_better(args.model, args.corpus, new_scores=res.get("test_voices"),
-                          real_labels=dirs or None)
+                          real_labels=dirs or None, new_kit=res.get("realspeech_kit"))
     return 0
 
 
@@ -325,12 +325,14 @@ def beats_on_real(new_kit: Dict, old_kit: Dict, new_tts: Dict, old_tts: Dict) ->
 
 
 def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
-                      new_scores: Optional[Dict] = None, real_labels=None) -> bool:
+                      new_scores: Optional[Dict] = None, real_labels=None,
+                      new_kit: Optional[Dict] = None) -> bool:
     """Copy the model into the package (or to `dst`) when it beats the model there on the held-out
     voices of `corpus`, both scored now by score_model (same data, engine and post-processing;
     new_scores: the new model's test_voices scores when already measured). With real_labels
     (label-real folders) the comparison is the real-speech dev set instead (beats_on_real: the
-    kit's measures on the gold-truth utterances, the TTS voices as a guard)."""
+    kit's measures on the gold-truth utterances, the TTS voices as a guard; new_kit: the new
+    model's kit_scores on real_labels when already measured)."""
     from .. import model_io
     new = json.load(open(model_json))
     dst = dst or model_io.default_path()
@@ -341,7 +343,7 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
     if os.path.exists(dst):
         old_sc = score_model(dst, corpus, ("test_voices",)).get("test_voices")
         if real_labels and old_sc:
-            new_kit = kit_scores(model_json, real_labels)
+            new_kit = new_kit or kit_scores(model_json, real_labels)
             if not (new_kit.get("all gold") or {}).get("frames"):
                 raise ValueError(f"{', '.join(real_labels)}: no realspeech_dev utterance with gold "
                                  f"(transcript-aligned) truth to rank on; label them with "
