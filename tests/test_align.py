@@ -90,3 +90,19 @@ def test_possessive_of_unknown_word(aligner):
     ph = aligner.align(r.samples, text)
     w = [p for p in ph if p.word == "waldo's"]
     assert w and w[-1].label == "Z"
+
+
+def test_phones_pushed_into_the_padding_fail_the_attempt(aligner):
+    """Audio cut inside the last word ("ri|ver"): the state pass puts the missing phones in the
+    padding after the audio. Returning the rest would stretch the phones left inside over speech
+    they are not (a 2.2 s TH for "thanks" in a real recording); the attempt fails instead."""
+    r = tts.synthesize(tts.Voice("flite", "slt"), TEXT)
+    cut = r.phones[-4]                      # "ih" of "river": r | ih v er
+    assert (cut.label, r.phones[-5].label) == ("ih", "r")
+    with pytest.raises(align.AlignmentError, match="fell in the padding"):
+        aligner.align(r.samples[:int(cut.start * 16000)], TEXT)
+
+
+def test_annotation_tags_are_not_words():
+    assert align.normalize_words("i think i'm gonna cough here <VOCNOISE> yeah [adif] so") == \
+        ["i", "think", "i'm", "gonna", "cough", "here", "yeah", "adif", "so"]

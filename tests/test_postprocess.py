@@ -199,3 +199,36 @@ def test_snapped_closure_leaves_the_neighbouring_vowel_its_frames():
     assert sharp[0] == 50 and sharp[-1] == 55
     blunt = mbp_frames(P.DEFAULT_CLOSURES._replace(sharpen=1.0))
     assert len(blunt) > len(sharp)
+
+
+def _pause_case(silent_frames, T=120, start=40):
+    """Ah held over the whole clip (the network's activation lingers), with the phoneme-group
+    stage hearing silence (logit 6 against 0: posterior 0.95) over `silent_frames` from `start`."""
+    o = outputs(T)
+    o["v"][:, C["Ah"]] = 0.8
+    o["a"][:, C["Ah"]] = 0.9
+    o["z"] = np.zeros((T, 21))
+    o["z"][start:start + silent_frames, P.SILENCE] = 6.0
+    return P.to_dense(o, np.full(29, 0.5))
+
+
+def test_mouth_rests_in_a_pause_the_group_stage_hears():
+    n = 50
+    d = _pause_case(n)
+    rest = np.flatnonzero(d[:, :20].max(axis=1) == 0)
+    # at rest from PAUSE_LAG frames into the pause to PAUSE_LEAD frames before it ends ...
+    assert rest[0] == 40 + P.PAUSE_LAG and rest[-1] == 40 + n - P.PAUSE_LEAD - 1
+    assert len(rest) == n - P.PAUSE_LAG - P.PAUSE_LEAD
+    # ... and the word either side keeps its mouth
+    assert d[30, C["Ah"]] > 0.75 and d[100, C["Ah"]] > 0.75
+    assert d[40, C["Ah"]] > 0.75 and d[40 + n - 1, C["Ah"]] > 0.2      # the ramps are short
+    assert np.allclose(d[:, -2:], 0.4, atol=1e-6)                     # JA/LI are not gated
+
+
+def test_short_silence_is_a_weak_consonant_not_a_pause():
+    assert _pause_case(P.PAUSE_MIN_RUN - 1)[:, C["Ah"]].min() > 0.75
+    assert _pause_case(P.PAUSE_MIN_RUN)[:, C["Ah"]].min() == 0
+
+
+def test_pause_gate_on_an_empty_clip():
+    assert P.pause_gate(np.zeros((0, 21))).shape == (0,)

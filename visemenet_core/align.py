@@ -59,8 +59,10 @@ def number_words(n: int) -> List[str]:
 
 
 def normalize_words(text: str) -> List[str]:
-    """Transcript -> lower-case words (apostrophes kept, digits spelled, other punctuation dropped)."""
-    text = text.lower().replace("&", " and ")
+    """Transcript -> lower-case words (apostrophes kept, digits spelled, other punctuation dropped).
+    Annotation tags in angle brackets (<VOCNOISE>, <laugh>: a noise, not words) are dropped; a
+    bracketed partial word ([adif]) is kept, as it was spoken."""
+    text = re.sub(r"<[^<>]*>", " ", text).lower().replace("&", " and ")
     words: List[str] = []
     for tok in re.findall(r"[a-z0-9']+(?:\.[0-9]+)?", text):
         if re.fullmatch(r"[0-9]+\.[0-9]+", tok):
@@ -184,9 +186,13 @@ class Aligner:
                 d.start_utt()
                 d.process_raw(raw, full_utt=True)
                 d.end_utt()
-                phones, inside = self._phones(d.get_alignment(), len(x) / SAMPLE_RATE)
+                phones, inside, lost = self._phones(d.get_alignment(), len(x) / SAMPLE_RATE)
             except RuntimeError as ex:   # pocketsphinx reports search failures this way
                 problems.append(f"attempt {attempt + 1}: {ex}")
+                continue
+            if lost:
+                problems.append(f"attempt {attempt + 1}: {len(lost)} phones ({' '.join(lost[:6])}) "
+                                f"fell in the padding outside the audio")
                 continue
             # every word must keep at least one phone inside the audio (not only in the padding)
             if inside != words:
@@ -199,9 +205,11 @@ class Aligner:
 
     @staticmethod
     def _phones(alignment, total_s: float):
-        """(phones in seconds with the padding removed, transcript words that kept a phone)."""
+        """(phones in seconds with the padding removed, transcript words that kept a phone, labels
+        of the words' phones that fell wholly in the padding)."""
         out: List[Phone] = []
         inside: List[str] = []
+        lost: List[str] = []
         for w in alignment:
             name = w.name
             filler = name.startswith(("<", "[", "+"))
@@ -211,6 +219,8 @@ class Aligner:
                 b = (p.start + p.duration) * FRAME_SECONDS - PAD_SECONDS
                 a, b = max(a, 0.0), min(b, total_s)
                 if b - a < 0.5 * FRAME_SECONDS:
+                    if not filler and p.name not in ("SIL", "sil"):
+                        lost.append(p.name)
                     continue
                 if not filler and not kept:
                     inside.append(_base(name))
@@ -225,7 +235,7 @@ class Aligner:
                 out[-1] = Phone("SIL", out[-1].start, total_s, "arpabet")
             else:
                 out.append(Phone("SIL", out[-1].end, total_s, "arpabet"))
-        return out, inside
+        return out, inside, lost
 
 
 _default: Optional[Aligner] = None

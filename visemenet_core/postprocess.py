@@ -32,7 +32,15 @@
    0.947 -> 0.952 and on the dev set 0.879 -> 0.914, for false closures 0.39 -> 0.42 and
    0.45 -> 0.47 (the training speakers' closures saturate; the dev set chose among the gates
    that tie there).
-5. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
+5. Pauses: where the phoneme-group stage gives silence a posterior of at least PAUSE_SIL_P for
+   PAUSE_MIN_RUN frames or more (200 ms), every rig control is faded to 0 from PAUSE_LAG frames
+   after the run starts to PAUSE_LEAD frames before it ends, over PAUSE_RAMP-frame linear ramps.
+   The activation mask alone let a word's last mouth linger 100-200 ms into a pause (its 21-frame
+   smoothing, the activation's own tail); a lip closure before a plosive that follows the pause
+   keeps its PAUSE_LEAD frames. Tuned on gold-labelled real speech (issue 13, the training
+   speakers): rest in pauses 0.989 -> 0.995 there, 0.947 -> 0.967 on the dev set, shape -0.0002
+   and -0.002 (p7 with real-speech thresholds).
+6. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
 """
 from __future__ import annotations
 
@@ -59,6 +67,12 @@ CLOSURE_EVENT_HOLD_MAX = 2  # ... and at most (a long run of evidence is one clo
 CLOSURE_EVENT_RAMP = 2      # frames of the linear ramp in and out
 CLOSURE_SHARPEN = 3.0       # exponent of a snapped MBP / lips_MMM segment's shape (step 3)
 EVENT_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
+PAUSE_SIL_P = 0.5    # step 5: silence posterior of the phoneme-group stage at least ...
+PAUSE_MIN_RUN = 20   # ... for this many frames: a pause, not a weak consonant heard as silence
+PAUSE_LAG = 4        # frames after the pause starts before the mouth is at rest ...
+PAUSE_LEAD = 5       # ... and before it ends when the mouth may move again
+PAUSE_RAMP = 2       # frames of the linear fade either side
+SILENCE = PHONEME_GROUPS.index("sil")
 
 
 class ClosureSettings(NamedTuple):
@@ -152,6 +166,28 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
     return track
 
 
+def pause_gate(group_logits: np.ndarray) -> np.ndarray:
+    """(T, 21) phoneme-group logits -> (T,) float32 in [0, 1]: 0 inside each pause (step 5: a run
+    of at least PAUSE_MIN_RUN frames with silence posterior >= PAUSE_SIL_P, less PAUSE_LAG frames
+    at its start and PAUSE_LEAD at its end), ramping to 1 over PAUSE_RAMP frames either side; 1
+    elsewhere. Frames are the network's 10 ms frames."""
+    T = len(group_logits)
+    keep = np.ones(T, np.float32)
+    if T == 0:
+        return keep
+    silent = _softmax(np.asarray(group_logits, np.float64))[:, SILENCE] >= PAUSE_SIL_P
+    t = np.arange(T)
+    for a, b in zip(*true_runs(silent)):
+        lo, hi = a + PAUSE_LAG, b - PAUSE_LEAD          # at rest over [lo, hi)
+        if b - a < PAUSE_MIN_RUN or hi <= lo:
+            continue
+        w0, w1 = max(lo - PAUSE_RAMP - 1, 0), min(hi + PAUSE_RAMP + 1, T)
+        dist = np.maximum(lo - t[w0:w1], t[w0:w1] - (hi - 1))   # <= 0 inside
+        ramp = np.clip(dist / float(PAUSE_RAMP + 1), 0.0, 1.0).astype(np.float32)
+        np.minimum(keep[w0:w1], ramp, out=keep[w0:w1])
+    return keep
+
+
 def _field(out, key: str) -> Optional[np.ndarray]:
     """out[key] of an EngineOutputs or a dict, None when absent or not computed."""
     try:
@@ -163,7 +199,7 @@ def _field(out, key: str) -> Optional[np.ndarray]:
 def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
              closures: ClosureSettings = DEFAULT_CLOSURES) -> np.ndarray:
     """Engine outputs (a: (T,29) probabilities, v: (T,29), j: (T,2), z: (T,21) group logits,
-    optional: without it step 4 is skipped) -> dense (T, 31) in [0, 1], 100 fps."""
+    optional: without it steps 4 and 5 are skipped) -> dense (T, 31) in [0, 1], 100 fps."""
     prob, val, jl = out["a"], out["v"], out["j"]
     min_run = np.full(N_RIG, MIN_RUN)
     min_run[CLOSURE_CHANNELS] = closures.min_run
@@ -182,5 +218,6 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
         events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures)
         for c in EVENT_CHANNELS:
             dense[:, c] = np.maximum(dense[:, c], events)
+        dense[:, :N_RIG] *= pause_gate(groups)[:, None]
     dense[:, N_RIG:] = _hann(np.clip(jl, 0.0, 1.0), JALI_SMOOTH)
     return np.clip(dense, 0.0, 1.0).astype(np.float32)
