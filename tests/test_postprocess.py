@@ -213,20 +213,21 @@ def _pause_case(silent_frames, T=120, start=40):
 
 
 def test_mouth_rests_in_a_pause_the_group_stage_hears():
-    n = 50
+    n, k = 50, P.PAUSE_SMOOTH // 2          # the posterior's moving mean moves the edges <= k
     d = _pause_case(n)
-    rest = np.flatnonzero(d[:, :20].max(axis=1) == 0)
+    rest = set(np.flatnonzero(d[:, :20].max(axis=1) == 0))
     # at rest from PAUSE_LAG frames into the pause to PAUSE_LEAD frames before it ends ...
-    assert rest[0] == 40 + P.PAUSE_LAG and rest[-1] == 40 + n - P.PAUSE_LEAD - 1
-    assert len(rest) == n - P.PAUSE_LAG - P.PAUSE_LEAD
+    assert set(range(40 + P.PAUSE_LAG + k, 40 + n - P.PAUSE_LEAD - k)) <= rest
+    assert rest <= set(range(40 + P.PAUSE_LAG - k, 40 + n - P.PAUSE_LEAD + k))
     # ... and the word either side keeps its mouth
     assert d[30, C["Ah"]] > 0.75 and d[100, C["Ah"]] > 0.75
-    assert d[40, C["Ah"]] > 0.75 and d[40 + n - 1, C["Ah"]] > 0.2      # the ramps are short
+    edge = k + P.PAUSE_RAMP                                          # the fades are short
+    assert d[40 - edge, C["Ah"]] > 0.75 and d[40 + n + edge, C["Ah"]] > 0.75
     assert np.allclose(d[:, -2:], 0.4, atol=1e-6)                     # JA/LI are not gated
 
 
 def test_short_silence_is_a_weak_consonant_not_a_pause():
-    assert _pause_case(P.PAUSE_MIN_RUN - 1)[:, C["Ah"]].min() > 0.75
+    assert _pause_case(P.PAUSE_MIN_RUN // 2)[:, C["Ah"]].min() > 0.75
     assert _pause_case(P.PAUSE_MIN_RUN)[:, C["Ah"]].min() == 0
 
 

@@ -2,14 +2,17 @@
 
 1. Activation: a control is on where its activation probability exceeds its threshold (found by
    grid search on the hold-out at training time); a 5-frame median removes flicker and active
-   runs shorter than MIN_RUN (10) frames are dropped (4 on the MBP/FV closure channels: a real lip
+   runs shorter than MIN_RUN (6) frames are dropped (4 on the MBP/FV closure channels: a real lip
    contact can be that short).
 2. Values: rig values clipped to [0, 1], smoothed with a 7-frame Hann window (70 ms), and gated
-   by the activation mask softened with a 21-frame Hann window (ramps instead of steps: fewer keys
+   by the activation mask softened with a 15-frame Hann window (ramps instead of steps: fewer keys
    and no pops).
-   MIN_RUN and MASK_SMOOTH come from a grid on the training hold-out (200 utterances, packaged
-   model): 6/11 -> 10 (closures 6)/21 raised activation F1 from 72.5% to 73.7%, lowered the curve
-   difference from 22.6% to 21.8% and the keys at 24 fps from 166 to 151 per second.
+   MIN_RUN and MASK_SMOOTH first came from a grid on the TTS training hold-out (6/11 -> 10/21:
+   activation F1 72.5% -> 73.7%, keys at 24 fps 166 -> 151 per second). On real voices a 60-90 ms
+   S or T is a real mouth that 10 frames dropped (the mouth then showed the vowel before it, or
+   rest): 10/21 -> 6/15 raised real-speech shape agreement on the dev set 0.906 -> 0.913 (p7, issue
+   13; the training speakers tie, 0.9485 -> 0.9488) and kept the held-out TTS voices at 74.3 / 79.2
+   (precision / recall; 6/21 fell to 72.3 precision, 4/11 to 78.2 recall).
    VALUE_SMOOTH 15 -> 7 (issue 13, gold-labelled real speech, bench/tune_post.py): a 150 ms window
    let a short vowel's neighbours outweigh it, so it showed the wrong mouth; shape agreement on
    the training speakers 0.903 -> 0.914 (dev set 0.863 -> 0.875). 5 frames scored 0.001 more
@@ -32,14 +35,15 @@
    0.947 -> 0.952 and on the dev set 0.879 -> 0.914, for false closures 0.39 -> 0.42 and
    0.45 -> 0.47 (the training speakers' closures saturate; the dev set chose among the gates
    that tie there).
-5. Pauses: where the phoneme-group stage gives silence a posterior of at least PAUSE_SIL_P for
-   PAUSE_MIN_RUN frames or more (200 ms), every rig control is faded to 0 from PAUSE_LAG frames
+5. Pauses: where the phoneme-group stage's silence posterior (a 90 ms moving mean) is at least
+   PAUSE_SIL_P for PAUSE_MIN_RUN frames or more (200 ms), every rig control is faded to 0 from PAUSE_LAG frames
    after the run starts to PAUSE_LEAD frames before it ends, over PAUSE_RAMP-frame linear ramps.
-   The activation mask alone let a word's last mouth linger 100-200 ms into a pause (its 21-frame
+   The activation mask alone let a word's last mouth linger 100-200 ms into a pause (its
    smoothing, the activation's own tail); a lip closure before a plosive that follows the pause
-   keeps its PAUSE_LEAD frames. Tuned on gold-labelled real speech (issue 13, the training
-   speakers): rest in pauses 0.989 -> 0.995 there, 0.947 -> 0.967 on the dev set, shape -0.0002
-   and -0.002 (p7 with real-speech thresholds).
+   keeps its PAUSE_LEAD frames. Tuned on gold-labelled real speech (issue 13, p7 with real-speech
+   thresholds): rest in pauses on the training speakers 0.991 -> 0.996, on the dev set
+   0.933 -> 0.949, shape -0.0002 and -0.0004; the unsmoothed posterior >= 0.5 reached 0.933 on
+   the dev set (a breath after a phrase leaves it hovering at 0.4-0.7).
 6. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
 """
 from __future__ import annotations
@@ -53,12 +57,12 @@ from .schema import CHANNEL_INDEX, N_CHANNELS, N_RIG, PHONEME_GROUPS
 
 CLOSURE_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "FV", "lips_MMM", "lips_FFF")]
 SNAP_PEAK = 0.7
-MIN_RUN = 10         # frames: shorter activations are flicker ...
+MIN_RUN = 6          # frames: shorter activations are flicker ...
 MIN_RUN_CLOSURE = 4  # ... except on the closure channels: a real M/B/P contact can last 40 ms
                      # (bench/tune_post.py, training speakers' gold labels: 6 -> 4 raised lip
                      # closure 0.809 -> 0.833 for false closures 0.283 -> 0.309)
 VALUE_SMOOTH = 7     # Hann window (frames) on rig values (see 2.)
-MASK_SMOOTH = 21     # Hann window (frames) softening the activation mask
+MASK_SMOOTH = 15     # Hann window (frames) softening the activation mask
 JALI_SMOOTH = 25     # Hann window (frames) on JA/LI
 CLOSURE_EVENT_ACT = 0.3     # MBP activation probability at least ...
 CLOSURE_EVENT_JOINT = 0.12  # ... and activation x MBP phoneme-group posterior, at the same frame
@@ -67,9 +71,10 @@ CLOSURE_EVENT_HOLD_MAX = 2  # ... and at most (a long run of evidence is one clo
 CLOSURE_EVENT_RAMP = 2      # frames of the linear ramp in and out
 CLOSURE_SHARPEN = 3.0       # exponent of a snapped MBP / lips_MMM segment's shape (step 3)
 EVENT_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
-PAUSE_SIL_P = 0.5    # step 5: silence posterior of the phoneme-group stage at least ...
+PAUSE_SMOOTH = 9     # step 5: frames of the moving mean of the silence posterior ...
+PAUSE_SIL_P = 0.4    # ... at least this (a breath or a lip smack leaves it hovering at 0.4-0.7) ...
 PAUSE_MIN_RUN = 20   # ... for this many frames: a pause, not a weak consonant heard as silence
-PAUSE_LAG = 4        # frames after the pause starts before the mouth is at rest ...
+PAUSE_LAG = 2        # frames after the pause starts before the mouth is at rest ...
 PAUSE_LEAD = 5       # ... and before it ends when the mouth may move again
 PAUSE_RAMP = 2       # frames of the linear fade either side
 SILENCE = PHONEME_GROUPS.index("sil")
@@ -168,14 +173,19 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
 
 def pause_gate(group_logits: np.ndarray) -> np.ndarray:
     """(T, 21) phoneme-group logits -> (T,) float32 in [0, 1]: 0 inside each pause (step 5: a run
-    of at least PAUSE_MIN_RUN frames with silence posterior >= PAUSE_SIL_P, less PAUSE_LAG frames
+    of at least PAUSE_MIN_RUN frames where the silence posterior's PAUSE_SMOOTH-frame moving mean
+    is >= PAUSE_SIL_P, less PAUSE_LAG frames
     at its start and PAUSE_LEAD at its end), ramping to 1 over PAUSE_RAMP frames either side; 1
     elsewhere. Frames are the network's 10 ms frames."""
     T = len(group_logits)
     keep = np.ones(T, np.float32)
     if T == 0:
         return keep
-    silent = _softmax(np.asarray(group_logits, np.float64))[:, SILENCE] >= PAUSE_SIL_P
+    post = _softmax(np.asarray(group_logits, np.float64))[:, SILENCE]
+    k = PAUSE_SMOOTH // 2
+    mean = np.convolve(np.pad(post, (k, PAUSE_SMOOTH - 1 - k), mode="edge"),
+                       np.full(PAUSE_SMOOTH, 1.0 / PAUSE_SMOOTH), mode="valid")
+    silent = mean >= PAUSE_SIL_P
     t = np.arange(T)
     for a, b in zip(*true_runs(silent)):
         lo, hi = a + PAUSE_LAG, b - PAUSE_LEAD          # at rest over [lo, hi)
