@@ -10,9 +10,10 @@
    MIN_RUN and MASK_SMOOTH first came from a grid on the TTS training hold-out (6/11 -> 10/21:
    activation F1 72.5% -> 73.7%, keys at 24 fps 166 -> 151 per second). On real voices a 60-90 ms
    S or T is a real mouth that 10 frames dropped (the mouth then showed the vowel before it, or
-   rest): 10/21 -> 6/15 raised real-speech shape agreement on the dev set 0.906 -> 0.913 (p7, issue
-   13; the training speakers tie, 0.9485 -> 0.9488) and kept the held-out TTS voices at 74.3 / 79.2
-   (precision / recall; 6/21 fell to 72.3 precision, 4/11 to 78.2 recall).
+   rest): 10/21 -> 6/15 raised real-speech shape agreement on the dev set 0.906 -> 0.912 (issue
+   13, the packaged p7h; the training speakers tie, 0.948 -> 0.949) and kept the held-out TTS
+   voices at 74.6 / 79.0 (precision / recall; on p7, 6/21 fell to 72.3 precision, 4/11 to 78.2
+   recall).
    VALUE_SMOOTH 15 -> 7 (issue 13, gold-labelled real speech, bench/tune_post.py): a 150 ms window
    let a short vowel's neighbours outweigh it, so it showed the wrong mouth; shape agreement on
    the training speakers 0.903 -> 0.914 (dev set 0.863 -> 0.875). 5 frames scored 0.001 more
@@ -40,10 +41,10 @@
    after the run starts to PAUSE_LEAD frames before it ends, over PAUSE_RAMP-frame linear ramps.
    The activation mask alone let a word's last mouth linger 100-200 ms into a pause (its
    smoothing, the activation's own tail); a lip closure before a plosive that follows the pause
-   keeps its PAUSE_LEAD frames. Tuned on gold-labelled real speech (issue 13, p7 with real-speech
-   thresholds): rest in pauses on the training speakers 0.991 -> 0.996, on the dev set
-   0.933 -> 0.949, shape -0.0002 and -0.0004; the unsmoothed posterior >= 0.5 reached 0.933 on
-   the dev set (a breath after a phrase leaves it hovering at 0.4-0.7).
+   keeps its PAUSE_LEAD frames. Tuned on gold-labelled real speech (issue 13, the packaged p7h):
+   rest in pauses on the training speakers 0.988 -> 0.996, on the dev set 0.907 -> 0.949, shape
+   -0.0004 and -0.0005; the unsmoothed posterior >= 0.5 reached only 0.933 on the dev set (a
+   breath after a phrase leaves it hovering at 0.4-0.7).
 6. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
 """
 from __future__ import annotations
