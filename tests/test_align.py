@@ -1,4 +1,6 @@
 """pocketsphinx forced alignment: against exact TTS timings, on real speech, and its errors."""
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -92,17 +94,45 @@ def test_possessive_of_unknown_word(aligner):
     assert w and w[-1].label == "Z"
 
 
-def test_phones_pushed_into_the_padding_fail_the_attempt(aligner):
-    """Audio cut inside the last word ("ri|ver"): the state pass puts the missing phones in the
-    padding after the audio. Returning the rest would stretch the phones left inside over speech
-    they are not (a 2.2 s TH for "thanks" in a real recording); the attempt fails instead."""
+class _Word(list):
+    """One word of a pocketsphinx state alignment as `Aligner._phones` reads it: a name and its
+    phones (name, start frame, duration in frames), frames counted from the padded start."""
+    def __init__(self, name, phones):
+        super().__init__(SimpleNamespace(name=n, start=s, duration=d) for n, s, d in phones)
+        self.name = name
+
+
+def test_phones_pushed_into_the_padding_are_counted():
+    """MFA's cold_corpus3: the state pass put "alright"'s first phones in the leading padding, so
+    the T left inside stretched over 0.83 s. `_phones` reports such phones with the time they
+    lost; the attempt fails when that exceeds LOST_MAX_S."""
+    pad = int(round(align.PAD_SECONDS / align.FRAME_SECONDS))    # 30 frames
+    words = [_Word("<sil>", [("SIL", 0, 5)]),
+             _Word("alright", [("AO", 5, 8), ("L", 13, 6), ("R", 19, 6), ("AY", 25, 5), ("T", pad, 83)]),
+             _Word("so", [("S", pad + 83, 10), ("OW", pad + 93, 20)])]
+    phones, inside, lost = align.Aligner._phones(words, total_s=1.2)
+    assert [n for n, _ in lost] == ["AO", "L", "R", "AY"]
+    assert sum(t for _, t in lost) == pytest.approx(0.25) and sum(t for _, t in lost) > align.LOST_MAX_S
+    assert inside == ["alright", "so"]
+    assert [p.label for p in phones] == ["T", "S", "OW", "SIL"]
+    assert phones[0].start == 0.0 and phones[0].end == pytest.approx(0.83)
+
+
+def test_a_clip_cut_inside_its_last_word_still_aligns(aligner):
+    """Audio cut inside "ri|ver": one short phone may fall in the padding (under LOST_MAX_S), the
+    rest is aligned inside the audio."""
     r = tts.synthesize(tts.Voice("flite", "slt"), TEXT)
     cut = r.phones[-4]                      # "ih" of "river": r | ih v er
     assert (cut.label, r.phones[-5].label) == ("ih", "r")
-    with pytest.raises(align.AlignmentError, match="fell in the padding"):
-        aligner.align(r.samples[:int(cut.start * 16000)], TEXT)
+    x = r.samples[:int(cut.start * 16000)]
+    ph = aligner.align(x, TEXT)
+    check_contiguous(ph, len(x) / 16000)
+    assert [p.word for p in ph if p.word][-1] == "river"
 
 
 def test_annotation_tags_are_not_words():
     assert align.normalize_words("i think i'm gonna cough here <VOCNOISE> yeah [adif] so") == \
         ["i", "think", "i'm", "gonna", "cough", "here", "yeah", "adif", "so"]
+    # a less-than sign is not a tag
+    assert align.normalize_words("if x < 5 and y > 3 <laugh> go") == \
+        ["if", "x", "five", "and", "y", "three", "go"]

@@ -201,34 +201,61 @@ def test_snapped_closure_leaves_the_neighbouring_vowel_its_frames():
     assert len(blunt) > len(sharp)
 
 
-def _pause_case(silent_frames, T=120, start=40):
-    """Ah held over the whole clip (the network's activation lingers), with the phoneme-group
-    stage hearing silence (logit 6 against 0: posterior 0.95) over `silent_frames` from `start`."""
-    o = outputs(T)
-    o["v"][:, C["Ah"]] = 0.8
-    o["a"][:, C["Ah"]] = 0.9
-    o["z"] = np.zeros((T, 21))
-    o["z"][start:start + silent_frames, P.SILENCE] = 6.0
-    return P.to_dense(o, np.full(29, 0.5))
+def _silence_logits(T, runs):
+    """(T, 21) group logits: silence at logit 6 (posterior 0.953) over each [a, b), else all 0."""
+    z = np.zeros((T, 21))
+    for a, b in runs:
+        z[a:b, P.SILENCE] = 6.0
+    return z
+
+
+def _smoothed_run(a, b):
+    """Where the moving mean of the posterior crosses PAUSE_SIL_P for a raw silent run [a, b):
+    at least c of the PAUSE_SMOOTH frames around a frame must be silent."""
+    on, off, n, k = 403.43 / 423.43, 1 / 21, P.PAUSE_SMOOTH, P.PAUSE_SMOOTH // 2
+    c = int(np.ceil((P.PAUSE_SIL_P - off) * n / (on - off)))
+    return a + c - 1 - k, b - c + 1 + k
+
+
+def _expected_gate(T, lo, hi):
+    """1 outside, 0 over [lo, hi), linear ramps of PAUSE_RAMP frames between."""
+    t = np.arange(T)
+    return np.clip(np.maximum(lo - t, t - (hi - 1)) / (P.PAUSE_RAMP + 1), 0, 1)
+
+
+def test_pause_gate_frames():
+    a, b = _smoothed_run(40, 90)
+    assert (a, b) == (39, 91)                   # with today's constants: a worked check
+    got = P.pause_gate(_silence_logits(120, [(40, 90)]))
+    want = _expected_gate(120, a + P.PAUSE_LAG, b - P.PAUSE_LEAD)
+    assert np.allclose(got, want, atol=1e-6)
+
+
+def test_pause_gate_minimum_run():
+    grow = _smoothed_run(40, 40)[1] - _smoothed_run(40, 40)[0]       # what smoothing adds
+    n = P.PAUSE_MIN_RUN - grow                  # a smoothed run of exactly PAUSE_MIN_RUN
+    assert P.pause_gate(_silence_logits(120, [(40, 40 + n)])).min() == 0
+    assert P.pause_gate(_silence_logits(120, [(40, 40 + n - 1)])).min() == 1
+
+
+def test_pause_at_the_clip_edges_rests_to_the_edge():
+    T = 100
+    got = P.pause_gate(_silence_logits(T, [(0, 30), (70, T)]))
+    a0, b0 = _smoothed_run(0, 30)
+    a1, b1 = _smoothed_run(70, T)
+    want = np.minimum(_expected_gate(T, 0, b0 - P.PAUSE_LEAD), _expected_gate(T, a1 + P.PAUSE_LAG, T))
+    assert np.allclose(got, want, atol=1e-6)
+    assert got[0] == 0 and got[-1] == 0
 
 
 def test_mouth_rests_in_a_pause_the_group_stage_hears():
-    n, k = 50, P.PAUSE_SMOOTH // 2          # the posterior's moving mean moves the edges <= k
-    d = _pause_case(n)
-    rest = set(np.flatnonzero(d[:, :20].max(axis=1) == 0))
-    # at rest from PAUSE_LAG frames into the pause to PAUSE_LEAD frames before it ends ...
-    assert set(range(40 + P.PAUSE_LAG + k, 40 + n - P.PAUSE_LEAD - k)) <= rest
-    assert rest <= set(range(40 + P.PAUSE_LAG - k, 40 + n - P.PAUSE_LEAD + k))
-    # ... and the word either side keeps its mouth
-    assert d[30, C["Ah"]] > 0.75 and d[100, C["Ah"]] > 0.75
-    edge = k + P.PAUSE_RAMP                                          # the fades are short
-    assert d[40 - edge, C["Ah"]] > 0.75 and d[40 + n + edge, C["Ah"]] > 0.75
+    o = outputs(120)
+    o["v"][:, C["Ah"]] = 0.8
+    o["a"][:, C["Ah"]] = 0.9                    # the network's activation lingers
+    o["z"] = _silence_logits(120, [(40, 90)])
+    d = P.to_dense(o, np.full(29, 0.5))
+    assert np.allclose(d[:, C["Ah"]], 0.8 * P.pause_gate(o["z"]), atol=1e-5)
     assert np.allclose(d[:, -2:], 0.4, atol=1e-6)                     # JA/LI are not gated
-
-
-def test_short_silence_is_a_weak_consonant_not_a_pause():
-    assert _pause_case(P.PAUSE_MIN_RUN // 2)[:, C["Ah"]].min() > 0.75
-    assert _pause_case(P.PAUSE_MIN_RUN)[:, C["Ah"]].min() == 0
 
 
 def test_pause_gate_on_an_empty_clip():

@@ -25,6 +25,7 @@ from .phones import Phone
 SAMPLE_RATE = 16000
 PAD_SECONDS = 0.3
 FRAME_SECONDS = 0.01          # pocketsphinx frames are 10 ms
+LOST_MAX_S = 0.06             # phones pushed into the padding: at most this long in all
 # (decoder options) per attempt: default beams, wide beams, wide beams without fillers
 ATTEMPTS: Tuple[Dict, ...] = (
     {},
@@ -62,7 +63,7 @@ def normalize_words(text: str) -> List[str]:
     """Transcript -> lower-case words (apostrophes kept, digits spelled, other punctuation dropped).
     Annotation tags in angle brackets (<VOCNOISE>, <laugh>: a noise, not words) are dropped; a
     bracketed partial word ([adif]) is kept, as it was spoken."""
-    text = re.sub(r"<[^<>]*>", " ", text).lower().replace("&", " and ")
+    text = re.sub(r"<[A-Za-z_-]+>", " ", text).lower().replace("&", " and ")
     words: List[str] = []
     for tok in re.findall(r"[a-z0-9']+(?:\.[0-9]+)?", text):
         if re.fullmatch(r"[0-9]+\.[0-9]+", tok):
@@ -190,9 +191,10 @@ class Aligner:
             except RuntimeError as ex:   # pocketsphinx reports search failures this way
                 problems.append(f"attempt {attempt + 1}: {ex}")
                 continue
-            if lost:
-                problems.append(f"attempt {attempt + 1}: {len(lost)} phones ({' '.join(lost[:6])}) "
-                                f"fell in the padding outside the audio")
+            if sum(t for _, t in lost) > LOST_MAX_S:
+                problems.append(f"attempt {attempt + 1}: {len(lost)} phones "
+                                f"({' '.join(n for n, _ in lost[:6])}) fell in the padding "
+                                f"outside the audio")
                 continue
             # every word must keep at least one phone inside the audio (not only in the padding)
             if inside != words:
@@ -205,22 +207,22 @@ class Aligner:
 
     @staticmethod
     def _phones(alignment, total_s: float):
-        """(phones in seconds with the padding removed, transcript words that kept a phone, labels
-        of the words' phones that fell wholly in the padding)."""
+        """(phones in seconds with the padding removed, transcript words that kept a phone,
+        (label, seconds) of the words' phones left with under half a frame inside the audio)."""
         out: List[Phone] = []
         inside: List[str] = []
-        lost: List[str] = []
+        lost: List[Tuple[str, float]] = []
         for w in alignment:
             name = w.name
             filler = name.startswith(("<", "[", "+"))
             kept = False
             for p in w:
-                a = p.start * FRAME_SECONDS - PAD_SECONDS
-                b = (p.start + p.duration) * FRAME_SECONDS - PAD_SECONDS
-                a, b = max(a, 0.0), min(b, total_s)
+                a0 = p.start * FRAME_SECONDS - PAD_SECONDS
+                b0 = (p.start + p.duration) * FRAME_SECONDS - PAD_SECONDS
+                a, b = max(a0, 0.0), min(b0, total_s)
                 if b - a < 0.5 * FRAME_SECONDS:
                     if not filler and p.name not in ("SIL", "sil"):
-                        lost.append(p.name)
+                        lost.append((p.name, b0 - a0))
                     continue
                 if not filler and not kept:
                     inside.append(_base(name))
