@@ -37,8 +37,9 @@
    0.45 -> 0.47 (the training speakers' closures saturate; the dev set chose among the gates
    that tie there).
 5. Pauses: where the phoneme-group stage's silence posterior (a 90 ms moving mean) is at least
-   PAUSE_SIL_P for PAUSE_MIN_RUN frames or more (200 ms), every rig control is faded to 0 from PAUSE_LAG frames
-   after the run starts to PAUSE_LEAD frames before it ends, over PAUSE_RAMP-frame linear ramps.
+   PAUSE_SIL_P for PAUSE_MIN_RUN frames or more (200 ms), every rig control is faded to 0 from
+   PAUSE_LAG frames after the run starts to PAUSE_LEAD frames before it ends (to the edge where
+   the pause opens or closes the clip), over PAUSE_RAMP-frame linear ramps.
    The activation mask alone let a word's last mouth linger 100-200 ms into a pause (its
    smoothing, the activation's own tail); a lip closure before a plosive that follows the pause
    keeps its PAUSE_LEAD frames. Tuned on gold-labelled real speech (issue 13, the packaged p7h):
@@ -175,9 +176,9 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
 def pause_gate(group_logits: np.ndarray) -> np.ndarray:
     """(T, 21) phoneme-group logits -> (T,) float32 in [0, 1]: 0 inside each pause (step 5: a run
     of at least PAUSE_MIN_RUN frames where the silence posterior's PAUSE_SMOOTH-frame moving mean
-    is >= PAUSE_SIL_P, less PAUSE_LAG frames
-    at its start and PAUSE_LEAD at its end, none at the clip's own start or end), ramping to 1 over
-    PAUSE_RAMP frames either side; 1 elsewhere. Frames are the network's 10 ms frames."""
+    is >= PAUSE_SIL_P, less PAUSE_LAG frames at its start and PAUSE_LEAD at its end, none at the
+    clip's own start or end), ramping to 1 over PAUSE_RAMP frames either side; 1 elsewhere.
+    Frames are the network's 10 ms frames."""
     T = len(group_logits)
     keep = np.ones(T, np.float32)
     if T == 0:
