@@ -110,12 +110,13 @@ def test_phones_pushed_into_the_padding_are_counted():
     words = [_Word("<sil>", [("SIL", 0, 5)]),
              _Word("alright", [("AO", 5, 8), ("L", 13, 6), ("R", 19, 6), ("AY", 25, 5), ("T", pad, 83)]),
              _Word("so", [("S", pad + 83, 10), ("OW", pad + 93, 20)])]
-    phones, inside, lost = align.Aligner._phones(words, total_s=1.2)
-    assert [n for n, _ in lost] == ["AO", "L", "R", "AY"]
-    assert sum(t for _, t in lost) == pytest.approx(0.25) and sum(t for _, t in lost) > align.LOST_MAX_S
-    assert inside == ["alright", "so"]
-    assert [p.label for p in phones] == ["T", "S", "OW", "SIL"]
-    assert phones[0].start == 0.0 and phones[0].end == pytest.approx(0.83)
+    got = align.Aligner._phones(words, total_s=1.2)
+    assert [n for n, _ in got.lost] == ["AO", "L", "R", "AY"]
+    lost_s = sum(t for _, t in got.lost)
+    assert lost_s == pytest.approx(0.25) and lost_s > align.LOST_MAX_S
+    assert got.inside == ["alright", "so"]
+    assert [p.label for p in got.phones] == ["T", "S", "OW", "SIL"]
+    assert got.phones[0].start == 0.0 and got.phones[0].end == pytest.approx(0.83)
 
 
 def test_a_clip_cut_inside_its_last_word_still_aligns(aligner):

@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -44,6 +44,13 @@ _TENS = "_ _ twenty thirty forty fifty sixty seventy eighty ninety".split()
 
 class AlignmentError(ValueError):
     """The transcript could not be aligned to the audio (the message says why)."""
+
+
+class _StatePhones(NamedTuple):
+    """One state-pass alignment read back (Aligner._phones)."""
+    phones: List[Phone]              # seconds, padding removed, neighbouring silences merged
+    inside: List[str]                # transcript words that kept a phone inside the audio
+    lost: List[Tuple[str, float]]    # (label, seconds) of phones left in the padding
 
 
 def number_words(n: int) -> List[str]:
@@ -187,10 +194,11 @@ class Aligner:
                 d.start_utt()
                 d.process_raw(raw, full_utt=True)
                 d.end_utt()
-                phones, inside, lost = self._phones(d.get_alignment(), len(x) / SAMPLE_RATE)
+                got_phones = self._phones(d.get_alignment(), len(x) / SAMPLE_RATE)
             except RuntimeError as ex:   # pocketsphinx reports search failures this way
                 problems.append(f"attempt {attempt + 1}: {ex}")
                 continue
+            lost, inside = got_phones.lost, got_phones.inside
             if sum(t for _, t in lost) > LOST_MAX_S:
                 problems.append(f"attempt {attempt + 1}: {len(lost)} phones "
                                 f"({' '.join(n for n, _ in lost[:6])}) fell in the padding "
@@ -201,14 +209,14 @@ class Aligner:
                 problems.append(f"attempt {attempt + 1}: only {len(inside)} of {len(words)} words "
                                 f"have phones inside the audio (the rest fell in the padding)")
                 continue
-            return phones
+            return got_phones.phones
         raise AlignmentError(f"could not align {len(words)} words ({' '.join(words[:8])}"
                              f"{' ...' if len(words) > 8 else ''}): " + "; ".join(problems))
 
     @staticmethod
-    def _phones(alignment, total_s: float):
-        """(phones in seconds with the padding removed, transcript words that kept a phone,
-        (label, seconds) of the words' phones left with under half a frame inside the audio)."""
+    def _phones(alignment, total_s: float) -> _StatePhones:
+        """A pocketsphinx state alignment (words of phones, frames from the padded start) ->
+        _StatePhones; a phone is lost when under half a frame of it lies inside the audio."""
         out: List[Phone] = []
         inside: List[str] = []
         lost: List[Tuple[str, float]] = []
@@ -237,7 +245,7 @@ class Aligner:
                 out[-1] = Phone("SIL", out[-1].start, total_s, "arpabet")
             else:
                 out.append(Phone("SIL", out[-1].end, total_s, "arpabet"))
-        return out, inside, lost
+        return _StatePhones(out, inside, lost)
 
 
 _default: Optional[Aligner] = None
