@@ -143,6 +143,16 @@ def _snap_closures(v: np.ndarray, snap_peak: float = SNAP_PEAK, sharpen: float =
     return out
 
 
+def _plateau(lo: int, hi: int, ramp: int, T: int):
+    """A pulse at 1 over frames [lo, hi), falling linearly to 0 over `ramp` frames either side
+    (ramp + 1 steps), clipped to a clip of T frames: (w0, w1, float32 values over [w0, w1));
+    the pulse is 0 outside that window."""
+    w0, w1 = max(lo - ramp - 1, 0), min(hi + ramp + 1, T)
+    t = np.arange(w0, w1)
+    dist = np.maximum(lo - t, t - (hi - 1))            # <= 0 inside
+    return w0, w1, np.clip(1.0 - dist / float(ramp + 1), 0.0, 1.0).astype(np.float32)
+
+
 def _softmax(z: np.ndarray) -> np.ndarray:
     e = np.exp(z - z.max(axis=1, keepdims=True))
     return e / e.sum(axis=1, keepdims=True)
@@ -162,14 +172,11 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
     group = _softmax(np.asarray(group_logits, np.float64))[:, MBP_GROUP]
     joint = prob_mbp * group
     on = (prob_mbp >= settings.event_act) & (joint >= settings.event_joint)
-    ramp = settings.event_ramp
     for a, b in zip(*true_runs(on)):
         centre = a + int(np.argmax(joint[a:b]))
         half = min(max(CLOSURE_EVENT_HOLD, (b - a) // 2), settings.event_hold_max)
-        lo, hi = max(centre - half - ramp - 1, 0), min(centre + half + ramp + 2, T)
-        dist = np.abs(np.arange(lo, hi) - centre) - half    # <= 0 inside the hold
-        pulse = np.clip(1.0 - dist / float(ramp + 1), 0.0, 1.0).astype(np.float32)
-        np.maximum(track[lo:hi], pulse, out=track[lo:hi])   # the pulse is 0 outside [lo, hi)
+        w0, w1, pulse = _plateau(centre - half, centre + half + 1, settings.event_ramp, T)
+        np.maximum(track[w0:w1], pulse, out=track[w0:w1])   # the pulse is 0 outside [w0, w1)
     return track
 
 
@@ -188,17 +195,14 @@ def pause_gate(group_logits: np.ndarray) -> np.ndarray:
     mean = np.convolve(np.pad(post, (k, PAUSE_SMOOTH - 1 - k), mode="edge"),
                        np.full(PAUSE_SMOOTH, 1.0 / PAUSE_SMOOTH), mode="valid")
     silent = mean >= PAUSE_SIL_P
-    t = np.arange(T)
     for a, b in zip(*true_runs(silent)):
         # at rest over [lo, hi); a pause that opens or closes the clip rests to its edge
         lo = a if a == 0 else a + PAUSE_LAG
         hi = T if b == T else b - PAUSE_LEAD
         if b - a < PAUSE_MIN_RUN or hi <= lo:
             continue
-        w0, w1 = max(lo - PAUSE_RAMP - 1, 0), min(hi + PAUSE_RAMP + 1, T)
-        dist = np.maximum(lo - t[w0:w1], t[w0:w1] - (hi - 1))   # <= 0 inside
-        ramp = np.clip(dist / float(PAUSE_RAMP + 1), 0.0, 1.0).astype(np.float32)
-        np.minimum(keep[w0:w1], ramp, out=keep[w0:w1])
+        w0, w1, pulse = _plateau(lo, hi, PAUSE_RAMP, T)
+        np.minimum(keep[w0:w1], 1.0 - pulse, out=keep[w0:w1])
     return keep
 
 
