@@ -116,7 +116,7 @@ def fit_real(cached_real, cached_tts, start: np.ndarray) -> np.ndarray:
     from visemenet_core.schema import N_VISEMES
     objective = lambda s: s["shape"] + 0.5 * (s["closure"] or 0) + (s["rest"] or 0)
     floor = pooled(cached_tts, start).precision - PRECISION_SLACK
-    thr, best = start.copy(), objective(kit(cached_real, start))
+    thr, scores = start.copy(), kit(cached_real, start)
     for sweep in range(2):
         for c in range(N_VISEMES):
             if c in KEEP:
@@ -124,10 +124,11 @@ def fit_real(cached_real, cached_tts, start: np.ndarray) -> np.ndarray:
             for g in REAL_GRID:
                 t = thr.copy()
                 t[c] = g
-                o = objective(kit(cached_real, t))
-                if o > best + 1e-4 and pooled(cached_tts, t).precision >= floor:
-                    thr, best = t, o
-        print(f"  sweep {sweep + 1}: {kit(cached_real, thr)}", flush=True)
+                s = kit(cached_real, t)
+                if (objective(s) > objective(scores) + 1e-4
+                        and pooled(cached_tts, t).precision >= floor):
+                    thr, scores = t, s
+        print(f"  sweep {sweep + 1}: {scores}", flush=True)
     return thr
 
 
