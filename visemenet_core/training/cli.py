@@ -57,6 +57,12 @@ def add_parser(sub) -> None:
                         "[1-W, 1+W] (vocal-tract-length variation; e.g. 0.12)")
     p.add_argument("--tilt", type=float, default=0.0,
                    help="voicewarp: random spectral tilt and gain up to this many log units")
+    p.add_argument("--tempo", type=float, default=0.0,
+                   help="tempo perturbation: each crop spoken at a rate drawn in [1/(1+T), 1+T] "
+                        "(frames resampled, targets follow; e.g. 0.25)")
+    p.add_argument("--time-mask", type=int, default=0, metavar="FRAMES",
+                   help="mask up to this many consecutive frames of each crop to the mean, "
+                        "targets kept (the context must fill them in; e.g. 10)")
     p.add_argument("--closure-weight", type=float, default=1.0,
                    help="weight of active lip-closure frames (MBP, lips_MMM) in the activation "
                         "loss (e.g. 3: a missed closure costs 3x)")
@@ -248,6 +254,7 @@ def cmd_train(args) -> int:
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
                       batch=args.batch, crop=args.crop, lr=args.lr, threads=args.threads,
                       max_minutes=args.minutes, warp=args.warp, tilt=args.tilt,
+                      tempo=args.tempo, time_mask=args.time_mask,
                       closure_weight=args.closure_weight, confuser_weight=args.confuser_weight,
                       net=net)
     print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "

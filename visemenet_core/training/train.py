@@ -57,6 +57,9 @@ class TrainConfig:
     max_minutes: float = 1e9     # wall-clock budget; when set, the schedule follows time, not steps
     warp: float = 0.0            # voicewarp: max |alpha - 1| of the per-crop spectral warp (0: off)
     tilt: float = 0.0            # voicewarp: max spectral tilt and gain, log units
+    tempo: float = 0.0           # tempo.py: each crop's rate drawn in [1/(1+t), 1+t] (0: off)
+    time_mask: int = 0           # frames: at most this many consecutive frames of each crop
+                                 # masked to the mean, targets kept (0: off)
     confuser_weight: float = 1.0  # weight of the closure controls' inactive frames on the phones
                                   # that real voices make it close on (LNTD, FV, Th groups: N, DH, V)
     closure_weight: float = 1.0  # weight of the frames where a lip closure (MBP, lips_MMM) is
@@ -146,27 +149,33 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
 
 class Sampler:
     """Random fixed-length crops of the concatenated training stream (seeded), optionally each
-    with its own voicewarp (needs data.norm_mean/norm_std)."""
+    at its own tempo (tempo.py), with its own voicewarp (needs data.norm_mean/norm_std) and with
+    one span of frames masked to the mean (time_mask)."""
 
     def __init__(self, data: Data, crop: int, batch: int, seed: int, warp: float = 0.0,
-                 tilt: float = 0.0):
+                 tilt: float = 0.0, tempo: float = 0.0, time_mask: int = 0):
         self.d, self.crop, self.batch = data, crop, batch
         self.rng = np.random.default_rng(seed)
-        self.warp, self.tilt = warp, tilt
+        self.warp, self.tilt, self.tempo, self.time_mask = warp, tilt, tempo, time_mask
         if (warp or tilt) and data.norm_mean is None:
             raise ValueError("voicewarp needs the data's normalisation (Data.norm_mean/norm_std)")
 
     def __call__(self):
-        n = self.d.n_frames - self.crop
-        starts = self.rng.integers(0, max(n, 1), self.batch)
-        idx = starts[:, None] + np.arange(self.crop)[None, :]
-        idx = np.minimum(idx, self.d.n_frames - 1)
-        t = lambda a, dt: torch.from_numpy(np.ascontiguousarray(a[idx])).to(dt)
-        feats = self.d.feats[idx]
+        from .tempo import draw_positions, gather_features
+        pos = draw_positions(self.rng, self.d.n_frames, self.crop, self.batch, self.tempo)
+        t = lambda a, dt: torch.from_numpy(np.ascontiguousarray(a[pos.nearest])).to(dt)
+        feats = gather_features(self.d.feats, pos) if self.tempo else self.d.feats[pos.lower]
         if self.warp or self.tilt:
             from .voicewarp import random_warp
             feats = random_warp(feats, self.rng, self.warp, self.tilt, self.d.norm_mean,
                                 self.d.norm_std)
+        if self.time_mask:
+            # the features are z-scored: 0 is the corpus mean, "nothing heard"; the targets stay,
+            # so the frames must be filled in from the context either side
+            width = self.rng.integers(0, self.time_mask + 1, self.batch)
+            start = self.rng.integers(0, np.maximum(self.crop - width, 1))
+            for b in range(self.batch):
+                feats[b, start[b]:start[b] + width[b]] = 0.0
         return (torch.from_numpy(np.ascontiguousarray(feats, np.float32)),
                 t(self.d.groups, torch.long), t(self.d.rig, torch.float32), t(self.d.act, torch.float32),
                 t(self.d.lmk, torch.float32))
@@ -206,7 +215,8 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         opt.load_state_dict(st["opt"])
         step, elapsed = st["step"], st.get("elapsed", 0.0)
         _log(log, f"resumed at step {step}")
-    sampler = Sampler(data, cfg.crop, cfg.batch, cfg.seed + step, cfg.warp, cfg.tilt)
+    sampler = Sampler(data, cfg.crop, cfg.batch, cfg.seed + step, cfg.warp, cfg.tilt,
+                      cfg.tempo, cfg.time_mask)
     t0 = time.time() - elapsed
     model.train()
     run = {}
