@@ -69,7 +69,7 @@ def test_a_few_training_steps_lower_the_loss(speech):
         with torch.no_grad():
             x = batch[0]
             out = net(train.window(x), x)
-            return float(train.losses(out, *batch[1:], joint=True)["total"])
+            return float(train.losses(out, *batch[1:5], joint=True)["total"])
     before = loss_now()
     train.train(data, cfg, model=net)
     after = loss_now()

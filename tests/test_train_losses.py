@@ -1,6 +1,7 @@
 """The activation loss's closure weights (training/train.losses): a missed closure costs
 closure_weight times more; a false closure on N/T/D/L, TH/DH, F/V frames costs confuser_weight
-times more, and on other phones as before."""
+times more, and on other phones as before; on silver frames (labels from recognised words) the
+closure controls' "lips open" targets weigh silver_negatives."""
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -39,3 +40,28 @@ def test_false_closure_on_a_nasal_costs_the_confuser_weight():
 
 def test_missed_closure_costs_the_closure_weight():
     assert la("MBP", True, -2.0, closure_weight=5.0) > 4.0 * la("MBP", True, -2.0)
+
+
+def test_silver_frames_weigh_their_open_lips_less():
+    silver = torch.ones(1, T, dtype=torch.bool)
+    gold = torch.zeros(1, T, dtype=torch.bool)
+    base = la("Ah", False, 2.0)
+    # MBP (and only the closure controls) lose their "lips open" target on silver frames ...
+    assert la("Ah", False, 2.0, silver=silver, silver_negatives=0.0) < 0.05 * base
+    assert la("Ah", False, 2.0, silver=silver, silver_negatives=0.5) == pytest.approx(0.5 * base, rel=0.05)
+    assert la("Ah", False, 2.0, silver=gold, silver_negatives=0.0) == pytest.approx(base, rel=1e-4)
+    # ... and a closure they do show is still taught in full
+    assert la("MBP", True, -2.0, silver=silver, silver_negatives=0.0) == pytest.approx(
+        la("MBP", True, -2.0), rel=1e-4)
+
+
+def test_stacked_utterances_mark_their_silver_frames():
+    import numpy as np
+    from visemenet_core.training.corpus.dataset import Utterance
+    utts = [Utterance(np.zeros((n, 65)), np.zeros(n, int), np.zeros((n, 31)), np.zeros((n, 29)),
+                      np.zeros((n, 76)), uid) for n, uid in ((3, "gold"), (5, "asr"), (2, "tts"))]
+    d = train.stack_utterances(utts, silver_ids=["asr"])
+    assert d.silver.tolist() == [False] * 3 + [True] * 5 + [False] * 2
+    assert train.stack_utterances(utts).silver is None
+    b = train.Sampler(d, 4, 8, 0)()
+    assert b.silver.shape == b.groups.shape and b.silver.dtype == torch.bool

@@ -69,6 +69,10 @@ def add_parser(sub) -> None:
     p.add_argument("--confuser-weight", type=float, default=1.0,
                    help="activation-loss weight of the lip-closure controls' inactive frames on "
                         "N/T/D/L, TH/DH and F/V (where real voices get false closures)")
+    p.add_argument("--silver-negatives", type=float, default=1.0, metavar="W",
+                   help="activation-loss weight of the lip-closure controls' inactive frames in "
+                        "utterances labelled from recognised words (route 'recognised', which "
+                        "misses about a quarter of the bilabials: docs/corpus.md); 0 ignores them")
     p.add_argument("--feature-norm", choices=tuple(FEATURE_NORMS), default=None,
                    help="speaker/channel normalisation of the inputs (default: the --init model's, "
                         "else global): " + "; ".join(f"{k}: {v}" for k, v in FEATURE_NORMS.items()))
@@ -107,6 +111,14 @@ def load_utterances(corpus, splits) -> List[tuple]:
             except (KeyError, FileNotFoundError):
                 pass
     return out
+
+
+def _silver_ids(corpora) -> List[str]:
+    """Ids of the utterances whose labels came from recognised words, not a transcript (manifest
+    text_source "recognised")."""
+    from .corpus.dataset import read_manifest
+    return [ln["id"] for c in corpora for ln in read_manifest(c)
+            if ln.get("text_source") == "recognised"]
 
 
 def _scores(run, utts, thresholds) -> Dict:
@@ -248,7 +260,7 @@ def cmd_train(args) -> int:
     utts = channel_normalised(utts, feature_norm, mean)
     hold = [u for u in utts if _holdout(u.utt_id)]
     fit = [u for u in utts if not _holdout(u.utt_id)] or utts
-    data = stack_utterances(fit)
+    data = stack_utterances(fit, silver_ids=_silver_ids(corpora))
     data.feats = (data.feats - mean) / std
     data.norm_mean, data.norm_std = mean, std
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
@@ -256,7 +268,7 @@ def cmd_train(args) -> int:
                       max_minutes=args.minutes, warp=args.warp, tilt=args.tilt,
                       tempo=args.tempo, time_mask=args.time_mask,
                       closure_weight=args.closure_weight, confuser_weight=args.confuser_weight,
-                      net=net)
+                      silver_negatives=args.silver_negatives, net=net)
     print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
     model = train(data, cfg, args.run, model=init_model)

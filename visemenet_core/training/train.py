@@ -23,7 +23,7 @@ import os
 import pickle
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 import torch
@@ -64,6 +64,9 @@ class TrainConfig:
                                   # that real voices make it close on (LNTD, FV, Th groups: N, DH, V)
     closure_weight: float = 1.0  # weight of the frames where a lip closure (MBP, lips_MMM) is
                                  # active in the activation loss: a missed closure costs this much more
+    silver_negatives: float = 1.0  # weight of the closure controls' inactive frames on silver
+                                   # frames (Data.silver): recognition misses bilabials, so its
+                                   # "lips open" is the least trusted target it gives (0: ignored)
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -79,6 +82,8 @@ class Data:
     ids: List[str]
     norm_mean: Optional[np.ndarray] = None   # the normalisation feats carry (voicewarp undoes it)
     norm_std: Optional[np.ndarray] = None
+    silver: Optional[np.ndarray] = None      # (N,) bool: the frame's labels came from recognised
+                                             # words, not a transcript (None: no such frames)
 
     @property
     def n_frames(self) -> int:
@@ -89,14 +94,20 @@ class Data:
         return (self.feats[a:b], self.groups[a:b], self.rig[a:b], self.act[a:b], self.lmk[a:b])
 
 
-def stack_utterances(utts: Sequence[Utterance]) -> Data:
-    """[Utterance(feats, groups, rig, act, lmk, utt_id), ...] -> Data (unnormalised)."""
+def stack_utterances(utts: Sequence[Utterance], silver_ids: Sequence[str] = ()) -> Data:
+    """[Utterance(feats, groups, rig, act, lmk, utt_id), ...] -> Data (unnormalised); the frames
+    of the utterances named in silver_ids are Data.silver."""
     off = np.cumsum([0] + [len(u.feats) for u in utts])
 
     def cat(field, dtype):
         return np.concatenate([getattr(u, field) for u in utts]).astype(dtype)
+    silver = None
+    if silver_ids:
+        names = set(map(str, silver_ids))
+        silver = np.concatenate([np.full(len(u.feats), str(u.utt_id) in names) for u in utts])
     return Data(cat("feats", np.float32), cat("groups", np.int64), cat("rig", np.float32),
-                cat("act", np.float32), cat("lmk", np.float32), off, [str(u.utt_id) for u in utts])
+                cat("act", np.float32), cat("lmk", np.float32), off, [str(u.utt_id) for u in utts],
+                silver=silver)
 
 
 def norm_stats(feats: np.ndarray):
@@ -111,7 +122,10 @@ def _ddt(x: torch.Tensor) -> torch.Tensor:
 
 
 def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
-           closure_weight: float = 1.0, confuser_weight: float = 1.0) -> Dict[str, torch.Tensor]:
+           closure_weight: float = 1.0, confuser_weight: float = 1.0,
+           silver: Optional[torch.Tensor] = None, silver_negatives: float = 1.0) -> Dict[str, torch.Tensor]:
+    """The paper's losses of one batch (module docstring); silver (B, T) bool marks the frames whose
+    closure controls' inactive targets weigh silver_negatives in La."""
     z, q = out["z"].float(), out["q"].float()
     L = {"c": F.cross_entropy(z.reshape(-1, z.shape[-1]), groups.reshape(-1)),
          "q": (q - lmk).abs().mean(),
@@ -120,7 +134,8 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
     if joint:
         a, v, j = out["a"].float(), out["v"].float(), out["j"].float()
         w = None
-        if closure_weight != 1.0 or confuser_weight != 1.0:
+        weak = silver is not None and silver_negatives != 1.0
+        if closure_weight != 1.0 or confuser_weight != 1.0 or weak:
             w = torch.ones_like(act)
             on = act[..., CLOSURE_CONTROLS]
             w[..., CLOSURE_CONTROLS] += (closure_weight - 1.0) * on
@@ -129,6 +144,9 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
                 for g in CONFUSER_GROUPS:
                     conf = conf + (groups == g).to(act.dtype)
                 w[..., CLOSURE_CONTROLS] += (confuser_weight - 1.0) * (1 - on) * conf[..., None]
+            if weak:
+                off_silver = (1 - on) * silver.to(act.dtype)[..., None]
+                w[..., CLOSURE_CONTROLS] *= 1.0 + (silver_negatives - 1.0) * off_silver
         L["a"] = F.binary_cross_entropy_with_logits(a, act, weight=w)
         m = act                                              # (B, T, 29) truth activity
         n_act = m.sum(dim=(0, 1))                            # per control
@@ -145,6 +163,16 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
     else:
         L["total"] = L["pre"]
     return L
+
+
+class Batch(NamedTuple):
+    """One training batch: B crops of T frames."""
+    feats: torch.Tensor    # (B, T, 65) float32 normalised features, augmented
+    groups: torch.Tensor   # (B, T) int64 phoneme-group index (schema.PHONEME_GROUPS)
+    rig: torch.Tensor      # (B, T, 31) float32 rig values, then JA and LI
+    act: torch.Tensor      # (B, T, 29) float32 0/1 control activity
+    lmk: torch.Tensor      # (B, T, 76) float32 landmark displacements
+    silver: torch.Tensor   # (B, T) bool: Data.silver at each frame (all False without it)
 
 
 class Sampler:
@@ -176,9 +204,11 @@ class Sampler:
             start = self.rng.integers(0, np.maximum(self.crop - width, 1))
             for b in range(self.batch):
                 feats[b, start[b]:start[b] + width[b]] = 0.0
-        return (torch.from_numpy(np.ascontiguousarray(feats, np.float32)),
-                t(self.d.groups, torch.long), t(self.d.rig, torch.float32), t(self.d.act, torch.float32),
-                t(self.d.lmk, torch.float32))
+        silver = (t(self.d.silver, torch.bool) if self.d.silver is not None
+                  else torch.zeros(pos.nearest.shape, dtype=torch.bool))
+        return Batch(torch.from_numpy(np.ascontiguousarray(feats, np.float32)),
+                     t(self.d.groups, torch.long), t(self.d.rig, torch.float32),
+                     t(self.d.act, torch.float32), t(self.d.lmk, torch.float32), silver)
 
 
 def _log(path: Optional[str], msg: str) -> None:
@@ -238,7 +268,7 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         lr = max(cfg.lr * 0.5 * (1 + math.cos(math.pi * phase)), cfg.lr * 0.02)
         for g in opt.param_groups:
             g["lr"] = lr
-        x, groups, rig, act, lmk = sampler()
+        x, groups, rig, act, lmk, silver = sampler()
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
             xw = window(x, cfg.net.context_before, cfg.net.context_after)
             if joint:
@@ -246,7 +276,8 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
             else:
                 z, q = model.shared_stage(xw)
                 out = {"z": z, "q": q}
-        L = losses(out, groups, rig, act, lmk, joint, cfg.closure_weight, cfg.confuser_weight)
+        L = losses(out, groups, rig, act, lmk, joint, cfg.closure_weight, cfg.confuser_weight,
+                   silver, cfg.silver_negatives)
         opt.zero_grad(set_to_none=True)
         L["total"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters() if joint else pre_params, 1.0)
