@@ -32,6 +32,7 @@ import torch.nn.functional as F
 from ..nets import NetConfig, VisemeNet, window
 from ..schema import CHANNEL_INDEX, N_RIG, PHONEME_GROUPS
 from .corpus.dataset import Utterance
+from .tempo import draw_positions, gather_features
 
 W_PRE = {"c": 0.75, "q": 0.25, "dq": 0.1}
 W_JOINT = {"a": 0.1, "v": 0.2, "j": 0.2, "dv": 0.15, "dj": 0.15}
@@ -189,7 +190,6 @@ class Sampler:
             raise ValueError("voicewarp needs the data's normalisation (Data.norm_mean/norm_std)")
 
     def __call__(self):
-        from .tempo import draw_positions, gather_features
         pos = draw_positions(self.rng, self.d.n_frames, self.crop, self.batch, self.tempo)
         t = lambda a, dt: torch.from_numpy(np.ascontiguousarray(a[pos.nearest])).to(dt)
         feats = gather_features(self.d.feats, pos) if self.tempo else self.d.feats[pos.lower]
