@@ -65,3 +65,23 @@ def test_stacked_utterances_mark_their_silver_frames():
     assert train.stack_utterances(utts).silver is None
     b = train.Sampler(d, 4, 8, 0)()
     assert b.silver.shape == b.groups.shape and b.silver.dtype == torch.bool
+
+
+def lc(groups_seq, logits_mbp: float, **kw):
+    """Lc of one crop whose frames are the groups named; the network gives the MBP group logit
+    logits_mbp and 0 to every other group."""
+    out, _, rig, act, lmk = batch("Ah", False, 0.0)
+    groups = torch.tensor([[PHONEME_GROUPS.index(g) for g in groups_seq]], dtype=torch.long)
+    out["z"][..., PHONEME_GROUPS.index("MBP")] = logits_mbp
+    return float(train.losses(out, groups, rig, act, lmk, joint=False, **kw)["c"])
+
+
+def test_group_closure_weight_counts_the_mbp_frames_more_in_the_group_loss():
+    mixed = ["MBP", "Ah", "Ah", "Ah"]
+    ce_mbp, ce_ah = lc(["MBP"] * T, -3.0), lc(["Ah"] * T, -3.0)   # per-frame losses
+    # the network doubts the M/B/P frame (MBP logit -3): it counts 4 times in the mean ...
+    assert lc(mixed, -3.0) == pytest.approx((ce_mbp + 3 * ce_ah) / 4)
+    assert lc(mixed, -3.0, group_closure_weight=4.0) == pytest.approx((4 * ce_mbp + 3 * ce_ah) / 7)
+    # ... a crop without M/B/P is untouched, and an all-MBP crop keeps its scale (weighted mean)
+    assert lc(["Ah"] * T, -3.0, group_closure_weight=4.0) == pytest.approx(lc(["Ah"] * T, -3.0))
+    assert lc(["MBP"] * T, -3.0, group_closure_weight=4.0) == pytest.approx(lc(["MBP"] * T, -3.0))

@@ -73,6 +73,9 @@ def add_parser(sub) -> None:
                    help="activation-loss weight of the lip-closure controls' inactive frames in "
                         "utterances labelled from recognised words (route 'recognised', which "
                         "misses about a quarter of the bilabials: docs/corpus.md); 0 ignores them")
+    p.add_argument("--group-closure-weight", type=float, default=1.0, metavar="G",
+                   help="weight of the M/B/P frames in the phoneme-group loss (the lip-closure "
+                        "event needs the group stage's MBP posterior; e.g. 3)")
     p.add_argument("--feature-norm", choices=tuple(FEATURE_NORMS), default=None,
                    help="speaker/channel normalisation of the inputs (default: the --init model's, "
                         "else global): " + "; ".join(f"{k}: {v}" for k, v in FEATURE_NORMS.items()))
@@ -268,7 +271,8 @@ def cmd_train(args) -> int:
                       max_minutes=args.minutes, warp=args.warp, tilt=args.tilt,
                       tempo=args.tempo, time_mask=args.time_mask,
                       closure_weight=args.closure_weight, confuser_weight=args.confuser_weight,
-                      silver_negatives=args.silver_negatives, net=net)
+                      silver_negatives=args.silver_negatives,
+                      group_closure_weight=args.group_closure_weight, net=net)
     print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
     model = train(data, cfg, args.run, model=init_model)

@@ -40,6 +40,7 @@ CLOSURE_CONTROLS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
 # the phoneme groups whose frames the network most often closes the lips on in real speech (N, T,
 # D, L; DH, TH; F, V: bench/real_dev.py confusions on the dev set)
 CONFUSER_GROUPS = [PHONEME_GROUPS.index(g) for g in ("LNTD", "Th", "FV")]
+MBP_GROUP = PHONEME_GROUPS.index("MBP")
 
 
 @dataclass
@@ -68,6 +69,9 @@ class TrainConfig:
     silver_negatives: float = 1.0  # weight of the closure controls' inactive frames on silver
                                    # frames (Data.silver): recognition misses bilabials, so its
                                    # "lips open" is the least trusted target it gives (0: ignored)
+    group_closure_weight: float = 1.0  # class weight of the MBP group in Lc: the closure event
+                                       # (postprocess step 4) needs the group stage's MBP posterior,
+                                       # which the activation loss's closure_weight does not reach
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -124,11 +128,17 @@ def _ddt(x: torch.Tensor) -> torch.Tensor:
 
 def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
            closure_weight: float = 1.0, confuser_weight: float = 1.0,
-           silver: Optional[torch.Tensor] = None, silver_negatives: float = 1.0) -> Dict[str, torch.Tensor]:
+           silver: Optional[torch.Tensor] = None, silver_negatives: float = 1.0,
+           group_closure_weight: float = 1.0) -> Dict[str, torch.Tensor]:
     """The paper's losses of one batch (module docstring); silver (B, T) bool marks the frames whose
-    closure controls' inactive targets weigh silver_negatives in La."""
+    closure controls' inactive targets weigh silver_negatives in La; the MBP group's frames weigh
+    group_closure_weight in Lc (a weighted mean, so Lc keeps its scale)."""
     z, q = out["z"].float(), out["q"].float()
-    L = {"c": F.cross_entropy(z.reshape(-1, z.shape[-1]), groups.reshape(-1)),
+    cw = None
+    if group_closure_weight != 1.0:
+        cw = torch.ones(z.shape[-1], dtype=z.dtype, device=z.device)
+        cw[MBP_GROUP] = group_closure_weight
+    L = {"c": F.cross_entropy(z.reshape(-1, z.shape[-1]), groups.reshape(-1), weight=cw),
          "q": (q - lmk).abs().mean(),
          "dq": _ddt(q).abs().mean()}
     L["pre"] = sum(W_PRE[k] * L[k] for k in W_PRE)
@@ -277,7 +287,7 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                 z, q = model.shared_stage(xw)
                 out = {"z": z, "q": q}
         L = losses(out, groups, rig, act, lmk, joint, cfg.closure_weight, cfg.confuser_weight,
-                   silver, cfg.silver_negatives)
+                   silver, cfg.silver_negatives, cfg.group_closure_weight)
         opt.zero_grad(set_to_none=True)
         L["total"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters() if joint else pre_params, 1.0)
