@@ -22,9 +22,12 @@ TEXT = open(os.path.join(ROOT, "examples", "hello.txt")).read().strip()
 # main6 measured: 5 of the 6 aligned M/B/P closed (MBP >= mm.CLOSED within +-30 ms; the P of
 # "lip" is missed), 1 of 5 closure runs without a bilabial, shape agreement 0.93. p4b with issue
 # 13's joint closure gate (postprocess step 4): 6 of 6 closed, 3 of 9 runs false (the V of "of",
-# the K of "recording", the lips closing into the pause after "Hello!"), shape 0.93
+# the K of "recording", the lips closing into the pause after "Hello!"), shape 0.93. g6h (issue
+# 13 round 6: the group stage weighted to hear M/B/P, lip closure on real voices 0.924 -> 0.970
+# for false closures 0.48 -> 0.61, docs/model.md): 6 of 6, 5 of 11 runs false (those three, the T
+# of "I turn", the K-W of "sync. Watch"), shape 0.93
 MIN_CLOSURES = 4            # of the 6 bilabials
-MAX_FALSE_CLOSURES = 3      # closure runs meeting no M/B/P
+MAX_FALSE_CLOSURES = 5      # closure runs meeting no M/B/P
 MIN_SHAPE = 0.80            # measure_curves shape agreement
 # silences (the clip has no pause >= mm.PAUSE_MIN_S, so they are measured here): main6 measured
 # max viseme 0.03 in the leading silence (0-0.15 s), 0.11 in the clip's last 80 ms (0.20 at 90 ms), and a
