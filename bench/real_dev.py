@@ -4,6 +4,8 @@
         [--methods transcript,network,...] [--split realspeech_dev] [--model M]
         [--json docs/real_dev.json] [--confusions]
 
+--confusions also counts the network's false closure runs by the truth phone under them.
+
 --labels may repeat (default: corpus/realspeech, plus corpus/realspeech_debian when it exists).
 Truth: the forced alignment of each utterance's transcript (labels.jsonl `gold_phones`); for a
 language without an aligner (the held-out Debian voice, route espeak_dtw) the route's own phones,
@@ -25,7 +27,7 @@ import json
 import os
 import sys
 from collections import Counter, defaultdict
-from typing import Dict, List
+from typing import Dict, List, NamedTuple
 
 import numpy as np
 
@@ -60,9 +62,16 @@ truth_rows = realspeech.truth_rows
 GOLD_ROW = "(all, gold truth)"        # pooled over the gold-truth utterances, when silver ones are scored too
 
 
-def score(labels: List[Dict], methods, model=None, confusions: bool = False, previous=None):
+class Scores(NamedTuple):
+    """What score() measured."""
+    per: Dict             # {method: {speaker: mm.MouthCounts}} (and GOLD_ROW when truth is mixed)
+    confusions: Counter   # (phone, dominant viseme) of transcript mode's failing frames (confusions=True)
+    false_at: Counter     # the phone under each of the network's false closure runs ("pause": none)
+
+
+def score(labels: List[Dict], methods, model=None, confusions: bool = False, previous=None) -> Scores:
     per = {m: defaultdict(mm.MouthCounts) for m in methods}
-    conf = Counter()
+    conf, false_at = Counter(), Counter()
     mixed = any(not ln.get("gold_phones") and truth_rows(ln) for ln in labels)
     for ln in labels:
         if not truth_rows(ln):
@@ -78,6 +87,8 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
         for m in methods:
             if m == "network":
                 c = mm.measure_curves(gold, net.dense)
+                if confusions:
+                    false_at.update(p or "pause" for p in mm.false_closure_phones(gold, net.dense))
             elif m == "previous":
                 c = mm.measure_curves(gold, prev.dense)
             elif m == "rhubarb":
@@ -96,7 +107,7 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
             per[m][spk].add(c)
             if mixed and ln.get("gold_phones"):
                 per[m][GOLD_ROW].add(c)
-    return per, conf
+    return Scores(per, conf, false_at)
 
 
 def _confusions(gold, dense, conf: Counter):
@@ -162,10 +173,13 @@ def main(argv=None) -> int:
     labels = [ln for d in dirs for ln in realspeech.read_labels(d, None if a.split == "all" else a.split)]
     if "previous" in methods and not a.previous:
         methods.remove("previous")
-    per, conf = score(labels, methods, a.model, a.confusions, a.previous)
+    sc = score(labels, methods, a.model, a.confusions, a.previous)
+    per = sc.per
     print(table(per))
-    if conf:
-        print("top failing (phone, dominant viseme) frames:", conf.most_common(25))
+    if sc.confusions:
+        print("top failing (phone, dominant viseme) frames:", sc.confusions.most_common(25))
+    if sc.false_at:
+        print("the network's false closure runs by the phone under them:", sc.false_at.most_common(25))
     if a.json:
         safe_io.write_text(a.json, json.dumps(pooled(per), indent=1))      # atomic
     return 0

@@ -180,7 +180,7 @@ def test_debian_label_lines(prompts, tmp_path):
     # leaves the recognised cell empty; a gold line of another folder scores beside it
     from bench import real_dev
     assert real_dev.truth_rows(good[0]) == good[0]["phones"] and real_dev.truth_rows(bad) == []
-    per, _ = real_dev.score(good, ["transcript", "recognised"])
+    per = real_dev.score(good, ["transcript", "recognised"]).per
     assert per["transcript"]["test-en-f"].shape_n > 0 and "test-en-f" not in per["recognised"]
     assert "| test-en-f |" in real_dev.table(per) and " - |" in real_dev.table(per)
     # one speaker in both splits across two label folders is refused

@@ -106,3 +106,15 @@ def test_counts_pool_over_utterances():
     b = mm.measure_curves(PHONES, curves(MBP=(50, 60, 1.0), Eh=(60, 80, 1.0)))
     s = mm.MouthCounts().add(a).add(b).scores()
     assert s["shape"] == pytest.approx(40 / 60, abs=1e-4) and s["bilabials"] == 2
+
+
+def test_false_closures_are_named_by_the_phone_under_them():
+    # SIL | M 50-59 | AA 60-79 | SIL: a closure on the M is true; one inside the AA (66-70) and one
+    # in the pause (100-104) are false; a separate run at 62-64 still meets the M's +-30 ms span
+    d = curves(MBP=(50, 60, 1.0), Ah=(60, 80, 1.0))
+    d[62:64, V["MBP"]] = 1.0
+    d[66:70, V["MBP"]] = 1.0
+    d[100:104, V["MBP"]] = 1.0
+    assert mm.false_closure_phones(PHONES, d) == ["AA", ""]
+    c = mm.measure_curves(PHONES, d)
+    assert (c.closure_runs, c.false_closure) == (4, 2)

@@ -161,6 +161,28 @@ def shape_frames(truth: Sequence[str], mouths: np.ndarray) -> Tuple[np.ndarray, 
     return scored, ok
 
 
+def _bilabial_spans(phones: Sequence[Phone], n_frames: int, fps: float) -> List[Tuple[int, int]]:
+    """[a, b) frame spans in which each aligned M/B/P's closure counts (CLOSURE_SLACK_S either side)."""
+    slack = CLOSURE_SLACK_S * fps
+    return [(max(int(np.floor(p.start * fps - slack)), 0), min(int(np.ceil(p.end * fps + slack)), n_frames))
+            for p in phones if phone_key(p.label) in CLOSURE_PHONES]
+
+
+def _false_runs(runs, spans) -> List[Tuple[int, int]]:
+    """The closure runs [t, u) that meet no bilabial span."""
+    return [(t, u) for t, u in runs if not any(a < u and t < b for a, b in spans)]
+
+
+def false_closure_phones(phones: Sequence[Phone], dense: np.ndarray, fps: float = DENSE_FPS) -> List[str]:
+    """The truth phone (phone_key; "" in a pause) at the middle frame of each false closure run of
+    dense curves (T, >= N_VISEMES) at fps, as measure_curves counts them: where the lips close
+    on no M/B/P."""
+    closed = np.asarray(dense)[:, VISEMES.index("MBP")] >= CLOSED
+    truth = truth_track(phones, len(closed), fps)
+    runs = _false_runs(list(zip(*true_runs(closed))), _bilabial_spans(phones, len(closed), fps))
+    return [truth[(t + u - 1) // 2] for t, u in runs]
+
+
 def measure(phones: Sequence[Phone], mouths: np.ndarray, closed: np.ndarray, rest: np.ndarray,
             fps: float = DENSE_FPS) -> MouthCounts:
     """The three measures of one utterance.
@@ -174,19 +196,14 @@ def measure(phones: Sequence[Phone], mouths: np.ndarray, closed: np.ndarray, res
     scored, ok = shape_frames(truth, mouths)
     c.shape_n, c.shape_ok = int(scored.sum()), int(ok.sum())
     # lip closure per aligned bilabial
-    slack = CLOSURE_SLACK_S * fps
-    spans = []
-    for p in phones:
-        if phone_key(p.label) in CLOSURE_PHONES:
-            a = max(int(np.floor(p.start * fps - slack)), 0)
-            b = min(int(np.ceil(p.end * fps + slack)), T)
-            spans.append((a, b))
-            c.closure_n += 1
-            c.closure_hit += bool(b > a and closed[a:b].any())
+    spans = _bilabial_spans(phones, T, fps)
+    for a, b in spans:
+        c.closure_n += 1
+        c.closure_hit += bool(b > a and closed[a:b].any())
     # false closures: predicted closure runs that meet no bilabial span
-    for t, u in zip(*true_runs(closed)):
-        c.closure_runs += 1
-        c.false_closure += not any(a < u and t < b for a, b in spans)
+    runs = list(zip(*true_runs(closed)))
+    c.closure_runs = len(runs)
+    c.false_closure = len(_false_runs(runs, spans))
     # rest in pauses
     edge = int(round(PAUSE_EDGE_S * fps))
     for a, b in _pauses(truth, fps):
