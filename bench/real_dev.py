@@ -174,14 +174,13 @@ def main(argv=None) -> int:
     if "previous" in methods and not a.previous:
         methods.remove("previous")
     sc = score(labels, methods, a.model, a.confusions, a.previous)
-    per = sc.per
-    print(table(per))
+    print(table(sc.per))
     if sc.confusions:
         print("top failing (phone, dominant viseme) frames:", sc.confusions.most_common(25))
     if sc.false_at:
         print("the network's false closure runs by the phone under them:", sc.false_at.most_common(25))
     if a.json:
-        safe_io.write_text(a.json, json.dumps(pooled(per), indent=1))      # atomic
+        safe_io.write_text(a.json, json.dumps(pooled(sc.per), indent=1))   # atomic
     return 0
 
 

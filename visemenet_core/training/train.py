@@ -30,6 +30,7 @@ import torch
 import torch.nn.functional as F
 
 from ..nets import NetConfig, VisemeNet, window
+from ..postprocess import MBP_GROUP   # the group whose posterior the closure event reads
 from ..schema import CHANNEL_INDEX, N_RIG, PHONEME_GROUPS
 from .corpus.dataset import Utterance
 from .tempo import draw_positions, gather_features
@@ -40,7 +41,6 @@ CLOSURE_CONTROLS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
 # the phoneme groups whose frames the network most often closes the lips on in real speech (N, T,
 # D, L; DH, TH; F, V: bench/real_dev.py confusions on the dev set)
 CONFUSER_GROUPS = [PHONEME_GROUPS.index(g) for g in ("LNTD", "Th", "FV")]
-MBP_GROUP = PHONEME_GROUPS.index("MBP")
 
 
 @dataclass
