@@ -173,11 +173,16 @@ def _false_runs(runs, spans) -> List[Tuple[int, int]]:
     return [(t, u) for t, u in runs if not any(a < u and t < b for a, b in spans)]
 
 
+def _closed(dense: np.ndarray) -> np.ndarray:
+    """(T,) bool: the lips are closed in dense curves (T, >= N_VISEMES): MBP >= CLOSED."""
+    return np.asarray(dense)[:, VISEMES.index("MBP")] >= CLOSED
+
+
 def false_closure_phones(phones: Sequence[Phone], dense: np.ndarray, fps: float = DENSE_FPS) -> List[str]:
     """The truth phone (phone_key; "" in a pause) at the middle frame of each false closure run of
     dense curves (T, >= N_VISEMES) at fps, as measure_curves counts them: where the lips close
     on no M/B/P."""
-    closed = np.asarray(dense)[:, VISEMES.index("MBP")] >= CLOSED
+    closed = _closed(dense)
     truth = truth_track(phones, len(closed), fps)
     runs = _false_runs(list(zip(*true_runs(closed))), _bilabial_spans(phones, len(closed), fps))
     return [truth[(t + u - 1) // 2] for t, u in runs]
@@ -217,8 +222,7 @@ def measure(phones: Sequence[Phone], mouths: np.ndarray, closed: np.ndarray, res
 def measure_curves(phones: Sequence[Phone], dense: np.ndarray, fps: float = DENSE_FPS) -> MouthCounts:
     """The three measures of dense curves (T, >= 20) against a phone alignment."""
     v = np.asarray(dense, np.float64)[:, :N_VISEMES]
-    closed = v[:, VISEMES.index("MBP")] >= CLOSED
-    return measure(phones, mouth_track(v), closed, v.max(axis=1, initial=0.0) < REST_MAX, fps)
+    return measure(phones, mouth_track(v), _closed(v), v.max(axis=1, initial=0.0) < REST_MAX, fps)
 
 
 def measure_mouths(phones: Sequence[Phone], mouths: np.ndarray, fps: float = DENSE_FPS) -> MouthCounts:
