@@ -1,18 +1,24 @@
 """Augmentations of 16 kHz speech, each drawn per utterance and recorded in the manifest.
 
 Order (a real recording chain): tempo/pitch (sox, done by the builder since it moves the phone
-times) -> gain to a target speech level -> room reverb -> additive noise at an SNR -> telephone
-band -> noise floor/dither -> clip to [-1, 1].
+times) -> gain to a target speech level -> mouth noises in the pauses (breaths, lip smacks,
+sniffs) -> room reverb -> additive noise at an SNR -> telephone band -> noise floor/dither -> clip
+to [-1, 1].
+Mouth noises: real voices breathe, smack and sniff between phrases, and a network trained on
+clean pauses heard them as speech (the dev set's rest misses, docs/model.md round 7). They go into
+the pauses only, so the targets (rest) stay true; they are not in the "clean" signal the JA/LI
+targets are computed from.
 Reverb keeps the direct sound at its original time (the impulse response is cut before its
 direct-path peak), so phone times stay exact; the reverberant tail past the end is cut.
 """
 from __future__ import annotations
 
-from typing import Dict, Tuple
+from typing import Dict, List, Tuple
 
 import numpy as np
 
 from ...audio import SAMPLE_RATE, resample
+from ...schema import SILENCE_PHONES
 
 # probabilities and ranges (what docs/corpus.md describes)
 P_TEMPO, TEMPO_RANGE = 0.25, (0.85, 1.15)
@@ -26,6 +32,14 @@ LEVEL_NORMAL_DB = (-30.0, -16.0)     # speech RMS (active frames) in dBFS
 LEVEL_QUIET_DB = (-48.0, -36.0)
 LEVEL_LOUD_DB = (-13.0, -8.0)        # may clip: loud renderings are allowed to saturate
 FLOOR_DB = (-80.0, -58.0)            # noise floor RMS in dBFS, always added
+P_MOUTH_NOISES = 0.6                 # utterances whose pauses get mouth noises ...
+P_NOISE_PER_PAUSE = 0.7              # ... and then each pause of >= PAUSE_MIN_S gets one
+MOUTH_NOISES = ("breath", "smack", "sniff")
+PAUSE_MIN_S = 0.3                    # the pauses the rest measure scores (mouth_measures)
+PAUSE_MARGIN_S = 0.06                # a noise keeps this far from the speech either side
+# per kind: duration (s) and level of the noise's own RMS against the speech's active RMS (dB)
+NOISE_SPAN_S = {"breath": (0.15, 0.5), "smack": (0.004, 0.02), "sniff": (0.1, 0.35)}
+NOISE_LEVEL_DB = {"breath": (-30.0, -8.0), "smack": (-22.0, -2.0), "sniff": (-30.0, -8.0)}
 
 
 def draw(rng: np.random.Generator, real: bool = False) -> Dict:
@@ -52,7 +66,89 @@ def draw(rng: np.random.Generator, real: bool = False) -> Dict:
         a["telephone"] = {"codec": str(rng.choice(["linear", "mulaw"]))}
     a["floor_dbfs"] = round(float(rng.uniform(*FLOOR_DB)), 2)
     a["floor_seed"] = int(rng.integers(2 ** 31))
+    # drawn last, so that the draws above are those of builds before mouth noises existed
+    if rng.random() < P_MOUTH_NOISES:
+        a["mouth_noises"] = {"per_pause": P_NOISE_PER_PAUSE, "seed": int(rng.integers(2 ** 31))}
     return a
+
+
+def pauses(phones, duration: float, min_s: float = PAUSE_MIN_S) -> List[Tuple[float, float]]:
+    """(start, end) seconds of the silences of at least min_s: silence phones
+    (schema.SILENCE_PHONES) and the gaps between phones, merged, up to `duration`."""
+    spans, t = [], 0.0
+    for p in sorted(phones, key=lambda p: p.start):
+        if p.label in SILENCE_PHONES or p.label.strip() in SILENCE_PHONES:
+            continue
+        if p.start > t:
+            spans.append((t, p.start))
+        t = max(t, p.end)
+    if duration > t:
+        spans.append((t, duration))
+    return [(a, b) for a, b in spans if b - a >= min_s - 1e-9]
+
+
+def mouth_noise(kind: str, n: int, rng: np.random.Generator, rate: int = SAMPLE_RATE) -> np.ndarray:
+    """One unit-RMS mouth noise of n samples:
+    breath  noise through three broad vocal-tract resonances (F1 400-900, F2 1000-2000, F3
+            2200-3200 Hz), a slow rise and fall;
+    smack   one or two lip clicks: decaying 1-4 kHz resonances, a few ms each;
+    sniff   nasal inhale: noise above ~1.5 kHz with a resonance at 2.5-5 kHz, rising then cut off."""
+    from scipy.signal import butter, lfilter, sosfilt
+    t = np.arange(n) / rate
+    if kind == "smack":
+        y = np.zeros(n)
+        for k in range(int(rng.integers(1, 3))):
+            at = int(rng.integers(0, max(n // 2, 1))) if k else 0
+            m = n - at
+            tt = np.arange(m) / rate
+            f = rng.uniform(1000, 4000, 2)
+            y[at:] += sum(np.sin(2 * np.pi * fi * tt + rng.uniform(0, 6.3)) for fi in f) \
+                * np.exp(-tt / rng.uniform(0.001, 0.004))
+    else:
+        w = rng.standard_normal(n)
+        if kind == "breath":
+            y = np.zeros(n)
+            for lo, hi in ((400, 900), (1000, 2000), (2200, 3200)):
+                f0, bw = rng.uniform(lo, hi), rng.uniform(300, 600)
+                r = np.exp(-np.pi * bw / rate)
+                y += lfilter([1 - r], [1, -2 * r * np.cos(2 * np.pi * f0 / rate), r * r], w)
+            y = sosfilt(butter(2, 200, btype="highpass", fs=rate, output="sos"), y)
+            rise = rng.uniform(0.3, 0.6)
+            env = np.where(t < rise * t[-1], np.sin(0.5 * np.pi * t / max(rise * t[-1], 1e-9)),
+                           np.cos(0.5 * np.pi * (t - rise * t[-1]) / max((1 - rise) * t[-1], 1e-9)))
+        elif kind == "sniff":
+            f0 = rng.uniform(2500, 5000)
+            r = np.exp(-np.pi * rng.uniform(500, 1500) / rate)
+            y = lfilter([1 - r], [1, -2 * r * np.cos(2 * np.pi * f0 / rate), r * r], w)
+            y = y + 0.3 * sosfilt(butter(2, 1500, btype="highpass", fs=rate, output="sos"), w)
+            env = np.minimum(t / max(0.8 * t[-1], 1e-9), 1.0) * np.minimum((t[-1] - t) / 0.01, 1.0)
+        else:
+            raise ValueError(f"unknown mouth noise {kind!r}; known: {', '.join(MOUTH_NOISES)}")
+        y = y * env
+    y = np.asarray(y, np.float64)
+    return (y / (np.sqrt(np.mean(y ** 2)) + 1e-12)).astype(np.float32)
+
+
+def add_mouth_noises(y: np.ndarray, speech_rms: float, spans, m: Dict, kinds=MOUTH_NOISES,
+                     rate: int = SAMPLE_RATE) -> np.ndarray:
+    """y (float64 copy) with a mouth noise of one of `kinds` in each pause span (seconds) that
+    draws one (m["per_pause"]), PAUSE_MARGIN_S clear of the speech either side, its RMS
+    NOISE_LEVEL_DB against speech_rms; `m` is draw()'s "mouth_noises" entry."""
+    rng = np.random.default_rng(m["seed"])
+    y = np.array(y, np.float64)
+    for a, b in spans:
+        room = b - a - 2 * PAUSE_MARGIN_S
+        if room <= 0 or rng.random() >= m["per_pause"]:
+            continue
+        kind = str(rng.choice(kinds))
+        dur = min(rng.uniform(*NOISE_SPAN_S[kind]), room)
+        at = int(round((a + PAUSE_MARGIN_S + rng.uniform(0, room - dur)) * rate))
+        n = min(max(int(dur * rate), 2), len(y) - at)
+        if n < 2:
+            continue
+        level = speech_rms * 10 ** (rng.uniform(*NOISE_LEVEL_DB[kind]) / 20.0)
+        y[at:at + n] += mouth_noise(kind, n, rng, rate) * level
+    return y
 
 
 def active_rms(x: np.ndarray, rate: int = SAMPLE_RATE) -> float:
@@ -156,8 +252,9 @@ def telephone(x: np.ndarray, codec: str = "linear") -> np.ndarray:
     return out
 
 
-def apply(x: np.ndarray, a: Dict) -> Tuple[np.ndarray, np.ndarray]:
-    """Apply the drawn augmentation (except tempo/pitch) to 16 kHz float32 speech.
+def apply(x: np.ndarray, a: Dict, pause_spans=()) -> Tuple[np.ndarray, np.ndarray]:
+    """Apply the drawn augmentation (except tempo/pitch) to 16 kHz float32 speech. pause_spans:
+    (start, end) seconds of its pauses (`pauses`), where the mouth noises go (none without them).
 
     Returns (augmented audio, clean speech at the rendered level). The second is what the JA/LI
     targets are computed from: the speaker's loudness, not the room or the noise.
@@ -166,6 +263,8 @@ def apply(x: np.ndarray, a: Dict) -> Tuple[np.ndarray, np.ndarray]:
     g = a.get("gain")
     clean = set_level(x, g["level_dbfs"]) if g else x.copy()
     y = clean.astype(np.float64)
+    if "mouth_noises" in a and len(pause_spans):
+        y = add_mouth_noises(y, active_rms(clean), pause_spans, a["mouth_noises"])
     if "reverb" in a:
         r = a["reverb"]
         from scipy.signal import fftconvolve

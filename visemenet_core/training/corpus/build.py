@@ -350,7 +350,7 @@ def render_utterance(spec: Dict, rendering=None, keep_audio: bool = False) -> Di
         x = sox_tempo_pitch(x, SAMPLE_RATE, aug.get("tempo", 1.0), aug.get("pitch_cents", 0.0))
         phones = scale_phones(phones, len(x) / n0, len(x) / SAMPLE_RATE)
     if aug:
-        audio, clean = augment.apply(x, aug)
+        audio, clean = augment.apply(x, aug, augment.pauses(phones, len(x) / SAMPLE_RATE))
     else:
         audio, clean = x, x
     arrays = _targets(phones, audio, clean)

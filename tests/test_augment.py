@@ -1,0 +1,79 @@
+"""Mouth noises in the pauses (corpus/augment.py): they land only in the pauses, at the drawn
+level, and the network input shows them (the features change where they are and nowhere else)."""
+import numpy as np
+
+from visemenet_core import features
+from visemenet_core.phones import Phone
+from visemenet_core.training.corpus import augment as A
+
+RATE = 16000
+
+
+def _speech_with_pauses():
+    """2.0 s: voiced 'speech' 0.3-0.9 s and 1.4-1.8 s, silence (plus a faint floor) elsewhere."""
+    rng = np.random.default_rng(0)
+    t = np.arange(2 * RATE) / RATE
+    x = 1e-4 * rng.standard_normal(len(t))
+    for a, b in ((0.3, 0.9), (1.4, 1.8)):
+        m = (t >= a) & (t < b)
+        x[m] += 0.2 * np.sin(2 * np.pi * 140 * t[m]) + 0.1 * np.sin(2 * np.pi * 700 * t[m])
+    phones = [Phone("SIL", 0.0, 0.3, "arpabet"), Phone("AA", 0.3, 0.9, "arpabet"),
+              Phone("M", 1.4, 1.5, "arpabet"), Phone("AA", 1.5, 1.8, "arpabet")]
+    return x.astype(np.float32), phones
+
+
+def test_pauses_merge_silence_phones_and_gaps():
+    _, phones = _speech_with_pauses()
+    # 0-0.3 (a SIL phone), 0.9-1.4 (a gap), 1.8-2.0 is 0.2 s: too short to be a pause
+    assert A.pauses(phones, 2.0) == [(0.0, 0.3), (0.9, 1.4)]
+    assert A.pauses(phones, 2.0, min_s=0.1) == [(0.0, 0.3), (0.9, 1.4), (1.8, 2.0)]
+
+
+def test_mouth_noises_stay_in_the_pauses_at_the_drawn_level():
+    x, phones = _speech_with_pauses()
+    spans = A.pauses(phones, 2.0)
+    speech = A.active_rms(x)
+    for kind in A.MOUTH_NOISES:
+        for seed in range(6):
+            y = A.add_mouth_noises(x, speech, spans, {"per_pause": 1.0, "seed": seed}, kinds=(kind,))
+            d = np.abs(y - x)
+            changed = np.flatnonzero(d > 0)
+            assert len(changed), kind
+            # every changed sample is inside a pause, clear of the speech by the margin
+            inside = np.zeros(len(x), bool)
+            for a, b in spans:
+                inside[int(round((a + A.PAUSE_MARGIN_S) * RATE)):
+                       int(round((b - A.PAUSE_MARGIN_S) * RATE)) + 1] = True
+            assert inside[changed].all(), (kind, seed, changed[~inside[changed]][:3] / RATE)
+            # each noise's RMS over its own samples is in its level range against the speech
+            for a, b in spans:
+                seg = (y - x)[int(a * RATE):int(b * RATE)]
+                nz = np.flatnonzero(seg)
+                if len(nz):
+                    rms = np.sqrt(np.mean(seg[nz[0]:nz[-1] + 1] ** 2))
+                    db = 20 * np.log10(rms / speech)
+                    lo_db, hi_db = A.NOISE_LEVEL_DB[kind]
+                    assert lo_db - 1.0 <= db <= hi_db + 1.0, (kind, seed, db)
+    # none drawn: unchanged
+    assert np.array_equal(A.add_mouth_noises(x, speech, spans, {"per_pause": 0.0, "seed": 1}), x)
+
+
+def test_a_breath_is_heard_by_the_features_only_where_it_is():
+    x, phones = _speech_with_pauses()
+    a = {"mouth_noises": {"per_pause": 1.0, "seed": 3}}
+    y, clean = A.apply(x, a, A.pauses(phones, 2.0))
+    assert np.array_equal(clean, x)                 # JA/LI targets come from the speech alone
+    fx, fy = features.compute(x), features.compute(y)
+    diff = np.abs(fy[:, 0] - fx[:, 0]) > 0.5        # log energy moved by more than 0.5
+    frames = np.flatnonzero(diff)
+    assert len(frames)
+    t = frames * 0.01
+    assert all(any(s - 0.03 <= u <= e for s, e in A.pauses(phones, 2.0)) for u in t), t
+    # apply without pause spans adds none
+    assert np.array_equal(A.apply(x, a)[0], x)
+
+
+def test_draw_records_mouth_noises_on_some_utterances():
+    drawn = [A.draw(np.random.default_rng(s)) for s in range(200)]
+    share = np.mean(["mouth_noises" in a for a in drawn])
+    assert abs(share - A.P_MOUTH_NOISES) < 0.1
