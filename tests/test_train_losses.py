@@ -85,3 +85,25 @@ def test_group_closure_weight_counts_the_mbp_frames_more_in_the_group_loss():
     # ... a crop without M/B/P is untouched, and an all-MBP crop keeps its scale (weighted mean)
     assert lc(["Ah"] * T, -3.0, group_closure_weight=4.0) == pytest.approx(lc(["Ah"] * T, -3.0))
     assert lc(["MBP"] * T, -3.0, group_closure_weight=4.0) == pytest.approx(lc(["MBP"] * T, -3.0))
+
+
+def test_rounding_weight_counts_the_rounded_mouths_more_in_both_losses():
+    # Lc: an Oh frame the network doubts counts R times in the weighted mean, as an MBP frame
+    # does under group_closure_weight; MBP keeps weight 1 unless asked
+    ce_oh, ce_ah = lc(["Oh"] * T, -3.0), lc(["Ah"] * T, -3.0)
+    mixed = ["Oh", "Ah", "Ah", "Ah"]
+    assert lc(mixed, -3.0, rounding_weight=3.0) == pytest.approx((3 * ce_oh + 3 * ce_ah) / 6)
+    assert lc(["MBP", "Ah"] * 2, -3.0, rounding_weight=3.0) == pytest.approx(lc(["MBP", "Ah"] * 2, -3.0))
+    # La: a missed rounding (U active, the network says no) costs R times more; a U control that
+    # is rightly off, and a missed MBP, cost as before
+    U = CHANNEL_INDEX["U"]
+
+    def la_u(u_on: bool, **kw):
+        out, groups, rig, act, lmk = batch("U", False, -9.0)
+        out["a"][..., U] = -2.0 if u_on else 2.0
+        act[..., U] = float(u_on)
+        return float(train.losses(out, groups, rig, act, lmk, joint=True, **kw)["a"])
+    assert la_u(True, rounding_weight=4.0) > 3.0 * la_u(True)
+    assert la_u(False, rounding_weight=4.0) == pytest.approx(la_u(False), rel=1e-4)
+    assert la("MBP", True, -2.0, rounding_weight=4.0) == pytest.approx(la("MBP", True, -2.0), rel=1e-4)
+    assert train.ROUNDED == ["Oh", "Uh", "U", "Eu", "WA_PEDAL"]

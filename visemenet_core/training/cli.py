@@ -76,6 +76,10 @@ def add_parser(sub) -> None:
     p.add_argument("--group-closure-weight", type=float, default=1.0, metavar="G",
                    help="weight of the M/B/P frames in the phoneme-group loss (the lip-closure "
                         "event needs the group stage's MBP posterior; e.g. 3)")
+    p.add_argument("--rounding-weight", type=float, default=1.0, metavar="R",
+                   help="weight of the rounded mouths (Oh, Uh, U, Eu, WA_PEDAL: the E/F mouths) in "
+                        "the phoneme-group loss and of their controls' active frames in the "
+                        "activation loss (held-out voices lose the rounding of OW and UW; e.g. 2)")
     p.add_argument("--feature-norm", choices=tuple(FEATURE_NORMS), default=None,
                    help="speaker/channel normalisation of the inputs (default: the --init model's, "
                         "else global): " + "; ".join(f"{k}: {v}" for k, v in FEATURE_NORMS.items()))
@@ -272,7 +276,8 @@ def cmd_train(args) -> int:
                       tempo=args.tempo, time_mask=args.time_mask,
                       closure_weight=args.closure_weight, confuser_weight=args.confuser_weight,
                       silver_negatives=args.silver_negatives,
-                      group_closure_weight=args.group_closure_weight, net=net)
+                      group_closure_weight=args.group_closure_weight,
+                      rounding_weight=args.rounding_weight, net=net)
     print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
     model = train(data, cfg, args.run, model=init_model)

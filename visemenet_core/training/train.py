@@ -31,7 +31,8 @@ import torch.nn.functional as F
 
 from ..nets import NetConfig, VisemeNet, window
 from ..postprocess import MBP_GROUP   # the group whose posterior the closure event reads
-from ..schema import CHANNEL_INDEX, N_RIG, PHONEME_GROUPS
+from ..mouth_measures import VISEME_MOUTHS
+from ..schema import CHANNEL_INDEX, N_RIG, PHONEME_GROUPS, VISEMES
 from .corpus.dataset import Utterance
 from .tempo import draw_positions, gather_features
 
@@ -41,6 +42,12 @@ CLOSURE_CONTROLS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
 # the phoneme groups whose frames the network most often closes the lips on in real speech (N, T,
 # D, L; DH, TH; F, V: bench/real_dev.py confusions on the dev set)
 CONFUSER_GROUPS = [PHONEME_GROUPS.index(g) for g in ("LNTD", "Th", "FV")]
+# the visemes that show only rounded mouths (E, F) in the kit's shape measure, each also a phoneme
+# group: on held-out British voices the network shows Schwa/Ah/Eh on OW and Ih/Ee on a fronted UW
+# (round 7: a third of the OW frames and half of the UW frames fail the shape measure)
+ROUNDED = [v for v in VISEMES if set(VISEME_MOUTHS[v]) <= set("EF")]
+ROUNDED_GROUPS = [PHONEME_GROUPS.index(v) for v in ROUNDED]
+ROUNDED_CONTROLS = [CHANNEL_INDEX[v] for v in ROUNDED]
 
 
 @dataclass
@@ -72,6 +79,9 @@ class TrainConfig:
     group_closure_weight: float = 1.0  # class weight of the MBP group in Lc: the closure event
                                        # (postprocess step 4) needs the group stage's MBP posterior,
                                        # which the activation loss's closure_weight does not reach
+    rounding_weight: float = 1.0  # the rounded mouths (ROUNDED: Oh, Uh, U, Eu, WA_PEDAL): the class
+                                  # weight of their groups in Lc and the weight of their controls'
+                                  # active frames in La (a missed rounding costs this much more)
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -129,15 +139,17 @@ def _ddt(x: torch.Tensor) -> torch.Tensor:
 def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
            closure_weight: float = 1.0, confuser_weight: float = 1.0,
            silver: Optional[torch.Tensor] = None, silver_negatives: float = 1.0,
-           group_closure_weight: float = 1.0) -> Dict[str, torch.Tensor]:
+           group_closure_weight: float = 1.0, rounding_weight: float = 1.0) -> Dict[str, torch.Tensor]:
     """The paper's losses of one batch (module docstring); silver (B, T) bool marks the frames whose
     closure controls' inactive targets weigh silver_negatives in La; the MBP group's frames weigh
-    group_closure_weight in Lc (a weighted mean, so Lc keeps its scale)."""
+    group_closure_weight in Lc and the rounded groups' rounding_weight (a weighted mean, so Lc keeps
+    its scale); the rounded controls' active frames weigh rounding_weight in La."""
     z, q = out["z"].float(), out["q"].float()
     cw = None
-    if group_closure_weight != 1.0:
+    if group_closure_weight != 1.0 or rounding_weight != 1.0:
         cw = torch.ones(z.shape[-1], dtype=z.dtype, device=z.device)
         cw[MBP_GROUP] = group_closure_weight
+        cw[ROUNDED_GROUPS] = rounding_weight
     L = {"c": F.cross_entropy(z.reshape(-1, z.shape[-1]), groups.reshape(-1), weight=cw),
          "q": (q - lmk).abs().mean(),
          "dq": _ddt(q).abs().mean()}
@@ -146,10 +158,11 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
         a, v, j = out["a"].float(), out["v"].float(), out["j"].float()
         w = None
         weak = silver is not None and silver_negatives != 1.0
-        if closure_weight != 1.0 or confuser_weight != 1.0 or weak:
+        if closure_weight != 1.0 or confuser_weight != 1.0 or weak or rounding_weight != 1.0:
             w = torch.ones_like(act)
             on = act[..., CLOSURE_CONTROLS]
             w[..., CLOSURE_CONTROLS] += (closure_weight - 1.0) * on
+            w[..., ROUNDED_CONTROLS] += (rounding_weight - 1.0) * act[..., ROUNDED_CONTROLS]
             if confuser_weight != 1.0:
                 conf = torch.zeros_like(groups, dtype=act.dtype)
                 for g in CONFUSER_GROUPS:
@@ -287,7 +300,7 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                 z, q = model.shared_stage(xw)
                 out = {"z": z, "q": q}
         L = losses(out, groups, rig, act, lmk, joint, cfg.closure_weight, cfg.confuser_weight,
-                   silver, cfg.silver_negatives, cfg.group_closure_weight)
+                   silver, cfg.silver_negatives, cfg.group_closure_weight, cfg.rounding_weight)
         opt.zero_grad(set_to_none=True)
         L["total"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters() if joint else pre_params, 1.0)
