@@ -18,6 +18,7 @@ from typing import Dict, List, Tuple
 import numpy as np
 
 from ...audio import SAMPLE_RATE, resample
+from ...mouth_measures import PAUSE_MIN_S   # the pauses the rest measure scores
 from ...schema import SILENCE_PHONES
 
 # probabilities and ranges (what docs/corpus.md describes)
@@ -35,7 +36,6 @@ FLOOR_DB = (-80.0, -58.0)            # noise floor RMS in dBFS, always added
 P_MOUTH_NOISES = 0.6                 # utterances whose pauses get mouth noises ...
 P_NOISE_PER_PAUSE = 0.7              # ... and then each pause of >= PAUSE_MIN_S gets one
 MOUTH_NOISES = ("breath", "smack", "sniff")
-PAUSE_MIN_S = 0.3                    # the pauses the rest measure scores (mouth_measures)
 PAUSE_MARGIN_S = 0.06                # a noise keeps this far from the speech either side
 # per kind: duration (s) and level of the noise's own RMS against the speech's active RMS (dB)
 NOISE_SPAN_S = {"breath": (0.15, 0.5), "smack": (0.004, 0.02), "sniff": (0.1, 0.35)}
