@@ -94,8 +94,9 @@ def test_rounding_weight_counts_the_rounded_mouths_more_in_both_losses():
     mixed = ["Oh", "Ah", "Ah", "Ah"]
     assert lc(mixed, -3.0, rounding_weight=3.0) == pytest.approx((3 * ce_oh + 3 * ce_ah) / 6)
     assert lc(["MBP", "Ah"] * 2, -3.0, rounding_weight=3.0) == pytest.approx(lc(["MBP", "Ah"] * 2, -3.0))
-    # La: a missed rounding (U active, the network says no) costs R times more; a U control that
-    # is rightly off, and a missed MBP, cost as before
+    # La: a missed rounding (U active, the network says no) costs R times more; a false rounding
+    # (U inactive, the network says yes: the weight is on active frames only) and a missed MBP
+    # cost as before
     U = CHANNEL_INDEX["U"]
 
     def la_u(u_on: bool, **kw):
