@@ -26,7 +26,8 @@ def test_pauses_merge_silence_phones_and_gaps():
     _, phones = _speech_with_pauses()
     # 0-0.3 (a SIL phone), 0.9-1.4 (a gap), 1.8-2.0 is 0.2 s: too short to be a pause
     assert A.pauses(phones, 2.0) == [(0.0, 0.3), (0.9, 1.4)]
-    assert A.pauses(phones, 2.0, min_s=0.1) == [(0.0, 0.3), (0.9, 1.4), (1.8, 2.0)]
+    # a clip ending 0.4 s after its last phone ends in a pause
+    assert A.pauses(phones, 2.2) == [(0.0, 0.3), (0.9, 1.4), (1.8, 2.2)]
 
 
 def test_mouth_noises_stay_in_the_pauses_at_the_drawn_level():

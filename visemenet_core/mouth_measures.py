@@ -125,8 +125,9 @@ def truth_track(phones: Sequence[Phone], n_frames: int, fps: float = DENSE_FPS) 
     return out
 
 
-def _pauses(truth: Sequence[str], fps: float) -> List[Tuple[int, int]]:
-    """(first, end) frames of silent runs of at least PAUSE_MIN_S."""
+def pause_spans(truth: Sequence[str], fps: float) -> List[Tuple[int, int]]:
+    """(first, end) frames of the silent runs of a truth track (truth_track) of at least
+    PAUSE_MIN_S: the pauses the rest measure scores."""
     out, t, n = [], 0, len(truth)
     while t < n:
         if truth[t]:
@@ -211,7 +212,7 @@ def measure(phones: Sequence[Phone], mouths: np.ndarray, closed: np.ndarray, res
     c.false_closure = len(_false_runs(runs, spans))
     # rest in pauses
     edge = int(round(PAUSE_EDGE_S * fps))
-    for a, b in _pauses(truth, fps):
+    for a, b in pause_spans(truth, fps):
         a2, b2 = a + edge, b - edge
         if b2 > a2:
             c.rest_n += b2 - a2

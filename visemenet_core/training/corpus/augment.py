@@ -18,8 +18,8 @@ from typing import Dict, List, Tuple
 import numpy as np
 
 from ...audio import SAMPLE_RATE, resample
-from ...mouth_measures import PAUSE_MIN_S   # the pauses the rest measure scores
-from ...schema import SILENCE_PHONES
+from ... import mouth_measures
+from ...schema import DENSE_FPS
 
 # probabilities and ranges (what docs/corpus.md describes)
 P_TEMPO, TEMPO_RANGE = 0.25, (0.85, 1.15)
@@ -34,7 +34,7 @@ LEVEL_QUIET_DB = (-48.0, -36.0)
 LEVEL_LOUD_DB = (-13.0, -8.0)        # may clip: loud renderings are allowed to saturate
 FLOOR_DB = (-80.0, -58.0)            # noise floor RMS in dBFS, always added
 P_MOUTH_NOISES = 0.6                 # utterances whose pauses get mouth noises ...
-P_NOISE_PER_PAUSE = 0.7              # ... and then each pause of >= PAUSE_MIN_S gets one
+P_NOISE_PER_PAUSE = 0.7              # ... and then each pause (`pauses`) gets one
 MOUTH_NOISES = ("breath", "smack", "sniff")
 PAUSE_MARGIN_S = 0.06                # a noise keeps this far from the speech either side
 # per kind: duration (s) and level of the noise's own RMS against the speech's active RMS (dB)
@@ -72,19 +72,12 @@ def draw(rng: np.random.Generator, real: bool = False) -> Dict:
     return a
 
 
-def pauses(phones, duration: float, min_s: float = PAUSE_MIN_S) -> List[Tuple[float, float]]:
-    """(start, end) seconds of the silences of at least min_s: silence phones
-    (schema.SILENCE_PHONES) and the gaps between phones, merged, up to `duration`."""
-    spans, t = [], 0.0
-    for p in sorted(phones, key=lambda p: p.start):
-        if p.label in SILENCE_PHONES or p.label.strip() in SILENCE_PHONES:
-            continue
-        if p.start > t:
-            spans.append((t, p.start))
-        t = max(t, p.end)
-    if duration > t:
-        spans.append((t, duration))
-    return [(a, b) for a, b in spans if b - a >= min_s - 1e-9]
+def pauses(phones, duration: float) -> List[Tuple[float, float]]:
+    """(start, end) seconds of the pauses the rest measure scores (mouth_measures.pause_spans:
+    silence phones and gaps between phones, at least PAUSE_MIN_S) in a clip of `duration` s."""
+    n = int(np.ceil(duration * DENSE_FPS - 1e-9))
+    spans = mouth_measures.pause_spans(mouth_measures.truth_track(phones, n), DENSE_FPS)
+    return [(a / DENSE_FPS, b / DENSE_FPS) for a, b in spans]
 
 
 def mouth_noise(kind: str, n: int, rng: np.random.Generator, rate: int = SAMPLE_RATE) -> np.ndarray:
