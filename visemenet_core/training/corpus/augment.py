@@ -5,7 +5,8 @@ times) -> gain to a target speech level -> mouth noises in the pauses (breaths, 
 sniffs) -> room reverb -> additive noise at an SNR -> telephone band -> noise floor/dither -> clip
 to [-1, 1].
 Mouth noises: real voices breathe, smack and sniff between phrases, and a network trained on
-clean pauses heard them as speech (the dev set's rest misses, docs/model.md round 7). They go into
+clean pauses hears them as speech (synthetic breaths took the packaged model's rest in pauses
+from 0.99 to 0.57; docs/model.md round 7). They go into
 the pauses only, so the targets (rest) stay true; they are not in the "clean" signal the JA/LI
 targets are computed from.
 Reverb keeps the direct sound at its original time (the impulse response is cut before its
