@@ -36,11 +36,15 @@ LEVEL_LOUD_DB = (-13.0, -8.0)        # may clip: loud renderings are allowed to 
 FLOOR_DB = (-80.0, -58.0)            # noise floor RMS in dBFS, always added
 P_MOUTH_NOISES = 0.6                 # utterances whose pauses get mouth noises ...
 P_NOISE_PER_PAUSE = 0.7              # ... and then each pause (`pauses`) gets one
-MOUTH_NOISES = ("breath", "smack", "sniff")
+# what real pauses carry: the speaker's breaths, lip smacks, sniffs and coughs, and an audience
+# (crowd: applause and rustle). The dev set's failing pauses hold a cough and crowd noise (round 8)
+MOUTH_NOISES = ("breath", "smack", "sniff", "cough", "crowd")
 PAUSE_MARGIN_S = 0.06                # a noise keeps this far from the speech either side
 # per kind: duration (s) and level of the noise's own RMS against the speech's active RMS (dB)
-NOISE_SPAN_S = {"breath": (0.15, 0.5), "smack": (0.004, 0.02), "sniff": (0.1, 0.35)}
-NOISE_LEVEL_DB = {"breath": (-30.0, -8.0), "smack": (-22.0, -2.0), "sniff": (-30.0, -8.0)}
+NOISE_SPAN_S = {"breath": (0.15, 0.5), "smack": (0.004, 0.02), "sniff": (0.1, 0.35),
+                "cough": (0.2, 0.6), "crowd": (0.3, 1.5)}
+NOISE_LEVEL_DB = {"breath": (-30.0, -8.0), "smack": (-22.0, -2.0), "sniff": (-30.0, -8.0),
+                  "cough": (-12.0, 6.0), "crowd": (-30.0, -6.0)}
 
 
 def draw(rng: np.random.Generator, real: bool = False) -> Dict:
@@ -86,10 +90,16 @@ def mouth_noise(kind: str, n: int, rng: np.random.Generator, rate: int = SAMPLE_
     breath  noise through three broad vocal-tract resonances (F1 400-900, F2 1000-2000, F3
             2200-3200 Hz), a slow rise and fall;
     smack   one or two lip clicks: decaying 1-4 kHz resonances, a few ms each;
-    sniff   nasal inhale: noise above ~1.5 kHz with a resonance at 2.5-5 kHz, rising then cut off."""
-    from scipy.signal import butter, lfilter, sosfilt
+    sniff   nasal inhale: noise above ~1.5 kHz with a resonance at 2.5-5 kHz, rising then cut off;
+    cough   one or two bursts: a 5-15 ms attack, then an exponential decay, of noise (partly
+            voiced: a 120-300 Hz pulse train at up to 60%) through three broad resonances;
+    crowd   applause: 100-800 hand claps a second (2-6 ms bursts of 0.6-4 kHz noise) over a
+            low rustle (brown noise above 300 Hz), faded in and out over 50 ms."""
+    from scipy.signal import butter, sosfilt
     t = np.arange(n) / rate
-    if kind == "smack":
+    if kind in ("cough", "crowd"):
+        y = (_cough if kind == "cough" else _crowd)(n, rng, rate)
+    elif kind == "smack":
         y = np.zeros(n)
         for k in range(int(rng.integers(1, 3))):
             at = int(rng.integers(0, max(n // 2, 1))) if k else 0
@@ -101,19 +111,14 @@ def mouth_noise(kind: str, n: int, rng: np.random.Generator, rate: int = SAMPLE_
     else:
         w = rng.standard_normal(n)
         if kind == "breath":
-            y = np.zeros(n)
-            for lo, hi in ((400, 900), (1000, 2000), (2200, 3200)):
-                f0, bw = rng.uniform(lo, hi), rng.uniform(300, 600)
-                r = np.exp(-np.pi * bw / rate)
-                y += lfilter([1 - r], [1, -2 * r * np.cos(2 * np.pi * f0 / rate), r * r], w)
+            y = _resonances(w, ((400, 900, 300, 600), (1000, 2000, 300, 600), (2200, 3200, 300, 600)),
+                            rng, rate)
             y = sosfilt(butter(2, 200, btype="highpass", fs=rate, output="sos"), y)
             rise = rng.uniform(0.3, 0.6)
             env = np.where(t < rise * t[-1], np.sin(0.5 * np.pi * t / max(rise * t[-1], 1e-9)),
                            np.cos(0.5 * np.pi * (t - rise * t[-1]) / max((1 - rise) * t[-1], 1e-9)))
         elif kind == "sniff":
-            f0 = rng.uniform(2500, 5000)
-            r = np.exp(-np.pi * rng.uniform(500, 1500) / rate)
-            y = lfilter([1 - r], [1, -2 * r * np.cos(2 * np.pi * f0 / rate), r * r], w)
+            y = _resonances(w, ((2500, 5000, 500, 1500),), rng, rate)
             y = y + 0.3 * sosfilt(butter(2, 1500, btype="highpass", fs=rate, output="sos"), w)
             env = np.minimum(t / max(0.8 * t[-1], 1e-9), 1.0) * np.minimum((t[-1] - t) / 0.01, 1.0)
         else:
@@ -121,6 +126,57 @@ def mouth_noise(kind: str, n: int, rng: np.random.Generator, rate: int = SAMPLE_
         y = y * env
     y = np.asarray(y, np.float64)
     return (y / (np.sqrt(np.mean(y ** 2)) + 1e-12)).astype(np.float32)
+
+
+def _resonances(w: np.ndarray, bands, rng: np.random.Generator, rate: int) -> np.ndarray:
+    """w through one two-pole resonance per (lo, hi, bw_lo, bw_hi) band, centre and bandwidth
+    (Hz) drawn in its ranges, summed."""
+    from scipy.signal import lfilter
+    y = np.zeros(len(w))
+    for lo, hi, bw_lo, bw_hi in bands:
+        f0, r = rng.uniform(lo, hi), np.exp(-np.pi * rng.uniform(bw_lo, bw_hi) / rate)
+        y += lfilter([1 - r], [1, -2 * r * np.cos(2 * np.pi * f0 / rate), r * r], w)
+    return y
+
+
+def _cough(n: int, rng: np.random.Generator, rate: int) -> np.ndarray:
+    from scipy.signal import butter, sosfilt
+    t = np.arange(n) / rate
+    pulses, period = np.zeros(n), rate / rng.uniform(120, 300)
+    at = 0.0
+    while at < n:                       # glottal pulses with 3% jitter: the voiced part
+        pulses[int(at)] = np.sqrt(period)   # unit power, as the noise
+        at += period * (1 + 0.03 * rng.standard_normal())
+    src = rng.standard_normal(n) + rng.uniform(0, 0.6) * pulses
+    y = _resonances(src, ((500, 900, 200, 400), (1200, 2200, 300, 600), (2400, 3500, 400, 800)),
+                    rng, rate)
+    y = sosfilt(butter(2, 150, btype="highpass", fs=rate, output="sos"), y)
+    env = np.zeros(n)
+    starts = [0.0] + ([rng.uniform(0.4, 0.6) * t[-1]] if t[-1] > 0.35 else [])
+    for s0 in starts:
+        u = t - s0
+        attack, tau = rng.uniform(0.005, 0.015), rng.uniform(0.25, 0.5) * (t[-1] - s0 + 1e-3)
+        burst = np.minimum(u / attack, 1.0) * np.exp(-np.maximum(u - attack, 0) / tau)
+        env = np.maximum(env, np.where(u < 0, 0.0, burst))
+    return y * env
+
+
+def _crowd(n: int, rng: np.random.Generator, rate: int) -> np.ndarray:
+    from scipy.signal import butter, sosfilt
+    bands = [butter(2, [lo, 2 * lo], btype="bandpass", fs=rate, output="sos")
+             for lo in (600, 800, 1100, 1500, 2000)]   # one octave each, 0.6-4 kHz
+    y = np.zeros(n)
+    claps = rng.poisson(rng.uniform(100, 800) * n / rate)
+    for at in rng.integers(0, n, claps):
+        m = min(int(rng.uniform(0.002, 0.006) * rate), n - at)
+        burst = sosfilt(bands[rng.integers(len(bands))], rng.standard_normal(m))
+        y[at:at + m] += burst * np.exp(-np.arange(m) / (0.3 * m + 1)) * rng.uniform(0.3, 1.0)
+    rustle = sosfilt(butter(1, 300, btype="highpass", fs=rate, output="sos"),
+                     np.cumsum(rng.standard_normal(n)))     # brown noise above 300 Hz
+    unit = lambda v: v / (np.sqrt(np.mean(v ** 2)) + 1e-12)   # noqa: E731
+    y = unit(y) + rng.uniform(0.1, 0.5) * unit(rustle)
+    fade = np.minimum(1.0, np.minimum(np.arange(n), n - 1 - np.arange(n)) / (0.05 * rate))
+    return y * fade
 
 
 def add_mouth_noises(y: np.ndarray, speech_rms: float, spans, m: Dict, kinds=MOUTH_NOISES,
