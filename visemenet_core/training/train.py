@@ -145,32 +145,25 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
     group_closure_weight in Lc and the rounded groups' rounding_weight (a weighted mean, so Lc keeps
     its scale); the rounded controls' active frames weigh rounding_weight in La."""
     z, q = out["z"].float(), out["q"].float()
-    cw = None
-    if group_closure_weight != 1.0 or rounding_weight != 1.0:
-        cw = torch.ones(z.shape[-1], dtype=z.dtype, device=z.device)
-        cw[MBP_GROUP] = group_closure_weight
-        cw[ROUNDED_GROUPS] = rounding_weight
+    # every weight is built, 1 where unused: a weight of ones is the plain (mean) loss
+    cw = torch.ones(z.shape[-1], dtype=z.dtype, device=z.device)
+    cw[MBP_GROUP] = group_closure_weight
+    cw[ROUNDED_GROUPS] = rounding_weight
     L = {"c": F.cross_entropy(z.reshape(-1, z.shape[-1]), groups.reshape(-1), weight=cw),
          "q": (q - lmk).abs().mean(),
          "dq": _ddt(q).abs().mean()}
     L["pre"] = sum(W_PRE[k] * L[k] for k in W_PRE)
     if joint:
         a, v, j = out["a"].float(), out["v"].float(), out["j"].float()
-        w = None
-        weak = silver is not None and silver_negatives != 1.0
-        if closure_weight != 1.0 or confuser_weight != 1.0 or weak or rounding_weight != 1.0:
-            w = torch.ones_like(act)
-            on = act[..., CLOSURE_CONTROLS]
-            w[..., CLOSURE_CONTROLS] += (closure_weight - 1.0) * on
-            w[..., ROUNDED_CONTROLS] += (rounding_weight - 1.0) * act[..., ROUNDED_CONTROLS]
-            if confuser_weight != 1.0:
-                conf = torch.zeros_like(groups, dtype=act.dtype)
-                for g in CONFUSER_GROUPS:
-                    conf = conf + (groups == g).to(act.dtype)
-                w[..., CLOSURE_CONTROLS] += (confuser_weight - 1.0) * (1 - on) * conf[..., None]
-            if weak:
-                off_silver = (1 - on) * silver.to(act.dtype)[..., None]
-                w[..., CLOSURE_CONTROLS] *= 1.0 + (silver_negatives - 1.0) * off_silver
+        w = torch.ones_like(act)
+        on = act[..., CLOSURE_CONTROLS]
+        w[..., CLOSURE_CONTROLS] += (closure_weight - 1.0) * on
+        w[..., ROUNDED_CONTROLS] += (rounding_weight - 1.0) * act[..., ROUNDED_CONTROLS]
+        conf = sum((groups == g).to(act.dtype) for g in CONFUSER_GROUPS)
+        w[..., CLOSURE_CONTROLS] += (confuser_weight - 1.0) * (1 - on) * conf[..., None]
+        if silver is not None:
+            off_silver = (1 - on) * silver.to(act.dtype)[..., None]
+            w[..., CLOSURE_CONTROLS] *= 1.0 + (silver_negatives - 1.0) * off_silver
         L["a"] = F.binary_cross_entropy_with_logits(a, act, weight=w)
         m = act                                              # (B, T, 29) truth activity
         n_act = m.sum(dim=(0, 1))                            # per control
