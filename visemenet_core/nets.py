@@ -13,6 +13,7 @@ Torch is only needed for training; torch is imported here, never by the engine.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass
 from typing import Dict, Optional, Tuple
 
@@ -125,6 +126,22 @@ class VisemeNet(nn.Module):
         z, q = self.shared_stage(xw)
         a, v, j = self.viseme_stage(z, q, x)
         return {"z": z, "q": q, "a": a, "v": v, "j": j}
+
+
+@functools.lru_cache(maxsize=1)
+def bf16_autocast_works() -> bool:
+    """Whether torch's CPU bf16 autocast runs an LSTM here. oneDNN has no bf16 LSTM on a CPU
+    without AVX-512 BF16 or AMX (an AVX2-only AMD EPYC: "could not create a primitive descriptor
+    for the LSTM forward propagation primitive"), so training and the torch engine fall back to
+    fp32 there. Probed once per process with a 1-frame LSTM, forward and backward."""
+    lstm = nn.LSTM(2, 2, batch_first=True)
+    try:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            y, _ = lstm(torch.zeros(1, 1, 2))
+        y.float().sum().backward()
+    except RuntimeError:
+        return False
+    return True
 
 
 def from_model(model) -> VisemeNet:

@@ -27,13 +27,13 @@ class TorchEngine:
 
     def __init__(self, model: Model, bf16: bool = True, threads: Optional[int] = None):
         import torch
-        from .nets import from_model
+        from . import nets
         self.torch = torch
         self.model = model
-        self.bf16 = bf16
+        self.bf16 = bf16 and nets.bf16_autocast_works()   # fp32 where this CPU has no bf16 LSTM
         if threads:
             torch.set_num_threads(threads)
-        self.net = from_model(model)
+        self.net = nets.from_model(model)
         self.before, self.after = self.net.cfg.context_before, self.net.cfg.context_after
 
     def run(self, feats: np.ndarray, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH,

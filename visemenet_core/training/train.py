@@ -29,7 +29,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..nets import NetConfig, VisemeNet, window
+from ..nets import NetConfig, VisemeNet, bf16_autocast_works, window
 from ..postprocess import MBP_GROUP   # the group whose posterior the closure event reads
 from ..mouth_measures import VISEME_MOUTHS
 from ..schema import CHANNEL_INDEX, N_RIG, PHONEME_GROUPS, VISEMES
@@ -59,7 +59,7 @@ class TrainConfig:
     lr: float = 1e-3
     weight_decay: float = 0.0
     threads: int = 2
-    bf16: bool = True
+    bf16: bool = True            # bf16 autocast where this CPU runs it (nets.bf16_autocast_works)
     ckpt_every: int = 250
     log_every: int = 25
     seed: int = 0
@@ -264,6 +264,9 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
     sampler = Sampler(data, cfg.crop, cfg.batch, cfg.seed + step, cfg.warp, cfg.tilt,
                       cfg.tempo, cfg.time_mask)
     t0 = time.time() - elapsed
+    bf16 = cfg.bf16 and bf16_autocast_works()
+    if cfg.bf16 and not bf16:
+        _log(log, "bf16 autocast off: this CPU has no bf16 LSTM (no AVX-512 BF16 / AMX); fp32")
     model.train()
     run = {}
     timed = cfg.max_minutes < 1e8
@@ -285,7 +288,7 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         for g in opt.param_groups:
             g["lr"] = lr
         x, groups, rig, act, lmk, silver = sampler()
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             xw = window(x, cfg.net.context_before, cfg.net.context_after)
             if joint:
                 out = model(xw, x)
