@@ -111,11 +111,14 @@ def real_cache(model_path: str, label_dirs):
             for row in outputs(realspeech.read_labels(d, "realspeech_train"), model_path)]
 
 
-def fit_real(cached_real, cached_tts, start: np.ndarray) -> np.ndarray:
-    """Viseme thresholds by coordinate ascent on the kit's measures (see the module docstring)."""
+def fit_real(cached_real, cached_tts, start: np.ndarray,
+             precision_slack: float = PRECISION_SLACK) -> np.ndarray:
+    """Viseme thresholds by coordinate ascent on the kit's measures (see the module docstring);
+    a change is kept only while the TTS hold-out's precision stays within precision_slack of
+    where it started."""
     from visemenet_core.schema import N_VISEMES
     objective = lambda s: s["shape"] + 0.5 * (s["closure"] or 0) + (s["rest"] or 0)
-    floor = pooled(cached_tts, start).precision - PRECISION_SLACK
+    floor = pooled(cached_tts, start).precision - precision_slack
     thr, scores = start.copy(), kit(cached_real, start)
     for sweep in range(2):
         for c in range(N_VISEMES):
@@ -144,6 +147,10 @@ def main(argv=None) -> int:
                     help="F-beta weights to try (the first is written)")
     ap.add_argument("--max-utts", type=int, default=250)
     ap.add_argument("--write", default=None, metavar="OUT.json")
+    ap.add_argument("--precision-slack", type=float, default=PRECISION_SLACK, metavar="P",
+                    help="with --real-labels: the TTS hold-out precision a threshold change may "
+                         f"cost, in all (default {PRECISION_SLACK}; the held-out voices' precision "
+                         "falls with it)")
     ap.add_argument("--real-labels", action="append", default=None, metavar="DIR",
                     help="fit the viseme thresholds to the kit's measures on these label-real "
                          "folders' gold-labelled training speakers (repeatable)")
@@ -161,7 +168,7 @@ def main(argv=None) -> int:
             ap.error(f"{', '.join(a.real_labels)}: no gold-labelled realspeech_train utterance "
                      f"(route transcript) to fit on")
         print(f"{len(reals)} gold-labelled real utterances; model's thresholds: {kit(reals, start)}")
-        new = fit_real(reals, cached, start)
+        new = fit_real(reals, cached, start, a.precision_slack)
         print(f"fitted: {_line(pooled(cached, new))}; real: {kit(reals, new)}")
         print("  thresholds:", [round(float(x), 2) for x in new])
         how = f"bench/tune_thresholds.py --real-labels {' '.join(a.real_labels)}"
