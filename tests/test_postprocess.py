@@ -238,6 +238,18 @@ def test_pause_gate_minimum_run():
     assert P.pause_gate(_silence_logits(120, [(40, 40 + n - 1)])).min() == 1
 
 
+def test_a_short_silence_is_a_pause_only_at_the_clip_edges():
+    # 15 frames of silence (17 once smoothed): under PAUSE_MIN_RUN mid-clip, over PAUSE_MIN_RUN_EDGE
+    # where it closes or opens the clip (a clip cut 170 ms after its last phone)
+    assert P.PAUSE_MIN_RUN_EDGE <= 15 < P.PAUSE_MIN_RUN - 2
+    assert P.pause_gate(_silence_logits(120, [(40, 55)])).min() == 1
+    end = P.pause_gate(_silence_logits(120, [(105, 120)]))
+    assert end[-1] == 0 and end[:100].min() == 1
+    assert P.pause_gate(_silence_logits(120, [(0, 15)]))[0] == 0
+    # shorter than PAUSE_MIN_RUN_EDGE even there: not a pause
+    assert P.pause_gate(_silence_logits(120, [(120 - P.PAUSE_MIN_RUN_EDGE + 3, 120)])).min() == 1
+
+
 def test_pause_at_the_clip_edges_rests_to_the_edge():
     T = 100
     got = P.pause_gate(_silence_logits(T, [(0, 30), (70, T)]))

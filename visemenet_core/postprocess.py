@@ -37,9 +37,10 @@
    0.45 -> 0.47 (the training speakers' closures saturate; the dev set chose among the gates
    that tie there).
 5. Pauses: where the phoneme-group stage's silence posterior (a 90 ms moving mean) is at least
-   PAUSE_SIL_P for PAUSE_MIN_RUN frames or more (200 ms), every rig control is faded to 0 from
-   PAUSE_LAG frames after the run starts to PAUSE_LEAD frames before it ends (to the edge where
-   the pause opens or closes the clip), over PAUSE_RAMP-frame linear ramps.
+   PAUSE_SIL_P for PAUSE_MIN_RUN frames or more (200 ms; PAUSE_MIN_RUN_EDGE, 100 ms, where the run
+   opens or closes the clip), every rig control is faded to 0 from PAUSE_LAG frames after the
+   run starts to PAUSE_LEAD frames before it ends (to the edge where the pause opens or closes
+   the clip), over PAUSE_RAMP-frame linear ramps.
    The activation mask alone let a word's last mouth linger 100-200 ms into a pause (its
    smoothing, the activation's own tail); a lip closure before a plosive that follows the pause
    keeps its PAUSE_LEAD frames. Tuned on gold-labelled real speech (issue 13, the packaged p7h):
@@ -75,7 +76,10 @@ CLOSURE_SHARPEN = 3.0       # exponent of a snapped MBP / lips_MMM segment's sha
 EVENT_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
 PAUSE_SMOOTH = 9     # step 5: frames of the moving mean of the silence posterior ...
 PAUSE_SIL_P = 0.4    # ... at least this (a breath or a lip smack leaves it hovering at 0.4-0.7) ...
-PAUSE_MIN_RUN = 20   # ... for this many frames: a pause, not a weak consonant heard as silence
+PAUSE_MIN_RUN = 20   # ... for this many frames: a pause, not a weak consonant heard as silence ...
+PAUSE_MIN_RUN_EDGE = 10  # ... or this many where the run opens or closes the clip (no speech
+                         # beyond it: a clip cut 170 ms after its last phone kept that phone's
+                         # mouth at 0.2 until 80 ms from its end)
 PAUSE_LAG = 2        # frames after the pause starts before the mouth is at rest ...
 PAUSE_LEAD = 5       # ... and before it ends when the mouth may move again
 PAUSE_RAMP = 2       # frames of the linear fade either side
@@ -182,9 +186,9 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
 
 def pause_gate(group_logits: np.ndarray) -> np.ndarray:
     """(T, 21) phoneme-group logits -> (T,) float32 in [0, 1]: 0 inside each pause (step 5: a run
-    of at least PAUSE_MIN_RUN frames where the silence posterior's PAUSE_SMOOTH-frame moving mean
-    is >= PAUSE_SIL_P, less PAUSE_LAG frames at its start and PAUSE_LEAD at its end, none at the
-    clip's own start or end), ramping to 1 over PAUSE_RAMP frames either side; 1 elsewhere.
+    of at least PAUSE_MIN_RUN frames (PAUSE_MIN_RUN_EDGE at the clip's start or end) where the
+    silence posterior's PAUSE_SMOOTH-frame moving mean is >= PAUSE_SIL_P, less PAUSE_LAG frames
+    at its start and PAUSE_LEAD at its end, none at the clip's own start or end), ramping to 1 over PAUSE_RAMP frames either side; 1 elsewhere.
     Frames are the network's 10 ms frames."""
     T = len(group_logits)
     keep = np.ones(T, np.float32)
@@ -199,7 +203,7 @@ def pause_gate(group_logits: np.ndarray) -> np.ndarray:
         # at rest over [lo, hi); a pause that opens or closes the clip rests to its edge
         lo = a if a == 0 else a + PAUSE_LAG
         hi = T if b == T else b - PAUSE_LEAD
-        if b - a < PAUSE_MIN_RUN or hi <= lo:
+        if b - a < (PAUSE_MIN_RUN_EDGE if a == 0 or b == T else PAUSE_MIN_RUN) or hi <= lo:
             continue
         w0, w1, pulse = _plateau(lo, hi, PAUSE_RAMP, T)
         np.minimum(keep[w0:w1], 1.0 - pulse, out=keep[w0:w1])
