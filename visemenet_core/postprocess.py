@@ -188,8 +188,8 @@ def pause_gate(group_logits: np.ndarray) -> np.ndarray:
     """(T, 21) phoneme-group logits -> (T,) float32 in [0, 1]: 0 inside each pause (step 5: a run
     of at least PAUSE_MIN_RUN frames (PAUSE_MIN_RUN_EDGE at the clip's start or end) where the
     silence posterior's PAUSE_SMOOTH-frame moving mean is >= PAUSE_SIL_P, less PAUSE_LAG frames
-    at its start and PAUSE_LEAD at its end, none at the clip's own start or end), ramping to 1 over PAUSE_RAMP frames either side; 1 elsewhere.
-    Frames are the network's 10 ms frames."""
+    at its start and PAUSE_LEAD at its end, none at the clip's own start or end), ramping to 1
+    over PAUSE_RAMP frames either side; 1 elsewhere. Frames are the network's 10 ms frames."""
     T = len(group_logits)
     keep = np.ones(T, np.float32)
     if T == 0:
@@ -203,7 +203,8 @@ def pause_gate(group_logits: np.ndarray) -> np.ndarray:
         # at rest over [lo, hi); a pause that opens or closes the clip rests to its edge
         lo = a if a == 0 else a + PAUSE_LAG
         hi = T if b == T else b - PAUSE_LEAD
-        if b - a < (PAUSE_MIN_RUN_EDGE if a == 0 or b == T else PAUSE_MIN_RUN) or hi <= lo:
+        min_run = PAUSE_MIN_RUN_EDGE if a == 0 or b == T else PAUSE_MIN_RUN
+        if b - a < min_run or hi <= lo:
             continue
         w0, w1, pulse = _plateau(lo, hi, PAUSE_RAMP, T)
         np.minimum(keep[w0:w1], 1.0 - pulse, out=keep[w0:w1])
