@@ -124,8 +124,11 @@ def mouth_noise(kind: str, n: int, rng: np.random.Generator, rate: int = SAMPLE_
         else:
             raise ValueError(f"unknown mouth noise {kind!r}; known: {', '.join(MOUTH_NOISES)}")
         y = y * env
-    y = np.asarray(y, np.float64)
-    return (y / (np.sqrt(np.mean(y ** 2)) + 1e-12)).astype(np.float32)
+    return _unit_rms(np.asarray(y, np.float64)).astype(np.float32)
+
+
+def _unit_rms(v: np.ndarray) -> np.ndarray:
+    return v / (np.sqrt(np.mean(v ** 2)) + 1e-12)
 
 
 def _resonances(w: np.ndarray, bands, rng: np.random.Generator, rate: int) -> np.ndarray:
@@ -173,8 +176,7 @@ def _crowd(n: int, rng: np.random.Generator, rate: int) -> np.ndarray:
         y[at:at + m] += burst * np.exp(-np.arange(m) / (0.3 * m + 1)) * rng.uniform(0.3, 1.0)
     rustle = sosfilt(butter(1, 300, btype="highpass", fs=rate, output="sos"),
                      np.cumsum(rng.standard_normal(n)))     # brown noise above 300 Hz
-    unit = lambda v: v / (np.sqrt(np.mean(v ** 2)) + 1e-12)   # noqa: E731
-    y = unit(y) + rng.uniform(0.1, 0.5) * unit(rustle)
+    y = _unit_rms(y) + rng.uniform(0.1, 0.5) * _unit_rms(rustle)
     fade = np.minimum(1.0, np.minimum(np.arange(n), n - 1 - np.arange(n)) / (0.05 * rate))
     return y * fade
 
@@ -281,8 +283,11 @@ def make_noise(kind: str, n: int, rng: np.random.Generator, ref: np.ndarray,
                 raise ValueError(f"unknown noise kind {kind!r}; known: {', '.join(NOISE_KINDS)}")
             spec[0] = 0
             y = np.fft.irfft(spec, n)
-    y = np.asarray(y, np.float64)
-    return (y / (np.sqrt(np.mean(y ** 2)) + 1e-12)).astype(np.float32)
+    return _unit_rms(np.asarray(y, np.float64)).astype(np.float32)
+
+
+def _unit_rms(v: np.ndarray) -> np.ndarray:
+    return v / (np.sqrt(np.mean(v ** 2)) + 1e-12)
 
 
 def telephone(x: np.ndarray, codec: str = "linear") -> np.ndarray:
