@@ -78,3 +78,16 @@ def test_draw_records_mouth_noises_on_some_utterances():
     drawn = [A.draw(np.random.default_rng(s)) for s in range(200)]
     share = np.mean(["mouth_noises" in a for a in drawn])
     assert abs(share - A.P_MOUTH_NOISES) < 0.1
+
+
+def test_a_closed_cough_has_no_energy_where_an_open_mouth_resonates():
+    """The closed-mouth cough is what the dev set's failing cough sounds like: energy under 500 Hz
+    only. The open cough (and a breath) carry most of theirs above 500 Hz, through the formants."""
+    def share_under_500(kind, seed):
+        y = A.mouth_noise(kind, 8000, np.random.default_rng(seed)).astype(np.float64)
+        p = np.abs(np.fft.rfft(y)) ** 2
+        return p[np.fft.rfftfreq(len(y), 1 / RATE) < 500].sum() / p.sum()
+    for seed in range(8):
+        assert share_under_500("closed_cough", seed) > 0.98, seed
+        assert share_under_500("cough", seed) < 0.6, seed
+        assert share_under_500("breath", seed) < 0.6, seed
