@@ -6,8 +6,11 @@ matrix-matrix. Memory is bounded by one batch of chunks, whatever the clip lengt
 Streaming: `Streamer` takes audio in any block size and returns outputs for frame t once the
 features of frame t+11 exist (the paper's 120 ms lag), carrying the LSTM state frame to frame.
 
-LSTM weights follow torch's layout (gates i, f, g, o); they are reordered once to (i, f, o, g) so
-one sigmoid covers three gates.
+LSTM weights follow torch's layout (gates i, f, g, o); they are reordered once to (i, f, o, g) and
+pre-scaled so that one exp per step gives all four gates (see _LSTM). exp, not tanh: numpy's float32
+exp is vectorised on every x86 CPU, its tanh only where Intel's SVML is (AVX-512). On an AVX2-only
+EPYC one tanh of a step's gates took 391 us against exp's 79 us, and the cell was 40% of a clip's
+network time.
 """
 from __future__ import annotations
 
@@ -50,7 +53,8 @@ def plan(n_frames: int, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = B
 
 
 def _sigmoid(x):
-    return 0.5 * (1.0 + np.tanh(0.5 * x))
+    with np.errstate(over="ignore"):         # exp(-x) = inf for x < -88: sigmoid 0, as it should be
+        return 1.0 / (1.0 + np.exp(-x))
 
 
 class _LSTM:
@@ -58,8 +62,8 @@ class _LSTM:
     viseme stage), from torch-named weights: prefix.weight_ih_l{k} ...
 
     Per layer: W_ih (S, D, 4H), W_hh (S, H, 4H), b (S, 4H), gates reordered to (i, f, o, g) with the
-    sigmoid gates' rows pre-scaled by 0.5, so that one tanh per step gives all four gates:
-    sigmoid(x) = 0.5 + 0.5 tanh(x / 2).
+    sigmoid gates' rows pre-scaled by -1 and the g gate's by -2, so that one exp per step gives all
+    four: sigmoid(x) = 1 / (1 + exp(-x)) and tanh(x) = 2 sigmoid(2x) - 1.
     """
 
     def __init__(self, w: Dict[str, np.ndarray], prefixes):
@@ -71,7 +75,7 @@ class _LSTM:
             for p in prefixes:
                 H = w[f"{p}.weight_hh_l{k}"].shape[1]
                 order = np.r_[0:2 * H, 3 * H:4 * H, 2 * H:3 * H]     # i f g o -> i f o g
-                scale = np.r_[np.full(3 * H, 0.5), np.ones(H)].astype(np.float32)
+                scale = np.r_[np.full(3 * H, -1.0), np.full(H, -2.0)].astype(np.float32)
                 wih.append((w[f"{p}.weight_ih_l{k}"][order] * scale[:, None]).T)
                 whh.append((w[f"{p}.weight_hh_l{k}"][order] * scale[:, None]).T)
                 bs.append((w[f"{p}.bias_ih_l{k}"] + w[f"{p}.bias_hh_l{k}"])[order] * scale)
@@ -81,6 +85,9 @@ class _LSTM:
             k += 1
         if not self.layers:
             raise KeyError(f"no LSTM weights under {prefixes[0]!r}")
+        wih0 = self.layers[0][0]
+        # layer 0's S input matrices side by side (D, S * 4H): project0's one GEMM for all stacks
+        self.wih0_cat = np.ascontiguousarray(wih0.transpose(1, 0, 2).reshape(wih0.shape[1], -1))
 
     def state(self, batch: int):
         return [(np.zeros((self.S, batch, H), np.float32), np.zeros((self.S, batch, H), np.float32))
@@ -88,25 +95,26 @@ class _LSTM:
 
     @staticmethod
     def _cell(g, c, H):
-        t = np.tanh(g)
-        s = t[..., :3 * H]
-        s *= 0.5
-        s += 0.5
-        c = s[..., H:2 * H] * c
-        c += s[..., :H] * t[..., 3 * H:]
-        return s[..., 2 * H:] * np.tanh(c), c
+        """g (..., 4H) pre-scaled gate inputs (overwritten), c (..., H) -> (h, c). Run under
+        np.errstate(over="ignore"): exp overflows to inf where a gate saturates, giving 0 as it should."""
+        r = np.exp(g, out=g)
+        r += 1.0
+        np.reciprocal(r, out=r)          # sigmoid of i, f, o; sigmoid(2x) of g
+        tg = r[..., 3 * H:]
+        tg *= 2.0
+        tg -= 1.0                        # tanh of g
+        c = r[..., H:2 * H] * c
+        c += r[..., :H] * tg
+        tc = np.exp(c * -2.0)
+        tc += 1.0
+        np.divide(2.0, tc, out=tc)
+        tc -= 1.0                        # tanh(c)
+        return r[..., 2 * H:3 * H] * tc, c
 
     def project0(self, x: np.ndarray) -> np.ndarray:
         """Layer-0 input projections (bias included) of (N, D) rows -> (N, S, 4H), one GEMM."""
         _, _, b, H = self.layers[0]
-        return (x @ self._wih0_cat).reshape(len(x), self.S, 4 * H) + b[None]
-
-    @property
-    def _wih0_cat(self) -> np.ndarray:
-        if not hasattr(self, "_w0"):
-            wih = self.layers[0][0]
-            self._w0 = np.ascontiguousarray(wih.transpose(1, 0, 2).reshape(wih.shape[1], -1))
-        return self._w0
+        return (x @ self.wih0_cat).reshape(len(x), self.S, 4 * H) + b[None]
 
     def run(self, layer0: Callable[[int, int], np.ndarray], B: int, T: int,
             tick: Optional[Callable[[int], None]] = None) -> np.ndarray:
@@ -119,42 +127,44 @@ class _LSTM:
         the recurrent product runs per step. (A wavefront over the layers, one batched GEMM per step
         for all layers, was measured slower here: it moves the input projections of layers >= 1
         into the small per-step GEMMs.)"""
-        h_seq = None
-        for li, (wih, whh, b, H) in enumerate(self.layers):
-            h = np.zeros((self.S, B, H), np.float32)
-            c = np.zeros((self.S, B, H), np.float32)
-            out = np.empty((self.S, B, T, H), np.float32)
-            g = np.empty((self.S, B, 4 * H), np.float32)
-            for t0 in range(0, T, PROJ_BLOCK):
-                t1 = min(T, t0 + PROJ_BLOCK)
-                # input projections for a block of steps: one GEMM, memory bounded by the block
-                if li == 0:
-                    xp = layer0(t0, t1).transpose(2, 0, 1, 3)       # (S, B, n, 4H), a view
-                else:
-                    xp = np.matmul(h_seq[:, :, t0:t1].reshape(self.S, B * (t1 - t0), -1), wih)
-                    xp = xp.reshape(self.S, B, t1 - t0, 4 * H)
-                    xp += b[:, None, None, :]
-                for t in range(t0, t1):
-                    np.matmul(h, whh, out=g)
-                    g += xp[:, :, t - t0]
-                    h, c = self._cell(g, c, H)
-                    out[:, :, t] = h
-                    if tick is not None and t % TICK == TICK - 1:
-                        tick(TICK)
-            h_seq = out
-        return h_seq
+        with np.errstate(over="ignore"):     # saturated gates: see _cell
+            h_seq = None
+            for li, (wih, whh, b, H) in enumerate(self.layers):
+                h = np.zeros((self.S, B, H), np.float32)
+                c = np.zeros((self.S, B, H), np.float32)
+                out = np.empty((self.S, B, T, H), np.float32)
+                g = np.empty((self.S, B, 4 * H), np.float32)
+                for t0 in range(0, T, PROJ_BLOCK):
+                    t1 = min(T, t0 + PROJ_BLOCK)
+                    # input projections for a block of steps: one GEMM, memory bounded by the block
+                    if li == 0:
+                        xp = layer0(t0, t1).transpose(2, 0, 1, 3)       # (S, B, n, 4H), a view
+                    else:
+                        xp = np.matmul(h_seq[:, :, t0:t1].reshape(self.S, B * (t1 - t0), -1), wih)
+                        xp = xp.reshape(self.S, B, t1 - t0, 4 * H)
+                        xp += b[:, None, None, :]
+                    for t in range(t0, t1):
+                        np.matmul(h, whh, out=g)
+                        g += xp[:, :, t - t0]
+                        h, c = self._cell(g, c, H)
+                        out[:, :, t] = h
+                        if tick is not None and t % TICK == TICK - 1:
+                            tick(TICK)
+                h_seq = out
+            return h_seq
 
     def step(self, x: np.ndarray, state) -> np.ndarray:
         """One frame for (B, D) input; updates `state` in place; returns top h (S, B, H)."""
         h_in = x
-        for li, (wih, whh, b, H) in enumerate(self.layers):
-            h, c = state[li]
-            g = np.matmul(h_in, wih) if h_in.ndim == 3 else np.matmul(h_in[None], wih)
-            g += np.matmul(h, whh)
-            g += b[:, None, :]
-            h, c = self._cell(g, c, H)
-            state[li] = (h, c)
-            h_in = h
+        with np.errstate(over="ignore"):     # saturated gates: see _cell
+            for li, (wih, whh, b, H) in enumerate(self.layers):
+                h, c = state[li]
+                g = np.matmul(h_in, wih) if h_in.ndim == 3 else np.matmul(h_in[None], wih)
+                g += np.matmul(h, whh)
+                g += b[:, None, :]
+                h, c = self._cell(g, c, H)
+                state[li] = (h, c)
+                h_in = h
         return h_in
 
 
