@@ -90,7 +90,8 @@ def pauses(phones, duration: float) -> List[Tuple[float, float]]:
 def mouth_noise(kind: str, n: int, rng: np.random.Generator, rate: int = SAMPLE_RATE) -> np.ndarray:
     """One unit-RMS mouth noise of n samples:
     breath  noise through three broad vocal-tract resonances (F1 400-900, F2 1000-2000, F3
-            2200-3200 Hz), a slow rise and fall;
+            2200-3200 Hz) plus 0-150% of formant-free turbulence (low-passed at 2-7 kHz), all
+            above 200 Hz, a slow rise and fall;
     smack   one or two lip clicks: decaying 1-4 kHz resonances, a few ms each;
     sniff   nasal inhale: noise above ~1.5 kHz with a resonance at 2.5-5 kHz, rising then cut off;
     cough   one or two bursts: a 5-15 ms attack, then an exponential decay, of noise (partly
@@ -118,6 +119,10 @@ def mouth_noise(kind: str, n: int, rng: np.random.Generator, rate: int = SAMPLE_
         if kind == "breath":
             y = _resonances(w, ((400, 900, 300, 600), (1000, 2000, 300, 600), (2200, 3200, 300, 600)),
                             rng, rate)
+            # plus turbulence with no formants (0-150%): the dev set's breaths are flat to 8 kHz
+            broad = sosfilt(butter(1, rng.uniform(2000, 7000), btype="lowpass", fs=rate, output="sos"),
+                            rng.standard_normal(n))
+            y = _unit_rms(y) + rng.uniform(0.0, 1.5) * _unit_rms(broad)
             y = sosfilt(butter(2, 200, btype="highpass", fs=rate, output="sos"), y)
             rise = rng.uniform(0.3, 0.6)
             env = np.where(t < rise * t[-1], np.sin(0.5 * np.pi * t / max(rise * t[-1], 1e-9)),
