@@ -6,6 +6,8 @@ import json
 import os
 import shutil
 
+import threading
+
 import numpy as np
 import pytest
 
@@ -46,6 +48,10 @@ def test_plan_typed_in():
     assert [[(s.a, s.start, s.b) for s in g] for g in p] == [
         [(0, 0, 100), (70, 100, 200)], [(170, 200, 300), (270, 300, 400)], [(370, 400, 450)]]
     assert engine.plan(0) == []
+    # workers: the number of batches is a multiple of min_batches where the chunks allow
+    assert [len(g) for g in engine.plan(450, 100, 30, 2, min_batches=2)] == [2, 1, 1, 1]
+    assert [len(g) for g in engine.plan(30000, 400, 100, 40, min_batches=2)] == [38, 37]
+    assert [len(g) for g in engine.plan(250, 100, 30, 64, min_batches=4)] == [1, 1, 1]
 
 
 def test_chunked_equals_one_sequence(eng, hello):
@@ -131,17 +137,31 @@ def test_corrupt_or_wrong_model_is_refused(tmp_path):
         model_io.load(str(tmp_path / "missing.json"))
 
 
-def test_progress_is_fine_grained_and_cancel_is_prompt(eng, hello):
+def test_progress_is_steady_and_cancel_is_prompt_both_on_the_calling_thread(eng, hello):
+    """The batches run in worker threads; progress and cancel are the caller's (the add-on's
+    background mode calls bpy in them), every POLL_S while the run lasts."""
     _, feats = hello
-    long = np.concatenate([feats] * 4)
-    seen = []
-    eng.run(long, progress=seen.append)
-    assert len(seen) > 20 and seen[-1] == 1.0 and all(a <= b for a, b in zip(seen, seen[1:]))
-    calls = []
+    long = np.concatenate([feats] * 12)
+    caller = threading.get_ident()
+    seen, threads = [], set()
+
+    def progress(f):
+        seen.append(f)
+        threads.add(threading.get_ident())
+    full = eng.run(long, progress=progress, batch=2)
+    assert seen[-1] == 1.0 and all(a <= b for a, b in zip(seen, seen[1:]))
+    assert len(set(seen)) >= 3                           # it moves while the run lasts
+    assert threads == {caller}
+    calls, seen = [], []
 
     def cancel():
-        calls.append(1)
-        return len(calls) > 3
+        calls.append(threading.get_ident())
+        return len(calls) > 1
     with pytest.raises(InterruptedError):
-        eng.run(long, cancel=cancel)
-    assert len(calls) == 4          # stopped at the first check that said cancel
+        eng.run(long, cancel=cancel, progress=seen.append, batch=2)
+    assert len(calls) == 2 and set(calls) == {caller}    # stopped at the first check that said so
+    assert max(seen) < 0.9                               # long before the clip was done
+    # threads or not, the same numbers (to float rounding: the batches' row counts differ)
+    one = eng.run(long, batch=2, workers=1)
+    for k in ("activations", "values", "jali", "groups"):
+        assert np.abs(getattr(one, k) - getattr(full, k)).max() < 1e-5, k

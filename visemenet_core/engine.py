@@ -14,21 +14,32 @@ network time.
 """
 from __future__ import annotations
 
+import contextlib
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Callable, Dict, Iterable, List, Optional
 
 import numpy as np
 
-from . import features as F
+from . import blas_threads, features as F
 from .inference import OUTPUTS, EngineOutputs, check_cancel, output_names, outputs_of
 from .model_io import Model
 
 CHUNK = 400
 WARMUP = 100
-BATCH = 64          # chunks per batch: a recurrent GEMM costs about the same for 16 or 64 rows
+BATCH = 80          # chunks in flight (all workers): a recurrent GEMM costs about the same for 16
+                    # or 64 rows; 80 runs a 5-minute clip (75 chunks) as one batch per worker
 PROJ_BLOCK = 100    # time steps whose input projections are computed together
 WINDOW_BLOCK = 4096  # frames whose 1560-wide windows are built and projected together
-TICK = 25           # LSTM steps between progress/cancel checks
+TICK = 25           # LSTM steps between cancel checks
+# batches run side by side in threads, BLAS at one thread meanwhile (blas_threads): numpy releases
+# the GIL in its GEMMs and ufuncs, so the per-step work of the batches overlaps. 300 s on 2 cores:
+# 2.6 s, against 3.5-4.0 s for one batch at a time with BLAS threads (docs/bench.md, round 9)
+WORKERS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                     else os.cpu_count() or 1))
+POLL_S = 0.05       # seconds between the calling thread's progress and cancel calls
 
 
 @dataclass(frozen=True)
@@ -40,16 +51,21 @@ class Span:
     b: int
 
 
-def plan(n_frames: int, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH) -> List[List[Span]]:
+def plan(n_frames: int, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH,
+         min_batches: int = 1) -> List[List[Span]]:
     """The chunks of an n_frames clip, in batches of at most `batch`, balanced (75 chunks at
-    batch 64 -> 38 + 37, not 64 + 11). Shared by this engine and torch_engine."""
+    batch 64 -> 38 + 37, not 64 + 11); the number of batches is a multiple of `min_batches` where
+    there are that many chunks (the engine's workers each take one at a time). Shared by this
+    engine and torch_engine."""
     starts = list(range(0, n_frames, chunk))
     if not starts:
         return []
     n_batches = -(-len(starts) // batch)
-    per = -(-len(starts) // n_batches)
-    return [[Span(max(0, s - warmup), s, min(n_frames, s + chunk)) for s in starts[i:i + per]]
-            for i in range(0, len(starts), per)]
+    n_batches = min(len(starts), -(-n_batches // min_batches) * min_batches)
+    sizes = [len(starts) // n_batches + (i < len(starts) % n_batches) for i in range(n_batches)]
+    bounds = np.cumsum([0] + sizes)
+    return [[Span(max(0, s - warmup), s, min(n_frames, s + chunk)) for s in starts[i:j]]
+            for i, j in zip(bounds[:-1], bounds[1:])]
 
 
 def _sigmoid(x):
@@ -237,50 +253,70 @@ class Engine:
     def run(self, feats: np.ndarray, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = BATCH,
             progress: Optional[Callable[[float], None]] = None,
             cancel: Optional[Callable[[], bool]] = None,
-            outputs: Iterable[str] = OUTPUTS) -> EngineOutputs:
+            outputs: Iterable[str] = OUTPUTS, workers: int = WORKERS) -> EngineOutputs:
         """Offline, chunked: (T, 65) raw features -> EngineOutputs of (T, n) arrays; `outputs`
         names the fields to compute into the result, the others are None (an hour of landmarks
-        alone is 110 MB)."""
+        alone is 110 MB). `workers` batches of up to batch / workers chunks run side by side in
+        threads, so memory is bounded by `batch` chunks whatever the workers; progress and cancel
+        are called from the calling thread only (every POLL_S), so a caller may touch bpy in them."""
         wanted = output_names(outputs)
         x = self.normalise(feats)
         T = len(x)
-        batches = plan(T, chunk, warmup, batch)
-        outs: Dict[str, np.ndarray] = {}
+        batches = plan(T, chunk, warmup, -(-batch // workers), min_batches=workers)
         L = chunk + warmup
         total = len(batches) * L * (len(self.shared.layers) + len(self.viseme.layers))
-        done = [0]
+        done = [0] * len(batches)          # LSTM steps per batch, each written by its own worker
+        stop = threading.Event()
+        outs: Dict[str, np.ndarray] = {}
 
-        def tick(n: int) -> None:
-            # called from inside the recurrent loops: fine-grained progress and a prompt cancel
-            done[0] += n
-            check_cancel(cancel)
-            if progress is not None:
-                progress(min(1.0, done[0] / total))
-        for group in batches:
-            check_cancel(cancel)
-            # the batch's chunks cover one contiguous range of frames: project its windows once
-            # (warm-up frames overlap the previous chunk and are not projected twice)
-            A, E = group[0].a, group[-1].b
-            p_all = np.concatenate([self.shared.project0(self._edge_window(x, a, min(E, a + WINDOW_BLOCK)))
-                                    for a in range(A, E, WINDOW_BLOCK)])
-            n_steps = min(L, E - A)
-            rows = np.full((len(group), n_steps), -1, np.int64)
-            xb = np.zeros((len(group), n_steps, x.shape[1]), np.float32)
-            keep = []
-            for r, c in enumerate(group):
-                rows[r, :c.b - c.a] = np.arange(c.a - A, c.b - A)
-                xb[r, :c.b - c.a] = x[c.a:c.b]
-                keep.append((c.start - c.a, c.b - c.start))
-            out = self._forward(p_all, rows, xb, keep, tick if (progress or cancel) else None)
-            for k, v in out.items():
-                if k not in wanted:
-                    continue
-                if k not in outs:
-                    outs[k] = np.empty((T, v.shape[-1]), np.float32)
-                outs[k][group[0].start:E] = v    # the kept rows are the frames start .. E-1
+        def one(i: int) -> Dict[str, np.ndarray]:
+            def tick(n: int) -> None:      # in the worker, every TICK steps: a prompt cancel
+                done[i] += n
+                if stop.is_set():
+                    raise InterruptedError("cancelled")
+            return self._batch(x, batches[i], L, tick)
+
+        n_workers = max(1, min(workers, len(batches)))
+        limit = blas_threads.one_thread() if n_workers > 1 else contextlib.nullcontext()
+        with limit, ThreadPoolExecutor(n_workers) as pool:     # the pool ends first, then the limit
+            pending = {pool.submit(one, i): i for i in range(len(batches))}
+            try:
+                while pending:
+                    finished, _ = wait(pending, timeout=POLL_S)
+                    for fut in finished:
+                        group = batches[pending.pop(fut)]
+                        for k, v in fut.result().items():
+                            if k in wanted:
+                                if k not in outs:
+                                    outs[k] = np.empty((T, v.shape[-1]), np.float32)
+                                outs[k][group[0].start:group[-1].b] = v   # kept rows: start .. b-1
+                    check_cancel(cancel)
+                    if progress is not None:
+                        progress(min(1.0, sum(done) / total))
+            except BaseException:
+                stop.set()                   # running workers stop at their next tick,
+                pool.shutdown(wait=True, cancel_futures=True)   # queued ones never start
+                raise
         if progress is not None:
             progress(1.0)
         return outputs_of(outs)
+
+    def _batch(self, x: np.ndarray, group: List[Span], L: int, tick) -> Dict[str, np.ndarray]:
+        """One batch of chunks (x: the clip's normalised features) -> _forward's outputs."""
+        # the batch's chunks cover one contiguous range of frames: project its windows once
+        # (warm-up frames overlap the previous chunk and are not projected twice)
+        A, E = group[0].a, group[-1].b
+        p_all = np.concatenate([self.shared.project0(self._edge_window(x, a, min(E, a + WINDOW_BLOCK)))
+                                for a in range(A, E, WINDOW_BLOCK)])
+        n_steps = min(L, E - A)
+        rows = np.full((len(group), n_steps), -1, np.int64)
+        xb = np.zeros((len(group), n_steps, x.shape[1]), np.float32)
+        keep = []
+        for r, c in enumerate(group):
+            rows[r, :c.b - c.a] = np.arange(c.a - A, c.b - A)
+            xb[r, :c.b - c.a] = x[c.a:c.b]
+            keep.append((c.start - c.a, c.b - c.start))
+        return self._forward(p_all, rows, xb, keep, tick)
 
     def _edge_window(self, x: np.ndarray, a: int, b: int) -> np.ndarray:
         return F.context_window_range(x, a, b, self.before, self.after)
