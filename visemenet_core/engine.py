@@ -1,8 +1,9 @@
 """numpy inference engine (no torch): what runs inside Blender.
 
 Offline: the clip is cut into chunks of CHUNK frames, each preceded by WARMUP frames of context
-that only warm up the LSTM state; up to BATCH chunks run together, so the recurrent products are
-matrix-matrix. Memory is bounded by one batch of chunks, whatever the clip length.
+that only warm up the LSTM state; chunks run together in batches, so the recurrent products are
+matrix-matrix, and WORKERS batches run side by side in threads. Memory is bounded by BATCH chunks
+in flight, whatever the clip length.
 Streaming: `Streamer` takes audio in any block size and returns outputs for frame t once the
 features of frame t+11 exist (the paper's 120 ms lag), carrying the LSTM state frame to frame.
 
@@ -137,7 +138,7 @@ class _LSTM:
         """layer0(t0, t1) -> (B, t1 - t0, S, 4H) layer-0 input projections of steps t0..t1-1 (bias
         included; see project0) -> top layer h (S, B, T, H), from zero state. tick(n) is called
         every TICK time steps with the steps done since the last call. Projections are made one
-        block of PROJ_BLOCK steps at a time, so a batch of 64 chunks never holds all of them.
+        block of PROJ_BLOCK steps at a time, so a batch never holds all of them.
 
         Layer by layer: each layer's input projections for a block of steps are one GEMM; only
         the recurrent product runs per step. (A wavefront over the layers, one batched GEMM per step
