@@ -1,5 +1,5 @@
-"""blas_threads: the engine's workers hold BLAS at one thread and give the count back, also when
-runs in two threads overlap; and the engine's own run does so while it runs."""
+"""blas_threads: BLAS held at one thread and the count given back, also when runs in two threads
+overlap; the engine's run holds it while it runs."""
 import threading
 
 import numpy as np
@@ -59,9 +59,8 @@ def test_the_engine_holds_blas_at_one_thread_while_its_workers_run(blas):
     a = audio.load(hello)
     feats = np.concatenate([F.compute(a.samples)] * 6)
     eng = engine.Engine(model_io.load())
-    during = []
-    eng.run(feats, batch=2, workers=2, progress=lambda f: during.append(blas.get_threads()))
-    assert during and set(during[:-1]) == {1}
-    assert blas.get_threads() == 2
-    eng.run(feats, workers=1, progress=lambda f: during.append(blas.get_threads()))
-    assert during[-1] == 2                                   # one worker leaves BLAS alone
+    for workers in (2, 1):      # one worker too: a threaded BLAS stalls on a busy machine
+        during = []
+        eng.run(feats, batch=2, workers=workers, progress=lambda f: during.append(blas.get_threads()))
+        assert during and set(during[:-1]) == {1}, workers
+        assert blas.get_threads() == 2

@@ -15,7 +15,6 @@ network time.
 """
 from __future__ import annotations
 
-import contextlib
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor, wait
@@ -36,8 +35,8 @@ PROJ_BLOCK = 100    # time steps whose input projections are computed together
 WINDOW_BLOCK = 4096  # frames whose 1560-wide windows are built and projected together
 TICK = 25           # LSTM steps between cancel checks
 # batches run side by side in threads, BLAS at one thread meanwhile (blas_threads): numpy releases
-# the GIL in its GEMMs and ufuncs, so the per-step work of the batches overlaps. 300 s on 2 cores:
-# 2.6 s, against 3.5-4.0 s for one batch at a time with BLAS threads (docs/bench.md, round 9)
+# the GIL in its GEMMs and ufuncs, so the per-step work of the batches overlaps. 300 s on 2 idle
+# cores: 2.6-3.4 s, against 3.5-4.0 s for one batch at a time with BLAS threads (docs/bench.md)
 WORKERS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                      else os.cpu_count() or 1))
 POLL_S = 0.05       # seconds between the calling thread's progress and cancel calls
@@ -277,9 +276,10 @@ class Engine:
                     raise InterruptedError("cancelled")
             return self._batch(x, batches[i], L, tick)
 
-        n_workers = max(1, min(workers, len(batches)))
-        limit = blas_threads.one_thread() if n_workers > 1 else contextlib.nullcontext()
-        with limit, ThreadPoolExecutor(n_workers) as pool:     # the pool ends first, then the limit
+        # BLAS at one thread even for one worker: a threaded OpenBLAS on a busy machine stalls
+        # whenever one of its threads is descheduled (30 s of audio, the two cores busy with
+        # training: 39 s with BLAS at 2 threads and one worker, 1.7 s as here)
+        with blas_threads.one_thread(), ThreadPoolExecutor(max(1, min(workers, len(batches)))) as pool:
             pending = {pool.submit(one, i): i for i in range(len(batches))}
             try:
                 while pending:

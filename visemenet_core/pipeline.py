@@ -12,7 +12,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from . import audio as audio_mod
-from . import features, model_io, postprocess
+from . import blas_threads, features, model_io, postprocess
 from .inference import DEFAULT_ENGINE, EngineOutputs, InferenceEngine, load_engine
 from .result import Animation
 from .schema import CHANNELS, DENSE_FPS
@@ -60,7 +60,8 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
     if text:
         return animate_transcript(a, text, density=density, tolerance=tolerance, keys=keys)
     eng = get_engine(model, engine)
-    feats = features.compute(a.samples, cancel=cancel)
+    with blas_threads.one_thread():    # as the engine's run: its workers are the parallelism
+        feats = features.compute(a.samples, cancel=cancel)
     source_name, duration, warnings = a.source, a.duration, a.warnings
     del a                       # the samples are no longer needed (an hour is 230 MB)
     if progress:
