@@ -276,9 +276,8 @@ class Engine:
                     raise InterruptedError("cancelled")
             return self._batch(x, batches[i], L, tick)
 
-        # BLAS at one thread even for one worker: a threaded OpenBLAS on a busy machine stalls
-        # whenever one of its threads is descheduled (30 s of audio, the two cores busy with
-        # training: 39 s with BLAS at 2 threads and one worker, 1.7 s as here)
+        # BLAS at one thread for one worker too: one rule, and a lone worker is a one-core machine
+        # or a clip of one batch (a few seconds), where BLAS threads gain little
         with blas_threads.one_thread(), ThreadPoolExecutor(max(1, min(workers, len(batches)))) as pool:
             pending = {pool.submit(one, i): i for i in range(len(batches))}
             try:

@@ -60,7 +60,7 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
     if text:
         return animate_transcript(a, text, density=density, tolerance=tolerance, keys=keys)
     eng = get_engine(model, engine)
-    with blas_threads.one_thread():    # as the engine's run: its workers are the parallelism
+    with blas_threads.one_thread():    # as in the engine's run: its workers are the parallelism
         feats = features.compute(a.samples, cancel=cancel)
     source_name, duration, warnings = a.source, a.duration, a.warnings
     del a                       # the samples are no longer needed (an hour is 230 MB)
