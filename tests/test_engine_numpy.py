@@ -139,28 +139,30 @@ def test_corrupt_or_wrong_model_is_refused(tmp_path):
 
 def test_progress_is_steady_and_cancel_is_prompt_both_on_the_calling_thread(eng, hello):
     """The batches run in worker threads; progress and cancel are the caller's (the add-on's
-    background mode calls bpy in them), every POLL_S while the run lasts."""
+    background mode calls bpy in them), at each batch done or every POLL_S. 18 chunks in
+    batches of one on two workers: a poll per batch, whatever the machine's speed."""
     _, feats = hello
     long = np.concatenate([feats] * 12)
+    assert len(engine.plan(len(long), batch=1)) == 18
     caller = threading.get_ident()
     seen, threads = [], set()
 
     def progress(f):
         seen.append(f)
         threads.add(threading.get_ident())
-    full = eng.run(long, progress=progress, batch=2)
+    full = eng.run(long, progress=progress, batch=2, workers=2)
     assert seen[-1] == 1.0 and all(a <= b for a, b in zip(seen, seen[1:]))
-    assert len(set(seen)) >= 3                           # it moves while the run lasts
+    assert len(set(seen)) >= 6                           # it moves while the run lasts
     assert threads == {caller}
     calls, seen = [], []
 
     def cancel():
         calls.append(threading.get_ident())
-        return len(calls) > 1
+        return True
     with pytest.raises(InterruptedError):
-        eng.run(long, cancel=cancel, progress=seen.append, batch=2)
-    assert len(calls) == 2 and set(calls) == {caller}    # stopped at the first check that said so
-    assert max(seen) < 0.9                               # long before the clip was done
+        eng.run(long, cancel=cancel, progress=seen.append, batch=2, workers=2)
+    assert calls == [caller]                             # stopped at the first check
+    assert len(seen) == 1 and seen[0] < 0.5              # after the first batch or two, of 18
     # threads or not, the same numbers (to float rounding: the batches' row counts differ)
     one = eng.run(long, batch=2, workers=1)
     for k in ("activations", "values", "jali", "groups"):

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Callable, Dict, Iterable, List, Optional
 
@@ -60,12 +60,16 @@ def plan(n_frames: int, chunk: int = CHUNK, warmup: int = WARMUP, batch: int = B
     starts = list(range(0, n_frames, chunk))
     if not starts:
         return []
-    n_batches = -(-len(starts) // batch)
-    n_batches = min(len(starts), -(-n_batches // min_batches) * min_batches)
+    n_batches = _ceil_div(len(starts), batch)
+    n_batches = min(len(starts), _ceil_div(n_batches, min_batches) * min_batches)
     sizes = [len(starts) // n_batches + (i < len(starts) % n_batches) for i in range(n_batches)]
     bounds = np.cumsum([0] + sizes)
     return [[Span(max(0, s - warmup), s, min(n_frames, s + chunk)) for s in starts[i:j]]
             for i, j in zip(bounds[:-1], bounds[1:])]
+
+
+def _ceil_div(a: int, b: int) -> int:
+    return -(-a // b)
 
 
 def _sigmoid(x):
@@ -262,7 +266,8 @@ class Engine:
         wanted = output_names(outputs)
         x = self.normalise(feats)
         T = len(x)
-        batches = plan(T, chunk, warmup, -(-batch // workers), min_batches=workers)
+        workers = max(1, workers)
+        batches = plan(T, chunk, warmup, _ceil_div(batch, workers), min_batches=workers)
         L = chunk + warmup
         total = len(batches) * L * (len(self.shared.layers) + len(self.viseme.layers))
         done = [0] * len(batches)          # LSTM steps per batch, each written by its own worker
@@ -282,7 +287,8 @@ class Engine:
             pending = {pool.submit(one, i): i for i in range(len(batches))}
             try:
                 while pending:
-                    finished, _ = wait(pending, timeout=POLL_S)
+                    # a poll: back when a batch is done or after POLL_S, whichever is first
+                    finished, _ = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
                     for fut in finished:
                         group = batches[pending.pop(fut)]
                         for k, v in fut.result().items():
@@ -290,9 +296,9 @@ class Engine:
                                 if k not in outs:
                                     outs[k] = np.empty((T, v.shape[-1]), np.float32)
                                 outs[k][group[0].start:group[-1].b] = v   # kept rows: start .. b-1
-                    check_cancel(cancel)
                     if progress is not None:
                         progress(min(1.0, sum(done) / total))
+                    check_cancel(cancel)
             except BaseException:
                 stop.set()                   # running workers stop at their next tick,
                 pool.shutdown(wait=True, cancel_futures=True)   # queued ones never start
