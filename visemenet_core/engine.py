@@ -274,12 +274,16 @@ class Engine:
         stop = threading.Event()
         outs: Dict[str, np.ndarray] = {}
 
+        caller_err = np.geterr()           # numpy's error state is per thread: the workers take
+                                           # the caller's (pipeline's errstate: check_finite reports)
+
         def one(i: int) -> Dict[str, np.ndarray]:
             def tick(n: int) -> None:      # in the worker, every TICK steps: a prompt cancel
                 done[i] += n
                 if stop.is_set():
                     raise InterruptedError("cancelled")
-            return self._batch(x, batches[i], L, tick)
+            with np.errstate(**caller_err):
+                return self._batch(x, batches[i], L, tick)
 
         # BLAS at one thread for one worker too: one rule, and a lone worker is a one-core machine
         # or a clip of one batch (a few seconds), where BLAS threads gain little
