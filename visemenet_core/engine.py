@@ -40,6 +40,10 @@ TICK = 25           # LSTM steps between cancel checks
 WORKERS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                      else os.cpu_count() or 1))
 POLL_S = 0.05       # seconds between the calling thread's progress and cancel calls
+# exp's argument is clamped here: exp(80) = 5.5e34 is finite in float32 and sigmoid(-80) = 2e-35,
+# so a saturated gate is exact and raises no overflow (numpy's errstate did not silence it in
+# worker threads: numpy 1.26, checked)
+EXP_MAX = 80.0
 
 
 @dataclass(frozen=True)
@@ -73,8 +77,7 @@ def _ceil_div(a: int, b: int) -> int:
 
 
 def _sigmoid(x):
-    with np.errstate(over="ignore"):         # exp(-x) = inf for x < -88: sigmoid 0, as it should be
-        return 1.0 / (1.0 + np.exp(-x))
+    return 1.0 / (1.0 + np.exp(np.minimum(-x, EXP_MAX)))
 
 
 class _LSTM:
@@ -115,8 +118,8 @@ class _LSTM:
 
     @staticmethod
     def _cell(g, c, H):
-        """g (..., 4H) pre-scaled gate inputs (overwritten), c (..., H) -> (h, c). Run under
-        np.errstate(over="ignore"): exp overflows to inf where a gate saturates, giving 0 as it should."""
+        """g (..., 4H) pre-scaled gate inputs (overwritten), c (..., H) -> (h, c)."""
+        np.minimum(g, EXP_MAX, out=g)
         r = np.exp(g, out=g)
         r += 1.0
         np.reciprocal(r, out=r)          # sigmoid of i, f, o; sigmoid(2x) of g
@@ -125,7 +128,9 @@ class _LSTM:
         tg -= 1.0                        # tanh of g
         c = r[..., H:2 * H] * c
         c += r[..., :H] * tg
-        tc = np.exp(c * -2.0)
+        tc = c * -2.0
+        np.minimum(tc, EXP_MAX, out=tc)
+        np.exp(tc, out=tc)
         tc += 1.0
         np.divide(2.0, tc, out=tc)
         tc -= 1.0                        # tanh(c)
@@ -147,44 +152,42 @@ class _LSTM:
         the recurrent product runs per step. (A wavefront over the layers, one batched GEMM per step
         for all layers, was measured slower here: it moves the input projections of layers >= 1
         into the small per-step GEMMs.)"""
-        with np.errstate(over="ignore"):     # saturated gates: see _cell
-            h_seq = None
-            for li, (wih, whh, b, H) in enumerate(self.layers):
-                h = np.zeros((self.S, B, H), np.float32)
-                c = np.zeros((self.S, B, H), np.float32)
-                out = np.empty((self.S, B, T, H), np.float32)
-                g = np.empty((self.S, B, 4 * H), np.float32)
-                for t0 in range(0, T, PROJ_BLOCK):
-                    t1 = min(T, t0 + PROJ_BLOCK)
-                    # input projections for a block of steps: one GEMM, memory bounded by the block
-                    if li == 0:
-                        xp = layer0(t0, t1).transpose(2, 0, 1, 3)       # (S, B, n, 4H), a view
-                    else:
-                        xp = np.matmul(h_seq[:, :, t0:t1].reshape(self.S, B * (t1 - t0), -1), wih)
-                        xp = xp.reshape(self.S, B, t1 - t0, 4 * H)
-                        xp += b[:, None, None, :]
-                    for t in range(t0, t1):
-                        np.matmul(h, whh, out=g)
-                        g += xp[:, :, t - t0]
-                        h, c = self._cell(g, c, H)
-                        out[:, :, t] = h
-                        if tick is not None and t % TICK == TICK - 1:
-                            tick(TICK)
-                h_seq = out
-            return h_seq
+        h_seq = None
+        for li, (wih, whh, b, H) in enumerate(self.layers):
+            h = np.zeros((self.S, B, H), np.float32)
+            c = np.zeros((self.S, B, H), np.float32)
+            out = np.empty((self.S, B, T, H), np.float32)
+            g = np.empty((self.S, B, 4 * H), np.float32)
+            for t0 in range(0, T, PROJ_BLOCK):
+                t1 = min(T, t0 + PROJ_BLOCK)
+                # input projections for a block of steps: one GEMM, memory bounded by the block
+                if li == 0:
+                    xp = layer0(t0, t1).transpose(2, 0, 1, 3)       # (S, B, n, 4H), a view
+                else:
+                    xp = np.matmul(h_seq[:, :, t0:t1].reshape(self.S, B * (t1 - t0), -1), wih)
+                    xp = xp.reshape(self.S, B, t1 - t0, 4 * H)
+                    xp += b[:, None, None, :]
+                for t in range(t0, t1):
+                    np.matmul(h, whh, out=g)
+                    g += xp[:, :, t - t0]
+                    h, c = self._cell(g, c, H)
+                    out[:, :, t] = h
+                    if tick is not None and t % TICK == TICK - 1:
+                        tick(TICK)
+            h_seq = out
+        return h_seq
 
     def step(self, x: np.ndarray, state) -> np.ndarray:
         """One frame for (B, D) input; updates `state` in place; returns top h (S, B, H)."""
         h_in = x
-        with np.errstate(over="ignore"):     # saturated gates: see _cell
-            for li, (wih, whh, b, H) in enumerate(self.layers):
-                h, c = state[li]
-                g = np.matmul(h_in, wih) if h_in.ndim == 3 else np.matmul(h_in[None], wih)
-                g += np.matmul(h, whh)
-                g += b[:, None, :]
-                h, c = self._cell(g, c, H)
-                state[li] = (h, c)
-                h_in = h
+        for li, (wih, whh, b, H) in enumerate(self.layers):
+            h, c = state[li]
+            g = np.matmul(h_in, wih) if h_in.ndim == 3 else np.matmul(h_in[None], wih)
+            g += np.matmul(h, whh)
+            g += b[:, None, :]
+            h, c = self._cell(g, c, H)
+            state[li] = (h, c)
+            h_in = h
         return h_in
 
 
