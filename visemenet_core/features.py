@@ -131,19 +131,32 @@ def compute(samples: np.ndarray, rate: int = SAMPLE_RATE,
     (an hour of audio takes a second or more here)."""
     if rate != SAMPLE_RATE:
         raise ValueError(f"features need {SAMPLE_RATE} Hz audio, got {rate} Hz: resample first")
-    x = dither(samples)
-    T = n_frames(len(x))
-    pad = (T - 1) * HOP + WIN
-    sig = np.zeros(pad, np.float32)
-    sig[0] = x[0] if len(x) else 0.0
-    sig[1:len(x)] = x[1:] - PREEMPH * x[:-1]
-    view = np.lib.stride_tricks.sliding_window_view(sig, WIN)[::HOP]
+    samples = np.asarray(samples, np.float32)
+    T = n_frames(len(samples))
     out = np.empty((T, N_FEAT), np.float32)
     for s in range(0, T, _BLOCK):
         if cancel is not None and cancel():
             raise InterruptedError("cancelled")
-        out[s:s + _BLOCK] = compute_frames(view[s:s + _BLOCK])
+        e = min(T, s + _BLOCK)
+        sig = _preemphasised(samples, s * HOP, (e - 1) * HOP + WIN)
+        out[s:e] = compute_frames(np.lib.stride_tricks.sliding_window_view(sig, WIN)[::HOP])
     return out
+
+
+def _preemphasised(samples: np.ndarray, a: int, b: int) -> np.ndarray:
+    """Samples a .. b-1 of the dithered (`dither`), pre-emphasised signal, zero past the end: one
+    block's worth, so an hour of audio never has a second full-length copy (it had two: 460 MB)."""
+    sig = np.zeros(b - a, np.float32)
+    lo, hi = max(a - 1, 0), min(b, len(samples))
+    if hi <= a:
+        return sig
+    x = dither(samples[lo:hi], lo)
+    if a == 0:
+        sig[0] = x[0]
+        sig[1:hi] = x[1:] - PREEMPH * x[:-1]
+    else:
+        sig[:hi - a] = x[1:] - PREEMPH * x[:-1]
+    return sig
 
 
 @lru_cache(maxsize=1)
