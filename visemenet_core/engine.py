@@ -39,7 +39,7 @@ TICK = 25           # LSTM steps between cancel checks
 # cores: 2.6-3.4 s, against 3.5-4.0 s for one batch at a time with BLAS threads (docs/bench.md)
 WORKERS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                      else os.cpu_count() or 1))
-POLL_S = 0.05       # seconds between the calling thread's progress and cancel calls
+POLL_S = 0.05       # seconds at most between the calling thread's progress and cancel calls
 # exp's argument is clamped here: exp(80) = 5.5e34 is finite in float32 and sigmoid(-80) = 2e-35,
 # so a saturated gate is exact and raises no overflow (numpy's errstate did not silence it in
 # worker threads: numpy 1.26, checked)
@@ -265,7 +265,8 @@ class Engine:
         names the fields to compute into the result, the others are None (an hour of landmarks
         alone is 110 MB). `workers` batches of up to batch / workers chunks run side by side in
         threads, so memory is bounded by `batch` chunks whatever the workers; progress and cancel
-        are called from the calling thread only (every POLL_S), so a caller may touch bpy in them."""
+        are called from the calling thread only (when a batch is done, at least every POLL_S), so a
+        caller may touch bpy in them."""
         wanted = output_names(outputs)
         x = self.normalise(feats)
         T = len(x)
