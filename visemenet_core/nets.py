@@ -152,6 +152,24 @@ def from_model(model) -> VisemeNet:
     return net.eval()
 
 
+def warm_start(model, cfg: NetConfig) -> Tuple[VisemeNet, Tuple[str, ...]]:
+    """A network of `cfg` holding every weight of the model file `model` (model_io.Model) that has
+    the same name and shape, e.g. a student with fewer viseme layers than its teacher (the shared
+    stage, the decoders and each viseme stack's first layers carry over) -> (the network in eval
+    mode, the names of the parameters it starts fresh, at their initialisation)."""
+    net = VisemeNet(cfg)
+    state = net.state_dict()
+    fresh = []
+    for k, v in state.items():
+        w = model.weights.get(k)
+        if w is not None and tuple(w.shape) == tuple(v.shape):
+            state[k] = torch.from_numpy(np.asarray(w, np.float32))
+        else:
+            fresh.append(k)
+    net.load_state_dict(state)
+    return net.eval(), tuple(fresh)
+
+
 def window(x: torch.Tensor, before: int = CONTEXT_BEFORE, after: int = CONTEXT_AFTER) -> torch.Tensor:
     """(B, T, 65) -> (B, T, 24*65): frames t-12..t+11, edges replicated (as features.context_window)."""
     B, T, D = x.shape

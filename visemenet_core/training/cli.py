@@ -14,7 +14,7 @@ import json
 import os
 import shutil
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Dict, List, NamedTuple, Optional
 
 import numpy as np
@@ -41,7 +41,10 @@ def add_parser(sub) -> None:
     p.add_argument("--hidden", type=int, default=256)
     p.add_argument("--viseme-hidden", type=int, default=256)
     p.add_argument("--layers", type=int, default=3)
-    p.add_argument("--viseme-layers", type=int, default=3)
+    p.add_argument("--viseme-layers", type=int, default=None,
+                   help="LSTM layers per viseme stack (default 3; with --init, the model's). With "
+                        "--init and fewer layers than the model's: a student that starts from the "
+                        "model's weights that fit (nets.warm_start), its first layers included")
     p.add_argument("--cell", choices=("lstm", "gru", "mlp"), default="lstm")
     p.add_argument("--fc", type=int, default=256, help="decoder hidden width")
     p.add_argument("--forget-bias", type=float, default=None, help="LSTM forget-gate bias at init")
@@ -249,9 +252,13 @@ def cmd_train(args) -> int:
     init_model, init = None, None
     if args.init:
         # the warm start keeps the model's own normalisation: its first layer was fitted to it
-        from ..nets import from_model
+        from ..nets import from_model, warm_start
         init = model_io.load(args.init)
         init_model = from_model(init)
+        if args.viseme_layers not in (None, init_model.cfg.viseme_layers):
+            init_model, fresh = warm_start(init, replace(init_model.cfg, viseme_layers=args.viseme_layers))
+            print(f"student of {args.init}: {args.viseme_layers} viseme layers; "
+                  f"fresh: {', '.join(fresh) or 'none'}", flush=True)
     feature_norm = args.feature_norm or (init.feature_norm if init else "global")
     if init is not None:
         mean, std = init.norm_mean, init.norm_std
@@ -259,7 +266,7 @@ def cmd_train(args) -> int:
     else:
         mean, std = norm_stats(stack_utterances(utts).feats)
         net = NetConfig(hidden=args.hidden, layers=args.layers, viseme_hidden=args.viseme_hidden,
-                        viseme_layers=args.viseme_layers, cell=args.cell, fc=args.fc,
+                        viseme_layers=args.viseme_layers or 3, cell=args.cell, fc=args.fc,
                         forget_bias=args.forget_bias,
                         viseme_inputs=args.viseme_inputs, context_before=args.context[0],
                         context_after=args.context[1])
