@@ -43,8 +43,8 @@ def add_parser(sub) -> None:
     p.add_argument("--layers", type=int, default=3)
     p.add_argument("--viseme-layers", type=int, default=None,
                    help="LSTM layers per viseme stack (default 3; with --init, the model's). With "
-                        "--init and fewer layers than the model's: a student that starts from the "
-                        "model's weights that fit (nets.warm_start), its first layers included")
+                        "--init and another count (e.g. 1, a student): the model's weights that "
+                        "fit carry over (nets.warm_start), the others start fresh")
     p.add_argument("--cell", choices=("lstm", "gru", "mlp"), default="lstm")
     p.add_argument("--fc", type=int, default=256, help="decoder hidden width")
     p.add_argument("--forget-bias", type=float, default=None, help="LSTM forget-gate bias at init")
@@ -257,7 +257,7 @@ def cmd_train(args) -> int:
         init_model = from_model(init)
         if args.viseme_layers not in (None, init_model.cfg.viseme_layers):
             init_model, fresh = warm_start(init, replace(init_model.cfg, viseme_layers=args.viseme_layers))
-            print(f"student of {args.init}: {args.viseme_layers} viseme layers; "
+            print(f"warm start from {args.init} with {args.viseme_layers} viseme layers; "
                   f"fresh: {', '.join(fresh) or 'none'}", flush=True)
     feature_norm = args.feature_norm or (init.feature_norm if init else "global")
     if init is not None:
