@@ -9,6 +9,7 @@ import numpy as np
 
 from visemenet_core import audio, engine, features, model_io, nets
 from visemenet_core.training import train
+from visemenet_core.training.corpus.dataset import Utterance
 
 TINY = os.path.join(os.path.dirname(__file__), "fixtures", "tiny_model.json")
 HELLO = os.path.join(os.path.dirname(__file__), "..", "examples", "hello.wav")
@@ -42,3 +43,57 @@ def test_a_weight_whose_shape_changed_starts_fresh():
     assert fresh and all("_dec." in k for k in fresh), fresh
     assert np.array_equal(student.state_dict()["shared.weight_hh_l0"].numpy(),
                           np.asarray(teacher.weights["shared.weight_hh_l0"], np.float32))
+
+
+def _student_of_tiny():
+    teacher = model_io.load(TINY)
+    cfg = replace(nets.NetConfig.from_dict(teacher.config), viseme_layers=1)
+    return teacher, nets.warm_start(teacher, cfg)[0]
+
+
+def test_the_distillation_loss_pulls_a_student_towards_its_teacher_and_only_there():
+    torch = __import__("torch")
+    teacher, student = _student_of_tiny()
+    eng = engine.Engine(teacher)
+    x = torch.from_numpy(eng.normalise(features.compute(audio.load(HELLO).samples)))[None]
+    xw = nets.window(x, student.cfg.context_before, student.cfg.context_after)
+    with torch.no_grad():
+        want = nets.from_model(teacher)(xw, x)
+    # the teacher's own outputs in the student's place: nothing to learn
+    same = {k: v.clone().requires_grad_(True) for k, v in want.items()}
+    train.distillation_loss(same, want).backward()
+    for k in "zavj":
+        assert same[k].grad.abs().max() < 1e-6, k
+    # the student's outputs: every term has somewhere to go, and a step downhill comes closer
+    out = student(xw, x)
+    loss = train.distillation_loss(out, want)
+    assert float(loss.detach()) > float(train.distillation_loss(want, want)) + 1e-4
+    loss.backward()
+    assert all(p.grad is not None for p in student.act_rnn.parameters())
+
+
+def test_training_with_a_teacher_brings_the_student_closer_to_it():
+    torch = __import__("torch")
+    teacher, student = _student_of_tiny()
+    eng = engine.Engine(teacher)
+    feats = eng.normalise(features.compute(audio.load(HELLO).samples))
+    t_net = nets.from_model(teacher)
+    want = train.predict(t_net, feats)
+    # corpus targets that the teacher never gave (all rest) and a strong distillation weight: the
+    # student must follow the teacher, not the corpus
+    n = len(feats)
+    utt = Utterance(feats, np.zeros(n, np.int64), np.zeros((n, 31), np.float32),
+                    np.zeros((n, 29), np.float32), np.zeros((n, 76), np.float32), "hello")
+    data = train.stack_utterances([utt])
+
+    def gap():
+        got = train.predict(student, feats)
+        return float(np.abs(1 / (1 + np.exp(-got["a"])) - 1 / (1 + np.exp(-want["a"]))).mean())
+    before = gap()
+    cfg = train.TrainConfig(pretrain_steps=0, joint_steps=30, batch=4, crop=60, lr=3e-3,
+                            threads=1, log_every=1000, distil_weight=50.0, net=student.cfg)
+    train.train(data, cfg, model=student, teacher=t_net)
+    assert gap() < 0.85 * before, (before, gap())     # without the teacher it grows 3-fold
+    cfg.distil_weight = 1.0
+    with __import__("pytest").raises(ValueError, match="needs a teacher"):
+        train.train(data, cfg, model=student)

@@ -55,6 +55,12 @@ def add_parser(sub) -> None:
     p.add_argument("--init", default=None, metavar="MODEL.json",
                    help="warm start: weights, config and feature normalisation from a model file "
                         "(e.g. the packaged one); use with --pretrain-steps 0 to train jointly only")
+    p.add_argument("--teacher", default=None, metavar="MODEL.json",
+                   help="distil: this model's outputs on every batch are soft targets too "
+                        "(e.g. the packaged model, for a student made from it with --init and "
+                        "--viseme-layers 1); it must normalise its inputs as the trained model does")
+    p.add_argument("--distil-weight", type=float, default=1.0, metavar="W",
+                   help="weight of the teacher's targets against the corpus's (with --teacher)")
     p.add_argument("--warp", type=float, default=0.0,
                    help="voicewarp: each crop's spectral envelope stretched by a random factor in "
                         "[1-W, 1+W] (vocal-tract-length variation; e.g. 0.12)")
@@ -235,6 +241,19 @@ def cmd_score(args) -> int:
     return 0
 
 
+def _teacher(path: str, feature_norm: str, mean: np.ndarray, std: np.ndarray):
+    """The --teacher model as a torch network. It is fed the trained model's normalised inputs,
+    so its own normalisation must be the same."""
+    from .. import model_io
+    from ..nets import from_model
+    t = model_io.load(path)
+    if (t.feature_norm != feature_norm or not np.allclose(t.norm_mean, mean)
+            or not np.allclose(t.norm_std, std)):
+        raise ValueError(f"{path}: this teacher normalises its inputs differently from the model "
+                         f"being trained; warm-start the student from it (--init {path})")
+    return from_model(t)
+
+
 def cmd_train(args) -> int:
     import torch
     from .. import model_io
@@ -270,6 +289,7 @@ def cmd_train(args) -> int:
                         forget_bias=args.forget_bias,
                         viseme_inputs=args.viseme_inputs, context_before=args.context[0],
                         context_after=args.context[1])
+    teacher = _teacher(args.teacher, feature_norm, mean, std) if args.teacher else None
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
     utts = channel_normalised(utts, feature_norm, mean)
     hold = [u for u in utts if _holdout(u.utt_id)]
@@ -284,10 +304,11 @@ def cmd_train(args) -> int:
                       closure_weight=args.closure_weight, confuser_weight=args.confuser_weight,
                       silver_negatives=args.silver_negatives,
                       group_closure_weight=args.group_closure_weight,
-                      rounding_weight=args.rounding_weight, net=net)
+                      rounding_weight=args.rounding_weight,
+                      distil_weight=args.distil_weight if teacher is not None else 0.0, net=net)
     print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
-    model = train(data, cfg, args.run, model=init_model)
+    model = train(data, cfg, args.run, model=init_model, teacher=teacher)
     torch.set_num_threads(args.threads)
     # thresholds on the hold-out
     probs, truth = [], []
@@ -307,7 +328,7 @@ def cmd_train(args) -> int:
             "training": {"corpus": os.path.basename(os.path.normpath(args.corpus)),
                          "utterances": len(fit), "hours": round(data.n_frames / 360000, 3),
                          "train_config": {k: v for k, v in asdict(cfg).items() if k != "net"},
-                         "init": args.init,
+                         "init": args.init, "teacher": args.teacher,
                          "wall_minutes": round((time.time() - t0) / 60, 1),
                          "corpus_summary": {k: corpus_summary[k] for k in corpus_summary
                                             if k in ("hours", "voices", "languages", "seed")}},

@@ -82,6 +82,8 @@ class TrainConfig:
     rounding_weight: float = 1.0  # the rounded mouths (ROUNDED: Oh, Uh, U, Eu, WA_PEDAL): the class
                                   # weight of their groups in Lc and the weight of their controls'
                                   # active frames in La (a missed rounding costs this much more)
+    distil_weight: float = 0.0   # weight of distillation_loss against a teacher network's outputs
+                                 # in the joint phase (0: off; train() then needs its teacher)
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -182,6 +184,24 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
     return L
 
 
+def distillation_loss(out: Dict[str, torch.Tensor], teacher: Dict[str, torch.Tensor]) -> torch.Tensor:
+    """A teacher network's outputs on the same batch as soft targets for a student (Hinton et al.
+    2015, temperature 1), weighted as the paper's own terms (W_PRE, W_JOINT) so that one
+    distil_weight scales the lot: cross-entropy to the teacher's group posterior (Lc's place; the
+    closure event reads it), binary cross-entropy to its activation probabilities (La), L1 to its
+    rig values weighted by its activation probability (Lv: a value counts where it shows) and L1
+    to its JA/LI (Lj). Both dicts as VisemeNet.forward returns them, (B, T, ...); the teacher's
+    carry no gradient. The loss's gradient, not its value, is 0 where the student equals it."""
+    z, a, v, j = (out[k].float() for k in "zavj")
+    tz, ta, tv, tj = (teacher[k].float().detach() for k in "zavj")
+    p = torch.sigmoid(ta)
+    lc = -(torch.softmax(tz, -1) * torch.log_softmax(z, -1)).sum(-1).mean()
+    la = F.binary_cross_entropy_with_logits(a, p)
+    lv = ((v - tv).abs() * p).sum() / p.sum().clamp(min=1e-6)
+    lj = (j - tj).abs().sum(-1).mean()
+    return W_PRE["c"] * lc + W_JOINT["a"] * la + W_JOINT["v"] * lv + W_JOINT["j"] * lj
+
+
 class Batch(NamedTuple):
     """One training batch: B crops of T frames."""
     feats: torch.Tensor    # (B, T, 65) float32 normalised features, augmented
@@ -236,8 +256,16 @@ def _log(path: Optional[str], msg: str) -> None:
 
 
 def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
-          model: Optional[VisemeNet] = None) -> VisemeNet:
-    """Pre-training then joint training; resumes from run_dir/ckpt.pt. data.feats must be normalised."""
+          model: Optional[VisemeNet] = None, teacher: Optional[VisemeNet] = None) -> VisemeNet:
+    """Pre-training then joint training; resumes from run_dir/ckpt.pt. data.feats must be normalised,
+    and the teacher's inputs are the same: with cfg.distil_weight > 0 the joint phase adds
+    distil_weight * distillation_loss against the teacher's outputs on every batch."""
+    if cfg.distil_weight > 0 and teacher is None:
+        raise ValueError("distil_weight > 0 needs a teacher network (visemenet train --teacher MODEL.json)")
+    if teacher is not None:
+        teacher.eval()
+        for prm in teacher.parameters():
+            prm.requires_grad_(False)
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     model = model or VisemeNet(cfg.net)
@@ -297,6 +325,11 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                 out = {"z": z, "q": q}
         L = losses(out, groups, rig, act, lmk, joint, cfg.closure_weight, cfg.confuser_weight,
                    silver, cfg.silver_negatives, cfg.group_closure_weight, cfg.rounding_weight)
+        if joint and cfg.distil_weight > 0:
+            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                out_t = teacher(xw, x)
+            L["distil"] = distillation_loss(out, out_t)
+            L["total"] = L["total"] + cfg.distil_weight * L["distil"]
         opt.zero_grad(set_to_none=True)
         L["total"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters() if joint else pre_params, 1.0)
