@@ -42,6 +42,9 @@ P_NOISE_PER_PAUSE = 0.7              # ... and then each pause (`pauses`) gets o
 # closure), which the open cough does not teach (round 9)
 MOUTH_NOISES = ("breath", "smack", "sniff", "cough", "crowd", "closed_cough")
 PAUSE_MARGIN_S = 0.06                # a noise keeps this far from the speech either side
+P_REAL_NOISE = 0.5                   # with a pause bank (build --pause-bank): a noisy pause's
+                                     # share that gets a real pause clip (pause_bank) instead
+REAL_JITTER_DB = 6.0                 # a real clip at its own level against its speech, +- this
 # per kind: duration (s) and level of the noise's own RMS against the speech's active RMS (dB)
 NOISE_SPAN_S = {"breath": (0.15, 0.5), "smack": (0.004, 0.02), "sniff": (0.1, 0.35),
                 "cough": (0.2, 0.6), "crowd": (0.3, 1.5), "closed_cough": (0.15, 0.8)}
@@ -223,12 +226,26 @@ def add_mouth_noises(y: np.ndarray, speech_rms: float, spans, m: Dict, kinds=MOU
                      rate: int = SAMPLE_RATE) -> np.ndarray:
     """y (float64 copy) with a mouth noise of one of `kinds` in each pause span (seconds) that
     draws one (m["per_pause"]), PAUSE_MARGIN_S clear of the speech either side, its RMS
-    NOISE_LEVEL_DB against speech_rms; `m` is draw()'s "mouth_noises" entry."""
+    NOISE_LEVEL_DB against speech_rms; `m` is draw()'s "mouth_noises" entry. When m names a
+    pause bank (m["bank"]: a label-real folder, pause_bank.bank), m["real_share"] of those
+    pauses get one of its real clips instead (cut to the room), at the clip's own level against
+    its speech, +- REAL_JITTER_DB."""
     rng = np.random.default_rng(m["seed"])
     y = np.array(y, np.float64)
+    clips = _bank_clips(m["bank"]) if m.get("bank") else ()
     for a, b in spans:
         room = b - a - 2 * PAUSE_MARGIN_S
         if room <= 0 or rng.random() >= m["per_pause"]:
+            continue
+        if clips and rng.random() < m["real_share"]:
+            clip = clips[int(rng.integers(len(clips)))].samples
+            n = min(len(clip), int(room * rate))
+            off = int(rng.integers(0, len(clip) - n + 1))
+            at = int(round((a + PAUSE_MARGIN_S) * rate + rng.uniform(0, room * rate - n)))
+            n = min(n, len(y) - at)
+            if n >= 2:
+                gain = speech_rms * 10 ** (rng.uniform(-REAL_JITTER_DB, REAL_JITTER_DB) / 20.0)
+                y[at:at + n] += clip[off:off + n] * gain
             continue
         kind = str(rng.choice(kinds))
         dur = min(rng.uniform(*NOISE_SPAN_S[kind]), room)
@@ -239,6 +256,11 @@ def add_mouth_noises(y: np.ndarray, speech_rms: float, spans, m: Dict, kinds=MOU
         level = speech_rms * 10 ** (rng.uniform(*NOISE_LEVEL_DB[kind]) / 20.0)
         y[at:at + n] += mouth_noise(kind, n, rng, rate) * level
     return y
+
+
+def _bank_clips(label_dir: str):
+    from .pause_bank import bank
+    return bank(label_dir)
 
 
 def active_rms(x: np.ndarray, rate: int = SAMPLE_RATE) -> float:

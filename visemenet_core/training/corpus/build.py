@@ -194,10 +194,13 @@ def _realspeech_specs(real_labels, rng: random.Random, tiny: bool) -> Dict[str, 
 
 
 def make_plan(seed: int, hours: float, tiny: bool = False,
-              real_labels: Union[None, str, Sequence[str]] = None) -> Dict:
+              real_labels: Union[None, str, Sequence[str]] = None,
+              pause_bank: Optional[str] = None) -> Dict:
     """Every utterance of the corpus, from the seed alone. tiny: a few utterances per engine.
     real_labels: a `corpus label-real` folder (or a list of them); their utterances become the
-    realspeech splits."""
+    realspeech splits. pause_bank: a `corpus label-real` folder whose training speakers' pause
+    noises (pause_bank.py) go into augment.P_REAL_NOISE of the noisy pauses of the TTS and
+    asterisk training utterances (the evaluation splits stay as without it)."""
     only_real = hours == 0 and bool(real_labels) and not tiny
     if not tiny and not hours > 0 and not only_real:
         raise CorpusError(f"--hours must be positive (or 0 with --real-labels: only the realspeech "
@@ -250,6 +253,12 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
                                             est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
     if real_labels:
         specs.update(_realspeech_specs(real_labels, rng, tiny))
+    if pause_bank:
+        for split in ("train", "real_train"):
+            for s in specs[split]:
+                m = s["augmentation"].get("mouth_noises")
+                if m is not None:
+                    m.update(bank=pause_bank, real_share=augment.P_REAL_NOISE)
     # shards: one split each, utterances shuffled so a shard mixes voices
     shards_by_split: Dict[str, List[List[Dict]]] = {}
     for split in SPLITS:
@@ -286,6 +295,7 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
         shards.append({"index": k, "split": split, "utts": chunk})
     return {"version": PLAN_VERSION, "seed": seed, "hours": hours, "tiny": tiny,
             "real_labels": (lambda d: d[0] if len(d) == 1 else (d or None))(_label_dirs(real_labels)),
+            "pause_bank": pause_bank,
             "n_utts": n, "shards": shards}
 
 
@@ -512,6 +522,7 @@ def summarize(out_dir: str, plan: Dict, wall_runs: List[float]) -> Dict:
     done = sum(1 for sh in plan["shards"] if shard_done(out_dir, sh["index"]))
     return {
         "seed": plan["seed"], "hours_requested": plan["hours"], "tiny": plan["tiny"],
+        "pause_bank": plan.get("pause_bank"),
         "complete": done == len(plan["shards"]), "shards_done": done, "shards": len(plan["shards"]),
         "splits": per,
         "hours": {s: per[s]["hours"] for s in SPLITS},
@@ -537,11 +548,16 @@ def _write_json(path: str, obj) -> None:
 
 def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = None,
           tiny: bool = False, nice: int = 0, log=print, max_shards: Optional[int] = None,
-          real_labels: Union[None, str, Sequence[str]] = None) -> Dict:
+          real_labels: Union[None, str, Sequence[str]] = None,
+          pause_bank: Optional[str] = None) -> Dict:
     """Build (or resume) the corpus in out_dir. Returns the summary dict.
-    real_labels: a `corpus label-real` folder (or a list) for the realspeech splits (none without it)."""
+    real_labels: a `corpus label-real` folder (or a list) for the realspeech splits (none without it).
+    pause_bank: a `corpus label-real` folder whose training pauses' noises join the mouth noises."""
     t0 = time.time()
-    plan = make_plan(seed, hours, tiny, real_labels)          # bad options fail before anything is written
+    if pause_bank:
+        from .pause_bank import bank
+        bank(pause_bank)        # no labels, or no pause with a sound: fail before anything is written
+    plan = make_plan(seed, hours, tiny, real_labels, pause_bank)          # bad options fail before anything is written
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise CorpusError(f"{out_dir}: exists and is not a folder")
     os.makedirs(os.path.join(out_dir, "shards"), exist_ok=True)

@@ -18,6 +18,10 @@ def add_parser(subparsers) -> None:
     b.add_argument("--real-labels", action="append", default=None, metavar="DIR",
                    help="a `corpus label-real` folder: adds the realspeech_dev/_train splits "
                         "(repeat for several, e.g. corpus/realspeech and corpus/realspeech_debian)")
+    b.add_argument("--pause-bank", default=None, metavar="DIR",
+                   help="a `corpus label-real` folder: half the noisy pauses of the training "
+                        "utterances get a real pause noise (a breath, a click, a sniff) cut from "
+                        "its training speakers' pauses instead of a synthetic one (pause_bank.py)")
     b.set_defaults(func=_build)
     r = sub.add_parser("label-real", help="phone labels for the shared real speech (forced "
                        "alignment, or recognition then alignment), or with --debian for the Debian "
@@ -37,7 +41,7 @@ def _build(args) -> int:
     from .build import build
     log = lambda msg: print(msg, file=sys.stderr, flush=True)
     s = build(args.out, 0.0 if args.tiny else args.hours, args.seed, args.workers, args.tiny,
-              args.nice, log=log, real_labels=args.real_labels)
+              args.nice, log=log, real_labels=args.real_labels, pause_bank=args.pause_bank)
     print(f"corpus in {args.out}: {s['hours']} hours per split, "
           f"{s['train_voice_configurations']} training voice configurations, "
           f"{s['failures']} failed utterances, {s['build_wall_seconds']} s")
