@@ -21,11 +21,12 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from visemenet_core import mouth_measures as mm  # noqa: E402
-from visemenet_core.audio import load  # noqa: E402
+from visemenet_core import features, mouth_measures as mm  # noqa: E402
+from visemenet_core.audio import SAMPLE_RATE, load  # noqa: E402
+from visemenet_core.schema import DENSE_FPS  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
 
-FRAME = 800          # 50 ms at 16 kHz
+FRAME = int(0.05 * SAMPLE_RATE)      # samples per 50 ms frame
 
 
 def band_db(x: np.ndarray) -> np.ndarray:
@@ -33,7 +34,7 @@ def band_db(x: np.ndarray) -> np.ndarray:
     m = len(x) // FRAME
     fr = x[:m * FRAME].astype(np.float64).reshape(m, FRAME) * np.hanning(FRAME)
     S = np.abs(np.fft.rfft(fr, axis=1)) ** 2
-    f = np.fft.rfftfreq(FRAME, 1 / 16000)
+    f = np.fft.rfftfreq(FRAME, 1 / SAMPLE_RATE)
     return 10 * np.log10(S[:, (f >= 300) & (f <= 4000)].sum(1) + 1e-12)
 
 
@@ -45,27 +46,30 @@ def main() -> int:
     a = ap.parse_args()
     flagged = scored = 0
     for ln in realspeech.read_labels(a.labels, a.split):
-        if not ln.get("gold_phones"):
+        if not realspeech.truth_rows(ln):
             continue
-        phones = realspeech.phones_of(ln["gold_phones"])
+        phones = realspeech.phones_of(realspeech.truth_rows(ln))
         x = load(realspeech.audio_path(ln)).samples
         e = band_db(x)
-        t = (np.arange(len(e)) + 0.5) * FRAME / 16000
+        t = (np.arange(len(e)) + 0.5) * FRAME / SAMPLE_RATE
         speech = np.zeros(len(e), bool)
         for p in phones:
-            if p.label != "SIL":
+            if mm.phone_key(p.label):          # "" for a silence
                 speech |= (t >= p.start) & (t < p.end)
         if not speech.any():
             continue
         ref = np.percentile(e[speech], 90)
-        n = int(np.ceil(len(x) / 160))
-        for s0, s1 in mm.pause_spans(mm.truth_track(phones, n), 100):
-            a0, b0 = (s0 + 10) / 100, (s1 - 10) / 100         # the frames the measure scores
+        n = features.n_frames(len(x))                       # the curves' frames, as the measure
+        edge = int(round(mm.PAUSE_EDGE_S * DENSE_FPS))
+        for s0, s1 in mm.pause_spans(mm.truth_track(phones, n), DENSE_FPS):
+            if s1 - s0 <= 2 * edge:
+                continue
+            a0, b0 = (s0 + edge) / DENSE_FPS, (s1 - edge) / DENSE_FPS   # what the measure scores
             inside = (t >= a0) & (t < b0)
-            scored += int(round((b0 - a0) * 100))
+            scored += s1 - s0 - 2 * edge
             if inside.any() and e[inside].max() - ref >= a.db:
-                flagged += int(round((b0 - a0) * 100))
-                print(f"{ln['file']} ({ln['speaker']}): pause {s0 / 100:.2f}-{s1 / 100:.2f} s, "
+                flagged += s1 - s0 - 2 * edge
+                print(f"{ln['file']} ({ln['speaker']}): pause {s0 / DENSE_FPS:.2f}-{s1 / DENSE_FPS:.2f} s, "
                       f"speech band up to {e[inside].max() - ref:+.0f} dB against its speech")
     print(f"{flagged} of {scored} scored pause frames lie in pauses with speech-level sound")
     return 0

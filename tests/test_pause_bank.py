@@ -1,7 +1,7 @@
 """The real pause-noise bank (training/corpus/pause_bank.py) and its use in the corpus builder:
 a training speaker's pause with a breath in it becomes a clip at its own level; a pause of bare
 room tone, a pause that holds speech and every dev-speaker pause do not; the clips go into TTS
-pauses only, and only in the training splits."""
+pauses only, and only in the TTS training split; a corpus resumes only with its own bank."""
 import json
 import os
 
@@ -63,6 +63,9 @@ def test_the_bank_keeps_a_training_speakers_breath_at_its_own_level_and_nothing_
     # of the clip's 0.44 s
     rms_db = 10 * np.log10(np.mean(c.samples.astype(np.float64) ** 2) * 0.44 / 0.25)
     assert -27 < rms_db < -23, rms_db
+    # its event (the breath) is where the clip says
+    k = PB.FRAME
+    assert abs(c.peak - len(c.samples) / 2) < 0.125 * RATE + k
 
 
 def test_a_folder_with_no_noisy_training_pause_is_refused(tmp_path):
@@ -89,21 +92,52 @@ def test_real_clips_go_into_the_pauses_only_at_their_own_level(labels):
     assert abs(ratio_db) <= augment.REAL_JITTER_DB + 1.0, ratio_db
     # the same draw, the same audio
     assert np.array_equal(real, augment.add_mouth_noises(y, 0.1, spans, dict(m, bank=labels, real_share=1.0)))
+    # faded in and out: no step in the room tone at the cut
+    nz = np.flatnonzero(np.abs(real - y) > 0)
+    assert abs(real - y)[nz[0]] < 0.2 * np.abs(real - y).max()
+    assert abs(real - y)[nz[-1]] < 0.2 * np.abs(real - y).max()
 
 
-def test_the_plan_puts_the_bank_in_the_training_splits_only(labels):
+def test_a_cut_shorter_than_the_clip_keeps_its_event(labels, monkeypatch):
+    monkeypatch.setattr(augment, "REAL_JITTER_DB", 0.0)     # the clip's own level exactly
+    c = PB.bank(labels)[0]
+    loudest = PB._frame_db(c.samples).max()
+    for seed in range(8):
+        y = np.zeros(2 * RATE)
+        # a room of 0.1 s against the 0.44 s clip, whose first and last 0.1 s are room tone
+        got = augment.add_mouth_noises(y, 1.0, [(0.5, 0.6 + 2 * augment.PAUSE_MARGIN_S)],
+                                       {"per_pause": 1.0, "seed": seed, "bank": labels,
+                                        "real_share": 1.0})
+        assert PB._frame_db(got).max() > loudest - 6, seed     # the breath, not the quiet edges
+
+
+def test_the_plan_puts_the_bank_in_the_tts_training_split_only(labels):
     plain = B.make_plan(0, 0.0, tiny=True)
     banked = B.make_plan(0, 0.0, tiny=True, pause_bank=labels)
-    assert banked["pause_bank"] == labels
-    got = {}
+    assert banked["pause_bank"]["dir"] == os.path.normpath(labels)
+    assert banked["pause_bank"]["clips"] == 1
+    assert len(plain["shards"]) == len(banked["shards"])
+    noisy = {}
     for sp, sb in zip(plain["shards"], banked["shards"]):
+        assert len(sp["utts"]) == len(sb["utts"])
         for up, ub in zip(sp["utts"], sb["utts"]):
             m = ub["augmentation"].get("mouth_noises")
-            if m and "bank" in m:
-                assert sb["split"] in ("train", "real_train")
-                assert m == dict(up["augmentation"]["mouth_noises"], bank=labels,
-                                 real_share=augment.P_REAL_NOISE)
-                got[sb["split"]] = True
-            else:
-                assert ub == up             # everything else as without the bank
-    assert got.get("train")
+            if m is None:
+                assert ub == up
+                continue
+            noisy[sb["split"]] = noisy.get(sb["split"], 0) + 1
+            assert ("bank" in m) == (sb["split"] == "train"), sb["split"]
+            extra = {"bank": os.path.normpath(labels), "real_share": augment.P_REAL_NOISE}
+            assert m == dict(up["augmentation"]["mouth_noises"], **(extra if "bank" in m else {}))
+    # the tiny plan has noisy utterances in the training split and in others, which stay plain
+    assert noisy.get("train") and set(noisy) - {"train"}, noisy
+
+
+def test_a_corpus_resumes_only_with_the_bank_it_started_with(labels, tmp_path):
+    out = str(tmp_path / "c")
+    os.makedirs(out)
+    plan = B.make_plan(0, 0.0, tiny=True, pause_bank=labels)
+    with open(os.path.join(out, "plan.json"), "w") as f:
+        json.dump(plan, f)
+    with pytest.raises(B.CorpusError, match="resume it with the same --pause-bank"):
+        B.build(out, 0.0, seed=0, tiny=True, workers=1, log=lambda m: None)

@@ -64,12 +64,17 @@ def test_the_distillation_loss_pulls_a_student_towards_its_teacher_and_only_ther
     train.distillation_loss(same, want).backward()
     for k in "zavj":
         assert same[k].grad.abs().max() < 1e-6, k
-    # the student's outputs: every term has somewhere to go, and a step downhill comes closer
+    # the student's outputs: above the floor, and each of the four terms reaches its own part of
+    # the network (group posterior, activations, rig values, JA/LI)
     out = student(xw, x)
     loss = train.distillation_loss(out, want)
     assert float(loss.detach()) > float(train.distillation_loss(want, want)) + 1e-4
-    loss.backward()
-    assert all(p.grad is not None for p in student.act_rnn.parameters())
+    for key, part in (("z", student.group_dec), ("a", student.act_dec), ("v", student.val_dec),
+                      ("j", student.jali_dec)):
+        student.zero_grad()
+        only = {k: (out[k] if k == key else want[k]) for k in "zavj"}
+        train.distillation_loss(only, want).backward(retain_graph=True)
+        assert max(float(p.grad.abs().max()) for p in part.parameters()) > 0, key
 
 
 def test_training_with_a_teacher_brings_the_student_closer_to_it():
@@ -86,14 +91,54 @@ def test_training_with_a_teacher_brings_the_student_closer_to_it():
                     np.zeros((n, 29), np.float32), np.zeros((n, 76), np.float32), "hello")
     data = train.stack_utterances([utt])
 
-    def gap():
-        got = train.predict(student, feats)
+    def gap(net):
+        got = train.predict(net, feats)
         return float(np.abs(1 / (1 + np.exp(-got["a"])) - 1 / (1 + np.exp(-want["a"]))).mean())
-    before = gap()
+    before = gap(student)
+    t_net.train()                                      # train() must put it in eval mode itself
+    t_weights = {k: v.clone() for k, v in t_net.state_dict().items()}
     cfg = train.TrainConfig(pretrain_steps=0, joint_steps=30, batch=4, crop=60, lr=3e-3,
-                            threads=1, log_every=1000, distil_weight=50.0, net=student.cfg)
+                            threads=1, log_every=1000, bf16=False, distil_weight=50.0,
+                            net=student.cfg)
     train.train(data, cfg, model=student, teacher=t_net)
-    assert gap() < 0.85 * before, (before, gap())     # without the teacher it grows 3-fold
-    cfg.distil_weight = 1.0
+    assert gap(student) < 0.85 * before, (before, gap(student))
+    # the teacher learnt nothing and stays frozen
+    assert not t_net.training and not any(p.requires_grad for p in t_net.parameters())
+    assert all(torch.equal(v, t_weights[k]) for k, v in t_net.state_dict().items())
+    # the same steps without the teacher: the corpus's all-rest targets pull the student away
+    _, alone = _student_of_tiny()
+    train.train(data, replace(cfg, distil_weight=0.0), model=alone)
+    assert gap(alone) > before, (before, gap(alone))
     with __import__("pytest").raises(ValueError, match="needs a teacher"):
         train.train(data, cfg, model=student)
+
+
+def test_a_distilled_run_resumes_only_with_its_teacher(tmp_path):
+    teacher, student = _student_of_tiny()
+    feats = engine.Engine(teacher).normalise(features.compute(audio.load(HELLO).samples))
+    n = len(feats)
+    data = train.stack_utterances([Utterance(feats, np.zeros(n, np.int64), np.zeros((n, 31), np.float32),
+                                             np.zeros((n, 29), np.float32), np.zeros((n, 76), np.float32), "u")])
+    cfg = train.TrainConfig(pretrain_steps=0, joint_steps=2, batch=2, crop=50, threads=1,
+                            log_every=1000, bf16=False, distil_weight=1.0, teacher="a" * 64,
+                            net=student.cfg)
+    train.train(data, cfg, str(tmp_path), model=student, teacher=nets.from_model(teacher))
+    cfg.teacher = "b" * 64
+    with __import__("pytest").raises(ValueError, match="resume it with the same --teacher"):
+        train.train(data, cfg, str(tmp_path), model=student, teacher=nets.from_model(teacher))
+
+
+def test_the_cli_refuses_a_distil_weight_without_a_teacher_and_a_teacher_that_is_not_a_model(tmp_path):
+    import subprocess
+    import sys
+    run = lambda *a: subprocess.run([sys.executable, "-m", "visemenet_core", "train", "--corpus",
+                                     str(tmp_path), "--run", str(tmp_path / "r"), *a],
+                                    capture_output=True, text=True, timeout=120)
+    r = run("--distil-weight", "2")
+    assert r.returncode == 2 and "--distil-weight needs --teacher" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    bad = tmp_path / "teacher.json"
+    bad.write_text("{}")
+    r = run("--teacher", str(bad))
+    assert r.returncode == 2 and "teacher.json" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "r").exists()          # refused before anything was written

@@ -56,11 +56,13 @@ def add_parser(sub) -> None:
                    help="warm start: weights, config and feature normalisation from a model file "
                         "(e.g. the packaged one); use with --pretrain-steps 0 to train jointly only")
     p.add_argument("--teacher", default=None, metavar="MODEL.json",
-                   help="distil: this model's outputs on every batch are soft targets too "
-                        "(e.g. the packaged model, for a student made from it with --init and "
-                        "--viseme-layers 1); it must normalise its inputs as the trained model does")
-    p.add_argument("--distil-weight", type=float, default=1.0, metavar="W",
-                   help="weight of the teacher's targets against the corpus's (with --teacher)")
+                   help="distil: in the joint phase this model's outputs on each batch are soft "
+                        "targets too (e.g. the packaged model, for a student made from it with "
+                        "--init and --viseme-layers 1); it must normalise its inputs as the "
+                        "trained model does")
+    p.add_argument("--distil-weight", type=float, default=None, metavar="W",
+                   help="weight of the teacher's targets against the corpus's (with --teacher; "
+                        "default 1)")
     p.add_argument("--warp", type=float, default=0.0,
                    help="voicewarp: each crop's spectral envelope stretched by a random factor in "
                         "[1-W, 1+W] (vocal-tract-length variation; e.g. 0.12)")
@@ -247,11 +249,18 @@ def _teacher(path: str, feature_norm: str, mean: np.ndarray, std: np.ndarray):
     from .. import model_io
     from ..nets import from_model
     t = model_io.load(path)
-    if (t.feature_norm != feature_norm or not np.allclose(t.norm_mean, mean)
-            or not np.allclose(t.norm_std, std)):
-        raise ValueError(f"{path}: this teacher normalises its inputs differently from the model "
-                         f"being trained; warm-start the student from it (--init {path})")
+    if t.feature_norm != feature_norm:
+        raise ValueError(f"{path}: this teacher's feature normalisation is {t.feature_norm!r}, the "
+                         f"trained model's {feature_norm!r}; give --feature-norm {t.feature_norm}")
+    if not (np.allclose(t.norm_mean, mean) and np.allclose(t.norm_std, std)):
+        raise ValueError(f"{path}: this teacher's input statistics differ from the trained "
+                         f"model's; warm-start the student from it (--init {path})")
     return from_model(t)
+
+
+def _file_sha256(path: str) -> str:
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
 
 
 def cmd_train(args) -> int:
@@ -260,6 +269,10 @@ def cmd_train(args) -> int:
     from ..nets import NetConfig
     from .train import (TrainConfig, channel_normalised, grid_thresholds, norm_stats, predict,
                         save_model, stack_utterances, train)
+    if args.distil_weight is not None and (not args.teacher or args.distil_weight <= 0):
+        raise ValueError("--distil-weight needs --teacher MODEL.json and a weight above 0")
+    if args.teacher:
+        model_io.load(args.teacher)        # a bad teacher fails now, not after the corpus loads
     os.makedirs(args.run, exist_ok=True)
     t0 = time.time()
     corpora = [args.corpus] + list(args.extra_corpus)
@@ -290,6 +303,7 @@ def cmd_train(args) -> int:
                         viseme_inputs=args.viseme_inputs, context_before=args.context[0],
                         context_after=args.context[1])
     teacher = _teacher(args.teacher, feature_norm, mean, std) if args.teacher else None
+    distil = 1.0 if args.distil_weight is None else args.distil_weight
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
     utts = channel_normalised(utts, feature_norm, mean)
     hold = [u for u in utts if _holdout(u.utt_id)]
@@ -305,7 +319,8 @@ def cmd_train(args) -> int:
                       silver_negatives=args.silver_negatives,
                       group_closure_weight=args.group_closure_weight,
                       rounding_weight=args.rounding_weight,
-                      distil_weight=args.distil_weight if teacher is not None else 0.0, net=net)
+                      distil_weight=distil if teacher is not None else 0.0,
+                      teacher=_file_sha256(args.teacher) if teacher is not None else "", net=net)
     print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
     model = train(data, cfg, args.run, model=init_model, teacher=teacher)

@@ -83,7 +83,9 @@ class TrainConfig:
                                   # weight of their groups in Lc and the weight of their controls'
                                   # active frames in La (a missed rounding costs this much more)
     distil_weight: float = 0.0   # weight of distillation_loss against a teacher network's outputs
-                                 # in the joint phase (0: off; train() then needs its teacher)
+                                 # in the joint phase (0: off; above 0 train() needs its teacher)
+    teacher: str = ""            # sha256 of the teacher's model file ("": none): a run resumes
+                                 # only with the teacher it started with
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -259,7 +261,9 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
           model: Optional[VisemeNet] = None, teacher: Optional[VisemeNet] = None) -> VisemeNet:
     """Pre-training then joint training; resumes from run_dir/ckpt.pt. data.feats must be normalised,
     and the teacher's inputs are the same: with cfg.distil_weight > 0 the joint phase adds
-    distil_weight * distillation_loss against the teacher's outputs on every batch."""
+    distil_weight * distillation_loss against the teacher's outputs on every batch (the teacher
+    sees its own context window; it is put in eval mode and its parameters stop requiring
+    gradients, for good)."""
     if cfg.distil_weight > 0 and teacher is None:
         raise ValueError("distil_weight > 0 needs a teacher network (visemenet train --teacher MODEL.json)")
     if teacher is not None:
@@ -285,6 +289,12 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
             raise ValueError(f"{ckpt}: cannot resume from this checkpoint (not a plain-data "
                              f"checkpoint of this version, or corrupt: {str(ex).splitlines()[0]}); "
                              f"move it away to start the run afresh") from None
+        was = st.get("cfg") or {}
+        if (was.get("distil_weight", 0.0), was.get("teacher", "")) != (cfg.distil_weight, cfg.teacher):
+            raise ValueError(f"{ckpt}: this run was trained with distil weight "
+                             f"{was.get('distil_weight', 0.0)} and teacher "
+                             f"{was.get('teacher') or 'none'}; resume it with the same --teacher "
+                             f"and --distil-weight, or use another --run")
         model.load_state_dict(st["model"])
         opt.load_state_dict(st["opt"])
         step, elapsed = st["step"], st.get("elapsed", 0.0)
@@ -327,7 +337,8 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                    silver, cfg.silver_negatives, cfg.group_closure_weight, cfg.rounding_weight)
         if joint and cfg.distil_weight > 0:
             with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                out_t = teacher(xw, x)
+                tc = teacher.cfg
+                out_t = teacher(window(x, tc.context_before, tc.context_after), x)
             L["distil"] = distillation_loss(out, out_t)
             L["total"] = L["total"] + cfg.distil_weight * L["distil"]
         opt.zero_grad(set_to_none=True)

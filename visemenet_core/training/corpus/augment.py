@@ -45,6 +45,8 @@ PAUSE_MARGIN_S = 0.06                # a noise keeps this far from the speech ei
 P_REAL_NOISE = 0.5                   # with a pause bank (build --pause-bank): a noisy pause's
                                      # share that gets a real pause clip (pause_bank) instead
 REAL_JITTER_DB = 6.0                 # a real clip at its own level against its speech, +- this
+REAL_FADE_S = 0.005                  # raised-cosine fade at both ends of a real clip's cut: a
+                                     # step in the room tone would be a cue of its own
 # per kind: duration (s) and level of the noise's own RMS against the speech's active RMS (dB)
 NOISE_SPAN_S = {"breath": (0.15, 0.5), "smack": (0.004, 0.02), "sniff": (0.1, 0.35),
                 "cough": (0.2, 0.6), "crowd": (0.3, 1.5), "closed_cough": (0.15, 0.8)}
@@ -228,8 +230,8 @@ def add_mouth_noises(y: np.ndarray, speech_rms: float, spans, m: Dict, kinds=MOU
     draws one (m["per_pause"]), PAUSE_MARGIN_S clear of the speech either side, its RMS
     NOISE_LEVEL_DB against speech_rms; `m` is draw()'s "mouth_noises" entry. When m names a
     pause bank (m["bank"]: a label-real folder, pause_bank.bank), m["real_share"] of those
-    pauses get one of its real clips instead (cut to the room), at the clip's own level against
-    its speech, +- REAL_JITTER_DB."""
+    pauses get one of its real clips instead (cut to the room around its loudest frame, faded over
+    REAL_FADE_S), at the clip's own level against its speech, +- REAL_JITTER_DB."""
     rng = np.random.default_rng(m["seed"])
     y = np.array(y, np.float64)
     clips = _bank_clips(m["bank"]) if m.get("bank") else ()
@@ -238,14 +240,16 @@ def add_mouth_noises(y: np.ndarray, speech_rms: float, spans, m: Dict, kinds=MOU
         if room <= 0 or rng.random() >= m["per_pause"]:
             continue
         if clips and rng.random() < m["real_share"]:
-            clip = clips[int(rng.integers(len(clips)))].samples
-            n = min(len(clip), int(room * rate))
-            off = int(rng.integers(0, len(clip) - n + 1))
+            c = clips[int(rng.integers(len(clips)))]
+            n = min(len(c.samples), int(room * rate))
+            # the cut keeps the clip's event: its loudest frame lies inside
+            lo, hi = max(0, c.peak - n + 1), min(c.peak, len(c.samples) - n)
+            off = int(rng.integers(lo, max(lo, hi) + 1))
             at = int(round((a + PAUSE_MARGIN_S) * rate + rng.uniform(0, room * rate - n)))
             n = min(n, len(y) - at)
             if n >= 2:
                 gain = speech_rms * 10 ** (rng.uniform(-REAL_JITTER_DB, REAL_JITTER_DB) / 20.0)
-                y[at:at + n] += clip[off:off + n] * gain
+                y[at:at + n] += c.samples[off:off + n] * _fade(n, int(REAL_FADE_S * rate)) * gain
             continue
         kind = str(rng.choice(kinds))
         dur = min(rng.uniform(*NOISE_SPAN_S[kind]), room)
@@ -256,6 +260,16 @@ def add_mouth_noises(y: np.ndarray, speech_rms: float, spans, m: Dict, kinds=MOU
         level = speech_rms * 10 ** (rng.uniform(*NOISE_LEVEL_DB[kind]) / 20.0)
         y[at:at + n] += mouth_noise(kind, n, rng, rate) * level
     return y
+
+
+def _fade(n: int, k: int) -> np.ndarray:
+    """(n,) ones with raised-cosine ramps of k samples (at most n // 2) at both ends."""
+    k = min(k, n // 2)
+    w = np.ones(n)
+    if k:
+        r = 0.5 - 0.5 * np.cos(np.pi * (np.arange(k) + 0.5) / k)
+        w[:k], w[n - k:] = r, r[::-1]
+    return w
 
 
 def _bank_clips(label_dir: str):

@@ -199,8 +199,9 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
     """Every utterance of the corpus, from the seed alone. tiny: a few utterances per engine.
     real_labels: a `corpus label-real` folder (or a list of them); their utterances become the
     realspeech splits. pause_bank: a `corpus label-real` folder whose training speakers' pause
-    noises (pause_bank.py) go into augment.P_REAL_NOISE of the noisy pauses of the TTS and
-    asterisk training utterances (the evaluation splits stay as without it)."""
+    noises (pause_bank.py) go into augment.P_REAL_NOISE of the noisy pauses of the TTS training
+    utterances (not the 8 kHz asterisk prompts: a wideband clip there would be a cue of its own;
+    the evaluation splits stay as without it)."""
     only_real = hours == 0 and bool(real_labels) and not tiny
     if not tiny and not hours > 0 and not only_real:
         raise CorpusError(f"--hours must be positive (or 0 with --real-labels: only the realspeech "
@@ -253,12 +254,16 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
                                             est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
     if real_labels:
         specs.update(_realspeech_specs(real_labels, rng, tiny))
+    bank_info = None
     if pause_bank:
-        for split in ("train", "real_train"):
-            for s in specs[split]:
-                m = s["augmentation"].get("mouth_noises")
-                if m is not None:
-                    m.update(bank=pause_bank, real_share=augment.P_REAL_NOISE)
+        from .pause_bank import bank, fingerprint
+        pause_bank = os.path.normpath(pause_bank)
+        clips = bank(pause_bank)
+        bank_info = {"dir": pause_bank, "clips": len(clips), "sha256": fingerprint(clips)}
+        for s in specs["train"]:
+            m = s["augmentation"].get("mouth_noises")
+            if m is not None:
+                m.update(bank=pause_bank, real_share=augment.P_REAL_NOISE)
     # shards: one split each, utterances shuffled so a shard mixes voices
     shards_by_split: Dict[str, List[List[Dict]]] = {}
     for split in SPLITS:
@@ -295,7 +300,7 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
         shards.append({"index": k, "split": split, "utts": chunk})
     return {"version": PLAN_VERSION, "seed": seed, "hours": hours, "tiny": tiny,
             "real_labels": (lambda d: d[0] if len(d) == 1 else (d or None))(_label_dirs(real_labels)),
-            "pause_bank": pause_bank,
+            "pause_bank": bank_info,
             "n_utts": n, "shards": shards}
 
 
@@ -546,6 +551,12 @@ def _write_json(path: str, obj) -> None:
     os.replace(tmp, path)
 
 
+def _bank_name(info) -> str:
+    if not info:
+        return "none"
+    return f"{info['dir']} ({info['clips']} clips)" if isinstance(info, dict) else str(info)
+
+
 def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = None,
           tiny: bool = False, nice: int = 0, log=print, max_shards: Optional[int] = None,
           real_labels: Union[None, str, Sequence[str]] = None,
@@ -554,9 +565,7 @@ def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = No
     real_labels: a `corpus label-real` folder (or a list) for the realspeech splits (none without it).
     pause_bank: a `corpus label-real` folder whose training pauses' noises join the mouth noises."""
     t0 = time.time()
-    if pause_bank:
-        from .pause_bank import bank
-        bank(pause_bank)        # no labels, or no pause with a sound: fail before anything is written
+    # no labels, or no pause with a sound: make_plan fails before anything is written
     plan = make_plan(seed, hours, tiny, real_labels, pause_bank)          # bad options fail before anything is written
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise CorpusError(f"{out_dir}: exists and is not a folder")
@@ -570,6 +579,11 @@ def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = No
             raise CorpusError(f"{out_dir} holds a build with seed {old.get('seed')}, hours "
                               f"{old.get('hours')}, tiny {old.get('tiny')}: resume it with the same "
                               f"options or use another --out")
+        if old.get("pause_bank") != plan["pause_bank"]:
+            raise CorpusError(f"{out_dir} holds a build with pause bank "
+                              f"{_bank_name(old.get('pause_bank'))}, this one "
+                              f"{_bank_name(plan['pause_bank'])}: resume it with the same "
+                              f"--pause-bank (and the same labels there) or use another --out")
         if old.get("shards") != plan["shards"]:
             raise CorpusError(f"{plan_path}: the plan differs from what this code plans for the "
                               f"same options (code or installed data changed): use another --out")

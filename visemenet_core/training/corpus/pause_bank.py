@@ -5,6 +5,7 @@ applause) were each learnt on synthetic pauses and did not move the dev set's fa
 cold speaker's sniffs and cough, a breath heard as a velar; docs/model.md rounds 7-9). This bank
 holds the real thing: the audio of every pause of a `corpus label-real` folder's training split
 (never its dev speakers) that has an event in it, at its level against its own speaker's speech.
+The corpus builder puts them into the pauses of the TTS training utterances (build.make_plan).
 
 `bank(label_dir)` -> tuple of PauseClip, the same for the same folder (file order; cached per
 process). A clip is a pause (augment.pauses: at least 0.3 s, from the route's phones) minus
@@ -16,6 +17,7 @@ louder than SPEECH_DB against the speaker's speech.
 from __future__ import annotations
 
 import functools
+import hashlib
 from typing import NamedTuple, Tuple
 
 import numpy as np
@@ -38,9 +40,14 @@ class PauseClip(NamedTuple):
     samples: np.ndarray   # (n,) float32 16 kHz, scaled by 1 / its utterance's speech RMS
                           # (augment.active_rms), so speech at unit RMS is its natural level
     source: str           # "file start-end" (seconds in the label line's audio)
+    peak: int             # sample index (in samples) of the centre of its loudest 20 ms frame:
+                          # a cut shorter than the clip keeps it (augment.add_mouth_noises)
 
 
-def _frame_db(x: np.ndarray, n: int = int(0.02 * SAMPLE_RATE)) -> np.ndarray:
+FRAME = int(0.02 * SAMPLE_RATE)      # samples per frame of the event test
+
+
+def _frame_db(x: np.ndarray, n: int = FRAME) -> np.ndarray:
     m = len(x) // n
     p = np.mean(x[:m * n].astype(np.float64).reshape(m, n) ** 2, axis=1)
     return 10 * np.log10(p + 1e-12)
@@ -72,10 +79,16 @@ def bank(label_dir: str) -> Tuple[PauseClip, ...]:
                 e = min(b, a + MAX_CLIP_S)
                 clip = (x[int(a * SAMPLE_RATE):int(e * SAMPLE_RATE)] / ref).astype(np.float32)
                 if is_noise_event(clip):
-                    clips.append(PauseClip(clip,
-                                           f"{ln['file']} {a:.2f}-{e:.2f}"))
+                    peak = int(np.argmax(_frame_db(clip))) * FRAME + FRAME // 2
+                    clips.append(PauseClip(clip, f"{ln['file']} {a:.2f}-{e:.2f}", peak))
                 a = e
     if not clips:
         raise ValueError(f"{label_dir}: no pause with a sound in it in the {SPLIT} split (run "
                          f"`visemenet corpus label-real --out {label_dir}` first)")
     return tuple(clips)
+
+
+def fingerprint(clips: Tuple[PauseClip, ...]) -> str:
+    """sha256 of the clips' sources, in order: the same bank cuts the same clips (a corpus
+    resumes only with the bank it started with)."""
+    return hashlib.sha256("\n".join(c.source for c in clips).encode()).hexdigest()
