@@ -225,7 +225,7 @@ def _expected_gate(T, lo, hi):
 
 def test_pause_gate_frames():
     a, b = _smoothed_run(40, 90)
-    assert (a, b) == (39, 91)                   # with today's constants: a worked check
+    assert (a, b) == (37, 93)                   # with today's constants: a worked check
     got = P.pause_gate(_silence_logits(120, [(40, 90)]))
     want = _expected_gate(120, a + P.PAUSE_LAG, b - P.PAUSE_LEAD)
     assert np.allclose(got, want, atol=1e-6)
@@ -239,15 +239,22 @@ def test_pause_gate_minimum_run():
 
 
 def test_a_short_silence_is_a_pause_only_at_the_clip_edges():
-    # 15 frames of silence (17 once smoothed): under PAUSE_MIN_RUN mid-clip, over PAUSE_MIN_RUN_EDGE
-    # where it closes or opens the clip (a clip cut 170 ms after its last phone)
-    assert P.PAUSE_MIN_RUN_EDGE <= 15 < P.PAUSE_MIN_RUN - 2
-    assert P.pause_gate(_silence_logits(120, [(40, 55)])).min() == 1
-    end = P.pause_gate(_silence_logits(120, [(105, 120)]))
+    # a silence one frame short of PAUSE_MIN_RUN once smoothed (13 frames raw, 19 smoothed, with
+    # today's constants): no pause mid-clip, a pause where it closes or opens the clip (a clip
+    # cut 130 ms after its last phone)
+    grow = _smoothed_run(40, 40)[1] - _smoothed_run(40, 40)[0]
+    n = P.PAUSE_MIN_RUN - grow - 1
+    assert n == 13 and n >= P.PAUSE_MIN_RUN_EDGE
+    assert P.pause_gate(_silence_logits(120, [(40, 40 + n)])).min() == 1
+    end = P.pause_gate(_silence_logits(120, [(120 - n, 120)]))
     assert end[-1] == 0 and end[:100].min() == 1
-    assert P.pause_gate(_silence_logits(120, [(0, 15)]))[0] == 0
-    # shorter than PAUSE_MIN_RUN_EDGE even there: not a pause
-    assert P.pause_gate(_silence_logits(120, [(120 - P.PAUSE_MIN_RUN_EDGE + 3, 120)])).min() == 1
+    assert P.pause_gate(_silence_logits(120, [(0, n)]))[0] == 0
+    # shorter than PAUSE_MIN_RUN_EDGE even there once smoothed (it grows on its inner side only):
+    # not a pause
+    inner = 40 - _smoothed_run(40, 50)[0]
+    m = P.PAUSE_MIN_RUN_EDGE - inner - 1
+    assert P.pause_gate(_silence_logits(120, [(120 - m, 120)])).min() == 1
+    assert P.pause_gate(_silence_logits(120, [(120 - m - 1, 120)])).min() == 0
 
 
 def test_pause_at_the_clip_edges_rests_to_the_edge():

@@ -47,6 +47,12 @@
    rest in pauses on the training speakers 0.988 -> 0.996, on the dev set 0.907 -> 0.949, shape
    -0.0004 and -0.0005; the unsmoothed posterior >= 0.5 reached only 0.933 on the dev set (a
    breath after a phrase leaves it hovering at 0.4-0.7).
+   PAUSE_SIL_P 0.4 -> 0.2 (round 10, the packaged r2s01, bench/tune_pause.py): the
+   pauses the network failed on sit at 0.2-0.4 (a breath, a sniff) or near 0 (a cough, applause:
+   no threshold reaches those). Rest in pauses on the English dev set 0.944 -> 0.958, the
+   held-out Italian voice 0.939 -> 0.970, the Debian training voices 0.897 -> 0.990; the training
+   speakers' rest was saturated (0.9955 -> 0.9960). Shape -0.0014 (dev), -0.0017 (training
+   speakers), -0.0004 (Italian); lip closure 0.985 -> 0.980 on the dev set (one of 197).
 6. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
 """
 from __future__ import annotations
@@ -75,7 +81,7 @@ CLOSURE_EVENT_RAMP = 2      # frames of the linear ramp in and out
 CLOSURE_SHARPEN = 3.0       # exponent of a snapped MBP / lips_MMM segment's shape (step 3)
 EVENT_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
 PAUSE_SMOOTH = 9     # step 5: frames of the moving mean of the silence posterior ...
-PAUSE_SIL_P = 0.4    # ... at least this (a breath or a lip smack leaves it hovering at 0.4-0.7) ...
+PAUSE_SIL_P = 0.2    # ... at least this (a breath or a sniff leaves it hovering at 0.2-0.7) ...
 PAUSE_MIN_RUN = 20   # ... for this many frames: a pause, not a weak consonant heard as silence ...
 PAUSE_MIN_RUN_EDGE = 10  # ... or this many where the run opens or closes the clip (no speech
                          # beyond it: a clip cut 170 ms after its last phone kept that phone's

@@ -1,0 +1,72 @@
+"""The pause gate's silence threshold and minimum run (postprocess step 5, PAUSE_SIL_P and
+PAUSE_MIN_RUN) against the real-speech kit's measures, on every real-speech label set with truth.
+
+    .venv/bin/python bench/tune_pause.py [--model M] [--values 0.4 0.3 0.25 0.2]
+        [--min-runs 20 24] [--labels corpus/realspeech --labels corpus/realspeech_debian]
+
+The network runs once per utterance (numpy engine, as shipped); each value is then scored with
+the shape, lip-closure, false-closure and rest measures on each folder's realspeech_train and
+realspeech_dev splits (gold truth for English, the espeak_dtw route's own phones, silver, for the
+Debian voices; the Debian training split every 6th utterance, for time).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+from visemenet_core import features, mouth_measures as mm, pipeline, postprocess as P  # noqa: E402
+from visemenet_core.audio import load  # noqa: E402
+from visemenet_core.training.corpus import realspeech  # noqa: E402
+
+
+def outputs(lines, eng):
+    """(phones, engine outputs, thresholds) of each line with truth."""
+    for ln in lines:
+        rows = realspeech.truth_rows(ln)
+        if rows:
+            x = load(realspeech.audio_path(ln)).samples
+            yield (realspeech.phones_of(rows), eng.run(features.compute(x), outputs=("z", "a", "v", "j")),
+                   eng.model.thresholds)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", default=None)
+    ap.add_argument("--values", type=float, nargs="+", default=[0.4, 0.3, 0.25, 0.2])
+    ap.add_argument("--min-runs", type=int, nargs="+", default=[P.PAUSE_MIN_RUN])
+    ap.add_argument("--labels", action="append", default=None)
+    a = ap.parse_args()
+    dirs = a.labels or [d for d in (os.path.join(ROOT, "corpus", "realspeech"),
+                                    os.path.join(ROOT, "corpus", "realspeech_debian")) if os.path.isdir(d)]
+    eng = pipeline.get_engine(a.model)
+    sets = {}
+    for d in dirs:
+        for split in ("realspeech_train", "realspeech_dev"):
+            lines = realspeech.read_labels(d, split)
+            if "debian" in d and split == "realspeech_train":
+                lines = lines[::6]
+            sets[f"{os.path.basename(d)} {split[11:]}"] = list(outputs(lines, eng))
+    was = P.PAUSE_SIL_P, P.PAUSE_MIN_RUN
+    try:
+        for v, run in ((v, r) for v in a.values for r in a.min_runs):
+            P.PAUSE_SIL_P, P.PAUSE_MIN_RUN = v, run
+            cells = []
+            for name, cache in sets.items():
+                c = mm.MouthCounts()
+                for phones, out, thr in cache:
+                    c.add(mm.measure_curves(phones, P.to_dense(out, thr)))
+                s = c.scores()
+                cells.append(f"{name}: shape {s['shape']:.4f} closure {s['closure'] or 0:.3f} "
+                             f"rest {s['rest']:.4f}")
+            print(f"PAUSE_SIL_P {v:g} PAUSE_MIN_RUN {run} | " + " | ".join(cells), flush=True)
+    finally:
+        P.PAUSE_SIL_P, P.PAUSE_MIN_RUN = was
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
