@@ -47,12 +47,16 @@
    rest in pauses on the training speakers 0.988 -> 0.996, on the dev set 0.907 -> 0.949, shape
    -0.0004 and -0.0005; the unsmoothed posterior >= 0.5 reached only 0.933 on the dev set (a
    breath after a phrase leaves it hovering at 0.4-0.7).
-   PAUSE_SIL_P 0.4 -> 0.2 (round 10, the packaged r2s01, bench/tune_pause.py): the
-   pauses the network failed on sit at 0.2-0.4 (a breath, a sniff) or near 0 (a cough, applause:
-   no threshold reaches those). Rest in pauses on the English dev set 0.944 -> 0.958, the
-   held-out Italian voice 0.939 -> 0.970, the Debian training voices 0.897 -> 0.990; the training
-   speakers' rest was saturated (0.9955 -> 0.9960). Shape -0.0014 (dev), -0.0017 (training
-   speakers), -0.0004 (Italian); lip closure 0.985 -> 0.980 on the dev set (one of 197).
+   PAUSE_SIL_P 0.4 -> 0.2 and PAUSE_LEAD 5 -> 8 (round 10, the packaged r2s01,
+   bench/tune_pause.py): the pauses the network failed on sit at 0.2-0.4 (a breath, a sniff) or
+   near 0 (a cough, applause: no threshold reaches those). Rest in pauses on the English dev set
+   0.944 -> 0.958, the held-out Italian voice 0.937 -> 0.966, the Debian training voices
+   0.897 -> 0.986; the training speakers' rest was saturated (0.9955 both). Shape -0.0013 (dev),
+   -0.0009 (training speakers), -0.0004 (Italian). At lead 5 the lower threshold cost a lip
+   closure on the dev set (a bilabial right after a pause), at 8 none. The cost falls on word
+   ends whose fading tail the network half hears as silence: the Common Voice clip 22058266's
+   final S loses 4 of its 83 frames (shape 0.904 -> 0.855), p258 0.900 -> 0.898; a longer lag
+   kept them and gave the rest back (lag 6: rest 0.950, shape 0.913).
 6. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
 """
 from __future__ import annotations
@@ -87,7 +91,8 @@ PAUSE_MIN_RUN_EDGE = 10  # ... or this many where the run opens or closes the cl
                          # beyond it: a clip cut 170 ms after its last phone kept that phone's
                          # mouth at 0.2 until 80 ms from its end)
 PAUSE_LAG = 2        # frames after the pause starts before the mouth is at rest ...
-PAUSE_LEAD = 5       # ... and before it ends when the mouth may move again
+PAUSE_LEAD = 8       # ... and before it ends when the mouth may move again (a lip closure
+                     # before a plosive after the pause keeps these)
 PAUSE_RAMP = 2       # frames of the linear fade either side
 SILENCE = PHONEME_GROUPS.index("sil")
 
