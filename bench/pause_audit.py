@@ -46,9 +46,10 @@ def main() -> int:
     a = ap.parse_args()
     flagged = scored = 0
     for ln in realspeech.read_labels(a.labels, a.split):
-        if not realspeech.truth_rows(ln):
+        rows = realspeech.truth_rows(ln)
+        if not rows:
             continue
-        phones = realspeech.phones_of(realspeech.truth_rows(ln))
+        phones = realspeech.phones_of(rows)
         x = load(realspeech.audio_path(ln)).samples
         e = band_db(x)
         t = (np.arange(len(e)) + 0.5) * FRAME / SAMPLE_RATE

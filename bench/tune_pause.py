@@ -17,20 +17,11 @@ import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "bench"))
 
-from visemenet_core import features, mouth_measures as mm, pipeline, postprocess as P  # noqa: E402
-from visemenet_core.audio import load  # noqa: E402
+from visemenet_core import mouth_measures as mm, postprocess as P  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
-
-
-def outputs(lines, eng):
-    """(phones, engine outputs, thresholds) of each line with truth."""
-    for ln in lines:
-        rows = realspeech.truth_rows(ln)
-        if rows:
-            x = load(realspeech.audio_path(ln)).samples
-            yield (realspeech.phones_of(rows), eng.run(features.compute(x), outputs=("z", "a", "v", "j")),
-                   eng.model.thresholds)
+from tune_post import outputs  # noqa: E402
 
 
 def main() -> int:
@@ -42,14 +33,13 @@ def main() -> int:
     a = ap.parse_args()
     dirs = a.labels or [d for d in (os.path.join(ROOT, "corpus", "realspeech"),
                                     os.path.join(ROOT, "corpus", "realspeech_debian")) if os.path.isdir(d)]
-    eng = pipeline.get_engine(a.model)
     sets = {}
     for d in dirs:
         for split in ("realspeech_train", "realspeech_dev"):
             lines = realspeech.read_labels(d, split)
             if "debian" in d and split == "realspeech_train":
                 lines = lines[::6]
-            sets[f"{os.path.basename(d)} {split[11:]}"] = list(outputs(lines, eng))
+            sets[f"{os.path.basename(d)} {split[11:]}"] = list(outputs(lines, a.model))
     was = P.PAUSE_SIL_P, P.PAUSE_MIN_RUN
     try:
         for v, run in ((v, r) for v in a.values for r in a.min_runs):

@@ -27,13 +27,16 @@ from visemenet_core.training.corpus import realspeech  # noqa: E402
 
 
 def outputs(labels, model):
+    """(truth phones, engine outputs, the model's thresholds) of each label line with truth
+    (realspeech.truth_rows: the gold alignment; an espeak_dtw line's own phones)."""
     eng = pipeline.get_engine(model)
     for ln in labels:
-        if ln.get("route") != "transcript":
+        rows = realspeech.truth_rows(ln)
+        if not rows:
             continue
         x = load(realspeech.audio_path(ln)).samples
         out = eng.run(features.compute(x), outputs=("z", "a", "v", "j"))
-        yield realspeech.phones_of(ln["gold_phones"]), out, eng.model.thresholds
+        yield realspeech.phones_of(rows), out, eng.model.thresholds
 
 
 def kit(cache, thresholds=None, closures: P.ClosureSettings = P.DEFAULT_CLOSURES) -> dict:

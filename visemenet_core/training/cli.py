@@ -243,12 +243,10 @@ def cmd_score(args) -> int:
     return 0
 
 
-def _teacher(path: str, feature_norm: str, mean: np.ndarray, std: np.ndarray):
-    """The --teacher model as a torch network. It is fed the trained model's normalised inputs,
-    so its own normalisation must be the same."""
-    from .. import model_io
+def _teacher(t, path: str, feature_norm: str, mean: np.ndarray, std: np.ndarray):
+    """The --teacher model file `t` (model_io.load of `path`) as a torch network. It is fed the
+    trained model's normalised inputs, so its own normalisation must be the same."""
     from ..nets import from_model
-    t = model_io.load(path)
     if t.feature_norm != feature_norm:
         raise ValueError(f"{path}: this teacher's feature normalisation is {t.feature_norm!r}, the "
                          f"trained model's {feature_norm!r}; give --feature-norm {t.feature_norm}")
@@ -271,8 +269,8 @@ def cmd_train(args) -> int:
                         save_model, stack_utterances, train)
     if args.distil_weight is not None and (not args.teacher or args.distil_weight <= 0):
         raise ValueError("--distil-weight needs --teacher MODEL.json and a weight above 0")
-    if args.teacher:
-        model_io.load(args.teacher)        # a bad teacher fails now, not after the corpus loads
+    # a bad teacher fails now, not after the corpus loads
+    teacher_file = model_io.load(args.teacher) if args.teacher else None
     os.makedirs(args.run, exist_ok=True)
     t0 = time.time()
     corpora = [args.corpus] + list(args.extra_corpus)
@@ -302,7 +300,7 @@ def cmd_train(args) -> int:
                         forget_bias=args.forget_bias,
                         viseme_inputs=args.viseme_inputs, context_before=args.context[0],
                         context_after=args.context[1])
-    teacher = _teacher(args.teacher, feature_norm, mean, std) if args.teacher else None
+    teacher = _teacher(teacher_file, args.teacher, feature_norm, mean, std) if args.teacher else None
     distil = 1.0 if args.distil_weight is None else args.distil_weight
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
     utts = channel_normalised(utts, feature_norm, mean)

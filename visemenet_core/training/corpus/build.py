@@ -565,8 +565,8 @@ def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = No
     real_labels: a `corpus label-real` folder (or a list) for the realspeech splits (none without it).
     pause_bank: a `corpus label-real` folder whose training pauses' noises join the mouth noises."""
     t0 = time.time()
-    # no labels, or no pause with a sound: make_plan fails before anything is written
-    plan = make_plan(seed, hours, tiny, real_labels, pause_bank)          # bad options fail before anything is written
+    # bad options (and a pause bank with no labels or no noisy pause) fail before anything is written
+    plan = make_plan(seed, hours, tiny, real_labels, pause_bank)
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise CorpusError(f"{out_dir}: exists and is not a folder")
     os.makedirs(os.path.join(out_dir, "shards"), exist_ok=True)
