@@ -337,8 +337,9 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                    silver, cfg.silver_negatives, cfg.group_closure_weight, cfg.rounding_weight)
         if joint and cfg.distil_weight > 0:
             with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                tc = teacher.cfg
-                out_t = teacher(window(x, tc.context_before, tc.context_after), x)
+                tc, sc = teacher.cfg, cfg.net
+                same = (tc.context_before, tc.context_after) == (sc.context_before, sc.context_after)
+                out_t = teacher(xw if same else window(x, tc.context_before, tc.context_after), x)
             L["distil"] = distillation_loss(out, out_t)
             L["total"] = L["total"] + cfg.distil_weight * L["distil"]
         opt.zero_grad(set_to_none=True)

@@ -21,6 +21,7 @@ import numpy as np
 from ...audio import SAMPLE_RATE, resample
 from ... import mouth_measures
 from ...schema import DENSE_FPS
+from . import pause_bank
 
 # probabilities and ranges (what docs/corpus.md describes)
 P_TEMPO, TEMPO_RANGE = 0.25, (0.85, 1.15)
@@ -234,7 +235,7 @@ def add_mouth_noises(y: np.ndarray, speech_rms: float, spans, m: Dict, kinds=MOU
     REAL_FADE_S), at the clip's own level against its speech, +- REAL_JITTER_DB."""
     rng = np.random.default_rng(m["seed"])
     y = np.array(y, np.float64)
-    clips = _bank_clips(m["bank"]) if m.get("bank") else ()
+    clips = pause_bank.bank(m["bank"]) if m.get("bank") else ()
     for a, b in spans:
         room = b - a - 2 * PAUSE_MARGIN_S
         if room <= 0 or rng.random() >= m["per_pause"]:
@@ -270,11 +271,6 @@ def _fade(n: int, k: int) -> np.ndarray:
         r = 0.5 - 0.5 * np.cos(np.pi * (np.arange(k) + 0.5) / k)
         w[:k], w[n - k:] = r, r[::-1]
     return w
-
-
-def _bank_clips(label_dir: str):
-    from .pause_bank import bank
-    return bank(label_dir)
 
 
 def active_rms(x: np.ndarray, rate: int = SAMPLE_RATE) -> float:

@@ -53,10 +53,10 @@ def _frame_db(x: np.ndarray, n: int = FRAME) -> np.ndarray:
     return 10 * np.log10(p + 1e-12)
 
 
-def is_noise_event(x: np.ndarray) -> bool:
-    """Whether a clip (scaled to its speech at unit RMS) holds more than steady room tone, a 20 ms
-    frame EVENT_DB over its 10th percentile, and nothing as loud as speech (SPEECH_DB)."""
-    e = _frame_db(x)
+def is_noise_event(e: np.ndarray) -> bool:
+    """Whether a clip (scaled to its speech at unit RMS), given as its 20 ms frames' levels
+    (_frame_db), holds more than steady room tone, a frame EVENT_DB over its 10th percentile, and
+    nothing as loud as speech (SPEECH_DB)."""
     return (len(e) >= 3 and float(e.max() - np.percentile(e, 10)) >= EVENT_DB
             and float(e.max()) <= SPEECH_DB)
 
@@ -78,8 +78,9 @@ def bank(label_dir: str) -> Tuple[PauseClip, ...]:
             while b - a >= MIN_CLIP_S:
                 e = min(b, a + MAX_CLIP_S)
                 clip = (x[int(a * SAMPLE_RATE):int(e * SAMPLE_RATE)] / ref).astype(np.float32)
-                if is_noise_event(clip):
-                    peak = int(np.argmax(_frame_db(clip))) * FRAME + FRAME // 2
+                e_db = _frame_db(clip)
+                if is_noise_event(e_db):
+                    peak = int(np.argmax(e_db)) * FRAME + FRAME // 2
                     clips.append(PauseClip(clip, f"{ln['file']} {a:.2f}-{e:.2f}", peak))
                 a = e
     if not clips:
