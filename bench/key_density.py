@@ -40,7 +40,7 @@ def load(corpus, split, every, limit):
         if i % every:
             continue
         out = eng.run(u.feats, outputs=("groups", "activations", "values", "jali"))   # as shipped
-        rows.append((postprocess.to_dense(out, eng.model.thresholds),
+        rows.append((postprocess.to_dense(out, eng.model.thresholds, level=u.feats[:, 0]),
                      np.asarray(u.rig, np.float32), u.act))
         if len(rows) >= limit:
             break

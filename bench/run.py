@@ -75,7 +75,7 @@ def bench_pipeline(seconds_list, repeats):
                 continue                        # torch not installed
             feats = features.compute(x)
             out = eng.run(feats, outputs=("groups", "activations", "values", "jali"))
-            dense = postprocess.to_dense(out, eng.model.thresholds)
+            dense = postprocess.to_dense(out, eng.model.thresholds, level=feats[:, 0])
 
             dn = keyreduce.DENSITIES[keyreduce.DEFAULT_DENSITY]     # what the CLI and add-on write
 
@@ -84,14 +84,16 @@ def bench_pipeline(seconds_list, repeats):
                                                   poses=dn.poses)
 
             def whole():
-                o = eng.run(features.compute(x), outputs=("groups", "activations", "values", "jali"))
-                d = postprocess.to_dense(o, eng.model.thresholds)
+                f = features.compute(x)
+                o = eng.run(f, outputs=("groups", "activations", "values", "jali"))
+                d = postprocess.to_dense(o, eng.model.thresholds, level=f[:, 0])
                 return keyreduce.reduce_animation(d, CHANNELS, 100, dn.tolerance, scene_fps=grid,
                                                   poses=dn.poses)
             st = {
                 "features": median_time(lambda: features.compute(x), reps),
                 "network": median_time(lambda: eng.run(feats, outputs=("groups", "activations", "values", "jali")), reps),
-                "postprocess": median_time(lambda: postprocess.to_dense(out, eng.model.thresholds), reps),
+                "postprocess": median_time(lambda: postprocess.to_dense(out, eng.model.thresholds,
+                                                                        level=feats[:, 0]), reps),
                 "keyreduce": median_time(keys, reps),
             }
             total = median_time(whole, reps)

@@ -1,8 +1,12 @@
-"""The pause gate's silence threshold and minimum run (postprocess step 5, PAUSE_SIL_P and
-PAUSE_MIN_RUN) against the real-speech kit's measures, on every real-speech label set with truth.
+"""The pause gate's silence threshold, minimum run and word-tail hold (postprocess step 5,
+PAUSE_SIL_P, PAUSE_MIN_RUN, PAUSE_TAIL_DB and PAUSE_LAG_MAX) against the real-speech kit's
+measures, on every real-speech label set with truth.
 
     .venv/bin/python bench/tune_pause.py [--model M] [--values 0.4 0.3 0.25 0.2]
-        [--min-runs 20 24] [--labels corpus/realspeech --labels corpus/realspeech_debian]
+        [--min-runs 20 24] [--tail off 4:7 3:8] [--labels corpus/realspeech --labels ...]
+
+--tail: "off" scores without the frame level (the gate as before round 11), DB:FRAMES sets
+PAUSE_TAIL_DB and PAUSE_LAG_MAX.
 
 The network runs once per utterance (numpy engine, as shipped); each value is then scored with
 the shape, lip-closure, false-closure and rest measures on each folder's realspeech_train and
@@ -29,8 +33,10 @@ def main() -> int:
     ap.add_argument("--model", default=None)
     ap.add_argument("--values", type=float, nargs="+", default=[0.4, 0.3, 0.25, 0.2])
     ap.add_argument("--min-runs", type=int, nargs="+", default=[P.PAUSE_MIN_RUN])
+    ap.add_argument("--tail", nargs="+", default=[f"{P.PAUSE_TAIL_DB:g}:{P.PAUSE_LAG_MAX}"])
     ap.add_argument("--labels", action="append", default=None)
     a = ap.parse_args()
+    tails = [None if t == "off" else (float(t.split(":")[0]), int(t.split(":")[1])) for t in a.tail]
     dirs = a.labels or [d for d in (os.path.join(ROOT, "corpus", "realspeech"),
                                     os.path.join(ROOT, "corpus", "realspeech_debian")) if os.path.isdir(d)]
     sets = {}
@@ -40,21 +46,26 @@ def main() -> int:
             if "debian" in d and split == "realspeech_train":
                 lines = lines[::6]
             sets[f"{os.path.basename(d)} {split[11:]}"] = list(outputs(lines, a.model))
-    was = P.PAUSE_SIL_P, P.PAUSE_MIN_RUN
+    was = P.PAUSE_SIL_P, P.PAUSE_MIN_RUN, P.PAUSE_TAIL_DB, P.PAUSE_LAG_MAX
     try:
-        for v, run in ((v, r) for v in a.values for r in a.min_runs):
+        for v, run, tail in ((v, r, t) for v in a.values for r in a.min_runs for t in tails):
             P.PAUSE_SIL_P, P.PAUSE_MIN_RUN = v, run
+            if tail:
+                P.PAUSE_TAIL_DB, P.PAUSE_LAG_MAX = tail
             cells = []
             for name, cache in sets.items():
                 c = mm.MouthCounts()
-                for phones, out, thr in cache:
-                    c.add(mm.measure_curves(phones, P.to_dense(out, thr)))
+                for row in cache:
+                    level = row.level if tail else None
+                    c.add(mm.measure_curves(row.phones, P.to_dense(row.out, row.thresholds, level=level)))
                 s = c.scores()
                 cells.append(f"{name}: shape {s['shape']:.4f} closure {s['closure'] or 0:.3f} "
                              f"rest {s['rest']:.4f}")
-            print(f"PAUSE_SIL_P {v:g} PAUSE_MIN_RUN {run} | " + " | ".join(cells), flush=True)
+            label = f"{tail[0]:g} dB, {tail[1]} frames" if tail else "off"
+            print(f"PAUSE_SIL_P {v:g} PAUSE_MIN_RUN {run} tail {label} | " + " | ".join(cells),
+                  flush=True)
     finally:
-        P.PAUSE_SIL_P, P.PAUSE_MIN_RUN = was
+        P.PAUSE_SIL_P, P.PAUSE_MIN_RUN, P.PAUSE_TAIL_DB, P.PAUSE_LAG_MAX = was
     return 0
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from typing import NamedTuple
 
 import numpy as np
 
@@ -26,26 +27,35 @@ from visemenet_core.training.corpus import realspeech  # noqa: E402
 
 
 
+class Cached(NamedTuple):
+    """One real utterance, run once, for scoring post-processing settings."""
+    phones: list              # truth: realspeech.phones_of (seconds)
+    out: object               # the engine's outputs (inference.EngineOutputs; 10 ms frames)
+    thresholds: np.ndarray    # (29,) the model's activation thresholds
+    level: np.ndarray         # (T,) log frame energy, nats (features column 0), for the pause
+                              # gate's word tails
+
+
 def outputs(labels, model):
-    """(truth phones, engine outputs, the model's thresholds) of each label line with truth
-    (realspeech.truth_rows: the gold alignment; an espeak_dtw line's own phones)."""
+    """Cached rows of each label line with truth (realspeech.truth_rows: the gold alignment; an
+    espeak_dtw line's own phones)."""
     eng = pipeline.get_engine(model)
     for ln in labels:
         rows = realspeech.truth_rows(ln)
         if not rows:
             continue
-        x = load(realspeech.audio_path(ln)).samples
-        out = eng.run(features.compute(x), outputs=("z", "a", "v", "j"))
-        yield realspeech.phones_of(rows), out, eng.model.thresholds
+        feats = features.compute(load(realspeech.audio_path(ln)).samples)
+        out = eng.run(feats, outputs=("z", "a", "v", "j"))
+        yield Cached(realspeech.phones_of(rows), out, eng.model.thresholds, feats[:, 0].copy())
 
 
 def kit(cache, thresholds=None, closures: P.ClosureSettings = P.DEFAULT_CLOSURES) -> dict:
-    """The kit's measures pooled over cached (phones, outputs, model thresholds) rows, post-processed
-    with `closures` and `thresholds` (default: each row's model thresholds)."""
+    """The kit's measures pooled over Cached rows, post-processed as shipped with `closures` and
+    `thresholds` (default: each row's model thresholds)."""
     c = mm.MouthCounts()
-    for phones, out, thr in cache:
-        thr = np.asarray(thr if thresholds is None else thresholds)
-        c.add(mm.measure_curves(phones, P.to_dense(out, thr, closures)))
+    for row in cache:
+        thr = np.asarray(row.thresholds if thresholds is None else thresholds)
+        c.add(mm.measure_curves(row.phones, P.to_dense(row.out, thr, closures, level=row.level)))
     return c.scores()
 
 

@@ -56,7 +56,7 @@ def cache(eng: Engine, corpus: str, max_utts: int):
     for u in iter_split(corpus, "train"):
         if _holdout(u.utt_id):
             res = eng.run(u.feats, outputs=("z", "a", "v", "j"))
-            out.append((res, u.rig.astype(np.float32), u.act))
+            out.append((res, u.rig.astype(np.float32), u.act, u.feats[:, 0]))
             if len(out) >= max_utts:
                 break
     return out
@@ -68,8 +68,8 @@ def per_control(cached, thresholds_for_all: float):
     npred = np.zeros(N_RIG)
     ntrue = np.zeros(N_RIG)
     thr = np.full(N_RIG, thresholds_for_all)
-    for res, rig, act in cached:
-        d = P.to_dense(res, thr)
+    for res, rig, act, level in cached:
+        d = P.to_dense(res, thr, level=level)
         pa = d[:, :N_RIG] > ACTIVE_THRESHOLD
         ta = act[:len(d)] > 0.5
         tp += (pa & ta).sum(0)
@@ -80,8 +80,8 @@ def per_control(cached, thresholds_for_all: float):
 
 def pooled(cached, thr) -> evaluate.Scores:
     total = evaluate.Counts()
-    for res, rig, act in cached:
-        total.add(evaluate.counts(P.to_dense(res, thr), rig, true_active=act))
+    for res, rig, act, level in cached:
+        total.add(evaluate.counts(P.to_dense(res, thr, level=level), rig, true_active=act))
     return evaluate.scores(total)
 
 

@@ -279,3 +279,61 @@ def test_mouth_rests_in_a_pause_the_group_stage_hears():
 
 def test_pause_gate_on_an_empty_clip():
     assert P.pause_gate(np.zeros((0, 21))).shape == (0,)
+
+
+def _tail_level(T, a, tail, floor=-10.0):
+    """(T,) log energies (nats): speech at 0 until frame a + tail, then the pause's floor."""
+    lv = np.full(T, floor)
+    lv[:a + tail] = 0.0
+    return lv
+
+
+def test_pause_rest_waits_for_a_word_tail_the_level_still_hears():
+    a, b = _smoothed_run(40, 90)
+    z = _silence_logits(120, [(40, 90)])
+    tail = P.PAUSE_LAG + 3                      # the word still sounds 3 frames past the lag
+    assert tail < P.PAUSE_LAG_MAX
+    got = P.pause_gate(z, _tail_level(120, a, tail))
+    assert np.allclose(got, _expected_gate(120, a + tail, b - P.PAUSE_LEAD), atol=1e-6)
+    # without the level, or with the tail already quiet, the rest starts after PAUSE_LAG
+    plain = _expected_gate(120, a + P.PAUSE_LAG, b - P.PAUSE_LEAD)
+    assert np.allclose(P.pause_gate(z), plain, atol=1e-6)
+    assert np.allclose(P.pause_gate(z, _tail_level(120, a, 0)), plain, atol=1e-6)
+
+
+def test_a_word_tail_is_held_at_most_pause_lag_max_frames():
+    a, b = _smoothed_run(40, 90)
+    z = _silence_logits(120, [(40, 90)])
+    got = P.pause_gate(z, _tail_level(120, a, P.PAUSE_LAG_MAX + 10))
+    assert np.allclose(got, _expected_gate(120, a + P.PAUSE_LAG_MAX, b - P.PAUSE_LEAD), atol=1e-6)
+
+
+def test_the_tail_margin_is_in_decibels_over_the_pause_median():
+    a, b = _smoothed_run(40, 90)
+    z = _silence_logits(120, [(40, 90)])
+    step = P.PAUSE_TAIL_DB * np.log(10) / 10             # the margin in nats
+    for over, held in ((0.9 * step, False), (1.1 * step, True)):
+        lv = _tail_level(120, a, 0)
+        lv[a + P.PAUSE_LAG] = -10.0 + over              # one frame just under / over the margin
+        lo = P.pause_gate(z, lv)[a + P.PAUSE_LAG]
+        assert (lo > 0) == held
+
+
+def test_a_pause_that_opens_the_clip_ignores_the_level():
+    z = _silence_logits(100, [(0, 30)])
+    lv = np.zeros(100)                                   # loud throughout: nothing to wait for
+    assert np.array_equal(P.pause_gate(z, lv), P.pause_gate(z))
+
+
+def test_to_dense_keeps_the_word_tail_with_the_level():
+    o = outputs(120)
+    o["v"][:, C["Ah"]] = 0.8
+    o["a"][:, C["Ah"]] = 0.9
+    o["z"] = _silence_logits(120, [(40, 90)])
+    a, _ = _smoothed_run(40, 90)
+    lv = _tail_level(120, a, P.PAUSE_LAG + P.PAUSE_RAMP + 2)
+    with_level = P.to_dense(o, np.full(29, 0.5), level=lv)
+    assert np.allclose(with_level[:, C["Ah"]], 0.8 * P.pause_gate(o["z"], lv), atol=1e-5)
+    without = P.to_dense(o, np.full(29, 0.5))
+    t = a + P.PAUSE_LAG + 1                  # at rest without the level, the vowel's tail with it
+    assert without[t, C["Ah"]] == 0 and with_level[t, C["Ah"]] > 0.79

@@ -57,6 +57,18 @@
    ends whose fading tail the network half hears as silence: the Common Voice clip 22058266's
    final S loses 4 of its 83 frames (shape 0.904 -> 0.855), p258 0.900 -> 0.898; a longer lag
    kept them and gave the rest back (lag 6: rest 0.950, shape 0.913).
+   A word's fading tail (round 11): where the frame level is given (to_dense's `level`, the
+   features' log energy), the rest after PAUSE_LAG waits while the level is still more than
+   PAUSE_TAIL_DB above the pause's median level, up to PAUSE_LAG_MAX frames after the run
+   starts: the network's silence posterior rises while a final S or F is still sounding
+   (the Common Voice clip 22058266: 0.2 at 1.32 s, the S sounding to 1.43 s), and the level,
+   not the posterior, says when the sound has died (bench/tune_pause.py --tail off 4:7, the packaged
+   r2s01): shape on the dev set 0.9119 -> 0.9124 and 12 of 14 speakers at 0.90 (10 before:
+   22058266 0.855 -> 0.904, p258 0.898 -> 0.900), rest 0.9577 -> 0.9554 (a few frames where the
+   aligner ends a word before its sound does: Common Voice 22058267's S, JFK); training
+   speakers' shape 0.9478 -> 0.9480, rest 0.9955 both; Italian 0.7553 -> 0.7554, rest
+   0.9656 -> 0.9643; Debian training voices' rest 0.986 -> 0.972 (one Russian voice's
+   pause after a breathy vowel).
 6. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
 """
 from __future__ import annotations
@@ -94,6 +106,9 @@ PAUSE_LAG = 2        # frames after the pause starts before the mouth is at rest
 PAUSE_LEAD = 8       # ... and before it ends when the mouth may move again (a lip closure
                      # before a plosive after the pause keeps these)
 PAUSE_RAMP = 2       # frames of the linear fade either side
+PAUSE_TAIL_DB = 4.0  # with the level given: the rest also waits while the frame level is more
+                     # than this above the pause's median level (a word's fading tail) ...
+PAUSE_LAG_MAX = 7    # ... but no longer than this many frames after the pause starts
 SILENCE = PHONEME_GROUPS.index("sil")
 
 
@@ -195,12 +210,14 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
     return track
 
 
-def pause_gate(group_logits: np.ndarray) -> np.ndarray:
+def pause_gate(group_logits: np.ndarray, level: Optional[np.ndarray] = None) -> np.ndarray:
     """(T, 21) phoneme-group logits -> (T,) float32 in [0, 1]: 0 inside each pause (step 5: a run
     of at least PAUSE_MIN_RUN frames (PAUSE_MIN_RUN_EDGE at the clip's start or end) where the
     silence posterior's PAUSE_SMOOTH-frame moving mean is >= PAUSE_SIL_P, less PAUSE_LAG frames
     at its start and PAUSE_LEAD at its end, none at the clip's own start or end), ramping to 1
-    over PAUSE_RAMP frames either side; 1 elsewhere. Frames are the network's 10 ms frames."""
+    over PAUSE_RAMP frames either side; 1 elsewhere. Frames are the network's 10 ms frames.
+    level: optional (>= T,) log frame energy in nats (features.compute's column 0, the same
+    frames); with it a pause's rest also waits out the word's fading tail (_tail_end)."""
     T = len(group_logits)
     keep = np.ones(T, np.float32)
     if T == 0:
@@ -212,14 +229,29 @@ def pause_gate(group_logits: np.ndarray) -> np.ndarray:
     silent = mean >= PAUSE_SIL_P
     for a, b in zip(*true_runs(silent)):
         # at rest over [lo, hi); a pause that opens or closes the clip rests to its edge
-        lo = a if a == 0 else a + PAUSE_LAG
-        hi = T if b == T else b - PAUSE_LEAD
         min_run = PAUSE_MIN_RUN_EDGE if a == 0 or b == T else PAUSE_MIN_RUN
-        if b - a < min_run or hi <= lo:
+        if b - a < min_run:
+            continue
+        lo = a if a == 0 else a + PAUSE_LAG
+        if a > 0 and level is not None:
+            lo = _tail_end(level[a:b], PAUSE_LAG, PAUSE_LAG_MAX) + a
+        hi = T if b == T else b - PAUSE_LEAD
+        if hi <= lo:
             continue
         w0, w1, pulse = _plateau(lo, hi, PAUSE_RAMP, T)
         np.minimum(keep[w0:w1], 1.0 - pulse, out=keep[w0:w1])
     return keep
+
+
+def _tail_end(level: np.ndarray, lag: int, lag_max: int) -> int:
+    """A pause's frames' log energies (nats) -> the frame (from the pause's start) where its rest
+    begins: the first at or after `lag` whose level is within PAUSE_TAIL_DB of the pause's median
+    level, at most lag_max (and at most the pause's length)."""
+    quiet = np.median(level) + PAUSE_TAIL_DB * np.log(10.0) / 10.0     # dB -> nats of power
+    t, stop = lag, min(lag_max, len(level))
+    while t < stop and level[t] > quiet:
+        t += 1
+    return t
 
 
 def _field(out, key: str) -> Optional[np.ndarray]:
@@ -231,9 +263,12 @@ def _field(out, key: str) -> Optional[np.ndarray]:
 
 
 def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
-             closures: ClosureSettings = DEFAULT_CLOSURES) -> np.ndarray:
+             closures: ClosureSettings = DEFAULT_CLOSURES,
+             level: Optional[np.ndarray] = None) -> np.ndarray:
     """Engine outputs (a: (T,29) probabilities, v: (T,29), j: (T,2), z: (T,21) group logits,
-    optional: without it steps 4 and 5 are skipped) -> dense (T, 31) in [0, 1], 100 fps."""
+    optional: without it steps 4 and 5 are skipped) -> dense (T, 31) in [0, 1], 100 fps.
+    level: optional (>= T,) log frame energy in nats of the same frames (features.compute's
+    column 0); step 5 then keeps a word's fading tail (pause_gate)."""
     prob, val, jl = out["a"], out["v"], out["j"]
     min_run = np.full(N_RIG, MIN_RUN)
     min_run[CLOSURE_CHANNELS] = closures.min_run
@@ -252,6 +287,6 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
         events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures)
         for c in EVENT_CHANNELS:
             dense[:, c] = np.maximum(dense[:, c], events)
-        dense[:, :N_RIG] *= pause_gate(groups)[:, None]
+        dense[:, :N_RIG] *= pause_gate(groups, level)[:, None]
     dense[:, N_RIG:] = _hann(np.clip(jl, 0.0, 1.0), JALI_SMOOTH)
     return np.clip(dense, 0.0, 1.0).astype(np.float32)

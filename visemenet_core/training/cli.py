@@ -145,7 +145,7 @@ def _scores(run, utts, thresholds) -> Dict:
     total, n = evaluate.Counts(), 0
     for feats, groups, rig, act, lmk, uid in utts:
         out = run(feats)
-        dense = postprocess.to_dense(out, thresholds)
+        dense = postprocess.to_dense(out, thresholds, level=feats[:, 0])
         total.add(evaluate.counts(dense, rig.astype(np.float32), true_active=act,
                                   pred_groups=out["z"].argmax(1), true_groups=groups))
         n += 1
