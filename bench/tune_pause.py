@@ -28,15 +28,27 @@ from visemenet_core.training.corpus import realspeech  # noqa: E402
 from tune_post import outputs  # noqa: E402
 
 
+def _tail(text: str):
+    """--tail's "off" -> None, "DB:FRAMES" -> (dB, frames)."""
+    if text == "off":
+        return None
+    try:
+        db, frames = text.split(":")
+        return float(db), int(frames)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give off or DB:FRAMES, e.g. 4:7")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default=None)
     ap.add_argument("--values", type=float, nargs="+", default=[0.4, 0.3, 0.25, 0.2])
     ap.add_argument("--min-runs", type=int, nargs="+", default=[P.PAUSE_MIN_RUN])
-    ap.add_argument("--tail", nargs="+", default=[f"{P.PAUSE_TAIL_DB:g}:{P.PAUSE_LAG_MAX}"])
+    ap.add_argument("--tail", nargs="+", type=_tail, default=[(P.PAUSE_TAIL_DB, P.PAUSE_LAG_MAX)],
+                    help='"off" or DB:FRAMES (PAUSE_TAIL_DB, PAUSE_LAG_MAX)')
     ap.add_argument("--labels", action="append", default=None)
     a = ap.parse_args()
-    tails = [None if t == "off" else (float(t.split(":")[0]), int(t.split(":")[1])) for t in a.tail]
+    tails = a.tail
     dirs = a.labels or [d for d in (os.path.join(ROOT, "corpus", "realspeech"),
                                     os.path.join(ROOT, "corpus", "realspeech_debian")) if os.path.isdir(d)]
     sets = {}

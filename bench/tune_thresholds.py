@@ -56,7 +56,7 @@ def cache(eng: Engine, corpus: str, max_utts: int):
     for u in iter_split(corpus, "train"):
         if _holdout(u.utt_id):
             res = eng.run(u.feats, outputs=("z", "a", "v", "j"))
-            out.append((res, u.rig.astype(np.float32), u.act, u.feats[:, 0]))
+            out.append((res, u.rig.astype(np.float32), u.act, u.feats[:, 0].copy()))
             if len(out) >= max_utts:
                 break
     return out
@@ -104,8 +104,8 @@ def pick(stats, beta: float, start: np.ndarray) -> np.ndarray:
 
 
 def real_cache(model_path: str, label_dirs):
-    """(phones, engine outputs, model thresholds) of the gold-labelled training-speaker utterances
-    (the set bench/tune_post.py tunes on)."""
+    """tune_post.Cached rows of the gold-labelled training-speaker utterances (the set
+    bench/tune_post.py tunes on)."""
     from visemenet_core.training.corpus import realspeech
     return [row for d in label_dirs
             for row in outputs(realspeech.read_labels(d, "realspeech_train"), model_path)]

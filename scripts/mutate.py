@@ -57,10 +57,16 @@ MUTANTS = [
     # postprocess
     ("postprocess", CORE + "postprocess.py", "if e - a < n[c]:", "if e - a <= n[c]:", POST, "minimum run <= instead of <"),
     ("postprocess", CORE + "postprocess.py", "active = _drop_short_runs(_median5(prob > thresholds[None, :]), min_run)", "active = _drop_short_runs(_median5(prob >= thresholds[None, :]), min_run)", POST, "threshold >= instead of >"),
-    ("postprocess", CORE + "postprocess.py", "min_run[CLOSURE_CHANNELS] = MIN_RUN_CLOSURE", "min_run[CLOSURE_CHANNELS] = MIN_RUN", POST, "closures get the ordinary minimum run"),
-    ("postprocess", CORE + "postprocess.py", "if peak >= SNAP_PEAK:", "if peak > SNAP_PEAK:", POST, "snap needs more than SNAP_PEAK"),
+    ("postprocess", CORE + "postprocess.py", "min_run[CLOSURE_CHANNELS] = closures.min_run", "min_run[CLOSURE_CHANNELS] = MIN_RUN", POST, "closures get the ordinary minimum run"),
+    ("postprocess", CORE + "postprocess.py", "if peak >= snap_peak:", "if peak > snap_peak:", POST, "snap needs more than SNAP_PEAK"),
     ("postprocess", CORE + "postprocess.py", "dense[:, N_RIG:] = _hann(np.clip(jl, 0.0, 1.0), JALI_SMOOTH)", "dense[:, N_RIG:] = _hann(np.clip(jl, 0.0, 1.0), VALUE_SMOOTH)", POST, "JA/LI smoothed with the value window"),
     ("postprocess", CORE + "postprocess.py", "dense[:, :N_RIG] = _hann(vals, VALUE_SMOOTH)", "dense[:, :N_RIG] = _hann(vals, MASK_SMOOTH)", POST, "values smoothed with the mask window"),
+    ("postprocess", CORE + "postprocess.py", "own = np.median(rest) if", "own = np.mean(rest) if", POST, "a pause's own level from the mean (a click raises it)"),
+    ("postprocess", CORE + "postprocess.py", "rest = level[lag_max:]", "rest = level", POST, "a pause's own level from all its frames, the tail included"),
+    ("postprocess", CORE + "postprocess.py", "if a > 0 and level is not None:", "if a > 0 and b < T and level is not None:", POST, "no word tail where the pause closes the clip"),
+    ("postprocess", CORE + "postprocess.py", "quiet = own + PAUSE_TAIL_DB * np.log(10.0) / 10.0", "quiet = own + PAUSE_TAIL_DB", POST, "tail margin in nats, not dB"),
+    ("postprocess", CORE + "postprocess.py", "t, stop = lag, min(lag_max, len(level))", "t, stop = lag, len(level)", POST, "the word-tail hold not capped"),
+    ("pipeline", CORE + "pipeline.py", "dense = postprocess.to_dense(out, eng.model.thresholds, level=level)", "dense = postprocess.to_dense(out, eng.model.thresholds)", POST, "the pipeline does not give the pause gate the level"),
     # keys
     ("keys", CORE + "keys/frames.py", "frames = np.arange(f0, f1 + 1)", "frames = np.arange(f0, f1)", KEYS, "scene-frame grid drops its last frame (issue 17 survivor)"),
     ("keys", CORE + "keys/bezier.py", "HANDLE_DIV = 2.5614", "HANDLE_DIV = 3.0", KEYS, "Bezier handle divisor 2.5614 -> 3.0 (issue 17 survivor)"),

@@ -197,6 +197,33 @@ def test_score_and_install_only_when_better(tiny, tmp_path):
     assert set(json.load(open(j))) == {"test_voices"}
 
 
+def test_training_evaluation_scores_what_ships(tiny, tmp_path):
+    """The training run's own evaluation (evaluate_split: torch, on raw features it normalises
+    itself) gives the numbers `visemenet score` gives the saved model file (numpy engine, chunked),
+    with running CMN and the pause gate reading the raw level."""
+    import torch
+    from visemenet_core.training import cli as train_cli, train
+    from visemenet_core.nets import NetConfig, VisemeNet
+    out, _ = tiny
+    feats = np.concatenate([u.feats for u in dataset.iter_split(out, "train")])
+    mean, std = train.norm_stats(feats)
+    torch.manual_seed(3)
+    model = train.round_to_fp16_(VisemeNet(NetConfig(hidden=16, viseme_hidden=8, fc=8, layers=1,
+                                                     viseme_layers=1)).eval())
+    thr = np.full(29, 0.5)
+    p = str(tmp_path / "m.json")
+    train.save_model(model, p, thr, mean, std, {"name": "m"}, feature_norm="running_cmn")
+    shipped = train_cli.score_model(p, out, ("test_voices",))["test_voices"]
+    utts = train_cli.load_utterances(out, ("test_voices",))
+    own = train_cli.evaluate_split(model, utts, thr, mean, std, "running_cmn")
+    for k in ("precision", "recall", "curve_difference"):
+        assert abs(own[k] - shipped[k]) < 1e-4, (k, own[k], shipped[k])    # to the frame
+    unnormalised = train_cli.evaluate_split(model, utts, thr, mean, std, "global")
+    # without the CMN the same model scores otherwise (a few frames of a random network's ~0.5
+    # activations cross the threshold): the check above sees the normalisation
+    assert max(abs(unnormalised[k] - shipped[k]) for k in ("precision", "recall")) > 3e-4
+
+
 def _constant_model(path, on: bool):
     """The committed tiny test model with its activation and value decoders made constant: every
     control always on at full value (on=True), or never on."""

@@ -315,13 +315,44 @@ def test_the_tail_margin_is_in_decibels_over_the_pause_median():
     for over, held in ((0.9 * step, False), (1.1 * step, True)):
         lv = _tail_level(120, a, 0)
         lv[a + P.PAUSE_LAG] = -10.0 + over              # one frame just under / over the margin
-        lo = P.pause_gate(z, lv)[a + P.PAUSE_LAG]
-        assert (lo > 0) == held
+        gate = P.pause_gate(z, lv)[a + P.PAUSE_LAG]
+        assert (gate > 0) == held
+
+
+def test_the_pause_level_is_its_quiet_frames_not_a_click_in_it():
+    # a click later in the pause (8 of its frames at -3) must not raise the pause's own level
+    # (the median of its frames past the cap; a mean would be -8.2 and end the tail at once)
+    a, b = _smoothed_run(40, 90)
+    z = _silence_logits(120, [(40, 90)])
+    lv = _tail_level(120, a, 0)
+    tail = P.PAUSE_LAG + 3
+    lv[a:a + tail] = -8.5                                # 6.5 dB over the floor: still sounding
+    lv[a + 20:a + 28] = -3.0
+    got = P.pause_gate(z, lv)
+    assert np.allclose(got, _expected_gate(120, a + tail, b - P.PAUSE_LEAD), atol=1e-6)
+
+
+def test_a_tail_before_the_clip_end_is_held_even_when_it_is_most_of_the_pause():
+    T, n = 120, 12                                       # a clip cut 120 ms after its last word
+    z = _silence_logits(T, [(T - n, T)])
+    a = _smoothed_run(T - n, T)[0]
+    tail = P.PAUSE_LAG_MAX + 1                           # sounding over most of the pause
+    assert 2 * tail > T - a
+    got = P.pause_gate(z, _tail_level(T, a, tail))
+    assert np.allclose(got, _expected_gate(T, a + P.PAUSE_LAG_MAX, T), atol=1e-6)
+
+
+def test_the_level_must_be_one_value_per_frame():
+    z = _silence_logits(120, [(40, 90)])
+    for bad in (np.zeros(119), np.zeros(121), np.zeros((120, 65))):
+        with pytest.raises(ValueError, match="level must be"):
+            P.pause_gate(z, bad)
 
 
 def test_a_pause_that_opens_the_clip_ignores_the_level():
     z = _silence_logits(100, [(0, 30)])
-    lv = np.zeros(100)                                   # loud throughout: nothing to wait for
+    lv = np.zeros(100)
+    lv[:40] = 5.0                  # louder over the opening pause than anywhere after it
     assert np.array_equal(P.pause_gate(z, lv), P.pause_gate(z))
 
 
@@ -337,3 +368,18 @@ def test_to_dense_keeps_the_word_tail_with_the_level():
     without = P.to_dense(o, np.full(29, 0.5))
     t = a + P.PAUSE_LAG + 1                  # at rest without the level, the vowel's tail with it
     assert without[t, C["Ah"]] == 0 and with_level[t, C["Ah"]] > 0.79
+
+
+def test_the_pipeline_gives_the_pause_gate_the_clips_level(flite_sentence):
+    # "... the moon, and ...": the comma's pause starts while "moon"'s N still sounds, so the
+    # curves with and without the level differ there; what the pipeline ships is the former
+    from visemenet_core import features, pipeline
+    x = flite_sentence.samples
+    f = features.compute(x)
+    eng = pipeline.get_engine()
+    out = eng.run(f, outputs=("groups", "activations", "values", "jali"))
+    with_level = P.to_dense(out, eng.model.thresholds, level=f[:, 0])
+    without = P.to_dense(out, eng.model.thresholds)
+    assert np.abs(with_level - without).max() > 0.1
+    shipped = pipeline.animate(x, 16000, keys=False).dense
+    assert np.abs(shipped - with_level).max() < 1e-4

@@ -58,17 +58,21 @@
    final S loses 4 of its 83 frames (shape 0.904 -> 0.855), p258 0.900 -> 0.898; a longer lag
    kept them and gave the rest back (lag 6: rest 0.950, shape 0.913).
    A word's fading tail (round 11): where the frame level is given (to_dense's `level`, the
-   features' log energy), the rest after PAUSE_LAG waits while the level is still more than
-   PAUSE_TAIL_DB above the pause's median level, up to PAUSE_LAG_MAX frames after the run
-   starts: the network's silence posterior rises while a final S or F is still sounding
-   (the Common Voice clip 22058266: 0.2 at 1.32 s, the S sounding to 1.43 s), and the level,
-   not the posterior, says when the sound has died (bench/tune_pause.py --tail off 4:7, the packaged
-   r2s01): shape on the dev set 0.9119 -> 0.9124 and 12 of 14 speakers at 0.90 (10 before:
-   22058266 0.855 -> 0.904, p258 0.898 -> 0.900), rest 0.9577 -> 0.9554 (a few frames where the
-   aligner ends a word before its sound does: Common Voice 22058267's S, JFK); training
-   speakers' shape 0.9478 -> 0.9480, rest 0.9955 both; Italian 0.7553 -> 0.7554, rest
-   0.9656 -> 0.9643; Debian training voices' rest 0.986 -> 0.972 (one Russian voice's
-   pause after a breathy vowel).
+   features' log energy), the rest's ramp starts no sooner than the first frame from PAUSE_LAG on
+   whose level is within PAUSE_TAIL_DB of the pause's own level (the median of its frames past
+   PAUSE_LAG_MAX, or its 25th percentile in a pause too short for PAUSE_TAIL_MIN of those), and
+   no later than PAUSE_LAG_MAX frames after the run starts. The network's silence posterior
+   rises while a final S or F is still sounding (the Common Voice clip 22058266: its mean reaches
+   0.2 at 1.32 s and the S sounds to 1.43 s; the capped hold keeps the S whole to 1.36 s, at rest
+   from 1.39 s, within the kit's +-40 ms of its end); the level, not the posterior, says when the
+   sound has died. bench/tune_pause.py
+   --tail off 4:7, the packaged r2s01: shape on the dev set 0.9119 -> 0.9124 and 12 of 14
+   speakers at 0.90 (10 before: 22058266 0.855 -> 0.904, p258 0.898 -> 0.900), rest
+   0.9577 -> 0.9551 (a few frames where the aligner ends a word before its sound does: Common
+   Voice 22058267's S, JFK); training speakers' shape 0.9478 -> 0.9481, rest 0.9955 both; the
+   Italian voice 0.7553 -> 0.7554, rest 0.9656 -> 0.9643; the Debian training voices' rest
+   0.986 -> 0.972 (4 frames of one Russian voice, where the silver truth's pause starts while
+   the vowel still sounds).
 6. JA/LI: clipped to [0, 1] and smoothed with a 25-frame Hann window (the targets' own smoothing).
 """
 from __future__ import annotations
@@ -107,8 +111,9 @@ PAUSE_LEAD = 8       # ... and before it ends when the mouth may move again (a l
                      # before a plosive after the pause keeps these)
 PAUSE_RAMP = 2       # frames of the linear fade either side
 PAUSE_TAIL_DB = 4.0  # with the level given: the rest also waits while the frame level is more
-                     # than this above the pause's median level (a word's fading tail) ...
+                     # than this above the pause's own level (a word's fading tail) ...
 PAUSE_LAG_MAX = 7    # ... but no longer than this many frames after the pause starts
+PAUSE_TAIL_MIN = 5   # frames past PAUSE_LAG_MAX that give the pause's own level (their median)
 SILENCE = PHONEME_GROUPS.index("sil")
 
 
@@ -216,9 +221,12 @@ def pause_gate(group_logits: np.ndarray, level: Optional[np.ndarray] = None) -> 
     silence posterior's PAUSE_SMOOTH-frame moving mean is >= PAUSE_SIL_P, less PAUSE_LAG frames
     at its start and PAUSE_LEAD at its end, none at the clip's own start or end), ramping to 1
     over PAUSE_RAMP frames either side; 1 elsewhere. Frames are the network's 10 ms frames.
-    level: optional (>= T,) log frame energy in nats (features.compute's column 0, the same
-    frames); with it a pause's rest also waits out the word's fading tail (_tail_end)."""
+    level: optional (T,) log frame energy in nats (features.compute's column 0, the same frames);
+    with it a pause's rest also waits out the word's fading tail (_tail_end). Raises ValueError
+    when level is not (T,)."""
     T = len(group_logits)
+    if level is not None and np.shape(level) != (T,):
+        raise ValueError(f"level must be ({T},): one log energy per frame, got {np.shape(level)}")
     keep = np.ones(T, np.float32)
     if T == 0:
         return keep
@@ -244,10 +252,14 @@ def pause_gate(group_logits: np.ndarray, level: Optional[np.ndarray] = None) -> 
 
 
 def _tail_end(level: np.ndarray, lag: int, lag_max: int) -> int:
-    """A pause's frames' log energies (nats) -> the frame (from the pause's start) where its rest
-    begins: the first at or after `lag` whose level is within PAUSE_TAIL_DB of the pause's median
-    level, at most lag_max (and at most the pause's length)."""
-    quiet = np.median(level) + PAUSE_TAIL_DB * np.log(10.0) / 10.0     # dB -> nats of power
+    """A pause's frames' log energies (nats) -> the frame, counted from the pause's start, where
+    its rest begins: the first from `lag` on whose level is within PAUSE_TAIL_DB of the pause's
+    own level (the median of its frames from lag_max on, which no tail reaches, or its 25th
+    percentile when fewer than PAUSE_TAIL_MIN frames lie there), and at most lag_max (or the
+    pause's length, if that is between lag and lag_max)."""
+    rest = level[lag_max:]
+    own = np.median(rest) if len(rest) >= PAUSE_TAIL_MIN else np.percentile(level, 25)
+    quiet = own + PAUSE_TAIL_DB * np.log(10.0) / 10.0     # dB -> nats of power
     t, stop = lag, min(lag_max, len(level))
     while t < stop and level[t] > quiet:
         t += 1
@@ -267,8 +279,9 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
              level: Optional[np.ndarray] = None) -> np.ndarray:
     """Engine outputs (a: (T,29) probabilities, v: (T,29), j: (T,2), z: (T,21) group logits,
     optional: without it steps 4 and 5 are skipped) -> dense (T, 31) in [0, 1], 100 fps.
-    level: optional (>= T,) log frame energy in nats of the same frames (features.compute's
-    column 0); step 5 then keeps a word's fading tail (pause_gate)."""
+    level: optional (T,) log frame energy in nats of the same frames (features.compute's
+    column 0, before any channel normalisation); step 5 then keeps a word's fading tail
+    (pause_gate)."""
     prob, val, jl = out["a"], out["v"], out["j"]
     min_run = np.full(N_RIG, MIN_RUN)
     min_run[CLOSURE_CHANNELS] = closures.min_run

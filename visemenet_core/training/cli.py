@@ -140,7 +140,8 @@ def _silver_ids(corpora) -> List[str]:
 
 
 def _scores(run, utts, thresholds) -> Dict:
-    """Paper measures over utterances; run(feats) -> outputs with "a" as probabilities."""
+    """Paper measures over utterances with raw features (the pause gate reads their log energy);
+    run(feats) -> outputs with "a" as probabilities."""
     from .. import evaluate, postprocess
     total, n = evaluate.Counts(), 0
     for feats, groups, rig, act, lmk, uid in utts:
@@ -155,12 +156,13 @@ def _scores(run, utts, thresholds) -> Dict:
             "per_control": s.per_control}
 
 
-def evaluate_split(model, utts, thresholds, mean, std) -> Dict:
-    """Paper measures of the torch model + post-processing on a list of utterances."""
-    from .train import predict
+def evaluate_split(model, utts, thresholds, mean, std, feature_norm: str) -> Dict:
+    """Paper measures of the torch model + post-processing on a list of utterances with raw
+    features, channel-normalised here as inference does (feature_norm)."""
+    from .train import channel_normalise, predict
 
     def run(feats):
-        out = predict(model, (feats - mean) / std)
+        out = predict(model, (channel_normalise(feats, feature_norm, mean) - mean) / std)
         out["a"] = 1 / (1 + np.exp(-out["a"]))
         return out
     return _scores(run, utts, thresholds)
@@ -302,6 +304,7 @@ def cmd_train(args) -> int:
                         context_after=args.context[1])
     teacher = _teacher(teacher_file, args.teacher, feature_norm, mean, std) if args.teacher else None
     distil = 1.0 if args.distil_weight is None else args.distil_weight
+    hold_raw = [u for u in utts if _holdout(u.utt_id)]    # scored as inference sees a clip
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
     utts = channel_normalised(utts, feature_norm, mean)
     hold = [u for u in utts if _holdout(u.utt_id)]
@@ -330,11 +333,11 @@ def cmd_train(args) -> int:
         probs.append(1 / (1 + np.exp(-out["a"])))
         truth.append(act)
     thr = grid_thresholds(np.concatenate(probs), np.concatenate(truth)) if hold else np.full(29, 0.5)
-    evals = {"holdout": evaluate_split(model, hold, thr, mean, std)}
+    evals = {"holdout": evaluate_split(model, hold_raw, thr, mean, std, feature_norm)}
     for split in EVAL_SPLITS:
-        u = channel_normalised(load_utterances(corpora, (split,)), feature_norm, mean)
+        u = load_utterances(corpora, (split,))
         if u:
-            evals[split] = evaluate_split(model, u, thr, mean, std)
+            evals[split] = evaluate_split(model, u, thr, mean, std, feature_norm)
     summary_path = os.path.join(args.corpus, "summary.json")
     corpus_summary = json.load(open(summary_path)) if os.path.exists(summary_path) else {}
     meta = {"name": os.path.basename(os.path.normpath(args.run)),

@@ -408,14 +408,17 @@ def save_model(model: VisemeNet, path_json: str, thresholds, norm_mean, norm_std
                   feature_norm)
 
 
-def channel_normalised(utts: Sequence[Utterance], feature_norm: str, prior_mean) -> List[Utterance]:
-    """Apply a model's channel normalisation (channel_norm.FEATURE_NORMS) to each utterance's raw
-    features, from its first frame, exactly as inference does on a clip; "global" returns them as
-    they are (the z-score comes after, on all of them)."""
+def channel_normalise(feats: np.ndarray, feature_norm: str, prior_mean) -> np.ndarray:
+    """(T, 65) raw features of one clip -> the model's channel normalisation of them
+    (channel_norm.FEATURE_NORMS), from its first frame, exactly as inference does; "global"
+    returns them as they are (the z-score comes after)."""
     from ..channel_norm import RunningCMN, check
-    if check(feature_norm) == "global":
-        return list(utts)
-    return [u._replace(feats=RunningCMN(prior_mean)(u.feats)) for u in utts]
+    return feats if check(feature_norm) == "global" else RunningCMN(prior_mean)(feats)
+
+
+def channel_normalised(utts: Sequence[Utterance], feature_norm: str, prior_mean) -> List[Utterance]:
+    """channel_normalise applied to each utterance's raw features."""
+    return [u._replace(feats=channel_normalise(u.feats, feature_norm, prior_mean)) for u in utts]
 
 
 def round_to_fp16_(model: VisemeNet) -> VisemeNet:
