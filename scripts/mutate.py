@@ -42,18 +42,18 @@ BL = ["tests/blender/test_values.py", "tests/blender/test_addon.py::test_keys_la
 # (area, file, old, new, tests, what)
 MUTANTS = [
     # features
-    ("features", CORE + "features.py", "sig[1:len(x)] = x[1:] - PREEMPH * x[:-1]", "sig[1:len(x)] = x[1:]", FEAT, "pre-emphasis dropped"),
+    ("features", CORE + "features.py", "sig[1:hi] = x[1:] - PREEMPH * x[:-1]", "sig[1:hi] = x[1:]", FEAT, "pre-emphasis dropped"),
     ("features", CORE + "features.py", "lift = 1 + (lifter / 2.0) * np.sin", "lift = 1 + lifter * np.sin", FEAT, "lifter doubled"),
     ("features", CORE + "features.py", "return 1 + int(np.ceil((n_samples - WIN) / HOP))", "return 1 + int(np.floor((n_samples - WIN) / HOP))", FEAT, "frame count floors (drops the padded last frame)"),
     ("features", CORE + "features.py", "mf[:, 0] = np.log(energy)", "mf[:, 0] = np.log(energy + 1.0)", FEAT, "c0 energy offset"),
     ("features", CORE + "features.py", "return 2595 * np.log10(1 + np.asarray(hz) / 700.0)", "return 2595 * np.log10(1 + np.asarray(hz) / 800.0)", FEAT, "mel scale constant"),
     # engine
     ("engine", CORE + "engine.py", "return [[Span(max(0, s - warmup), s, min(n_frames, s + chunk))", "return [[Span(s, s, min(n_frames, s + chunk))", ENG, "no warm-up"),
-    ("engine", CORE + "engine.py", "c = s[..., H:2 * H] * c", "c = s[..., :H] * c", ENG, "LSTM gates swapped (forget <- input)"),
-    ("engine", CORE + "engine.py", "outs[k][group[0].start:E] = v", "outs[k][group[0].a:E - group[0].start + group[0].a] = v", ENG, "chunk outputs placed at the warm-up start"),
+    ("engine", CORE + "engine.py", "c = r[..., H:2 * H] * c", "c = r[..., :H] * c", ENG, "LSTM gates swapped (forget <- input)"),
+    ("engine", CORE + "engine.py", "outs[k][group[0].start:group[-1].b] = v", "outs[k][group[0].a:group[-1].b - group[0].start + group[0].a] = v", ENG, "chunk outputs placed at the warm-up start"),
     ("engine", CORE + "engine.py", "while self.n_out + self.e.after < self.n_feat:", "while self.n_out + self.e.after - 1 < self.n_feat:", ENG, "streaming lag one frame short"),
     ("engine", CORE + "engine.py", "pe[0] = x[0] - F.PREEMPH * self.prev_sample if self.prev_sample is not None else x[0]", "pe[0] = x[0]", ENG, "streaming pre-emphasis reset per block"),
-    ("engine", CORE + "engine.py", "per = -(-len(starts) // n_batches)", "per = len(starts) // n_batches", ENG, "unbalanced batches (floor)"),
+    ("engine", CORE + "engine.py", "sizes = [len(starts) // n_batches + (i < len(starts) % n_batches) for i in range(n_batches)]", "sizes = [len(starts) // n_batches for i in range(n_batches)]", ENG, "batch sizes floored (the remainder chunks dropped)"),
     # postprocess
     ("postprocess", CORE + "postprocess.py", "if e - a < n[c]:", "if e - a <= n[c]:", POST, "minimum run <= instead of <"),
     ("postprocess", CORE + "postprocess.py", "active = _drop_short_runs(_median5(prob > thresholds[None, :]), min_run)", "active = _drop_short_runs(_median5(prob >= thresholds[None, :]), min_run)", POST, "threshold >= instead of >"),
@@ -81,7 +81,7 @@ MUTANTS = [
     ("rigmap", CORE + "rigmap.py", "            v = v * ja_gain * ja / t.style_neutral", "            v = v * ja_gain", RIG, "jaw style field ignored"),
     ("rigmap", CORE + "rigmap.py", "use_max = (t.select or {}).get(\"combine\", \"sum\") == \"max\"", "use_max = False", RIG, "2D charts sum their inputs instead of the strongest"),
     # audio
-    ("audio", CORE + "audio.py", "return Audio(resample(x, rate, SAMPLE_RATE), SAMPLE_RATE, source, rate, warnings)", "return Audio(x, SAMPLE_RATE, source, rate, warnings)", AUDIO, "array input not resampled"),
+    ("audio", CORE + "audio.py", "return Audio((resampler or resample)(x, rate, SAMPLE_RATE), SAMPLE_RATE, source, rate, warnings)", "return Audio(x, SAMPLE_RATE, source, rate, warnings)", AUDIO, "array input not resampled"),
     ("audio", CORE + "audio.py", "x = x.astype(np.float32) / float(np.iinfo(x.dtype).max)", "x = x.astype(np.float32) / 65535.0", AUDIO, "int16 scaled by 65535"),
     ("audio", CORE + "audio.py", "return soxr.resample(np.ascontiguousarray(x, dtype=np.float32), rate_in, rate_out, quality=\"HQ\")", "return soxr.resample(np.ascontiguousarray(x, dtype=np.float32), rate_in, rate_out, quality=\"QQ\")", AUDIO, "quick (aliasing) resampler"),
     # JSON contract
