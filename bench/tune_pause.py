@@ -11,7 +11,8 @@ PAUSE_TAIL_DB and PAUSE_LAG_MAX.
 The network runs once per utterance (numpy engine, as shipped); each value is then scored with
 the shape, lip-closure, false-closure and rest measures on each folder's realspeech_train and
 realspeech_dev splits (gold truth for English, the espeak_dtw route's own phones, silver, for the
-Debian voices; the Debian training split every 6th utterance, for time).
+Debian voices; the Debian training split every 6th utterance, for time), with the speakers
+whose shape is under the goal (0.90 per held-out speaker).
 """
 from __future__ import annotations
 
@@ -37,6 +38,20 @@ def _tail(text: str):
         return float(db), int(frames)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: give off or DB:FRAMES, e.g. 4:7")
+
+
+SHAPE_GOAL = 0.90       # issue 13's shape goal, per held-out speaker
+NAMED_UNDER = 20        # name the speakers under it in a set of at most this many
+
+
+def _under_goal(per_speaker) -> str:
+    """{speaker: MouthCounts} -> "under 0.9: 2 of 14 (JFK 0.886, ...)"; the names only in a small
+    set (a dev split), the count alone in a training split of hundreds."""
+    shapes = {spk: c.scores()["shape"] for spk, c in per_speaker.items()}
+    under = sorted((v, spk) for spk, v in shapes.items() if v is not None and v < SHAPE_GOAL)
+    names = ", ".join(f"{spk} {v:.3f}" for v, spk in under)
+    shown = f" ({names})" if under and len(shapes) <= NAMED_UNDER else ""
+    return f"under {SHAPE_GOAL:g}: {len(under)} of {len(shapes)}{shown}"
 
 
 def main() -> int:
@@ -66,13 +81,15 @@ def main() -> int:
                 P.PAUSE_TAIL_DB, P.PAUSE_LAG_MAX = tail
             cells = []
             for name, cache in sets.items():
-                c = mm.MouthCounts()
+                c, per_speaker = mm.MouthCounts(), {}
                 for row in cache:
                     level = row.level if tail else None
-                    c.add(mm.measure_curves(row.phones, P.to_dense(row.out, row.thresholds, level=level)))
+                    m = mm.measure_curves(row.phones, P.to_dense(row.out, row.thresholds, level=level))
+                    c.add(m)
+                    per_speaker.setdefault(row.speaker, mm.MouthCounts()).add(m)
                 s = c.scores()
                 cells.append(f"{name}: shape {s['shape']:.4f} closure {s['closure'] or 0:.3f} "
-                             f"rest {s['rest']:.4f}")
+                             f"rest {s['rest']:.4f} " + _under_goal(per_speaker))
             label = f"{tail[0]:g} dB, {tail[1]} frames" if tail else "off"
             print(f"PAUSE_SIL_P {v:g} PAUSE_MIN_RUN {run} tail {label} | " + " | ".join(cells),
                   flush=True)

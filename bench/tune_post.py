@@ -34,6 +34,7 @@ class Cached(NamedTuple):
     thresholds: np.ndarray    # (29,) the model's activation thresholds
     level: np.ndarray         # (T,) log frame energy, nats (features column 0), for the pause
                               # gate's word tails
+    speaker: str              # the label line's speaker (the goal is per held-out speaker)
 
 
 def outputs(labels, model):
@@ -46,7 +47,8 @@ def outputs(labels, model):
             continue
         feats = features.compute(load(realspeech.audio_path(ln)).samples)
         out = eng.run(feats, outputs=("z", "a", "v", "j"))
-        yield Cached(realspeech.phones_of(rows), out, eng.model.thresholds, feats[:, 0].copy())
+        yield Cached(realspeech.phones_of(rows), out, eng.model.thresholds, feats[:, 0].copy(),
+                     ln["speaker"])
 
 
 def kit(cache, thresholds=None, closures: P.ClosureSettings = P.DEFAULT_CLOSURES) -> dict:
