@@ -739,8 +739,9 @@ def test_cancel_writes_nothing(scene, addon, speech, monkeypatch, source):
                     reason="needs a `blender` binary, xvfb-run, libXtst (the key event) and a trained model")
 def test_ui_escape_cancels(tmp_path):
     """Escape pressed while the engine runs on a 10-minute clip (the machine busy with this test
-    suite, and in CI whatever else runs): the operator cancels within 0.5 s of the key press and
-    writes nothing."""
+    suite, and in CI whatever else runs): the operator cancels at the key press, within 0.5 s
+    plus the longest stall of Blender's own event loop in the same run (on an idle machine
+    0.17-0.18 s in all: docs/addon.md), not when the engine's work ends, and writes nothing."""
     import wave
     with wave.open(os.path.join(ROOT, "examples", "hello.wav"), "rb") as w:
         params, frames = w.getparams(), w.readframes(w.getnframes())
@@ -753,8 +754,10 @@ def test_ui_escape_cancels(tmp_path):
     log = _ui_run(tmp_path, long_wav, esc=True)
     assert log["invoke"] == ["RUNNING_MODAL"] and "esc_at" in log
     assert log["actions"] == [] and not log["running"] and log["keys"] is None
-    # the modal ends at the key press, not when the engine's chunk finishes; and says so
-    assert log["cancel_latency"] < 0.5, log       # the issue's goal; measured: docs/addon.md
+    # the modal ends at the key press, not when the engine's chunk finishes; and says so. The
+    # loop's own stall is added: two training jobs on both cores stall it 0.5-1 s, and a timer
+    # cannot see the end sooner than the loop comes round (the 0.5 s goal itself: docs/addon.md)
+    assert log["cancel_latency"] < 0.5 + log["loop_stall"], log
     assert log["report"] == "Lip-sync cancelled: nothing was changed"
 
 

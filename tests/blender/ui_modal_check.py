@@ -3,7 +3,9 @@ the way the button does ('INVOKE_DEFAULT': worker thread + modal timer), records
 while it runs and what was written at the end. With "esc", presses Escape 1.5 s after the click: a
 real X key event through the XTEST extension (libXtst via ctypes, what xdotool uses), sent from
 this process so the press time is known to the millisecond (spawning xdotool under load took
-0.3-0.5 s, which the earlier measure counted as cancel latency)."""
+0.3-0.5 s, which the earlier measure counted as cancel latency). loop_stall: the longest gap
+between two of watch()'s 20 ms timer calls before the press: Blender's own event loop on this
+machine now, while the worker runs."""
 import json
 import os
 import sys
@@ -21,7 +23,8 @@ ESC = "esc" in ARGS[1:]
 if not hasattr(bpy.types.Scene, "lipsync"):
     blender_addon.register()
 
-log = {"seen_running": False, "progress": []}
+log = {"seen_running": False, "progress": [], "loop_stall": 0.0}
+_last_watch = []        # the previous watch() call's time: the gaps are the event loop's stalls
 
 
 def ctx():
@@ -62,6 +65,11 @@ def press_esc():
 
 
 def watch():
+    now = time.time()
+    if _last_watch and "esc_at" not in log:     # before the press only: a modal that blocked
+        # the main thread after it would otherwise widen its own allowance
+        log["loop_stall"] = round(max(log["loop_stall"], now - _last_watch[-1]), 3)
+    _last_watch[:] = [now]
     st = bpy.context.window_manager.lipsync_state
     if st.running:
         log["seen_running"] = True
@@ -72,7 +80,8 @@ def watch():
     log["action"] = act.name if act else None
     log["keys"] = st.last_keys if st.last_template else None     # None: no write recorded
     log["seconds"] = round(time.time() - log["t0"], 3)
-    if "esc_at" in log:                 # the key press to the modal's end (watch polls every 20 ms)
+    if "esc_at" in log:                 # the key press to the modal's end (watch polls every 20 ms,
+                                        # late by up to one loop_stall on a busy machine)
         log["cancel_latency"] = round(log["seconds"] - log["esc_at"], 3)
     log["report"] = st.last_report
     log["actions"] = [a.name for a in bpy.data.actions]
