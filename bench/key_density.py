@@ -32,7 +32,7 @@ def shapes(dense: np.ndarray, rest: float) -> int:
 
 
 def load(corpus, split, every, limit):
-    from visemenet_core import pipeline, postprocess
+    from visemenet_core import features, pipeline, postprocess
     from visemenet_core.training.corpus.dataset import iter_split
     eng = pipeline.get_engine()
     rows = []
@@ -40,7 +40,7 @@ def load(corpus, split, every, limit):
         if i % every:
             continue
         out = eng.run(u.feats, outputs=("groups", "activations", "values", "jali"))   # as shipped
-        rows.append((postprocess.to_dense(out, eng.model.thresholds, level=u.feats[:, 0]),
+        rows.append((postprocess.to_dense(out, eng.model.thresholds, level=features.level(u.feats)),
                      np.asarray(u.rig, np.float32), u.act))
         if len(rows) >= limit:
             break

@@ -75,7 +75,7 @@ def bench_pipeline(seconds_list, repeats):
                 continue                        # torch not installed
             feats = features.compute(x)
             out = eng.run(feats, outputs=("groups", "activations", "values", "jali"))
-            dense = postprocess.to_dense(out, eng.model.thresholds, level=feats[:, 0])
+            dense = postprocess.to_dense(out, eng.model.thresholds, level=features.level(feats))
 
             dn = keyreduce.DENSITIES[keyreduce.DEFAULT_DENSITY]     # what the CLI and add-on write
 
@@ -86,14 +86,14 @@ def bench_pipeline(seconds_list, repeats):
             def whole():
                 f = features.compute(x)
                 o = eng.run(f, outputs=("groups", "activations", "values", "jali"))
-                d = postprocess.to_dense(o, eng.model.thresholds, level=f[:, 0])
+                d = postprocess.to_dense(o, eng.model.thresholds, level=features.level(f))
                 return keyreduce.reduce_animation(d, CHANNELS, 100, dn.tolerance, scene_fps=grid,
                                                   poses=dn.poses)
             st = {
                 "features": median_time(lambda: features.compute(x), reps),
                 "network": median_time(lambda: eng.run(feats, outputs=("groups", "activations", "values", "jali")), reps),
                 "postprocess": median_time(lambda: postprocess.to_dense(out, eng.model.thresholds,
-                                                                        level=feats[:, 0]), reps),
+                                                                        level=features.level(feats)), reps),
                 "keyreduce": median_time(keys, reps),
             }
             total = median_time(whole, reps)

@@ -63,7 +63,6 @@ def main() -> int:
                     help='"off" or DB:FRAMES (PAUSE_TAIL_DB, PAUSE_LAG_MAX)')
     ap.add_argument("--labels", action="append", default=None)
     a = ap.parse_args()
-    tails = a.tail
     dirs = a.labels or [d for d in (os.path.join(ROOT, "corpus", "realspeech"),
                                     os.path.join(ROOT, "corpus", "realspeech_debian")) if os.path.isdir(d)]
     sets = {}
@@ -75,7 +74,7 @@ def main() -> int:
             sets[f"{os.path.basename(d)} {split[11:]}"] = list(outputs(lines, a.model))
     was = P.PAUSE_SIL_P, P.PAUSE_MIN_RUN, P.PAUSE_TAIL_DB, P.PAUSE_LAG_MAX
     try:
-        for v, run, tail in ((v, r, t) for v in a.values for r in a.min_runs for t in tails):
+        for v, run, tail in ((v, r, t) for v in a.values for r in a.min_runs for t in a.tail):
             P.PAUSE_SIL_P, P.PAUSE_MIN_RUN = v, run
             if tail:
                 P.PAUSE_TAIL_DB, P.PAUSE_LAG_MAX = tail

@@ -32,7 +32,7 @@ class Cached(NamedTuple):
     phones: list              # truth: realspeech.phones_of (seconds)
     out: object               # the engine's outputs (inference.EngineOutputs; 10 ms frames)
     thresholds: np.ndarray    # (29,) the model's activation thresholds
-    level: np.ndarray         # (T,) log frame energy, nats (features column 0), for the pause
+    level: np.ndarray         # (T,) log frame energy, nats (features.level), for the pause
                               # gate's word tails
     speaker: str              # the label line's speaker (the goal is per held-out speaker)
 
@@ -47,7 +47,7 @@ def outputs(labels, model):
             continue
         feats = features.compute(load(realspeech.audio_path(ln)).samples)
         out = eng.run(feats, outputs=("z", "a", "v", "j"))
-        yield Cached(realspeech.phones_of(rows), out, eng.model.thresholds, feats[:, 0].copy(),
+        yield Cached(realspeech.phones_of(rows), out, eng.model.thresholds, features.level(feats),
                      ln["speaker"])
 
 

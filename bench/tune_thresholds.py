@@ -34,7 +34,7 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from visemenet_core import evaluate, model_io, postprocess as P, safe_io  # noqa: E402
+from visemenet_core import evaluate, features, model_io, postprocess as P, safe_io  # noqa: E402
 from visemenet_core.engine import Engine  # noqa: E402
 from visemenet_core.schema import ACTIVE_THRESHOLD, N_RIG  # noqa: E402
 
@@ -56,7 +56,7 @@ def cache(eng: Engine, corpus: str, max_utts: int):
     for u in iter_split(corpus, "train"):
         if _holdout(u.utt_id):
             res = eng.run(u.feats, outputs=("z", "a", "v", "j"))
-            out.append((res, u.rig.astype(np.float32), u.act, u.feats[:, 0].copy()))
+            out.append((res, u.rig.astype(np.float32), u.act, features.level(u.feats)))
             if len(out) >= max_utts:
                 break
     return out

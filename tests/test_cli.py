@@ -64,7 +64,7 @@ def test_infer_writes_animation_json_and_csv(tmp_path, flite_sentence):
     assert (tmp_path / "out" / "b.json").exists()
     assert d["meta"]["keys"]["density"] == "POSES"                # the default
     m = model_io.load(model)
-    want = postprocess.to_dense(engine.Engine(m).run(f), m.thresholds, level=f[:, 0])
+    want = postprocess.to_dense(engine.Engine(m).run(f), m.thresholds, level=F.level(f))
     dense = np.array(d["dense"])
     assert dense.shape == want.shape and np.abs(dense - want).max() <= 1e-3    # JSON rounding
     assert dense.max() > 0.1                                      # not an all-zero animation

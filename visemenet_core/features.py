@@ -167,6 +167,12 @@ def _filterbanks32() -> tuple:
     return fb, fb_r
 
 
+def level(feats: np.ndarray) -> np.ndarray:
+    """(T, 65) features (raw: before any channel normalisation) -> (T,) float32 log frame energy
+    in nats, a copy (column 0; what the pause gate reads for a word's fading tail)."""
+    return np.array(np.asarray(feats)[:, 0], np.float32)
+
+
 def compute_frames(frames: np.ndarray) -> np.ndarray:
     """(n, 400) pre-emphasised windows -> (n, 65) features (the per-frame core of `compute`;
     the streaming engine calls it one frame at a time)."""

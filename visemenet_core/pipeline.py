@@ -70,7 +70,7 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
     with np.errstate(over="ignore", invalid="ignore"):
         out = eng.run(feats, progress=(lambda f: progress(0.05 + 0.9 * f)) if progress else None,
                       cancel=cancel, outputs=("groups", "activations", "values", "jali"))
-        level = feats[:, 0].copy()      # the frames' log energy: the pause gate's word tails
+        level = features.level(feats)   # the pause gate's word tails; feats is freed below
         del feats
         dense = postprocess.to_dense(out, eng.model.thresholds, level=level)
     check_finite(out, dense, eng.model.path or model_io.default_path())

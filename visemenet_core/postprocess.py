@@ -221,7 +221,7 @@ def pause_gate(group_logits: np.ndarray, level: Optional[np.ndarray] = None) -> 
     silence posterior's PAUSE_SMOOTH-frame moving mean is >= PAUSE_SIL_P, less PAUSE_LAG frames
     at its start and PAUSE_LEAD at its end, none at the clip's own start or end), ramping to 1
     over PAUSE_RAMP frames either side; 1 elsewhere. Frames are the network's 10 ms frames.
-    level: optional (T,) log frame energy in nats (features.compute's column 0, the same frames);
+    level: optional (T,) log frame energy in nats (features.level of the same frames);
     with it a pause's rest also waits out the word's fading tail (_tail_end). Raises ValueError
     when level is not (T,)."""
     T = len(group_logits)
@@ -279,9 +279,8 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
              level: Optional[np.ndarray] = None) -> np.ndarray:
     """Engine outputs (a: (T,29) probabilities, v: (T,29), j: (T,2), z: (T,21) group logits,
     optional: without it steps 4 and 5 are skipped) -> dense (T, 31) in [0, 1], 100 fps.
-    level: optional (T,) log frame energy in nats of the same frames (features.compute's
-    column 0, before any channel normalisation); step 5 then keeps a word's fading tail
-    (pause_gate)."""
+    level: optional (T,) log frame energy in nats of the same frames (features.level, before
+    any channel normalisation); step 5 then keeps a word's fading tail (pause_gate)."""
     prob, val, jl = out["a"], out["v"], out["j"]
     min_run = np.full(N_RIG, MIN_RUN)
     min_run[CLOSURE_CHANNELS] = closures.min_run

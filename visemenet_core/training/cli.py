@@ -142,11 +142,11 @@ def _silver_ids(corpora) -> List[str]:
 def _scores(run, utts, thresholds) -> Dict:
     """Paper measures over utterances with raw features (the pause gate reads their log energy);
     run(feats) -> outputs with "a" as probabilities."""
-    from .. import evaluate, postprocess
+    from .. import evaluate, features, postprocess
     total, n = evaluate.Counts(), 0
     for feats, groups, rig, act, lmk, uid in utts:
         out = run(feats)
-        dense = postprocess.to_dense(out, thresholds, level=feats[:, 0])
+        dense = postprocess.to_dense(out, thresholds, level=features.level(feats))
         total.add(evaluate.counts(dense, rig.astype(np.float32), true_active=act,
                                   pred_groups=out["z"].argmax(1), true_groups=groups))
         n += 1
