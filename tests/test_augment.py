@@ -1,6 +1,7 @@
 """Mouth noises in the pauses (corpus/augment.py): they land only in the pauses, at the drawn
 level, and the network input shows them (the features change where they are and nowhere else)."""
 import numpy as np
+import pytest
 
 from visemenet_core import features
 from visemenet_core.phones import Phone
@@ -91,3 +92,47 @@ def test_a_closed_cough_has_no_energy_where_an_open_mouth_resonates():
         assert share_under_500("closed_cough", seed) > 0.98, seed
         assert share_under_500("cough", seed) < 0.6, seed
         assert share_under_500("breath", seed) < 0.6, seed
+
+
+def test_each_source_gets_only_the_band_limits_it_lacks():
+    """TTS may get the telephone band; the asterisk prompts (already telephone band) get no band
+    limit; wideband real recordings get the telephone band or a low-pass, never both. The TTS
+    draws are those of builds before the low-pass existed (it is drawn last, wideband only)."""
+    def drawn(source):
+        return [A.draw(np.random.default_rng(s), source) for s in range(400)]
+    tts, phone, wide = drawn("tts"), drawn("telephone"), drawn("wideband")
+    assert not any("lowpass" in a for a in tts + phone)
+    assert not any("telephone" in a for a in phone)
+    assert abs(np.mean(["telephone" in a for a in tts]) - A.P_PHONE) < 0.06
+    assert abs(np.mean(["telephone" in a for a in wide]) - A.P_PHONE) < 0.06
+    low = [a["lowpass"]["hz"] for a in wide if "lowpass" in a]
+    assert abs(len(low) / len(wide) - A.P_LOWPASS * (1 - A.P_PHONE)) < 0.07
+    assert all(A.LOWPASS_HZ[0] <= hz <= A.LOWPASS_HZ[1] for hz in low)
+    assert not any("lowpass" in a and "telephone" in a for a in wide)
+    assert [dict(a, lowpass=None) for a in wide if "telephone" in a] == \
+        [dict(a, lowpass=None) for a in tts if "telephone" in a]
+    with pytest.raises(ValueError, match="wideband"):
+        A.draw(np.random.default_rng(0), "real")
+
+
+def test_the_lowpass_cuts_above_its_cutoff_and_keeps_the_speech_band_and_timing():
+    rng = np.random.default_rng(5)
+    x = (0.1 * rng.standard_normal(RATE)).astype(np.float32)
+    x[8000] += 0.9                                   # a click: zero phase keeps it in place
+    y, _ = A.apply(x, {"lowpass": {"hz": 4000.0}})
+    assert y.shape == x.shape
+    f = np.fft.rfftfreq(len(x), 1 / RATE)
+    px, py = np.abs(np.fft.rfft(x)) ** 2, np.abs(np.fft.rfft(y)) ** 2
+
+    def db(lo, hi):
+        m = (f >= lo) & (f < hi)
+        return 10 * np.log10(py[m].sum() / px[m].sum())
+    assert db(100, 3000) > -0.5
+    assert db(5000, 8000) < -35
+    assert int(np.argmax(np.abs(y))) == 8000
+    # the features see it: the mel bands over 4.7 kHz fall, those of 0.6-3 kHz stay (the lowest
+    # bands move too: the rectangular window leaks the cut white noise's top into them)
+    d = features.compute(x) - features.compute(y)
+    logmel = d[:, features.N_CEP:features.N_CEP + features.N_FILT]
+    assert np.median(logmel[:, 21:]) > 5.0
+    assert np.all(np.abs(np.median(logmel[:, 6:18], axis=0)) < 0.05)

@@ -2,8 +2,8 @@
 
 Order (a real recording chain): tempo/pitch (sox, done by the builder since it moves the phone
 times) -> gain to a target speech level -> mouth noises in the pauses (breaths, lip smacks,
-sniffs) -> room reverb -> additive noise at an SNR -> telephone band -> noise floor/dither -> clip
-to [-1, 1].
+sniffs) -> room reverb -> additive noise at an SNR -> telephone band or low-pass -> noise
+floor/dither -> clip to [-1, 1].
 Mouth noises: real voices breathe, smack and sniff between phrases, and a network trained on
 clean pauses hears them as speech (synthetic breaths took the packaged model's rest in pauses
 from 0.99 to 0.57; docs/model.md round 7). They go into
@@ -30,6 +30,14 @@ P_REVERB, RT60_RANGE = 0.30, (0.15, 0.9)          # seconds
 P_NOISE, SNR_RANGE_DB = 0.45, (0.0, 30.0)
 NOISE_KINDS = ("white", "pink", "brown", "speech_shaped", "hum")
 P_PHONE = 0.15
+P_LOWPASS, LOWPASS_HZ = 0.3, (3200.0, 5500.0)   # wideband real speech only (draw's `source`):
+                                     # archival and broadcast recordings and low-bitrate codecs
+                                     # cut the band at 3-6 kHz (the dev set's 1961 JFK clip: -20 dB
+                                     # at 4-5 kHz against 3-4 kHz), which the 16 kHz recordings of
+                                     # the real-speech training split never showed the network
+LOWPASS_ORDER = 8                    # Butterworth, run forwards and backwards (zero phase: the
+                                     # phone times stay exact), so 16th order in effect
+SOURCES = ("tts", "telephone", "wideband")
 P_QUIET, P_LOUD = 0.12, 0.12
 LEVEL_NORMAL_DB = (-30.0, -16.0)     # speech RMS (active frames) in dBFS
 LEVEL_QUIET_DB = (-48.0, -36.0)
@@ -55,8 +63,13 @@ NOISE_LEVEL_DB = {"breath": (-30.0, -8.0), "smack": (-22.0, -2.0), "sniff": (-30
                   "cough": (-12.0, 6.0), "crowd": (-30.0, -6.0), "closed_cough": (-26.0, -4.0)}
 
 
-def draw(rng: np.random.Generator, real: bool = False) -> Dict:
-    """Draw one utterance's augmentation parameters (a JSON-able dict)."""
+def draw(rng: np.random.Generator, source: str = "tts") -> Dict:
+    """Draw one utterance's augmentation parameters (a JSON-able dict). source (SOURCES): "tts"
+    (a synthetic rendering), "telephone" (the asterisk prompts, already 8 kHz telephone band: no
+    band-limiting again) or "wideband" (real 16 kHz recordings: the telephone band as TTS gets
+    it, and a low-pass at a random cutoff, drawn last so TTS draws stay those of earlier builds)."""
+    if source not in SOURCES:
+        raise ValueError(f"augmentation source {source!r}: use one of {', '.join(SOURCES)}")
     a: Dict = {}
     if rng.random() < P_TEMPO:
         a["tempo"] = round(float(np.exp(rng.uniform(*np.log(TEMPO_RANGE)))), 4)
@@ -74,14 +87,15 @@ def draw(rng: np.random.Generator, real: bool = False) -> Dict:
         a["noise"] = {"kind": str(rng.choice(NOISE_KINDS)),
                       "snr_db": round(float(rng.uniform(*SNR_RANGE_DB)), 2),
                       "seed": int(rng.integers(2 ** 31))}
-    # real prompts are already 8 kHz telephone band: band-limiting them again adds nothing
-    if not real and rng.random() < P_PHONE:
+    if source != "telephone" and rng.random() < P_PHONE:
         a["telephone"] = {"codec": str(rng.choice(["linear", "mulaw"]))}
     a["floor_dbfs"] = round(float(rng.uniform(*FLOOR_DB)), 2)
     a["floor_seed"] = int(rng.integers(2 ** 31))
     # drawn last, so that the draws above are those of builds before mouth noises existed
     if rng.random() < P_MOUTH_NOISES:
         a["mouth_noises"] = {"per_pause": P_NOISE_PER_PAUSE, "seed": int(rng.integers(2 ** 31))}
+    if source == "wideband" and "telephone" not in a and rng.random() < P_LOWPASS:
+        a["lowpass"] = {"hz": round(float(rng.uniform(*LOWPASS_HZ)), 1)}
     return a
 
 
@@ -373,6 +387,13 @@ def telephone(x: np.ndarray, codec: str = "linear") -> np.ndarray:
     return out
 
 
+def lowpass(x: np.ndarray, hz: float) -> np.ndarray:
+    """16 kHz speech band-limited at `hz` (Butterworth LOWPASS_ORDER, zero phase), same length."""
+    from scipy.signal import butter, sosfiltfilt
+    sos = butter(LOWPASS_ORDER, hz, btype="lowpass", fs=SAMPLE_RATE, output="sos")
+    return sosfiltfilt(sos, np.asarray(x, np.float64)).astype(np.float32)
+
+
 def apply(x: np.ndarray, a: Dict, pause_spans=()) -> Tuple[np.ndarray, np.ndarray]:
     """Apply the drawn augmentation (except tempo/pitch) to 16 kHz float32 speech. pause_spans:
     (start, end) seconds of its pauses (`pauses`), where the mouth noises go (none without them).
@@ -398,6 +419,8 @@ def apply(x: np.ndarray, a: Dict, pause_spans=()) -> Tuple[np.ndarray, np.ndarra
         y = y + noise * (sig / 10 ** (nz["snr_db"] / 20.0))
     if "telephone" in a:
         y = telephone(y.astype(np.float32), a["telephone"]["codec"]).astype(np.float64)
+    if "lowpass" in a:
+        y = lowpass(y, a["lowpass"]["hz"]).astype(np.float64)
     if "floor_dbfs" in a:
         rng = np.random.default_rng(a.get("floor_seed", 0))
         y = y + rng.standard_normal(len(y)) * 10 ** (a["floor_dbfs"] / 20.0)

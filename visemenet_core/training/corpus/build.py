@@ -187,7 +187,7 @@ def _realspeech_specs(real_labels, rng: random.Random, tiny: bool) -> Dict[str, 
                 "est_s": round(float(ln["duration"]), 2)}
         out[ln["split"]].append(dict(base, split=ln["split"], augmentation={}))
         if ln["split"] == "realspeech_train":
-            aug = augment.draw(np.random.default_rng(rng.getrandbits(63)), real=True)
+            aug = augment.draw(np.random.default_rng(rng.getrandbits(63)), source="wideband")
             out[ln["split"]].append(dict(base, split=ln["split"], augmentation=aug,
                                          est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
     return out
@@ -249,7 +249,7 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
             specs["real_dev"].append(dict(base, split="real_dev", augmentation={}))
         else:
             specs["real_train"].append(dict(base, split="real_train", augmentation={}))
-            aug = augment.draw(np.random.default_rng(rng.getrandbits(63)), real=True)
+            aug = augment.draw(np.random.default_rng(rng.getrandbits(63)), source="telephone")
             specs["real_train"].append(dict(base, split="real_train", augmentation=aug,
                                             est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
     if real_labels:
