@@ -33,6 +33,7 @@ POST = ["tests/test_postprocess.py"]
 KEYS = ["tests/test_keyreduce.py", "tests/test_posekeys.py"]
 RIG = ["tests/test_rigmap.py"]
 AUDIO = ["tests/test_audio.py"]
+AUG = ["tests/test_augment.py"]
 JSON = ["tests/test_result_contract.py", "tests/test_schema.py", "tests/test_exporters.py"]
 BL = ["tests/blender/test_values.py", "tests/blender/test_addon.py::test_keys_land_and_match_dense",
       "tests/blender/test_addon.py::test_trimmed_strip_offsets",
@@ -98,6 +99,10 @@ MUTANTS = [
     ("addon", "blender_addon/job.py", "    dense = played_part(anim, job.t0, job.t1)", "    dense = played_part(anim, 0.0, job.t1)", BL, "the played part ignores the trim start (issue 17 survivor)"),
     ("addon", "blender_addon/job.py", "key_start = job.frame_start + job.t0 * job.fps / job.fps_base + s.frame_offset", "key_start = job.frame_start + job.t0 * job.fps + s.frame_offset", BL, "key start ignores fps_base"),
     ("addon", "blender_addon/job.py", "        vals = t.apply(dense, s.strength, s.ja_gain, s.li_gain)", "        vals = t.base(dense)", BL, "style field and strength not applied to keys"),
+    # corpus augmentation
+    ("augment", CORE + "training/corpus/augment.py", "return sosfiltfilt(sos, np.asarray(x, np.float64)).astype(np.float32)", "return sosfilt(sos, np.asarray(x, np.float64)).astype(np.float32)", AUG, "the low-pass run forwards only (phase delay moves the phone times)"),
+    ("augment", CORE + "training/corpus/augment.py", "if source != \"telephone\" and rng.random() < P_PHONE:", "if rng.random() < P_PHONE:", AUG, "the telephone prompts band-limited again"),
+    ("augment", CORE + "training/corpus/augment.py", "if source == \"wideband\" and \"telephone\" not in a and rng.random() < P_LOWPASS:", "if \"telephone\" not in a and rng.random() < P_LOWPASS:", AUG, "TTS renderings low-passed too (earlier builds' draws change)"),
 ]
 
 
