@@ -1,5 +1,6 @@
-"""Mouth noises in the pauses (corpus/augment.py): they land only in the pauses, at the drawn
-level, and the network input shows them (the features change where they are and nowhere else)."""
+"""corpus/augment.py. Mouth noises in the pauses: they land only in the pauses, at the drawn
+level, and the network input shows them (the features change where they are and nowhere else).
+Band limits: each source gets only those it lacks, and the low-pass cuts where it says."""
 import numpy as np
 import pytest
 
@@ -109,8 +110,7 @@ def test_each_source_gets_only_the_band_limits_it_lacks():
     assert abs(len(low) / len(wide) - A.P_LOWPASS * (1 - A.P_PHONE)) < 0.07
     assert all(A.LOWPASS_HZ[0] <= hz <= A.LOWPASS_HZ[1] for hz in low)
     assert not any("lowpass" in a and "telephone" in a for a in wide)
-    assert [dict(a, lowpass=None) for a in wide if "telephone" in a] == \
-        [dict(a, lowpass=None) for a in tts if "telephone" in a]
+    assert [{k: v for k, v in a.items() if k != "lowpass"} for a in wide] == tts
     with pytest.raises(ValueError, match="wideband"):
         A.draw(np.random.default_rng(0), "real")
 

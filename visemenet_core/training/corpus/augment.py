@@ -67,7 +67,7 @@ def draw(rng: np.random.Generator, source: str = "tts") -> Dict:
     """Draw one utterance's augmentation parameters (a JSON-able dict). source (SOURCES): "tts"
     (a synthetic rendering), "telephone" (the asterisk prompts, already 8 kHz telephone band: no
     band-limiting again) or "wideband" (real 16 kHz recordings: the telephone band as TTS gets
-    it, and a low-pass at a random cutoff, drawn last so TTS draws stay those of earlier builds)."""
+    it, or else a low-pass at a random cutoff, drawn last so TTS draws stay those of earlier builds)."""
     if source not in SOURCES:
         raise ValueError(f"augmentation source {source!r}: use one of {', '.join(SOURCES)}")
     a: Dict = {}
