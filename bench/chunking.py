@@ -18,14 +18,15 @@ def main():
     eng = pipeline.get_engine()
     x = speech_clip(60.0)
     f = features.compute(x)
+    level = features.level(f)
     ref = eng.run_sequence(f)
-    ref_dense = postprocess.to_dense(ref, eng.model.thresholds, level=features.level(f))
+    ref_dense = postprocess.to_dense(ref, eng.model.thresholds, level=level)
     rows = []
     for warm in (0, 10, 25, 50, 100, 200):
         out = eng.run(f, chunk=400, warmup=warm)
         raw = max(float(np.abs(getattr(out, k) - getattr(ref, k)).max())
                   for k in ("activations", "values", "jali"))
-        dense = postprocess.to_dense(out, eng.model.thresholds, level=features.level(f))
+        dense = postprocess.to_dense(out, eng.model.thresholds, level=level)
         rows.append({"warmup_frames": warm, "max_abs_raw": raw,
                      "max_abs_dense": float(np.abs(dense - ref_dense).max()),
                      "mean_abs_dense": float(np.abs(dense - ref_dense).mean())})

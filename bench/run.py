@@ -75,7 +75,8 @@ def bench_pipeline(seconds_list, repeats):
                 continue                        # torch not installed
             feats = features.compute(x)
             out = eng.run(feats, outputs=("groups", "activations", "values", "jali"))
-            dense = postprocess.to_dense(out, eng.model.thresholds, level=features.level(feats))
+            level = features.level(feats)
+            dense = postprocess.to_dense(out, eng.model.thresholds, level=level)
 
             dn = keyreduce.DENSITIES[keyreduce.DEFAULT_DENSITY]     # what the CLI and add-on write
 
@@ -93,7 +94,7 @@ def bench_pipeline(seconds_list, repeats):
                 "features": median_time(lambda: features.compute(x), reps),
                 "network": median_time(lambda: eng.run(feats, outputs=("groups", "activations", "values", "jali")), reps),
                 "postprocess": median_time(lambda: postprocess.to_dense(out, eng.model.thresholds,
-                                                                        level=features.level(feats)), reps),
+                                                                        level=level), reps),
                 "keyreduce": median_time(keys, reps),
             }
             total = median_time(whole, reps)
