@@ -110,13 +110,15 @@ def bench_pipeline(seconds_list, repeats):
 
 
 def bench_torch(seconds: float, repeats: int):
-    """The same network in torch (fp32 and bf16 autocast), one sequence and chunked as one batch."""
+    """The same network in torch (fp32 and bf16 autocast), one sequence and chunked as one batch;
+    the bf16 row only where this CPU runs a bf16 LSTM (nets.bf16_autocast_works: oneDNN has none
+    on AVX2-only CPUs, and the call raises there)."""
     try:
         import torch
     except ImportError:
         return None
     from visemenet_core import features, model_io, pipeline
-    from visemenet_core.nets import from_model, window
+    from visemenet_core.nets import bf16_autocast_works, from_model, window
     m = model_io.load()
     net = from_model(m)
     x = speech_clip(seconds)
@@ -130,8 +132,9 @@ def bench_torch(seconds: float, repeats: int):
     with torch.no_grad():
         out["torch_fp32_sequence_s"] = median_time(lambda: net(window(xt), xt), repeats)
         out["torch_fp32_chunked_s"] = median_time(lambda: net(window(xc), xc), repeats)
-        with torch.autocast("cpu", dtype=torch.bfloat16):
-            out["torch_bf16_chunked_s"] = median_time(lambda: net(window(xc), xc), repeats)
+        if bf16_autocast_works():
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                out["torch_bf16_chunked_s"] = median_time(lambda: net(window(xc), xc), repeats)
     eng = pipeline.get_engine()
     raw = features.compute(x)
     out["numpy_chunked_s"] = median_time(lambda: eng.run(raw), repeats)
