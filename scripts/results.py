@@ -1,6 +1,9 @@
-"""Collect evaluation results into docs/results.md and docs/results.json.
+"""Collect evaluation results into the generated end of docs/results.md, and docs/results.json.
 
-Rows: the packaged model (--main RUN: its RUN/score.json from `visemenet score`, else the
+docs/results.md is mostly written by hand (the real-speech dev set, each round's packaged model);
+this script owns only the part from MARKER to the end of the file and keeps everything above it.
+
+Rows: the model of --main RUN (the packaged one when the tables are regenerated: its RUN/score.json from `visemenet score`, else the
 training-time RUN/eval.json), the model it replaced (--previous, a `visemenet score` JSON) and the
 ablations (runs/abl_*), each on the held-out voices, held-out texts and real-speech dev splits:
 the paper's Table 1/2 measures (activation precision, recall, motion-curve difference) and
@@ -11,8 +14,15 @@ import argparse
 import glob
 import json
 import os
+import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+from visemenet_core.safe_io import atomic_write  # noqa: E402  (the repo root is not installed here)
+
+RESULTS_MD = os.path.join(ROOT, "docs", "results.md")
+# the generated part starts at this line; an HTML comment, so it does not show on the rendered page
+MARKER = "<!-- scripts/results.py writes from here to the end of the file; edit above this line -->"
 ABLATIONS = {"full": "full method (same reduced budget)", "audio": "audio-based (x only)",
              "phoneme": "phoneme-based (z, x)", "landmark": "landmark-based (q, x)",
              "gru": "GRU-based", "window": "sliding-window (per-frame MLP)"}
@@ -34,8 +44,14 @@ def main():
     ap.add_argument("--main", default=os.path.join(ROOT, "runs", "main6"))
     ap.add_argument("--previous", default=os.path.join(ROOT, "runs", "main3", "score.json"),
                     help="`visemenet score` JSON of the model the packaged one replaced")
-    ap.add_argument("--previous-label", default="previous packaged model (main3: 55 + 105 min, no voicewarp)")
+    ap.add_argument("--previous-label", default="main3 (55 + 105 min, no voicewarp)")
     args = ap.parse_args()
+    with open(RESULTS_MD, encoding="utf-8") as f:
+        kept = f.read()
+    if MARKER not in kept:
+        sys.exit(f"{RESULTS_MD}: the line {MARKER!r} is missing; put it where the generated "
+                 "tables should start (everything below it is replaced)")
+    kept = kept[:kept.index(MARKER)]
     res = {}
     for name in ("score.json", "eval.json"):
         main_eval = os.path.join(args.main, name)
@@ -50,24 +66,21 @@ def main():
         f = os.path.join(d, "eval.json")
         if os.path.exists(f):
             res[os.path.basename(d)[4:]] = json.load(open(f))
-    L = ["# Results", "",
-         "Measures as the paper's section 6: activation precision and recall over all (control, frame)",
-         "pairs of the 29 rig controls, motion-curve difference (mean |difference| where the control is",
-         "active in truth or prediction, all 31 channels), and frame-level phoneme-group accuracy (21",
-         "classes). Truth = the procedural JALI animator on exact TTS phone timings (held-out voices and",
-         "texts) or on pocketsphinx forced alignments (real speech: Debian's asterisk prompts).",
-         "Goal on held-out voices: precision >= 90%, recall >= 92%, curve difference <= 8%",
-         "(paper, BIWI: 89.5%, 92.2%, 7.8%).", ""]
+    main_name = os.path.basename(os.path.normpath(args.main))
+    L = [MARKER, f"## Training-time tables ({main_name} and the ablations; scripts/results.py)", "",
+         "The measures and truth as at the top of this page. "
+         f"{main_name} was the packaged model when this part was generated; the previous one is "
+         f"{args.previous_label.split(' (')[0]}.", ""]
     if res.get("main_source") == "score.json":
-        L += ["Packaged-model rows: `visemenet score MODEL --corpus corpus/full_v2` (the numpy engine and",
-              "the post-processing as shipped), the previous packaged model scored the same way.", ""]
+        L += [f"{main_name}'s rows: `visemenet score MODEL --corpus corpus/full_v2` (the numpy engine and",
+              "the post-processing as shipped), the previous model scored the same way.", ""]
     hdr = ["| model | precision % | recall % | curve diff % | group acc % | utterances |",
            "|---|---|---|---|---|---|"]
     for split in SPLITS:
         rows = []
         if "main" in res:
             t = res.get("main_model", {})
-            label = (f"**packaged model** ({t.get('wall_minutes', '?')} min"
+            label = (f"**{main_name}** ({t.get('wall_minutes', '?')} min"
                      + (", warm start from the previous" if t.get("init") else "") + ")")
             rows.append(_row(label, res["main"], split))
         if "previous" in res:
@@ -94,15 +107,15 @@ def main():
                      f"{100 * e['curve_difference']:.1f} | {100 * (e['group_accuracy'] or 0):.1f} |")
         L.append("")
     if "main_model" in res:
-        L += ["## Packaged model training", "", "```", json.dumps(res["main_model"], indent=1), "```", ""]
+        L += [f"## {main_name}'s training", "", "```", json.dumps(res["main_model"], indent=1), "```", ""]
     L += ["Ablations: scripts/ablations.sh (each 400 pre-training + 800 joint steps, hidden 128, fc 128,",
           "one thread, on corpus/small: 0.5 h TTS + 0.5 h real speech); their rows are scored on",
-          "corpus/small's own splits (fewer, different utterances than the packaged model's rows), so",
-          "compare ablations with each other, not with the packaged model. Packaged model: see the",
+          f"corpus/small's own splits (fewer, different utterances than {main_name}'s rows), so",
+          f"compare ablations with each other, not with {main_name}. {main_name}: see the",
           "training block above. Regenerate: .venv/bin/python scripts/results.py"]
-    with open(os.path.join(ROOT, "docs", "results.md"), "w") as f:
-        f.write("\n".join(L) + "\n")
-    with open(os.path.join(ROOT, "docs", "results.json"), "w") as f:
+    with atomic_write(RESULTS_MD) as f:
+        f.write(kept + "\n".join(L) + "\n")
+    with atomic_write(os.path.join(ROOT, "docs", "results.json")) as f:
         json.dump(res, f, indent=1, default=float)
     print("\n".join(L))
 
