@@ -20,6 +20,8 @@ speakers; the dev set is only reported, by bench/real_dev.py): coordinate ascent
 REAL_GRID, maximising shape + 0.5 x lip closure + rest in pauses, a change kept only while the
 TTS hold-out's precision stays within PRECISION_SLACK of where it started (real voices want
 lower thresholds on some vowels; TTS precision is the guard against a mouth that never rests).
+--recall-slack R guards the TTS hold-out's recall the same way (a raised threshold costs recall:
+round 12's averages kept the TTS precision floor and missed the recall floor by 0.1).
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ import json
 import os
 import shutil
 import sys
+from typing import Optional
 
 import numpy as np
 
@@ -112,13 +115,20 @@ def real_cache(model_path: str, label_dirs):
 
 
 def fit_real(cached_real, cached_tts, start: np.ndarray,
-             precision_slack: float = PRECISION_SLACK) -> np.ndarray:
+             precision_slack: float = PRECISION_SLACK,
+             recall_slack: Optional[float] = None) -> np.ndarray:
     """Viseme thresholds by coordinate ascent on the kit's measures (see the module docstring);
     a change is kept only while the TTS hold-out's precision stays within precision_slack of
-    where it started."""
+    where it started, and (recall_slack not None) its recall within recall_slack."""
     from visemenet_core.schema import N_VISEMES
     objective = lambda s: s["shape"] + 0.5 * (s["closure"] or 0) + (s["rest"] or 0)
-    floor = pooled(cached_tts, start).precision - precision_slack
+    at_start = pooled(cached_tts, start)
+    floor = at_start.precision - precision_slack
+    recall_floor = -1.0 if recall_slack is None else at_start.recall - recall_slack
+
+    def tts_ok(t: np.ndarray) -> bool:
+        s = pooled(cached_tts, t)
+        return s.precision >= floor and s.recall >= recall_floor
     thr, scores = start.copy(), kit(cached_real, start)
     for sweep in range(2):
         for c in range(N_VISEMES):
@@ -128,8 +138,7 @@ def fit_real(cached_real, cached_tts, start: np.ndarray,
                 t = thr.copy()
                 t[c] = g
                 s = kit(cached_real, t)
-                if (objective(s) > objective(scores) + 1e-4
-                        and pooled(cached_tts, t).precision >= floor):
+                if objective(s) > objective(scores) + 1e-4 and tts_ok(t):
                     thr, scores = t, s
         print(f"  sweep {sweep + 1}: {scores}", flush=True)
     return thr
@@ -151,6 +160,9 @@ def main(argv=None) -> int:
                     help="with --real-labels: the TTS hold-out precision a threshold change may "
                          f"cost, in all (default {PRECISION_SLACK}; the held-out voices' precision "
                          "falls with it)")
+    ap.add_argument("--recall-slack", type=float, default=None, metavar="R",
+                    help="with --real-labels: the TTS hold-out recall a threshold change may cost, "
+                         "in all (default: recall unguarded)")
     ap.add_argument("--real-labels", action="append", default=None, metavar="DIR",
                     help="fit the viseme thresholds to the kit's measures on these label-real "
                          "folders' gold-labelled training speakers (repeatable)")
@@ -168,10 +180,12 @@ def main(argv=None) -> int:
             ap.error(f"{', '.join(a.real_labels)}: no gold-labelled realspeech_train utterance "
                      f"(route transcript) to fit on")
         print(f"{len(reals)} gold-labelled real utterances; model's thresholds: {kit(reals, start)}")
-        new = fit_real(reals, cached, start, a.precision_slack)
+        new = fit_real(reals, cached, start, a.precision_slack, a.recall_slack)
         print(f"fitted: {_line(pooled(cached, new))}; real: {kit(reals, new)}")
         print("  thresholds:", [round(float(x), 2) for x in new])
-        how = f"bench/tune_thresholds.py --real-labels {' '.join(a.real_labels)}"
+        how = (f"bench/tune_thresholds.py --real-labels {' '.join(a.real_labels)} "
+               f"--precision-slack {a.precision_slack:g}"
+               + ("" if a.recall_slack is None else f" --recall-slack {a.recall_slack:g}"))
     else:
         stats = {g: per_control(cached, g) for g in GRID}
         chosen = {}

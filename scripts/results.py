@@ -69,8 +69,9 @@ def main():
     main_name = os.path.basename(os.path.normpath(args.main))
     L = [MARKER, f"## Training-time tables ({main_name} and the ablations; scripts/results.py)", "",
          "The measures and truth as at the top of this page. "
-         f"{main_name} was the packaged model when this part was generated; the previous one is "
-         f"{args.previous_label.split(' (')[0]}.", ""]
+         f"{main_name} was the packaged model when this part was generated"
+         + (f"; the previous one is {args.previous_label.split(' (')[0]}." if "previous" in res else "."),
+         ""]
     if res.get("main_source") == "score.json":
         L += [f"{main_name}'s rows: `visemenet score MODEL --corpus corpus/full_v2` (the numpy engine and",
               "the post-processing as shipped), the previous model scored the same way.", ""]
