@@ -34,6 +34,7 @@ KEYS = ["tests/test_keyreduce.py", "tests/test_posekeys.py"]
 RIG = ["tests/test_rigmap.py"]
 AUDIO = ["tests/test_audio.py"]
 AUG = ["tests/test_augment.py"]
+RESULTS = ["tests/test_results_script.py"]
 JSON = ["tests/test_result_contract.py", "tests/test_schema.py", "tests/test_exporters.py"]
 BL = ["tests/blender/test_values.py", "tests/blender/test_addon.py::test_keys_land_and_match_dense",
       "tests/blender/test_addon.py::test_trimmed_strip_offsets",
@@ -103,6 +104,8 @@ MUTANTS = [
     ("augment", CORE + "training/corpus/augment.py", "return sosfiltfilt(sos, np.asarray(x, np.float64)).astype(np.float32)", "return sosfilt(sos, np.asarray(x, np.float64)).astype(np.float32)", AUG, "the low-pass run forwards only (phase delay moves the phone times)"),
     ("augment", CORE + "training/corpus/augment.py", "if source != \"telephone\" and rng.random() < P_PHONE:", "if rng.random() < P_PHONE:", AUG, "the telephone prompts band-limited again"),
     ("augment", CORE + "training/corpus/augment.py", "if source == \"wideband\" and \"telephone\" not in a and rng.random() < P_LOWPASS:", "if \"telephone\" not in a and rng.random() < P_LOWPASS:", AUG, "TTS renderings low-passed too (earlier builds' draws change)"),
+    # docs tooling
+    ("results", "scripts/results.py", "f.write(kept + \"\\n\".join(L) + \"\\n\")", "f.write(\"\\n\".join(L) + \"\\n\")", RESULTS, "results.py overwrites the hand-written page above its marker again"),
 ]
 
 
