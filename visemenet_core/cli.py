@@ -21,6 +21,7 @@ _SUBCOMMAND_MODULES = (
     "visemenet_core.commands",        # features, infer, align, eval
     "visemenet_core.training.corpus.cli",   # corpus build, corpus label-real
     "visemenet_core.training.cli",          # train, score
+    "visemenet_core.training.average",      # average
     "visemenet_core.exporters",       # export (rhubarb, moho)
 )
 

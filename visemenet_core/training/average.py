@@ -1,0 +1,90 @@
+"""Weight averaging: one model file whose weights are the weighted mean of several models'.
+
+    visemenet average OUT.json MODEL.json[:W] MODEL.json[:W] ...
+
+Rounds 11-13 (docs/model.md) average a continued run with the model it started from
+(r2s01 + b1 ...): the continuation moves a few real voices, the mean keeps most of the start's
+TTS numbers. Averaging is only meaningful between runs of one lineage (a warm start, so the
+hidden units correspond), and only between models that read their inputs alike: the inputs'
+configuration, feature normalisation and statistics must be equal, or this refuses.
+
+The mean is taken in float64 over the float32 weights (the fp16 files' values) and saved as
+fp16 like every model file (model_io.save). Thresholds and every other field (name, training,
+tuning) come from the first model; refit the thresholds of the result afterwards
+(bench/tune_thresholds.py), as the weights moved. `averaged_from` records the inputs: their
+paths as given, sha256 and weights.
+"""
+from __future__ import annotations
+
+import os
+from typing import List, NamedTuple, Sequence
+
+import numpy as np
+
+from .. import model_io
+
+
+class Part(NamedTuple):
+    """One input of an average."""
+    path: str          # a model .json file
+    weight: float      # its share before normalising (> 0)
+
+
+def parse_part(text: str) -> Part:
+    """'MODEL.json' (weight 1) or 'MODEL.json:W'."""
+    path, sep, w = text.rpartition(":")
+    if not sep or not path.endswith(".json"):
+        return Part(text, 1.0)
+    try:
+        weight = float(w)
+    except ValueError:
+        raise ValueError(f"{text}: the weight after ':' must be a number, e.g. MODEL.json:0.5") from None
+    if not weight > 0:
+        raise ValueError(f"{text}: the weight must be above 0")
+    return Part(path, weight)
+
+
+def average(out_json: str, parts: Sequence[Part]) -> model_io.Model:
+    """Write the weighted mean of the parts' weights to out_json (+ its .npz); returns it loaded."""
+    if len(parts) < 2:
+        raise ValueError("average needs at least two models")
+    if any(os.path.abspath(out_json) == os.path.abspath(p.path) for p in parts):
+        raise ValueError(f"{out_json}: the output must be a new file, not one of the inputs")
+    models = [model_io.load(p.path) for p in parts]
+    first = models[0]
+    for p, m in zip(parts[1:], models[1:]):
+        if m.config != first.config:
+            raise ValueError(f"{p.path}: its network configuration differs from {parts[0].path}'s; "
+                             "only runs of one architecture (a warm start) can be averaged")
+        if (m.feature_norm != first.feature_norm or not np.array_equal(m.norm_mean, first.norm_mean)
+                or not np.array_equal(m.norm_std, first.norm_std)):
+            raise ValueError(f"{p.path}: its input normalisation differs from {parts[0].path}'s; "
+                             "average only runs that continue one model")
+    total = sum(p.weight for p in parts)
+    weights = {k: sum((p.weight / total) * m.weights[k].astype(np.float64) for p, m in zip(parts, models))
+               for k in first.weights}
+    meta = {k: v for k, v in first.meta.items() if k not in ("schema", "sha256", "weights_file",
+                                                             "channels", "groups")}
+    meta["averaged_from"] = [{"path": p.path, "sha256": m.meta.get("sha256"),
+                              "weight": round(p.weight / total, 6)} for p, m in zip(parts, models)]
+    os.makedirs(os.path.dirname(os.path.abspath(out_json)), exist_ok=True)
+    model_io.save(out_json, weights, first.config, first.thresholds, first.norm_mean,
+                  first.norm_std, meta=meta, feature_norm=first.feature_norm)
+    return model_io.load(out_json)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("average", help="weighted mean of the weights of models of one lineage "
+                                       "(then refit its thresholds)")
+    p.add_argument("out", metavar="OUT.json", help="the new model file (its .npz is written beside it)")
+    p.add_argument("parts", nargs="+", metavar="MODEL.json[:W]",
+                   help="the models to average, each with an optional weight (default 1)")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    parts: List[Part] = [parse_part(t) for t in args.parts]
+    m = average(args.out, parts)
+    shares = ", ".join(f"{p.path} {w['weight']:.3f}" for p, w in zip(parts, m.meta["averaged_from"]))
+    print(f"wrote {args.out} (sha256 {m.meta['sha256'][:12]}): {shares}")
+    return 0
