@@ -21,7 +21,7 @@ REAL_GRID, maximising shape + 0.5 x lip closure + rest in pauses, a change kept 
 TTS hold-out's precision stays within PRECISION_SLACK of where it started (real voices want
 lower thresholds on some vowels; TTS precision is the guard against a mouth that never rests).
 --recall-slack R guards the TTS hold-out's recall the same way (a raised threshold costs recall:
-round 12's averages kept the TTS precision floor and missed the recall floor by 0.1).
+round 12's sb1 and sb3 kept the TTS precision floor and missed the recall floor by 0.1).
 """
 from __future__ import annotations
 
@@ -167,6 +167,9 @@ def main(argv=None) -> int:
                     help="fit the viseme thresholds to the kit's measures on these label-real "
                          "folders' gold-labelled training speakers (repeatable)")
     a = ap.parse_args(argv)
+    for name, v in (("--precision-slack", a.precision_slack), ("--recall-slack", a.recall_slack)):
+        if v is not None and not (v >= 0 and np.isfinite(v)):
+            ap.error(f"{name} must be a finite number >= 0, got {v}")
     if a.write and os.path.abspath(a.write) == os.path.abspath(a.model):
         ap.error("--write must name a new file, not the model itself")
     m = model_io.load(a.model)

@@ -46,11 +46,17 @@ def main():
                     help="`visemenet score` JSON of the model the packaged one replaced")
     ap.add_argument("--previous-label", default="main3 (55 + 105 min, no voicewarp)")
     args = ap.parse_args()
-    with open(RESULTS_MD, encoding="utf-8") as f:
-        kept = f.read()
+    try:
+        with open(RESULTS_MD, encoding="utf-8") as f:
+            kept = f.read()
+    except OSError as ex:
+        print(f"{RESULTS_MD}: {ex.strerror}; run this in a checkout that has docs/results.md",
+              file=sys.stderr)
+        sys.exit(2)
     if MARKER not in kept:
-        sys.exit(f"{RESULTS_MD}: the line {MARKER!r} is missing; put it where the generated "
-                 "tables should start (everything below it is replaced)")
+        print(f"{RESULTS_MD}: the line {MARKER!r} is missing; put it where the generated "
+              "tables should start (everything below it is replaced)", file=sys.stderr)
+        sys.exit(2)
     kept = kept[:kept.index(MARKER)]
     res = {}
     for name in ("score.json", "eval.json"):

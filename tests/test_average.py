@@ -43,10 +43,25 @@ def test_the_weighted_mean_is_saved_with_the_first_models_thresholds_and_sources
 
 
 def test_a_model_averaged_with_itself_is_unchanged(tmp_path, packaged):
-    out = str(tmp_path / "self.json")
+    out = str(tmp_path / "new_run" / "self.json")           # a new run folder is made
     m = avg.average(out, [avg.Part(model_io.default_path(), 1.0), avg.Part(model_io.default_path(), 2.0)])
     for k, v in packaged.weights.items():
         np.testing.assert_array_equal(m.weights[k], v)
+
+
+def test_the_npz_beside_the_output_may_not_be_an_inputs(tmp_path, packaged, capsys):
+    """A copy written by tune_thresholds --write names its original's .npz: averaging into the
+    original's name would overwrite the copy's weights."""
+    a = _variant(tmp_path, packaged, "a", 0.0)
+    doc = json.load(open(a))
+    tuned = tmp_path / "a_tuned.json"
+    tuned.write_text(json.dumps(doc))                       # weights_file: a.npz
+    b = _variant(tmp_path, packaged, "b", 0.5)
+    before = open(tmp_path / "a.npz", "rb").read()
+    assert cli.main(["average", str(tmp_path / "a.json"), str(tuned), b]) == 2
+    assert "is also an input" in capsys.readouterr().err
+    assert open(tmp_path / "a.npz", "rb").read() == before
+    model_io.load(str(tuned))
 
 
 def test_models_that_read_their_inputs_differently_are_refused(tmp_path, packaged, capsys):
@@ -63,7 +78,11 @@ def test_models_that_read_their_inputs_differently_are_refused(tmp_path, package
     (["m.json", "a.json"], "at least two models"),
     (["m.json", "a.json:0", "b.json"], "above 0"),
     (["m.json", "a.json:x", "b.json"], "must be a number"),
-    (["a.json", "a.json", "b.json"], "must be a new file"),
+    (["m.json", "a.json:inf", "b.json"], "finite number above 0"),
+    (["m.json", "a.json:1e308", "b.json:1e308"], "add up to inf"),
+    (["m.npz", "a.json", "b.json"], "must be a model .json"),
+    (["a.json", "a.json", "b.json"], "is also an input"),
+    (["a.json/m.json", "a.json", "b.json"], "is a file, not a folder"),
 ])
 def test_bad_arguments_end_in_one_line(tmp_path, packaged, capsys, args, says):
     _variant(tmp_path, packaged, "a", 0.0)

@@ -48,7 +48,7 @@ def test_a_page_without_the_marker_is_refused_and_left_as_it_was(tmp_path):
     page = "# Results\n\nRound 12 by hand.\n"
     run = _tree(tmp_path, page)
     r = _run(tmp_path, run)
-    assert r.returncode != 0 and "missing" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 2 and "missing" in r.stderr and "Traceback" not in r.stderr
     assert (tmp_path / "docs" / "results.md").read_text() == page
     assert not (tmp_path / "docs" / "results.json").exists()
 

@@ -1,6 +1,6 @@
 """`visemenet` command line (also `python -m visemenet_core`).
 
-Subcommands: features, infer, align, eval, corpus, train, export. Each module that owns a subcommand
+Subcommands: features, infer, align, eval, corpus, train, score, average, export. Each module that owns a subcommand
 provides `add_parser(subparsers)`.
 
 Errors: every failure a user can cause (bad audio, model, Animation JSON, option or output; any

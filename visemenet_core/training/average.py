@@ -2,26 +2,27 @@
 
     visemenet average OUT.json MODEL.json[:W] MODEL.json[:W] ...
 
-Rounds 11-13 (docs/model.md) average a continued run with the model it started from
+docs/model.md's rounds 11-13 average a continued run with the model it started from
 (r2s01 + b1 ...): the continuation moves a few real voices, the mean keeps most of the start's
 TTS numbers. Averaging is only meaningful between runs of one lineage (a warm start, so the
 hidden units correspond), and only between models that read their inputs alike: the inputs'
 configuration, feature normalisation and statistics must be equal, or this refuses.
 
 The mean is taken in float64 over the float32 weights (the fp16 files' values) and saved as
-fp16 like every model file (model_io.save). Thresholds and every other field (name, training,
-tuning) come from the first model; refit the thresholds of the result afterwards
-(bench/tune_thresholds.py), as the weights moved. `averaged_from` records the inputs: their
-paths as given, sha256 and weights.
+fp16 like every model file (model_io.save). Thresholds and the descriptive fields (name,
+training, tuning) come from the first model; its `evaluation` is dropped (it scored other
+weights). Refit the thresholds of the result afterwards (bench/tune_thresholds.py), as the
+weights moved. `averaged_from` records the inputs: their paths as given, sha256 and shares.
 """
 from __future__ import annotations
 
+import math
 import os
 from typing import List, NamedTuple, Sequence
 
 import numpy as np
 
-from .. import model_io
+from .. import model_io, safe_io
 
 
 class Part(NamedTuple):
@@ -39,8 +40,8 @@ def parse_part(text: str) -> Part:
         weight = float(w)
     except ValueError:
         raise ValueError(f"{text}: the weight after ':' must be a number, e.g. MODEL.json:0.5") from None
-    if not weight > 0:
-        raise ValueError(f"{text}: the weight must be above 0")
+    if not (weight > 0 and math.isfinite(weight)):
+        raise ValueError(f"{text}: the weight must be a finite number above 0")
     return Part(path, weight)
 
 
@@ -48,9 +49,22 @@ def average(out_json: str, parts: Sequence[Part]) -> model_io.Model:
     """Write the weighted mean of the parts' weights to out_json (+ its .npz); returns it loaded."""
     if len(parts) < 2:
         raise ValueError("average needs at least two models")
-    if any(os.path.abspath(out_json) == os.path.abspath(p.path) for p in parts):
-        raise ValueError(f"{out_json}: the output must be a new file, not one of the inputs")
+    if not out_json.endswith(".json"):
+        raise ValueError(f"{out_json}: the output must be a model .json file (its .npz is written "
+                         "beside it)")
+    total = sum(p.weight for p in parts)
+    if not math.isfinite(total):
+        raise ValueError(f"the weights add up to {total}; give smaller shares, e.g. 1 and 3")
     models = [model_io.load(p.path) for p in parts]
+    # neither the output nor the .npz beside it may be an input's file (a copy written by
+    # tune_thresholds --write names its original's .npz)
+    inputs = [f for p, m in zip(parts, models)
+              for f in (p.path, os.path.join(os.path.dirname(p.path), m.meta["weights_file"]))]
+    folder = os.path.dirname(os.path.abspath(out_json))
+    if not os.path.exists(folder):
+        safe_io.check_out_dir(folder)                      # a new run folder is made
+    for out in (out_json, os.path.splitext(out_json)[0] + ".npz"):
+        safe_io.check_output(out, inputs)
     first = models[0]
     for p, m in zip(parts[1:], models[1:]):
         if m.config != first.config:
@@ -60,14 +74,12 @@ def average(out_json: str, parts: Sequence[Part]) -> model_io.Model:
                 or not np.array_equal(m.norm_std, first.norm_std)):
             raise ValueError(f"{p.path}: its input normalisation differs from {parts[0].path}'s; "
                              "average only runs that continue one model")
-    total = sum(p.weight for p in parts)
     weights = {k: sum((p.weight / total) * m.weights[k].astype(np.float64) for p, m in zip(parts, models))
                for k in first.weights}
-    meta = {k: v for k, v in first.meta.items() if k not in ("schema", "sha256", "weights_file",
-                                                             "channels", "groups")}
+    meta = {k: v for k, v in first.meta.items()
+            if k not in ("schema", "sha256", "weights_file", "channels", "groups", "evaluation")}
     meta["averaged_from"] = [{"path": p.path, "sha256": m.meta.get("sha256"),
                               "weight": round(p.weight / total, 6)} for p, m in zip(parts, models)]
-    os.makedirs(os.path.dirname(os.path.abspath(out_json)), exist_ok=True)
     model_io.save(out_json, weights, first.config, first.thresholds, first.norm_mean,
                   first.norm_std, meta=meta, feature_norm=first.feature_norm)
     return model_io.load(out_json)
