@@ -3,8 +3,8 @@
 docs/results.md is mostly written by hand (the real-speech dev set, each round's packaged model);
 this script owns only the part from MARKER to the end of the file and keeps everything above it.
 
-Rows: the model of --main RUN (the packaged one when the tables are regenerated: its RUN/score.json from `visemenet score`, else the
-training-time RUN/eval.json), the model it replaced (--previous, a `visemenet score` JSON) and the
+Rows: the model of --main RUN (the packaged one when the tables are regenerated; its
+RUN/score.json from `visemenet score`, else the training-time RUN/eval.json), the model it replaced (--previous, a `visemenet score` JSON) and the
 ablations (runs/abl_*), each on the held-out voices, held-out texts and real-speech dev splits:
 the paper's Table 1/2 measures (activation precision, recall, motion-curve difference) and
 phoneme-group accuracy.

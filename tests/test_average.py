@@ -67,11 +67,11 @@ def test_the_npz_beside_the_output_may_not_be_an_inputs(tmp_path, packaged, caps
 def test_models_that_read_their_inputs_differently_are_refused(tmp_path, packaged, capsys):
     a = _variant(tmp_path, packaged, "a", 0.0)
     b = _variant(tmp_path, packaged, "b", 0.0, norm_mean=packaged.norm_mean + 1.0)
-    out = str(tmp_path / "m.json")
+    out = str(tmp_path / "new_run" / "m.json")
     assert cli.main(["average", out, a, b]) == 2
     err = capsys.readouterr().err
     assert "input normalisation differs" in err and b in err and len(err.strip().splitlines()) == 1
-    assert not os.path.exists(out)
+    assert not os.path.exists(tmp_path / "new_run")          # refused before any folder is made
 
 
 @pytest.mark.parametrize("args, says", [

@@ -1,7 +1,7 @@
 """`visemenet` command line (also `python -m visemenet_core`).
 
-Subcommands: features, infer, align, eval, corpus, train, score, average, export. Each module that owns a subcommand
-provides `add_parser(subparsers)`.
+Subcommands: features, infer, align, eval, corpus, train, score, average, export. Each module
+that owns a subcommand provides `add_parser(subparsers)`.
 
 Errors: every failure a user can cause (bad audio, model, Animation JSON, option or output; any
 OSError such as a full disk or a missing permission) prints one line, `visemenet CMD: error: ...`

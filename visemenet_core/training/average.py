@@ -56,15 +56,6 @@ def average(out_json: str, parts: Sequence[Part]) -> model_io.Model:
     if not math.isfinite(total):
         raise ValueError(f"the weights add up to {total}; give smaller shares, e.g. 1 and 3")
     models = [model_io.load(p.path) for p in parts]
-    # neither the output nor the .npz beside it may be an input's file (a copy written by
-    # tune_thresholds --write names its original's .npz)
-    inputs = [f for p, m in zip(parts, models)
-              for f in (p.path, os.path.join(os.path.dirname(p.path), m.meta["weights_file"]))]
-    folder = os.path.dirname(os.path.abspath(out_json))
-    if not os.path.exists(folder):
-        safe_io.check_out_dir(folder)                      # a new run folder is made
-    for out in (out_json, os.path.splitext(out_json)[0] + ".npz"):
-        safe_io.check_output(out, inputs)
     first = models[0]
     for p, m in zip(parts[1:], models[1:]):
         if m.config != first.config:
@@ -74,6 +65,15 @@ def average(out_json: str, parts: Sequence[Part]) -> model_io.Model:
                 or not np.array_equal(m.norm_std, first.norm_std)):
             raise ValueError(f"{p.path}: its input normalisation differs from {parts[0].path}'s; "
                              "average only runs that continue one model")
+    # neither the output nor the .npz beside it may be an input's file (a copy written by
+    # tune_thresholds --write names its original's .npz)
+    inputs = [f for p, m in zip(parts, models)
+              for f in (p.path, os.path.join(os.path.dirname(p.path), m.meta["weights_file"]))]
+    folder = os.path.dirname(os.path.abspath(out_json))
+    if not os.path.exists(folder):
+        safe_io.check_out_dir(folder)                      # a new run folder, once all is checked
+    for out in (out_json, os.path.splitext(out_json)[0] + ".npz"):
+        safe_io.check_output(out, inputs)
     weights = {k: sum((p.weight / total) * m.weights[k].astype(np.float64) for p, m in zip(parts, models))
                for k in first.weights}
     meta = {k: v for k, v in first.meta.items()
