@@ -107,7 +107,7 @@ MUTANTS = [
     ("augment", CORE + "training/corpus/augment.py", "if source == \"wideband\" and \"telephone\" not in a and rng.random() < P_LOWPASS:", "if \"telephone\" not in a and rng.random() < P_LOWPASS:", AUG, "TTS renderings low-passed too (earlier builds' draws change)"),
     # docs tooling
     ("results", "scripts/results.py", "f.write(kept + \"\\n\".join(L) + \"\\n\")", "f.write(\"\\n\".join(L) + \"\\n\")", RESULTS, "results.py overwrites the hand-written page above its marker again"),
-    ("average", CORE + "training/average.py", "weights = {k: sum((p.weight / total) * m.weights[k]", "weights = {k: sum((1 / len(parts)) * m.weights[k]", AVERAGE, "the shares ignored (an unweighted mean)"),
+    ("average", CORE + "training/average.py", "shares = [p.weight / total for p in parts]", "shares = [1 / len(parts) for p in parts]", AVERAGE, "the shares ignored (an unweighted mean)"),
     ("average", CORE + "training/average.py", "for f in (p.path, os.path.join(os.path.dirname(p.path), m.meta[\"weights_file\"]))]", "for f in (p.path,)]", AVERAGE, "an input's .npz may be the output's (a tuned copy's weights overwritten)"),
 ]
 

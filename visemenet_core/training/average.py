@@ -74,12 +74,13 @@ def average(out_json: str, parts: Sequence[Part]) -> model_io.Model:
         safe_io.check_out_dir(folder)                      # a new run folder, once all is checked
     for out in (out_json, os.path.splitext(out_json)[0] + ".npz"):
         safe_io.check_output(out, inputs)
-    weights = {k: sum((p.weight / total) * m.weights[k].astype(np.float64) for p, m in zip(parts, models))
+    shares = [p.weight / total for p in parts]
+    weights = {k: sum(w * m.weights[k].astype(np.float64) for w, m in zip(shares, models))
                for k in first.weights}
     meta = {k: v for k, v in first.meta.items()
             if k not in ("schema", "sha256", "weights_file", "channels", "groups", "evaluation")}
-    meta["averaged_from"] = [{"path": p.path, "sha256": m.meta.get("sha256"),
-                              "weight": round(p.weight / total, 6)} for p, m in zip(parts, models)]
+    meta["averaged_from"] = [{"path": p.path, "sha256": m.meta.get("sha256"), "weight": round(w, 6)}
+                             for p, m, w in zip(parts, models, shares)]
     model_io.save(out_json, weights, first.config, first.thresholds, first.norm_mean,
                   first.norm_std, meta=meta, feature_norm=first.feature_norm)
     return model_io.load(out_json)
