@@ -83,6 +83,21 @@ def test_espeak_drops_language_switch_and_repairs_missing_ipa():
         phone_to_groups(p.label, "ipa")
 
 
+def test_russian_yery_is_unrounded_and_german_u_umlaut_stays_rounded():
+    # espeak-ng names Russian ы "y" (IPA for the rounded vowel of "über"): it must label an
+    # unrounded Ih mouth, in the TTS route (groups) and in the DTW route (ARPAbet), while German
+    # ü keeps its rounded Eu
+    from visemenet_core.schema import VISEME_INDEX
+    from visemenet_core.training.corpus import dtw_align
+    ru = [p.label for p in tts.synthesize(tts.Voice("espeak", "ru", "", "ru"), "Ты мы были.").phones]
+    assert ru.count("ɨ") == 3 and "y" not in ru
+    assert set(phone_to_groups("ɨ", "ipa")) == {VISEME_INDEX["Ih"]}
+    assert dtw_align.ipa_to_arpabet("ɨ") == ("IH",)
+    de = [p.label for p in tts.synthesize(tts.Voice("espeak", "de", "", "de"), "über Tür").phones]
+    assert de.count("yː") == 2
+    assert set(phone_to_groups("yː", "ipa")) == {VISEME_INDEX["Eu"]}
+
+
 def test_bad_input_errors_name_the_problem():
     with pytest.raises(tts.TTSError, match="unknown voice"):
         tts.synthesize(tts.Voice("espeak", "xx-nonexistent"), "hello")

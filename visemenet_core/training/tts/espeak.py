@@ -39,6 +39,11 @@ DEFAULT_PITCH = 50           # 0..99
 # Found by synthesising 300 fortune sentences per voice (tests/test_phone_coverage.py checks).
 _IPA_FIX = {'u"': "ʉ", "a:": "aː", "ɪ^": "ɪ", "i^": "i", "u^": "u"}
 _UNKNOWN_IPA = {"de": "ʊɐ"}          # German "UR" (Frankfurt, Kurt)
+# Per-language names that are a real IPA symbol for another sound. espeak-ng 1.51's Russian table
+# has no IPA spelling for its phoneme "y" (ы, close central unrounded [ɨ]: "ты", "мы", also "жи",
+# "ши", "ци") and emits the mnemonic "y", which is IPA for the front *rounded* vowel of German
+# "über": labelled as it stands, every ы taught a rounded mouth (Eu; UW in the DTW route).
+_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}}
 _LANG_SWITCH = re.compile(r"^\(.*\)$")
 # Pause symbols the IPA event stream uses ("_" pauses, empty names at clause ends).
 _PAUSE = {"", "_", "_:", "_!", "_;", "_^_", " ", "||", "|"}
@@ -251,7 +256,11 @@ def _modifier_only(label: str) -> bool:
 
 
 def fix_ipa(name: str, language: str = "") -> str:
-    """Repair event names espeak-ng gives without a proper IPA spelling."""
+    """Repair event names espeak-ng gives without a proper IPA spelling (language: the voice's
+    language code, "ru" for "ru+m2")."""
+    fixed = _LANGUAGE_IPA_FIX.get(language, {}).get(name)
+    if fixed:
+        return fixed
     if name in _IPA_FIX:
         return _IPA_FIX[name]
     if "?" in name:
