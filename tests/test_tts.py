@@ -83,9 +83,9 @@ def test_espeak_drops_language_switch_and_repairs_missing_ipa():
         phone_to_groups(p.label, "ipa")
 
 
-def test_russian_yery_is_unrounded_and_german_u_umlaut_stays_rounded():
-    # espeak-ng names Russian ы "y" (IPA for the rounded vowel of "über"): it must label an
-    # unrounded Ih mouth, in the TTS route (groups) and in the DTW route (ARPAbet), while German
+def test_russian_yery_and_portuguese_final_e_are_unrounded_and_german_u_umlaut_stays_rounded():
+    # espeak-ng names Russian ы and Brazilian Portuguese unstressed e "y" (IPA for the rounded
+    # vowel of "über"): they must label an unrounded Ih mouth, in the TTS route (groups) and in the DTW route (ARPAbet), while German
     # ü keeps its rounded Eu
     from visemenet_core.schema import VISEME_INDEX
     from visemenet_core.training.corpus import dtw_align
@@ -93,6 +93,8 @@ def test_russian_yery_is_unrounded_and_german_u_umlaut_stays_rounded():
     assert ru.count("ɨ") == 3 and "y" not in ru
     assert set(phone_to_groups("ɨ", "ipa")) == {VISEME_INDEX["Ih"]}
     assert dtw_align.ipa_to_arpabet("ɨ") == ("IH",)
+    pt = [p.label for p in tts.synthesize(tts.Voice("espeak", "pt-br", "", "pt"), "o que se acontece").phones]
+    assert pt.count("ɪ") == 2 and "y" not in pt      # que, acontece
     de = [p.label for p in tts.synthesize(tts.Voice("espeak", "de", "", "de"), "über Tür").phones]
     assert de.count("yː") == 2
     assert set(phone_to_groups("yː", "ipa")) == {VISEME_INDEX["Eu"]}

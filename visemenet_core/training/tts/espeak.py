@@ -39,11 +39,14 @@ DEFAULT_PITCH = 50           # 0..99
 # Found by synthesising 300 fortune sentences per voice (tests/test_phone_coverage.py checks).
 _IPA_FIX = {'u"': "ʉ", "a:": "aː", "ɪ^": "ɪ", "i^": "i", "u^": "u"}
 _UNKNOWN_IPA = {"de": "ʊɐ"}          # German "UR" (Frankfurt, Kurt)
-# Per-language names that are a real IPA symbol for another sound. espeak-ng 1.51's Russian table
-# has no IPA spelling for its phoneme "y" (ы, close central unrounded [ɨ]: "ты", "мы", also "жи",
-# "ши", "ци") and emits the mnemonic "y", which is IPA for the front *rounded* vowel of German
-# "über": labelled as it stands, every ы taught a rounded mouth (Eu; UW in the DTW route).
-_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}}
+# Per-language names that are a real IPA symbol for another sound: espeak-ng 1.51 has no IPA
+# spelling for the phoneme "y" of two tables and emits the mnemonic, which is IPA for the front
+# *rounded* vowel of German "über". Labelled as it stood, each taught a rounded mouth (Eu; UW in
+# the DTW route) on an unrounded vowel:
+# - Russian ы, close central [ɨ] ("ты", "мы", and "жи", "ши", "ци");
+# - Brazilian Portuguese unstressed final e, [ɪ] ("que", "se", "acontece": most sentences).
+# German keeps "y": its ü is rounded. Found by listing every corpus language's phone names.
+_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}, "pt": {"y": "ɪ"}}
 _LANG_SWITCH = re.compile(r"^\(.*\)$")
 # Pause symbols the IPA event stream uses ("_" pauses, empty names at clause ends).
 _PAUSE = {"", "_", "_:", "_!", "_;", "_^_", " ", "||", "|"}
