@@ -36,6 +36,8 @@ AUDIO = ["tests/test_audio.py"]
 AUG = ["tests/test_augment.py"]
 RESULTS = ["tests/test_results_script.py"]
 AVERAGE = ["tests/test_average.py"]
+TTS = ["tests/test_tts.py"]
+FAILF = ["tests/test_fail_frames.py"]
 JSON = ["tests/test_result_contract.py", "tests/test_schema.py", "tests/test_exporters.py"]
 BL = ["tests/blender/test_values.py", "tests/blender/test_addon.py::test_keys_land_and_match_dense",
       "tests/blender/test_addon.py::test_trimmed_strip_offsets",
@@ -109,6 +111,8 @@ MUTANTS = [
     ("results", "scripts/results.py", "f.write(kept + \"\\n\".join(L) + \"\\n\")", "f.write(\"\\n\".join(L) + \"\\n\")", RESULTS, "results.py overwrites the hand-written page above its marker again"),
     ("average", CORE + "training/average.py", "shares = [p.weight / total for p in parts]", "shares = [1 / len(parts) for p in parts]", AVERAGE, "the shares ignored (an unweighted mean)"),
     ("average", CORE + "training/average.py", "for f in (p.path, os.path.join(os.path.dirname(p.path), m.meta[\"weights_file\"]))]", "for f in (p.path,)]", AVERAGE, "an input's .npz may be the output's (a tuned copy's weights overwritten)"),
+    ("espeak", CORE + "training/tts/espeak.py", '_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}, "pt": {"y": "ɪ"}}', '_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}}', TTS, "Portuguese final e labelled rounded again (espeak's 'y')"),
+    ("fail_frames", "bench/fail_frames.py", "bad = scored & ~ok", "bad = ~ok", FAILF, "silence frames counted as failing"),
 ]
 
 
