@@ -19,13 +19,11 @@ T = 100
 
 
 def _runs(dense):
+    """fail_frames' runs of the curves, and the shape measure's own scored / agreeing frames."""
     truth = mm.truth_track(PHONES, T)
     scored, ok = mm.shape_frames(truth, mm.mouth_track(dense))
-    return fail_runs_of(truth, dense, scored, ok), scored, ok
-
-
-def fail_runs_of(truth, dense, scored, ok):
-    return fail_frames.fail_runs("x.flac", truth, fail_frames.shown_visemes(dense), ok, scored)
+    runs = fail_frames.fail_runs("x.flac", truth, fail_frames.shown_visemes(dense), ok, scored)
+    return runs, scored, ok
 
 
 def test_a_fronted_uw_shown_as_ih_fails_outside_the_slack():
