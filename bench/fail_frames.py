@@ -24,8 +24,9 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from visemenet_core import features, mouth_measures as mm, pipeline  # noqa: E402
+from visemenet_core import mouth_measures as mm, pipeline  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
+from visemenet_core.keys.poses import true_runs  # noqa: E402
 from visemenet_core.schema import N_VISEMES, VISEMES  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
 
@@ -60,18 +61,9 @@ def _merged(seq) -> List[str]:
 def fail_runs(file: str, truth: List[str], shown: List[str], ok: np.ndarray,
               scored: np.ndarray) -> List[FailRun]:
     """The runs of frames that are scored and do not agree (mouth_measures.shape_frames)."""
-    bad = scored & ~ok
-    runs, t, T = [], 0, len(bad)
-    while t < T:
-        if not bad[t]:
-            t += 1
-            continue
-        u = t
-        while u < T and bad[u]:
-            u += 1
-        runs.append(FailRun(file, t, u, _merged(truth[t:u]), _merged(shown[t:u])))
-        t = u
-    return runs
+    starts, ends = true_runs(scored & ~ok)
+    return [FailRun(file, int(a), int(b), _merged(truth[a:b]), _merged(shown[a:b]))
+            for a, b in zip(starts, ends)]
 
 
 def main(argv=None) -> int:
@@ -100,10 +92,9 @@ def main(argv=None) -> int:
         phones = realspeech.phones_of(realspeech.truth_rows(ln))
         x = load(realspeech.audio_path(ln)).samples
         dense = pipeline.animate(x, 16000, model=args.model, keys=False).dense
-        T = min(len(dense), features.n_frames(len(x)))
-        truth = mm.truth_track(phones, T)
-        shown = shown_visemes(dense[:T])
-        scored, ok = mm.shape_frames(truth, mm.mouth_track(dense[:T]))
+        truth = mm.truth_track(phones, len(dense))      # as mouth_measures.measure reads them
+        shown = shown_visemes(dense)
+        scored, ok = mm.shape_frames(truth, mm.mouth_track(dense))
         n_scored += int(scored.sum())
         n_bad += int((scored & ~ok).sum())
         print(f"{ln['file']}: {ln.get('text', '')!r}")

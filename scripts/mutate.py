@@ -112,7 +112,7 @@ MUTANTS = [
     ("average", CORE + "training/average.py", "shares = [p.weight / total for p in parts]", "shares = [1 / len(parts) for p in parts]", AVERAGE, "the shares ignored (an unweighted mean)"),
     ("average", CORE + "training/average.py", "for f in (p.path, os.path.join(os.path.dirname(p.path), m.meta[\"weights_file\"]))]", "for f in (p.path,)]", AVERAGE, "an input's .npz may be the output's (a tuned copy's weights overwritten)"),
     ("espeak", CORE + "training/tts/espeak.py", '_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}, "pt": {"y": "ɪ"}}', '_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}}', TTS, "Portuguese final e labelled rounded again (espeak's 'y')"),
-    ("fail_frames", "bench/fail_frames.py", "bad = scored & ~ok", "bad = ~ok", FAILF, "silence frames counted as failing"),
+    ("fail_frames", "bench/fail_frames.py", "starts, ends = true_runs(scored & ~ok)", "starts, ends = true_runs(~ok)", FAILF, "silence frames counted as failing"),
 ]
 
 
