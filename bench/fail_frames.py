@@ -7,7 +7,7 @@ each of its utterances with truth (realspeech.truth_rows: the gold alignment, or
 line's own phones) the network runs as shipped (pipeline.animate, numpy engine, post-processing)
 and every run of consecutive failing speech frames is printed: its time span (seconds, 10 ms
 frames), the truth phones under it, the mouths their rules accept (mouth_measures.PHONE_MOUTHS)
-and the dominant visemes the curves show there (mouth_measures' argmax; X = rest). The last lines
+and the dominant visemes the curves show there (mouth_measures.dominant_names; X = rest). The last lines
 count the failing frames by truth phone and by the viseme shown. It is the tool that explains a
 speaker's score in bench/real_dev.py (same measure, same frames).
 """
@@ -27,7 +27,6 @@ sys.path.insert(0, ROOT)
 from visemenet_core import mouth_measures as mm, pipeline  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
 from visemenet_core.keys.poses import true_runs  # noqa: E402
-from visemenet_core.schema import N_VISEMES, VISEMES  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
 
 DEFAULT_LABELS = ("corpus/realspeech", "corpus/realspeech_debian")
@@ -40,14 +39,6 @@ class FailRun(NamedTuple):
     end: int                  # one past the last failing frame
     phones: List[str]         # the truth phones under the run, in order, repeats merged
     shown: List[str]          # the dominant visemes shown, in order, repeats merged ('X': rest)
-
-
-def shown_visemes(dense: np.ndarray) -> List[str]:
-    """(T, >= 20) curves -> the dominant viseme name per frame, 'X' where all are below
-    mouth_measures.REST_SHOW (the shape measure's reading of the curves)."""
-    v = np.asarray(dense, np.float64)[:, :N_VISEMES]
-    top = np.argmax(v, axis=1)
-    return ["X" if v[t].max() < mm.REST_SHOW else VISEMES[top[t]] for t in range(len(v))]
 
 
 def _merged(seq) -> List[str]:
@@ -93,12 +84,13 @@ def main(argv=None) -> int:
         x = load(realspeech.audio_path(ln)).samples
         dense = pipeline.animate(x, 16000, model=args.model, keys=False).dense
         truth = mm.truth_track(phones, len(dense))      # as mouth_measures.measure reads them
-        shown = shown_visemes(dense)
+        shown = mm.dominant_names(dense)
         scored, ok = mm.shape_frames(truth, mm.mouth_track(dense))
+        runs = fail_runs(ln["file"], truth, shown, ok, scored)
         n_scored += int(scored.sum())
-        n_bad += int((scored & ~ok).sum())
+        n_bad += sum(r.end - r.first for r in runs)
         print(f"{ln['file']}: {ln.get('text', '')!r}")
-        for r in fail_runs(ln["file"], truth, shown, ok, scored):
+        for r in runs:
             accepts = "/".join(mm.PHONE_MOUTHS.get(p, "?") for p in r.phones)
             print(f"  {r.first / 100:6.2f}-{r.end / 100:6.2f} s ({r.end - r.first:2d} frames)  "
                   f"truth {' '.join(r.phones):<14s} accepts {accepts:<10s} shown {' '.join(r.shown)}")

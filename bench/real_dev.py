@@ -38,7 +38,6 @@ from visemenet_core import exporters, features, mouth_measures as mm, pipeline, 
 from visemenet_core.procedural import animator  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
-from visemenet_core.schema import VISEMES  # noqa: E402
 
 METHODS = ("network", "rhubarb", "previous", "recognised", "transcript", "transcript_rhubarb")
 LABELS = {"network": "packaged model", "rhubarb": "packaged model, Rhubarb export",
@@ -115,10 +114,9 @@ def _confusions(gold, dense, conf: Counter):
     mouths = mm.mouth_track(dense)
     truth = mm.truth_track(gold, len(dense))
     scored, ok = mm.shape_frames(truth, mouths)
-    v = np.asarray(dense)[:, :len(VISEMES)]
+    shown = mm.dominant_names(dense)
     for t in np.flatnonzero(scored & ~ok):
-        dom = "X" if v[t].max() < mm.REST_SHOW else VISEMES[int(np.argmax(v[t]))]
-        conf[(truth[t], dom)] += 1
+        conf[(truth[t], shown[t])] += 1
 
 
 def pooled(per: Dict) -> Dict:

@@ -22,7 +22,7 @@ def _runs(dense):
     """fail_frames' runs of the curves, and the shape measure's own scored / agreeing frames."""
     truth = mm.truth_track(PHONES, T)
     scored, ok = mm.shape_frames(truth, mm.mouth_track(dense))
-    runs = fail_frames.fail_runs("x.flac", truth, fail_frames.shown_visemes(dense), ok, scored)
+    runs = fail_frames.fail_runs("x.flac", truth, mm.dominant_names(dense), ok, scored)
     return runs, scored, ok
 
 

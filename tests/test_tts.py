@@ -85,8 +85,8 @@ def test_espeak_drops_language_switch_and_repairs_missing_ipa():
 
 def test_russian_yery_and_portuguese_final_e_are_unrounded_and_german_u_umlaut_stays_rounded():
     # espeak-ng names Russian ы and Brazilian Portuguese unstressed e "y" (IPA for the rounded
-    # vowel of "über"): they must label an unrounded Ih mouth, in the TTS route (groups) and in the DTW route (ARPAbet), while German
-    # ü keeps its rounded Eu
+    # vowel of "über"): they must label an unrounded Ih mouth, in the TTS route (groups) and in
+    # the DTW route (ARPAbet), while German ü keeps its rounded Eu
     from visemenet_core.schema import VISEME_INDEX
     from visemenet_core.training.corpus import dtw_align
     ru = [p.label for p in tts.synthesize(tts.Voice("espeak", "ru", "", "ru"), "Ты мы были.").phones]

@@ -96,11 +96,24 @@ class MouthCounts:
                 "frames": self.shape_n, "bilabials": self.closure_n, "pause_frames": self.rest_n}
 
 
+def dominant(dense: np.ndarray) -> np.ndarray:
+    """(T, >= 20) curves -> (T,) int64: each frame's dominant viseme (index into VISEMES), -1
+    where every viseme is below REST_SHOW (the frame shows the rest mouth X)."""
+    v = np.asarray(dense, np.float64)[:, :N_VISEMES]
+    if not len(v):
+        return np.zeros(0, np.int64)
+    return np.where(v.max(axis=1) < REST_SHOW, -1, np.argmax(v, axis=1)).astype(np.int64)
+
+
+def dominant_names(dense: np.ndarray) -> List[str]:
+    """dominant() as names: a viseme of VISEMES per frame, "X" for rest."""
+    return ["X" if k < 0 else VISEMES[k] for k in dominant(dense)]
+
+
 def mouth_track(dense: np.ndarray) -> np.ndarray:
     """(T, >= 20) curves -> (T,) bit masks of the mouths each frame's dominant viseme shows."""
-    v = np.asarray(dense, np.float64)[:, :N_VISEMES]
-    bits = _VISEME_BITS[np.argmax(v, axis=1)] if len(v) else np.zeros(0, np.int64)
-    return np.where(v.max(axis=1, initial=0.0) < REST_SHOW, REST_BIT, bits) if len(v) else bits
+    d = dominant(dense)
+    return np.where(d < 0, REST_BIT, _VISEME_BITS[d]).astype(np.int64)
 
 
 def mouths_from_cues(cues: Sequence[Tuple[float, float, str]], n_frames: int,
