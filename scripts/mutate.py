@@ -38,6 +38,7 @@ RESULTS = ["tests/test_results_script.py"]
 AVERAGE = ["tests/test_average.py"]
 TTS = ["tests/test_tts.py"]
 FAILF = ["tests/test_fail_frames.py"]
+STOPS = ["tests/test_stop_closures.py"]
 JSON = ["tests/test_result_contract.py", "tests/test_schema.py", "tests/test_exporters.py"]
 BL = ["tests/blender/test_values.py", "tests/blender/test_addon.py::test_keys_land_and_match_dense",
       "tests/blender/test_addon.py::test_trimmed_strip_offsets",
@@ -113,6 +114,8 @@ MUTANTS = [
     ("average", CORE + "training/average.py", "for f in (p.path, os.path.join(os.path.dirname(p.path), m.meta[\"weights_file\"]))]", "for f in (p.path,)]", AVERAGE, "an input's .npz may be the output's (a tuned copy's weights overwritten)"),
     ("espeak", CORE + "training/tts/espeak.py", '_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}, "pt": {"y": "ɪ"}}', '_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}}', TTS, "Portuguese final e labelled rounded again (espeak's 'y')"),
     ("fail_frames", "bench/fail_frames.py", "starts, ends = true_runs(scored & ~ok)", "starts, ends = true_runs(~ok)", FAILF, "silence frames counted as failing"),
+    ("espeak", CORE + "training/tts/espeak.py", "return x, sr, (stop_closures.snap_phones(phones, x, sr) if stops_at_closure else phones)", "return x, sr, phones", STOPS, "espeak's stops start at their release again (closure given to the phone before)"),
+    ("stop_closures", CORE + "training/stop_closures.py", "side = min(c0[max(m - reach, 0):m + 1].max(), c0[m:m + reach + 1].max())", "side = c0[m:m + reach + 1].max()", STOPS, "a dip needs one loud side only (a slope into a pause taken for a closure)"),
 ]
 
 

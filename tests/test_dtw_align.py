@@ -15,6 +15,7 @@ from visemenet_core.audio import load
 from visemenet_core.phones import Phone
 from visemenet_core.procedural import animator
 from visemenet_core.schema import GROUP_IPA, VISEMES, phone_to_groups
+from visemenet_core.training import stop_closures
 from visemenet_core.training.corpus import build as B, dtw_align as D, realspeech as R
 from visemenet_core.training.tts import scale_phones, sox_tempo_pitch
 
@@ -64,7 +65,8 @@ def test_band_keeps_a_path():
 def test_self_stretched_recovers_boundaries():
     y, phones = D.render(TEXT, "en")
     z = sox_tempo_pitch(y, 16000, 0.8)
-    truth = scale_phones(phones, len(z) / len(y), len(z) / 16000)
+    # the truth as the route states it: espeak's times stretched, each stop from its closure
+    truth = stop_closures.snap_phones(scale_phones(phones, len(z) / len(y), len(z) / 16000), z, 16000)
     al = D.align_to_reference(z, y, phones)
     err = D.boundary_errors(al.phones, D.to_arpabet(truth))
     n_true = sum(1 for p in D.to_arpabet(truth) if p.label != "SIL")

@@ -24,7 +24,12 @@ language exists here (pocketsphinx has en-us only). Route "espeak_dtw" (issue 13
    the last recorded frame the path gives the reference frame before the boundary and the first it
    gives the frame after), each phone keeps at least MIN_PHONE_S; quiet runs of MIN_PAUSE_S the
    text did not mark become pauses (add_pauses), espeak pauses over sounding audio are given to
-   their neighbours (absorb_sounding_pauses).
+   their neighbours (absorb_sounding_pauses);
+5. each stop is moved onto the energy dip of its closure where one lies beside its warped span
+   (training/stop_closures.py): the warp often gives a silent closure to the phone before. The
+   references keep espeak's own stop times (a stop from its release): moved onto their closures
+   before the warp too, the closures took in pauses the speaker made before a stop (measured on
+   English, bench/dtw_route.py: rest in pauses 0.904 -> 0.872, for shape 0.906 -> 0.910).
 
 Times: seconds in every Phone; DTW works on 10 ms feature frames, frame t centred at
 0.01 t + 0.0125 s (features.py), and the mapping uses that centre on both sides.
@@ -60,6 +65,7 @@ from ...audio import SAMPLE_RATE, resample
 from ...keys.poses import true_runs
 from ...phones import Phone
 from ...schema import SILENCE_PHONES, PhoneSetError, ipa_segments
+from .. import stop_closures
 
 ROUTE = "espeak_dtw"
 FPS = 100
@@ -440,6 +446,7 @@ def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phon
     labels = ["sil" if not ipa_to_arpabet(p.label) else p.label for p in phones]
     labels, bounds = add_pauses(labels, bounds, pause_runs(x), total)
     labels, bounds = absorb_sounding_pauses(labels, bounds, x)
+    labels, bounds = stop_closures.snap(labels, bounds, x)
     ipa = [Phone(lab, float(bounds[k]), float(bounds[k + 1]), "ipa") for k, lab in enumerate(labels)]
     return DtwAlignment(to_arpabet(ipa), ipa, cost, int(rate_wpm), runs[0][2])
 
@@ -458,7 +465,8 @@ def render(text: str, language: str, rate_wpm: int = DEFAULT_WPM,
     each side and a NOISE_DBFS floor, IPA phones in seconds, starting and ending with "sil")."""
     from ..tts import espeak
     try:
-        y, sr, phones = espeak.synthesize(text, voice_for(language) + variant, rate_wpm=int(rate_wpm))
+        y, sr, phones = espeak.synthesize(text, voice_for(language) + variant, rate_wpm=int(rate_wpm),
+                                          stops_at_closure=False)
     except espeak.EspeakError as ex:
         raise DtwError(str(ex)) from None
     y = resample(y, sr, SAMPLE_RATE)

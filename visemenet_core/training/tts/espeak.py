@@ -22,6 +22,7 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from ...phones import Phone
+from .. import stop_closures
 
 AUDIO_OUTPUT_SYNCHRONOUS = 0x02
 INIT_PHONEME_EVENTS = 0x0001
@@ -188,12 +189,16 @@ def _synth_isolated(lib, *args):
 
 def synthesize(text: str, voice: str = "en-us", rate_wpm: int = DEFAULT_RATE_WPM,
                pitch: int = DEFAULT_PITCH, pitch_range: Optional[int] = None,
-               isolate: bool = True) -> Tuple[np.ndarray, int, List[Phone]]:
+               isolate: bool = True,
+               stops_at_closure: bool = True) -> Tuple[np.ndarray, int, List[Phone]]:
     """Speak `text` with espeak-ng voice `voice` ("en-us", "de", "en+f3" ...).
 
     rate_wpm: words per minute (80..450); pitch: 0..99 (50 = voice default).
     isolate: speak in a forked child (~5 ms more) so the result does not depend on earlier calls.
     Returns (float32 samples in [-1, 1], sample rate in Hz, IPA phones with times in seconds).
+    stops_at_closure: each stop starts at its closure (stop_closures.snap_phones), not at its
+    release where the library's event puts it: the closure's silence belongs to the stop, as a
+    forced aligner says. False: the library's own times (the espeak_dtw route's references).
     """
     if not text or not text.strip():
         raise EspeakError("espeak-ng: empty text")
@@ -208,7 +213,8 @@ def synthesize(text: str, voice: str = "en-us", rate_wpm: int = DEFAULT_RATE_WPM
     wav, events = res
     x = wav.astype(np.float32) / 32768.0
     lang = voice.split("+")[0].split("-")[0]
-    return x, sr, absorb_sounding_pauses(_events_to_phones(events, len(x) / sr, text, lang), x, sr)
+    phones = absorb_sounding_pauses(_events_to_phones(events, len(x) / sr, text, lang), x, sr)
+    return x, sr, (stop_closures.snap_phones(phones, x, sr) if stops_at_closure else phones)
 
 
 SOUNDING_PAUSE_DB = -25.0     # a "pause" this close to the speech level is not a pause
