@@ -21,7 +21,7 @@ audio, 10 ms frames, frame t's window [0.01 t, 0.01 t + 0.025) s.
 """
 from __future__ import annotations
 
-from typing import List, Sequence, Tuple
+from typing import List, Sequence
 
 import numpy as np
 
@@ -61,9 +61,10 @@ def _segments(label: str) -> int:
         return 1
 
 
-def snap(labels: Sequence[str], bounds: np.ndarray, x: np.ndarray) -> Tuple[List[str], np.ndarray]:
+def snap(labels: Sequence[str], bounds: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Stops moved onto their closures. labels: K IPA labels ("sil" for a pause); bounds: K + 1
-    boundaries in seconds; x: the 16 kHz recording. Returns the labels and new boundaries.
+    boundaries in seconds; x: the 16 kHz recording. Returns the new K + 1 boundaries (the labels
+    do not change).
 
     Each internal stop is moved, except the second of a cluster (it shares the first's closure)
     and one beside a pause (its closure cannot be told from the pause):
@@ -76,7 +77,6 @@ def snap(labels: Sequence[str], bounds: np.ndarray, x: np.ndarray) -> Tuple[List
     4. the stop starts where the first one's window starts and ends BURST_S after the last one's
        window ends. The neighbours give way, each keeping MIN_PHONE_S per ARPAbet segment; a stop
        whose neighbours leave no room keeps its span."""
-    labels = list(labels)
     b = np.array(bounds, np.float64)
     c0 = features.compute(np.asarray(x, np.float32))[:, 0].astype(np.float64)
     dip = DIP_DB * np.log(10.0) / 10.0                       # dB -> nats of power
@@ -103,7 +103,7 @@ def snap(labels: Sequence[str], bounds: np.ndarray, x: np.ndarray) -> Tuple[List
                   b[k + 2] - MIN_PHONE_S * _segments(labels[k + 1]))
         if end - start >= MIN_PHONE_S:
             b[k], b[k + 1] = start, end
-    return labels, b
+    return b
 
 
 def snap_phones(phones: Sequence[Phone], x: np.ndarray, sr: int) -> List[Phone]:
@@ -114,6 +114,6 @@ def snap_phones(phones: Sequence[Phone], x: np.ndarray, sr: int) -> List[Phone]:
         return phones
     x16 = resample(np.asarray(x, np.float32), sr, SAMPLE_RATE) if sr != SAMPLE_RATE else x
     bounds = np.array([p.start for p in phones] + [phones[-1].end], np.float64)
-    _, nb = snap([p.label for p in phones], bounds, x16)
+    nb = snap([p.label for p in phones], bounds, x16)
     return [Phone(p.label, float(nb[k]), float(nb[k + 1]), p.phone_set, p.word)
             for k, p in enumerate(phones)]

@@ -446,7 +446,7 @@ def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phon
     labels = ["sil" if not ipa_to_arpabet(p.label) else p.label for p in phones]
     labels, bounds = add_pauses(labels, bounds, pause_runs(x), total)
     labels, bounds = absorb_sounding_pauses(labels, bounds, x)
-    labels, bounds = stop_closures.snap(labels, bounds, x)
+    bounds = stop_closures.snap(labels, bounds, x)
     ipa = [Phone(lab, float(bounds[k]), float(bounds[k + 1]), "ipa") for k, lab in enumerate(labels)]
     return DtwAlignment(to_arpabet(ipa), ipa, cost, int(rate_wpm), runs[0][2])
 
