@@ -9,8 +9,8 @@ there. Two label sources need it (issue 13):
   renderings (en-us, 6 sentences), espeak's stops start a median 45 ms late, festival's and flite's
   -9 to +8 ms. The kit's truth (forced alignment) counts the closure as the stop, and a lip closure
   the lips make during the silence, so every espeak-voiced bilabial taught the network to close
-  its lips 45 ms after the audio does. `tts/espeak.py` applies `snap_phones` to every rendering
-  (the TTS corpus and the espeak_dtw route's references).
+  its lips 45 ms after the audio does. `tts/espeak.py` applies `snap_phones` to its renderings
+  (the TTS corpus; not the espeak_dtw route's references, which keep the library's times).
 * the espeak_dtw route (corpus/dtw_align.py) warps boundaries with cepstral DTW, which is least sure
   in a closure (a silent frame looks like any other), and often gives the closure to the phone
   before (an Italian "proprio": the P's closure labelled L, the P 10 ms after it). It applies
@@ -30,7 +30,8 @@ from ..audio import SAMPLE_RATE, resample
 from ..phones import Phone
 from ..schema import SILENCE_PHONES, PhoneSetError, ipa_segments
 
-FPS = 100
+FPS = SAMPLE_RATE / features.HOP          # feature frames per second (100)
+CENTRE_S = features.WIN / 2 / SAMPLE_RATE  # frame t is centred at t / FPS + CENTRE_S (12.5 ms)
 SEARCH_S = 0.04       # a stop's closure is looked for this far beyond its span, either side ...
 DIP_DB = 6.0          # ... as an energy dip at least this deep under both its sides ...
 SIDE_S = 0.12         # ... (each side: the loudest frame within this of the dip's minimum) ...
@@ -84,8 +85,8 @@ def snap(labels: Sequence[str], bounds: np.ndarray, x: np.ndarray) -> np.ndarray
     for k in range(1, len(labels) - 1):
         if not is_stop(labels[k]) or is_stop(labels[k - 1]) or "sil" in (labels[k - 1], labels[k + 1]):
             continue
-        lo = max(int(np.floor((b[k] - SEARCH_S - 0.0125) * FPS)), 0)      # frame centres
-        hi = min(int(np.ceil((b[k + 1] + SEARCH_S - 0.0125) * FPS)) + 1, len(c0))
+        lo = max(int(np.floor((b[k] - SEARCH_S - CENTRE_S) * FPS)), 0)      # frame centres
+        hi = min(int(np.ceil((b[k + 1] + SEARCH_S - CENTRE_S) * FPS)) + 1, len(c0))
         if hi - lo < 3:
             continue
         m = lo + int(np.argmin(c0[lo:hi]))
