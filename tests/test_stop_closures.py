@@ -33,23 +33,24 @@ def test_stop_takes_the_closure_silence_before_it():
     x = _vowel_gap_vowel(0.07)
     labels = ["sil", "a", "p", "a", "sil"]
     b = np.array([0.0, 0.05, 0.46, 0.49, 0.95, 1.0])
-    nb = S.snap(labels, b, x)
+    c0 = S.frame_energy(x)
+    nb = S.snap(labels, b, c0)
     assert nb[2] == pytest.approx(0.40, abs=0.015)                     # starts with its closure ...
     assert nb[3] == pytest.approx(0.47 + S.BURST_S, abs=0.015)         # ... ends after the release
     assert np.all(np.diff(nb) >= S.MIN_PHONE_S - 1e-9)
     # no dip near it (a stop the speaker lenited): its span stays
-    nb2 = S.snap(labels, b, _vowel_gap_vowel(0.0))
+    nb2 = S.snap(labels, b, S.frame_energy(_vowel_gap_vowel(0.0)))
     assert np.array_equal(nb2, b)
     # a dip 0.2 s before the stop's span is not its closure
     far = np.array([0.0, 0.05, 0.67, 0.70, 0.95, 1.0])
-    nb3 = S.snap(labels, far, x)
+    nb3 = S.snap(labels, far, c0)
     assert np.array_equal(nb3, far)
     # the end of a long quiet stretch (an unmarked pause) is a slope, not a closure's dip
-    nb4 = S.snap(labels, b, _vowel_gap_vowel(0.37, at_s=0.10))
+    nb4 = S.snap(labels, b, S.frame_energy(_vowel_gap_vowel(0.37, at_s=0.10)))
     assert np.array_equal(nb4, b)
     # nor is a vowel's dip, and a stop beside a pause stays (its closure is the pause's)
-    assert np.array_equal(S.snap(["sil", "a", "o", "a", "sil"], b, x), b)
-    assert np.array_equal(S.snap(["sil", "a", "sil", "p", "a"], b, x), b)
+    assert np.array_equal(S.snap(["sil", "a", "o", "a", "sil"], b, c0), b)
+    assert np.array_equal(S.snap(["sil", "a", "sil", "p", "a"], b, c0), b)
 
 
 def test_stop_labels():

@@ -62,10 +62,16 @@ def _segments(label: str) -> int:
         return 1
 
 
-def snap(labels: Sequence[str], bounds: np.ndarray, x: np.ndarray) -> np.ndarray:
+def frame_energy(x: np.ndarray) -> np.ndarray:
+    """(T,) float64 frame log energy c0 of 16 kHz audio x (features.compute's column 0, 10 ms
+    frames): what `snap`, and corpus/dtw_align's level decisions, read. Computed once per signal."""
+    return features.compute(np.asarray(x, np.float32))[:, 0].astype(np.float64)
+
+
+def snap(labels: Sequence[str], bounds: np.ndarray, c0: np.ndarray) -> np.ndarray:
     """Stops moved onto their closures. labels: K IPA labels ("sil" for a pause); bounds: K + 1
-    boundaries in seconds; x: the 16 kHz recording. Returns the new K + 1 boundaries (the labels
-    do not change).
+    boundaries in seconds; c0: the 16 kHz recording's frame energy (`frame_energy`). Returns the
+    new K + 1 boundaries (the labels do not change).
 
     Each internal stop is moved, except the second of a cluster (it shares the first's closure)
     and one beside a pause (its closure cannot be told from the pause):
@@ -79,7 +85,7 @@ def snap(labels: Sequence[str], bounds: np.ndarray, x: np.ndarray) -> np.ndarray
        window ends. The neighbours give way, each keeping MIN_PHONE_S per ARPAbet segment; a stop
        whose neighbours leave no room keeps its span."""
     b = np.array(bounds, np.float64)
-    c0 = features.compute(np.asarray(x, np.float32))[:, 0].astype(np.float64)
+    c0 = np.asarray(c0, np.float64)
     dip = DIP_DB * np.log(10.0) / 10.0                       # dB -> nats of power
     reach = int(round(SIDE_S * FPS))
     for k in range(1, len(labels) - 1):
@@ -115,6 +121,6 @@ def snap_phones(phones: Sequence[Phone], x: np.ndarray, sr: int) -> List[Phone]:
         return phones
     x16 = resample(np.asarray(x, np.float32), sr, SAMPLE_RATE) if sr != SAMPLE_RATE else x
     bounds = np.array([p.start for p in phones] + [phones[-1].end], np.float64)
-    nb = snap([p.label for p in phones], bounds, x16)
+    nb = snap([p.label for p in phones], bounds, frame_energy(x16))
     return [Phone(p.label, float(nb[k]), float(nb[k + 1]), p.phone_set, p.word)
             for k, p in enumerate(phones)]

@@ -66,6 +66,7 @@ from ...keys.poses import true_runs
 from ...phones import Phone
 from ...schema import SILENCE_PHONES, PhoneSetError, ipa_segments
 from .. import stop_closures
+from ..stop_closures import frame_energy
 
 ROUTE = "espeak_dtw"
 FPS = 100
@@ -190,24 +191,23 @@ def _median(c0: np.ndarray, k: int) -> np.ndarray:
     return np.median(np.lib.stride_tricks.sliding_window_view(np.pad(c0, h, mode="edge"), k), axis=1)
 
 
-def speech_span(x: np.ndarray) -> Tuple[int, int]:
-    """(first, last + 1) 10 ms frame of speech in 16 kHz audio (9-frame running median of the
-    energy above the utterance's pause threshold, `levels`: noise bursts in a pause do not
-    count); (0, 0) when there is none."""
-    c0 = features.compute(x)[:, 0].astype(np.float64)
+def speech_span(c0: np.ndarray) -> Tuple[int, int]:
+    """(first, last + 1) 10 ms frame of speech, given the frame energy c0
+    (stop_closures.frame_energy): 9-frame running median of the energy above the utterance's pause
+    threshold (`levels`; noise bursts in a pause do not count); (0, 0) when there is none."""
     idx = np.flatnonzero(_median(c0, 9) > levels(c0).threshold)
     return (int(idx[0]), int(idx[-1]) + 1) if len(idx) else (0, 0)
 
 
-def pause_runs(x: np.ndarray, min_s: float = None) -> List[Tuple[float, float]]:
+def pause_runs(c0: np.ndarray, total_s: float, min_s: float = None) -> List[Tuple[float, float]]:
     """(start_s, end_s) of the runs of at least `min_s` (default MIN_PAUSE_S) whose 5-frame median
-    energy is under the utterance's pause threshold; frame t spans [0.01 t, 0.01 (t + 1))."""
+    frame energy (c0, stop_closures.frame_energy) is under the utterance's pause threshold; frame
+    t spans [0.01 t, 0.01 (t + 1)); no run ends after total_s (the recording's length, seconds)."""
     min_s = MIN_PAUSE_S if min_s is None else min_s
-    c0 = features.compute(x)[:, 0].astype(np.float64)
     if len(c0) < 5:
         return []
     quiet = _median(c0, 5) < levels(c0).threshold
-    return [(t / FPS, min(u / FPS, len(x) / SAMPLE_RATE)) for t, u in zip(*true_runs(quiet))
+    return [(t / FPS, min(u / FPS, total_s)) for t, u in zip(*true_runs(quiet))
             if (u - t) / FPS >= min_s - 1e-9]
 
 
@@ -382,10 +382,10 @@ def add_pauses(labels: List[str], bounds: np.ndarray, runs: Sequence[Tuple[float
 
 
 def absorb_sounding_pauses(labels: List[str], bounds: np.ndarray,
-                           x: np.ndarray) -> Tuple[List[str], np.ndarray]:
+                           c0: np.ndarray) -> Tuple[List[str], np.ndarray]:
     """An internal "sil" (a comma espeak paused at) where more than half of the recording's frames
-    are above its pause threshold (the speaker went on) is split between its neighbours."""
-    c0 = features.compute(x)[:, 0].astype(np.float64)
+    are above its pause threshold (the speaker went on) is split between its neighbours.
+    c0: the recording's frame energy (stop_closures.frame_energy)."""
     loud = _smooth(c0) > levels(c0).threshold
     labels, b = list(labels), np.array(bounds, np.float64)
     k = 1
@@ -430,7 +430,8 @@ def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phon
     phones = [p for p in ref_phones if p.end > p.start]
     if not phones or all(p.label == "sil" or p.label in SILENCE_PHONES for p in phones):
         raise DtwError("the reference has no phones (empty text?)")
-    span = speech_span(x)
+    c0 = frame_energy(x)      # once: every level decision below reads it
+    span = speech_span(c0)
     if span[1] - span[0] < 3:
         raise DtwError("no speech found in the recording (all frames under its pause threshold)")
     fa = dtw_features(x)
@@ -444,9 +445,9 @@ def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phon
     bounds = _enforce_min(np.median(np.array([r[0] for r in runs]), axis=0), total)
     cost = float(np.mean([r[1] for r in runs]))
     labels = ["sil" if not ipa_to_arpabet(p.label) else p.label for p in phones]
-    labels, bounds = add_pauses(labels, bounds, pause_runs(x), total)
-    labels, bounds = absorb_sounding_pauses(labels, bounds, x)
-    bounds = stop_closures.snap(labels, bounds, x)
+    labels, bounds = add_pauses(labels, bounds, pause_runs(c0, total), total)
+    labels, bounds = absorb_sounding_pauses(labels, bounds, c0)
+    bounds = stop_closures.snap(labels, bounds, c0)
     ipa = [Phone(lab, float(bounds[k]), float(bounds[k + 1]), "ipa") for k, lab in enumerate(labels)]
     return DtwAlignment(to_arpabet(ipa), ipa, cost, int(rate_wpm), runs[0][2])
 
@@ -485,9 +486,9 @@ def _speech_seconds(phones: Sequence[Phone]) -> float:
     return sp[-1].end - sp[0].start if sp else 0.0
 
 
-def speech_frames(x: np.ndarray) -> int:
-    """Number of 10 ms frames above the utterance's pause threshold (speech, pauses excluded)."""
-    c0 = features.compute(x)[:, 0].astype(np.float64)
+def speech_frames(c0: np.ndarray) -> int:
+    """Number of 10 ms frames above the utterance's pause threshold (speech, pauses excluded),
+    given its frame energy c0 (stop_closures.frame_energy)."""
     return int((_smooth(c0) > levels(c0).threshold).sum())
 
 
@@ -498,15 +499,17 @@ def align(x: np.ndarray, text: str, language: str, band: Optional[int] = None) -
     speech frames (pauses excluded; a loud burst raising the threshold counts), clipped to
     RATE_RANGE wpm. Raises DtwError when the text, voice or audio cannot be aligned."""
     x = np.asarray(x, np.float32)
-    ra, rb = speech_span(x)
-    n_real = speech_frames(x)
+    cx = frame_energy(x)
+    ra, rb = speech_span(cx)
+    n_real = speech_frames(cx)
     if rb - ra < 3 or n_real < 3:
         raise DtwError("no speech found in the recording")
     y, phones = render(text, language, DEFAULT_WPM)
     if _speech_seconds(phones) <= 0:
         raise DtwError(f"espeak-ng spoke no phones for {text!r}")
-    ya, yb = speech_span(y)
-    ratio = np.sqrt((yb - ya) / (rb - ra) * speech_frames(y) / n_real)
+    cy = frame_energy(y)
+    ya, yb = speech_span(cy)
+    ratio = np.sqrt((yb - ya) / (rb - ra) * speech_frames(cy) / n_real)
     rate = int(np.clip(round(DEFAULT_WPM * ratio), *RATE_RANGE))
     if abs(rate - DEFAULT_WPM) > 5:
         y, phones = render(text, language, rate)
