@@ -211,11 +211,12 @@ def pause_runs(c0: np.ndarray, total_s: float, min_s: float = None) -> List[Tupl
             if (u - t) / FPS >= min_s - 1e-9]
 
 
-def dtw_features(x: np.ndarray) -> np.ndarray:
-    """(T, 25) float64 per 10 ms frame of 16 kHz audio: MFCC 1..12 (CMVN over the speech frames),
-    their deltas (+-2 frames), and ENERGY_WEIGHT x the log energy placed between the pause
-    threshold (0) and the speech level (1) of the utterance (`levels`), clipped to [-1, 1]."""
-    f = features.compute(x).astype(np.float64)
+def dtw_features(f: np.ndarray) -> np.ndarray:
+    """(T, 25) float64 per 10 ms frame from f = features.compute of 16 kHz audio (column 0 the
+    log energy, 1..12 MFCC): MFCC 1..12 (CMVN over the speech frames), their deltas (+-2 frames),
+    and ENERGY_WEIGHT x the log energy placed between the pause threshold (0) and the speech
+    level (1) of the utterance (`levels`), clipped to [-1, 1]."""
+    f = np.asarray(f, np.float64)
     c0, cep = f[:, 0], f[:, 1:13]
     lv = levels(c0)
     speech = _smooth(c0) > lv.threshold
@@ -404,7 +405,7 @@ def absorb_sounding_pauses(labels: List[str], bounds: np.ndarray,
 def _warp_bounds(x: np.ndarray, fa: np.ndarray, span: Tuple[int, int], ref: np.ndarray,
                  phones: Sequence[Phone], band: Optional[int]) -> Tuple[np.ndarray, float, np.ndarray]:
     """(K + 1 boundaries in s on the recording, cost, path) for one reference rendering."""
-    fb = dtw_features(ref)
+    fb = dtw_features(features.compute(ref))
     sp = [p for p in phones if ipa_to_arpabet(p.label)]
     ea, eb = int(np.floor(_frame_coord(sp[0].start))), int(np.ceil(_frame_coord(sp[-1].end))) + 1
     ra, rb = max(span[0] - DTW_MARGIN, 0), min(span[1] + DTW_MARGIN, len(fa))
@@ -430,11 +431,12 @@ def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phon
     phones = [p for p in ref_phones if p.end > p.start]
     if not phones or all(p.label == "sil" or p.label in SILENCE_PHONES for p in phones):
         raise DtwError("the reference has no phones (empty text?)")
-    c0 = frame_energy(x)      # once: every level decision below reads it
+    f = features.compute(x)   # once: the warp's features and every level decision below read it
+    c0 = f[:, 0].astype(np.float64)
     span = speech_span(c0)
     if span[1] - span[0] < 3:
         raise DtwError("no speech found in the recording (all frames under its pause threshold)")
-    fa = dtw_features(x)
+    fa = dtw_features(f)
     runs = [_warp_bounds(x, fa, span, ref, phones, band)]
     for y, ph in more_refs:
         ph = [p for p in ph if p.end > p.start]
