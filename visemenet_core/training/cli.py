@@ -310,7 +310,10 @@ def cmd_train(args) -> int:
     hold = [u for u in utts if _holdout(u.utt_id)]
     fit = [u for u in utts if not _holdout(u.utt_id)] or utts
     data = stack_utterances(fit, silver_ids=_silver_ids(corpora))
-    data.feats = (data.feats - mean) / std
+    n_fit = len(fit)
+    del utts, fit     # data holds a copy: keeping the list too would double training's memory
+    data.feats -= mean
+    data.feats /= std
     data.norm_mean, data.norm_std = mean, std
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
                       batch=args.batch, crop=args.crop, lr=args.lr, threads=args.threads,
@@ -322,7 +325,7 @@ def cmd_train(args) -> int:
                       rounding_weight=args.rounding_weight,
                       distil_weight=distil if teacher is not None else 0.0,
                       teacher=_file_sha256(args.teacher) if teacher is not None else "", net=net)
-    print(f"training on {len(fit)} utterances ({data.n_frames / 360000:.2f} h), "
+    print(f"training on {n_fit} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
     model = train(data, cfg, args.run, model=init_model, teacher=teacher)
     torch.set_num_threads(args.threads)
@@ -342,7 +345,7 @@ def cmd_train(args) -> int:
     corpus_summary = json.load(open(summary_path)) if os.path.exists(summary_path) else {}
     meta = {"name": os.path.basename(os.path.normpath(args.run)),
             "training": {"corpus": os.path.basename(os.path.normpath(args.corpus)),
-                         "utterances": len(fit), "hours": round(data.n_frames / 360000, 3),
+                         "utterances": n_fit, "hours": round(data.n_frames / 360000, 3),
                          "train_config": {k: v for k, v in asdict(cfg).items() if k != "net"},
                          "init": args.init, "teacher": args.teacher,
                          "wall_minutes": round((time.time() - t0) / 60, 1),
