@@ -263,6 +263,11 @@ def _file_sha256(path: str) -> str:
         return hashlib.sha256(f.read()).hexdigest()
 
 
+def _copied(u):
+    """The utterance with its arrays copied out of the shard they view."""
+    return u._replace(**{k: np.array(getattr(u, k)) for k in ("feats", "groups", "rig", "act", "lmk")})
+
+
 def cmd_train(args) -> int:
     import torch
     from .. import model_io
@@ -304,10 +309,11 @@ def cmd_train(args) -> int:
                         context_after=args.context[1])
     teacher = _teacher(teacher_file, args.teacher, feature_norm, mean, std) if args.teacher else None
     distil = 1.0 if args.distil_weight is None else args.distil_weight
-    hold_raw = [u for u in utts if _holdout(u.utt_id)]    # scored as inference sees a clip
+    # copies, not views: a view would keep its whole corpus shard alive through training
+    hold_raw = [_copied(u) for u in utts if _holdout(u.utt_id)]   # scored as inference sees a clip
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
     utts = channel_normalised(utts, feature_norm, mean)
-    hold = [u for u in utts if _holdout(u.utt_id)]
+    hold = [_copied(u) for u in utts if _holdout(u.utt_id)]
     fit = [u for u in utts if not _holdout(u.utt_id)] or utts
     data = stack_utterances(fit, silver_ids=_silver_ids(corpora))
     n_fit = len(fit)

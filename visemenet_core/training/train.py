@@ -91,11 +91,13 @@ class TrainConfig:
 
 @dataclass
 class Data:
-    """Concatenated utterances: feats (N,65) normalised float32, targets aligned per frame."""
+    """Concatenated utterances: feats (N,65) normalised float32, targets aligned per frame. The
+    targets keep the utterances' own dtypes (the corpus stores float16 / uint8 / int8: 15 h is 5.6M
+    frames, 2.1 GB of them at float32) and the Sampler casts each batch."""
     feats: np.ndarray
-    groups: np.ndarray
+    groups: np.ndarray   # (N,) integer phoneme group
     rig: np.ndarray      # (N, 31): 29 rig values + JA, LI
-    act: np.ndarray      # (N, 29)
+    act: np.ndarray      # (N, 29) 0/1
     lmk: np.ndarray      # (N, 76)
     offsets: np.ndarray  # (n_utts+1,)
     ids: List[str]
@@ -118,15 +120,14 @@ def stack_utterances(utts: Sequence[Utterance], silver_ids: Sequence[str] = ()) 
     of the utterances named in silver_ids are Data.silver."""
     off = np.cumsum([0] + [len(u.feats) for u in utts])
 
-    def cat(field, dtype):
-        return np.concatenate([getattr(u, field) for u in utts]).astype(dtype)
+    def cat(field):
+        return np.concatenate([getattr(u, field) for u in utts])
     silver = None
     if silver_ids:
         names = set(map(str, silver_ids))
         silver = np.concatenate([np.full(len(u.feats), str(u.utt_id) in names) for u in utts])
-    return Data(cat("feats", np.float32), cat("groups", np.int64), cat("rig", np.float32),
-                cat("act", np.float32), cat("lmk", np.float32), off, [str(u.utt_id) for u in utts],
-                silver=silver)
+    return Data(cat("feats").astype(np.float32), cat("groups"), cat("rig"), cat("act"), cat("lmk"),
+                off, [str(u.utt_id) for u in utts], silver=silver)
 
 
 def norm_stats(feats: np.ndarray):
