@@ -67,6 +67,29 @@ def test_stacked_utterances_mark_their_silver_frames():
     assert b.silver.shape == b.groups.shape and b.silver.dtype == torch.bool
 
 
+def test_stacked_stream_keeps_the_corpus_dtypes_and_batches_cast_them():
+    """The stream stores the corpus's float16 / uint8 / int8 targets (half the memory of float32);
+    every batch still gets float32 targets and long groups, frame-aligned with the features."""
+    import numpy as np
+    from visemenet_core.training.corpus.dataset import Utterance
+    n = 60
+    t = np.arange(n)
+    feats = np.zeros((n, 65), np.float32)
+    feats[:, 0] = t                      # each frame carries its own index
+    u = Utterance(feats, (t % 21).astype(np.int8), np.repeat((t / 64)[:, None], 31, 1).astype(np.float16),
+                  np.repeat((t % 2)[:, None], 29, 1).astype(np.uint8),
+                  np.repeat((t / 128)[:, None], 76, 1).astype(np.float16), "u")
+    d = train.stack_utterances([u])
+    assert (d.rig.dtype, d.act.dtype, d.groups.dtype, d.lmk.dtype) == (np.float16, np.uint8, np.int8, np.float16)
+    d.feats -= 0.0                       # writable: the CLI normalises it in place
+    b = train.Sampler(d, 8, 4, 0)()
+    assert b.rig.dtype == b.act.dtype == b.lmk.dtype == torch.float32 and b.groups.dtype == torch.long
+    pos = b.feats[..., 0].long()
+    assert torch.equal(b.groups, pos % 21)
+    assert torch.equal(b.rig[..., 5], pos.float() / 64) and torch.equal(b.lmk[..., 0], pos.float() / 128)
+    assert torch.equal(b.act[..., 3], (pos % 2).float())
+
+
 def lc(groups_seq, logits_mbp: float, **kw):
     """Lc of one crop whose frames are the groups named; the network gives the MBP group logit
     logits_mbp and 0 to every other group."""
