@@ -166,6 +166,9 @@ def main(argv=None) -> int:
     ap.add_argument("--confusions", action="store_true")
     a = ap.parse_args(argv)
     methods = [m for m in a.methods.split(",") if m]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        ap.error(f"--methods: unknown {', '.join(unknown)}; known: {', '.join(METHODS)}")
     dirs = a.labels or [d for d in DEFAULT_LABELS if os.path.exists(os.path.join(d, "labels.jsonl"))
                         or d == DEFAULT_LABELS[0]]
     labels = [ln for d in dirs for ln in realspeech.read_labels(d, None if a.split == "all" else a.split)]
