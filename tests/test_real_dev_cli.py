@@ -16,4 +16,4 @@ def test_unknown_method_is_one_line_naming_the_known_ones(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     last = r.stderr.strip().splitlines()[-1]
-    assert "unknown asr_baseline" in last and "recognised" in last and "network" not in last.split("unknown")[1].split(";")[0]
+    assert "--methods: unknown asr_baseline; known: network," in last and "recognised" in last

@@ -265,7 +265,8 @@ def _file_sha256(path: str) -> str:
 
 def _copied(u):
     """The utterance with its arrays copied out of the shard they view."""
-    return u._replace(**{k: np.array(getattr(u, k)) for k in ("feats", "groups", "rig", "act", "lmk")})
+    from .corpus.dataset import ARRAYS
+    return u._replace(**{k: np.array(getattr(u, k)) for k in ARRAYS})
 
 
 def cmd_train(args) -> int:
@@ -312,9 +313,8 @@ def cmd_train(args) -> int:
     # copies, not views: a view would keep its whole corpus shard alive through training
     hold_raw = [_copied(u) for u in utts if _holdout(u.utt_id)]   # scored as inference sees a clip
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
-    utts = channel_normalised(utts, feature_norm, mean)
-    hold = [_copied(u) for u in utts if _holdout(u.utt_id)]
-    fit = [u for u in utts if not _holdout(u.utt_id)] or utts
+    hold = channel_normalised(hold_raw, feature_norm, mean)
+    fit = channel_normalised([u for u in utts if not _holdout(u.utt_id)] or utts, feature_norm, mean)
     data = stack_utterances(fit, silver_ids=_silver_ids(corpora))
     n_fit = len(fit)
     del utts, fit     # data holds a copy: keeping the list too would double training's memory

@@ -93,7 +93,7 @@ class TrainConfig:
 class Data:
     """Concatenated utterances: feats (N,65) normalised float32, targets aligned per frame. The
     targets keep the utterances' own dtypes (the corpus stores float16 / uint8 / int8: 15 h is 5.6M
-    frames, 2.1 GB of them at float32) and the Sampler casts each batch."""
+    frames, 1.4 GB of targets so, 3.1 GB at float32 / int64) and the Sampler casts each batch."""
     feats: np.ndarray
     groups: np.ndarray   # (N,) integer phoneme group
     rig: np.ndarray      # (N, 31): 29 rig values + JA, LI
