@@ -55,16 +55,20 @@ def test_silver_frames_weigh_their_open_lips_less():
         la("MBP", True, -2.0), rel=1e-4)
 
 
-def test_stacked_utterances_mark_their_silver_frames():
+def test_stacked_utterances_mark_their_silver_and_dtw_frames():
     import numpy as np
     from visemenet_core.training.corpus.dataset import Utterance
     utts = [Utterance(np.zeros((n, 65)), np.zeros(n, int), np.zeros((n, 31)), np.zeros((n, 29)),
                       np.zeros((n, 76)), uid) for n, uid in ((3, "gold"), (5, "asr"), (2, "tts"))]
-    d = train.stack_utterances(utts, silver_ids=["asr"])
+    d = train.stack_utterances(utts, silver_ids=["asr"], dtw_ids=["tts"])
     assert d.silver.tolist() == [False] * 3 + [True] * 5 + [False] * 2
-    assert train.stack_utterances(utts).silver is None
+    assert d.dtw.tolist() == [False] * 8 + [True] * 2
+    plain = train.stack_utterances(utts)
+    assert plain.silver is None and plain.dtw is None
     b = train.Sampler(d, 4, 8, 0)()
-    assert b.silver.shape == b.groups.shape and b.silver.dtype == torch.bool
+    for m in (b.silver, b.dtw):
+        assert m.shape == b.groups.shape and m.dtype == torch.bool
+    assert not train.Sampler(plain, 4, 8, 0)().dtw.any()
 
 
 def test_stacked_stream_keeps_the_corpus_dtypes_and_batches_cast_them():

@@ -111,6 +111,33 @@ def test_training_with_a_teacher_brings_the_student_closer_to_it():
     assert gap(alone) > before, (before, gap(alone))
     with __import__("pytest").raises(ValueError, match="needs a teacher"):
         train.train(data, cfg, model=student)
+    # the same utterance marked as an espeak_dtw voice, with --distil-dtw 0: the teacher has no
+    # say there, so the run is the teacher-free one step for step
+    dtw_data = train.stack_utterances([utt], dtw_ids=["hello"])
+    _, freed = _student_of_tiny()
+    train.train(dtw_data, replace(cfg, distil_dtw=0.0), model=freed, teacher=t_net)
+    assert all(torch.equal(v, alone.state_dict()[k]) for k, v in freed.state_dict().items())
+
+
+def test_distillation_frame_weights_free_the_zero_weighted_frames():
+    torch = __import__("torch")
+    teacher, student = _student_of_tiny()
+    x = torch.from_numpy(engine.Engine(teacher).normalise(features.compute(audio.load(HELLO).samples)))[None]
+    xw = nets.window(x, student.cfg.context_before, student.cfg.context_after)
+    with torch.no_grad():
+        want = nets.from_model(teacher)(xw, x)
+        got = student(xw, x)
+    T = x.shape[1]
+    ones = torch.ones(1, T)
+    assert float(train.distillation_loss(got, want, ones)) == __import__("pytest").approx(
+        float(train.distillation_loss(got, want)), rel=1e-5)
+    # the second half weighs 0: no gradient reaches its outputs, the first half's still does
+    half = torch.cat([torch.ones(1, T // 2), torch.zeros(1, T - T // 2)], 1)
+    out = {k: v.clone().requires_grad_(True) for k, v in got.items()}
+    train.distillation_loss(out, want, half).backward()
+    for k in "zavj":
+        assert out[k].grad[:, T // 2:].abs().max() == 0, k
+        assert out[k].grad[:, :T // 2].abs().max() > 0, k
 
 
 def test_a_distilled_run_resumes_only_with_its_teacher(tmp_path):

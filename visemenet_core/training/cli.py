@@ -63,6 +63,10 @@ def add_parser(sub) -> None:
     p.add_argument("--distil-weight", type=float, default=None, metavar="W",
                    help="weight of the teacher's targets against the corpus's (with --teacher; "
                         "default 1)")
+    p.add_argument("--distil-dtw", type=float, default=1.0, metavar="F",
+                   help="factor on the teacher's weight at the frames labelled by the espeak_dtw "
+                        "route (the Debian voices in other languages, which the teacher shows "
+                        "poorly; 0: their own targets only; default 1)")
     p.add_argument("--warp", type=float, default=0.0,
                    help="voicewarp: each crop's spectral envelope stretched by a random factor in "
                         "[1-W, 1+W] (vocal-tract-length variation; e.g. 0.12)")
@@ -131,12 +135,11 @@ def load_utterances(corpus, splits) -> List[tuple]:
     return out
 
 
-def _silver_ids(corpora) -> List[str]:
-    """Ids of the utterances whose labels came from recognised words, not a transcript (manifest
-    text_source "recognised")."""
+def _route_ids(corpora, route: str) -> List[str]:
+    """Ids of the utterances whose labels came from one label route (manifest text_source, e.g.
+    "recognised": recognised words, not a transcript; "espeak_dtw": the other-language voices)."""
     from .corpus.dataset import read_manifest
-    return [ln["id"] for c in corpora for ln in read_manifest(c)
-            if ln.get("text_source") == "recognised"]
+    return [ln["id"] for c in corpora for ln in read_manifest(c) if ln.get("text_source") == route]
 
 
 def _scores(run, utts, thresholds) -> Dict:
@@ -277,6 +280,8 @@ def cmd_train(args) -> int:
                         save_model, stack_utterances, train)
     if args.distil_weight is not None and (not args.teacher or args.distil_weight <= 0):
         raise ValueError("--distil-weight needs --teacher MODEL.json and a weight above 0")
+    if args.distil_dtw != 1.0 and (not args.teacher or args.distil_dtw < 0):
+        raise ValueError("--distil-dtw needs --teacher MODEL.json and a factor of 0 or more")
     # a bad teacher fails now, not after the corpus loads
     teacher_file = model_io.load(args.teacher) if args.teacher else None
     os.makedirs(args.run, exist_ok=True)
@@ -315,7 +320,8 @@ def cmd_train(args) -> int:
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
     hold = channel_normalised(hold_raw, feature_norm, mean)
     fit = channel_normalised([u for u in utts if not _holdout(u.utt_id)] or utts, feature_norm, mean)
-    data = stack_utterances(fit, silver_ids=_silver_ids(corpora))
+    data = stack_utterances(fit, silver_ids=_route_ids(corpora, "recognised"),
+                            dtw_ids=_route_ids(corpora, "espeak_dtw") if args.distil_dtw != 1.0 else ())
     n_fit = len(fit)
     del utts, fit     # data holds a copy: keeping the list too would double training's memory
     data.feats -= mean
@@ -330,6 +336,7 @@ def cmd_train(args) -> int:
                       group_closure_weight=args.group_closure_weight,
                       rounding_weight=args.rounding_weight,
                       distil_weight=distil if teacher is not None else 0.0,
+                      distil_dtw=args.distil_dtw,
                       teacher=_file_sha256(args.teacher) if teacher is not None else "", net=net)
     print(f"training on {n_fit} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)

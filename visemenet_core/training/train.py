@@ -86,6 +86,9 @@ class TrainConfig:
                                  # in the joint phase (0: off; above 0 train() needs its teacher)
     teacher: str = ""            # sha256 of the teacher's model file ("": none): a run resumes
                                  # only with the teacher it started with
+    distil_dtw: float = 1.0      # factor on the distillation at espeak_dtw frames (Data.dtw: the
+                                 # other-language voices, which the teacher shows poorly; 0: their
+                                 # own targets only)
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -105,6 +108,8 @@ class Data:
     norm_std: Optional[np.ndarray] = None
     silver: Optional[np.ndarray] = None      # (N,) bool: the frame's labels came from recognised
                                              # words, not a transcript (None: no such frames)
+    dtw: Optional[np.ndarray] = None         # (N,) bool: the frame's labels came from the
+                                             # espeak_dtw route (None: no such frames)
 
     @property
     def n_frames(self) -> int:
@@ -115,19 +120,22 @@ class Data:
         return (self.feats[a:b], self.groups[a:b], self.rig[a:b], self.act[a:b], self.lmk[a:b])
 
 
-def stack_utterances(utts: Sequence[Utterance], silver_ids: Sequence[str] = ()) -> Data:
+def stack_utterances(utts: Sequence[Utterance], silver_ids: Sequence[str] = (),
+                     dtw_ids: Sequence[str] = ()) -> Data:
     """[Utterance(feats, groups, rig, act, lmk, utt_id), ...] -> Data (unnormalised); the frames
-    of the utterances named in silver_ids are Data.silver."""
+    of the utterances named in silver_ids are Data.silver, those in dtw_ids Data.dtw."""
     off = np.cumsum([0] + [len(u.feats) for u in utts])
 
     def cat(field):
         return np.concatenate([getattr(u, field) for u in utts])
-    silver = None
-    if silver_ids:
-        names = set(map(str, silver_ids))
-        silver = np.concatenate([np.full(len(u.feats), str(u.utt_id) in names) for u in utts])
+
+    def marked(ids):
+        if not ids:
+            return None
+        names = set(map(str, ids))
+        return np.concatenate([np.full(len(u.feats), str(u.utt_id) in names) for u in utts])
     return Data(cat("feats").astype(np.float32), cat("groups"), cat("rig"), cat("act"), cat("lmk"),
-                off, [str(u.utt_id) for u in utts], silver=silver)
+                off, [str(u.utt_id) for u in utts], silver=marked(silver_ids), dtw=marked(dtw_ids))
 
 
 def norm_stats(feats: np.ndarray):
@@ -187,21 +195,27 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
     return L
 
 
-def distillation_loss(out: Dict[str, torch.Tensor], teacher: Dict[str, torch.Tensor]) -> torch.Tensor:
+def distillation_loss(out: Dict[str, torch.Tensor], teacher: Dict[str, torch.Tensor],
+                      weight: Optional[torch.Tensor] = None) -> torch.Tensor:
     """A teacher network's outputs on the same batch as soft targets for a student (Hinton et al.
     2015, temperature 1), weighted as the paper's own terms (W_PRE, W_JOINT) so that one
     distil_weight scales the lot: cross-entropy to the teacher's group posterior (Lc's place; the
     closure event reads it), binary cross-entropy to its activation probabilities (La), L1 to its
     rig values weighted by its activation probability (Lv: a value counts where it shows) and L1
     to its JA/LI (Lj). Both dicts as VisemeNet.forward returns them, (B, T, ...); the teacher's
-    carry no gradient. The loss's gradient, not its value, is 0 where the student equals it."""
+    carry no gradient. The loss's gradient, not its value, is 0 where the student equals it.
+    weight: optional (B, T) per-frame weights; each term is then the weighted mean over frames
+    (all ones: the unweighted loss)."""
     z, a, v, j = (out[k].float() for k in "zavj")
     tz, ta, tv, tj = (teacher[k].float().detach() for k in "zavj")
+    w = torch.ones(z.shape[:2]) if weight is None else weight.float()
+    n = w.sum().clamp(min=1e-6)
     p = torch.sigmoid(ta)
-    lc = -(torch.softmax(tz, -1) * torch.log_softmax(z, -1)).sum(-1).mean()
-    la = F.binary_cross_entropy_with_logits(a, p)
-    lv = ((v - tv).abs() * p).sum() / p.sum().clamp(min=1e-6)
-    lj = (j - tj).abs().sum(-1).mean()
+    pw = p * w[..., None]
+    lc = -((torch.softmax(tz, -1) * torch.log_softmax(z, -1)).sum(-1) * w).sum() / n
+    la = (F.binary_cross_entropy_with_logits(a, p, reduction="none").mean(-1) * w).sum() / n
+    lv = ((v - tv).abs() * pw).sum() / pw.sum().clamp(min=1e-6)
+    lj = ((j - tj).abs().sum(-1) * w).sum() / n
     return W_PRE["c"] * lc + W_JOINT["a"] * la + W_JOINT["v"] * lv + W_JOINT["j"] * lj
 
 
@@ -213,6 +227,7 @@ class Batch(NamedTuple):
     act: torch.Tensor      # (B, T, 29) float32 0/1 control activity
     lmk: torch.Tensor      # (B, T, 76) float32 landmark displacements
     silver: torch.Tensor   # (B, T) bool: Data.silver at each frame (all False without it)
+    dtw: torch.Tensor      # (B, T) bool: Data.dtw at each frame (all False without it)
 
 
 class Sampler:
@@ -243,11 +258,12 @@ class Sampler:
             start = self.rng.integers(0, np.maximum(self.crop - width, 1))
             for b in range(self.batch):
                 feats[b, start[b]:start[b] + width[b]] = 0.0
-        silver = (t(self.d.silver, torch.bool) if self.d.silver is not None
-                  else torch.zeros(pos.nearest.shape, dtype=torch.bool))
+        mask = lambda m: (t(m, torch.bool) if m is not None
+                          else torch.zeros(pos.nearest.shape, dtype=torch.bool))
         return Batch(torch.from_numpy(np.ascontiguousarray(feats, np.float32)),
                      t(self.d.groups, torch.long), t(self.d.rig, torch.float32),
-                     t(self.d.act, torch.float32), t(self.d.lmk, torch.float32), silver)
+                     t(self.d.act, torch.float32), t(self.d.lmk, torch.float32),
+                     mask(self.d.silver), mask(self.d.dtw))
 
 
 def _log(path: Optional[str], msg: str) -> None:
@@ -291,11 +307,13 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                              f"checkpoint of this version, or corrupt: {str(ex).splitlines()[0]}); "
                              f"move it away to start the run afresh") from None
         was = st.get("cfg") or {}
-        if (was.get("distil_weight", 0.0), was.get("teacher", "")) != (cfg.distil_weight, cfg.teacher):
+        if ((was.get("distil_weight", 0.0), was.get("teacher", ""), was.get("distil_dtw", 1.0))
+                != (cfg.distil_weight, cfg.teacher, cfg.distil_dtw)):
             raise ValueError(f"{ckpt}: this run was trained with distil weight "
-                             f"{was.get('distil_weight', 0.0)} and teacher "
-                             f"{was.get('teacher') or 'none'}; resume it with the same --teacher "
-                             f"and --distil-weight, or use another --run")
+                             f"{was.get('distil_weight', 0.0)} (espeak_dtw frames x"
+                             f"{was.get('distil_dtw', 1.0)}) and teacher "
+                             f"{was.get('teacher') or 'none'}; resume it with the same --teacher, "
+                             f"--distil-weight and --distil-dtw, or use another --run")
         model.load_state_dict(st["model"])
         opt.load_state_dict(st["opt"])
         step, elapsed = st["step"], st.get("elapsed", 0.0)
@@ -326,7 +344,8 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         lr = max(cfg.lr * 0.5 * (1 + math.cos(math.pi * phase)), cfg.lr * 0.02)
         for g in opt.param_groups:
             g["lr"] = lr
-        x, groups, rig, act, lmk, silver = sampler()
+        b = sampler()
+        x = b.feats
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             xw = window(x, cfg.net.context_before, cfg.net.context_after)
             if joint:
@@ -334,14 +353,16 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
             else:
                 z, q = model.shared_stage(xw)
                 out = {"z": z, "q": q}
-        L = losses(out, groups, rig, act, lmk, joint, cfg.closure_weight, cfg.confuser_weight,
-                   silver, cfg.silver_negatives, cfg.group_closure_weight, cfg.rounding_weight)
+        L = losses(out, b.groups, b.rig, b.act, b.lmk, joint, cfg.closure_weight,
+                   cfg.confuser_weight, b.silver, cfg.silver_negatives, cfg.group_closure_weight,
+                   cfg.rounding_weight)
         if joint and cfg.distil_weight > 0:
             with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 tc, sc = teacher.cfg, cfg.net
                 same = (tc.context_before, tc.context_after) == (sc.context_before, sc.context_after)
                 out_t = teacher(xw if same else window(x, tc.context_before, tc.context_after), x)
-            L["distil"] = distillation_loss(out, out_t)
+            w = None if cfg.distil_dtw == 1.0 else 1.0 + (cfg.distil_dtw - 1.0) * b.dtw.float()
+            L["distil"] = distillation_loss(out, out_t, w)
             L["total"] = L["total"] + cfg.distil_weight * L["distil"]
         opt.zero_grad(set_to_none=True)
         L["total"].backward()

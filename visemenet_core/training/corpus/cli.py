@@ -5,6 +5,8 @@ import sys
 
 
 def add_parser(subparsers) -> None:
+    from .realspeech import DEBIAN_VOICES   # numpy-only: the help names the registry's voices
+    langs = "/".join(v.language for v in DEBIAN_VOICES)
     p = subparsers.add_parser("corpus", help="build the synthetic + real training corpus")
     sub = p.add_subparsers(dest="corpus_command", metavar="SUBCOMMAND")
     b = sub.add_parser("build", help="render, augment and label the corpus into shards (resumable)")
@@ -25,12 +27,12 @@ def add_parser(subparsers) -> None:
     b.set_defaults(func=_build)
     r = sub.add_parser("label-real", help="phone labels for the shared real speech (forced "
                        "alignment, or recognition then alignment), or with --debian for the Debian "
-                       "fr/it/ru asterisk voices (espeak-ng rendering + DTW); resumable")
+                       f"{langs} asterisk voices (espeak-ng rendering + DTW); resumable")
     r.add_argument("--out", required=True, help="output folder (labels.jsonl)")
     r.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     r.add_argument("--root", default=None, help="the realspeech folder (default: shared/data/realspeech)")
     r.add_argument("--debian", action="store_true",
-                   help="label the Debian asterisk-core-sounds-{fr,it,ru}-g722 voices instead "
+                   help="label the Debian " + ", ".join(v.package for v in DEBIAN_VOICES) + " voices instead "
                         "(route espeak_dtw; needs those packages and ffmpeg), e.g. --out "
                         "corpus/realspeech_debian --workers 1")
     r.set_defaults(func=_label_real)

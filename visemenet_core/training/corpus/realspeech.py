@@ -235,6 +235,11 @@ DEBIAN_VOICES = (
                 "Silvia Petrin (segreterietelefoniche.it)"),
     DebianVoice("ru", "asterisk-core-sounds-ru-g722", "ru_RU_f_IvrvoiceRU", "asterisk-ru-RU-f-IvrvoiceRU",
                 "CC BY 3.0", "Asterisk core sounds (Russian), provided by Maxim Topal (ivrvoice.ru)"),
+    # the English asterisk voice (Allison Smith) in Spanish: a training speaker already, so no
+    # leak into the held-out set; the only Romance voice with the held-out Italian's five vowels
+    DebianVoice("es", "asterisk-core-sounds-es-g722", "es_MX_f_Allison", "asterisk-es-MX-f-Allison",
+                "CC BY-SA 3.0", "Asterisk core sounds (Spanish), recorded by Allison Smith "
+                "(theivrvoice.com); Digium, Inc."),
 )
 DEBIAN_DEV_SPEAKER = "asterisk-it-IT-m-Carlo"
 DEBIAN_MIN_S = 0.5            # prompts shorter than this (single words) are kept out
