@@ -65,7 +65,12 @@ def _segments(label: str) -> int:
 def frame_energy(x: np.ndarray) -> np.ndarray:
     """(T,) float64 frame log energy c0 of 16 kHz audio x (features.compute's column 0, 10 ms
     frames): what `snap`, and corpus/dtw_align's level decisions, read. Computed once per signal."""
-    return features.compute(np.asarray(x, np.float32))[:, 0].astype(np.float64)
+    return energy_of(features.compute(np.asarray(x, np.float32)))
+
+
+def energy_of(feats: np.ndarray) -> np.ndarray:
+    """frame_energy from features.compute's (T, 65) output, for a caller that has them already."""
+    return np.asarray(feats)[:, 0].astype(np.float64)
 
 
 def snap(labels: Sequence[str], bounds: np.ndarray, c0: np.ndarray) -> np.ndarray:

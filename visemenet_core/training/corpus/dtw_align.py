@@ -66,7 +66,7 @@ from ...keys.poses import true_runs
 from ...phones import Phone
 from ...schema import SILENCE_PHONES, PhoneSetError, ipa_segments
 from .. import stop_closures
-from ..stop_closures import frame_energy
+from ..stop_closures import energy_of
 
 ROUTE = "espeak_dtw"
 FPS = 100
@@ -403,9 +403,11 @@ def absorb_sounding_pauses(labels: List[str], bounds: np.ndarray,
 
 
 def _warp_bounds(x: np.ndarray, fa: np.ndarray, span: Tuple[int, int], ref: np.ndarray,
-                 phones: Sequence[Phone], band: Optional[int]) -> Tuple[np.ndarray, float, np.ndarray]:
-    """(K + 1 boundaries in s on the recording, cost, path) for one reference rendering."""
-    fb = dtw_features(features.compute(ref))
+                 phones: Sequence[Phone], band: Optional[int],
+                 ref_feats: Optional[np.ndarray] = None) -> Tuple[np.ndarray, float, np.ndarray]:
+    """(K + 1 boundaries in s on the recording, cost, path) for one reference rendering
+    (ref_feats: its features.compute, when the caller has them)."""
+    fb = dtw_features(features.compute(ref) if ref_feats is None else ref_feats)
     sp = [p for p in phones if ipa_to_arpabet(p.label)]
     ea, eb = int(np.floor(_frame_coord(sp[0].start))), int(np.ceil(_frame_coord(sp[-1].end))) + 1
     ra, rb = max(span[0] - DTW_MARGIN, 0), min(span[1] + DTW_MARGIN, len(fa))
@@ -419,9 +421,12 @@ def _warp_bounds(x: np.ndarray, fa: np.ndarray, span: Tuple[int, int], ref: np.n
 
 def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phone],
                        rate_wpm: int = DEFAULT_WPM, band: Optional[int] = None,
-                       more_refs: Sequence[Tuple[np.ndarray, Sequence[Phone]]] = ()) -> DtwAlignment:
+                       more_refs: Sequence[Tuple[np.ndarray, Sequence[Phone]]] = (),
+                       x_feats: Optional[np.ndarray] = None,
+                       ref_feats: Optional[np.ndarray] = None) -> DtwAlignment:
     """Carry the phones of a reference rendering `ref` (16 kHz, phones in seconds on it, IPA)
     onto the recording `x` (16 kHz) through the DTW path between their features.
+    x_feats / ref_feats: features.compute of x / ref when the caller has them (else computed).
     more_refs: further renderings of the same phones (other espeak voice variants); each is
     warped on its own and every boundary is the median over all references (cost: the mean;
     path: the first reference's). A rendering whose phone labels differ is refused."""
@@ -431,13 +436,14 @@ def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phon
     phones = [p for p in ref_phones if p.end > p.start]
     if not phones or all(p.label == "sil" or p.label in SILENCE_PHONES for p in phones):
         raise DtwError("the reference has no phones (empty text?)")
-    f = features.compute(x)   # once: the warp's features and every level decision below read it
-    c0 = f[:, 0].astype(np.float64)
+    # once: the warp's features and every level decision below read it
+    f = features.compute(x) if x_feats is None else x_feats
+    c0 = energy_of(f)
     span = speech_span(c0)
     if span[1] - span[0] < 3:
         raise DtwError("no speech found in the recording (all frames under its pause threshold)")
     fa = dtw_features(f)
-    runs = [_warp_bounds(x, fa, span, ref, phones, band)]
+    runs = [_warp_bounds(x, fa, span, ref, phones, band, ref_feats)]
     for y, ph in more_refs:
         ph = [p for p in ph if p.end > p.start]
         if [p.label for p in ph] != [p.label for p in phones]:
@@ -501,7 +507,8 @@ def align(x: np.ndarray, text: str, language: str, band: Optional[int] = None) -
     speech frames (pauses excluded; a loud burst raising the threshold counts), clipped to
     RATE_RANGE wpm. Raises DtwError when the text, voice or audio cannot be aligned."""
     x = np.asarray(x, np.float32)
-    cx = frame_energy(x)
+    fx = features.compute(x)          # once: the rate estimate and the warp read it
+    cx = energy_of(fx)
     ra, rb = speech_span(cx)
     n_real = speech_frames(cx)
     if rb - ra < 3 or n_real < 3:
@@ -509,18 +516,20 @@ def align(x: np.ndarray, text: str, language: str, band: Optional[int] = None) -
     y, phones = render(text, language, DEFAULT_WPM)
     if _speech_seconds(phones) <= 0:
         raise DtwError(f"espeak-ng spoke no phones for {text!r}")
-    cy = frame_energy(y)
+    fy = features.compute(y)
+    cy = energy_of(fy)
     ya, yb = speech_span(cy)
     ratio = np.sqrt((yb - ya) / (rb - ra) * speech_frames(cy) / n_real)
     rate = int(np.clip(round(DEFAULT_WPM * ratio), *RATE_RANGE))
     if abs(rate - DEFAULT_WPM) > 5:
         y, phones = render(text, language, rate)
+        fy = None                     # a new rendering: align_to_reference computes its own
     more = []
     for v in VARIANTS:
         yv, pv = render(text, language, rate, v)
         if [p.label for p in pv if p.end > p.start] == [p.label for p in phones if p.end > p.start]:
             more.append((yv, pv))
-    return align_to_reference(x, y, phones, rate, band, more)
+    return align_to_reference(x, y, phones, rate, band, more, x_feats=fx, ref_feats=fy)
 
 
 # ---------------------------------------------------------------------------------------------
