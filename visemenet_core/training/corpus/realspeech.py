@@ -24,7 +24,7 @@ The shared folder's non-English utterances are not labelled; the Debian voices a
 
     visemenet corpus label-real --debian --out corpus/realspeech_debian [--workers 1]
 
-decodes the G.722 prompts of the Debian asterisk-core-sounds-{fr,it,ru}-g722 packages with
+decodes the G.722 prompts of the Debian asterisk-core-sounds-{fr,it,ru,es}-g722 packages with
 ffmpeg to 16 kHz WAV under OUT/audio/ and labels each prompt text (core-sounds-LANG.txt) by
 espeak_dtw into OUT/labels.jsonl (same line schema, plus licence, dtw_cost, ipa_phones,
 rate_wpm). Kept out (phones empty, error says why): prompts shorter than DEBIAN_MIN_S, and
