@@ -191,3 +191,19 @@ def test_debian_label_lines(prompts, tmp_path):
     R._write_lines(os.path.join(other, "labels.jsonl"), [dict(good[0], split="realspeech_train")])
     with pytest.raises(B.CorpusError, match="both realspeech splits"):
         B.make_plan(0, 0.0, real_labels=[out, other])
+
+
+def test_a_missing_debian_voice_names_both_packages_to_install():
+    voice = R.DebianVoice("xx", "asterisk-core-sounds-xx-g722", "xx_XX_f_None", "test-xx", "CC BY 3.0", "")
+    with pytest.raises(FileNotFoundError) as ex:
+        R.debian_prompts(voice)
+    msg = str(ex.value)
+    assert "apt-get install asterisk-core-sounds-xx-g722 asterisk-core-sounds-xx ffmpeg" in msg
+
+
+def test_the_debian_registry_has_its_held_out_voice_and_a_g722_package_per_language():
+    speakers = [v.speaker for v in R.DEBIAN_VOICES]
+    assert R.DEBIAN_DEV_SPEAKER in speakers and len(set(speakers)) == len(speakers)
+    assert {v.language for v in R.DEBIAN_VOICES} >= {"fr", "it", "ru", "es"}
+    for v in R.DEBIAN_VOICES:
+        assert v.package == f"asterisk-core-sounds-{v.language}-g722" and v.licence.startswith("CC BY")

@@ -254,7 +254,8 @@ def debian_prompts(voice: DebianVoice) -> List[Dict]:
     folder = os.path.join(ASTERISK_SOUNDS, voice.folder)
     if not os.path.exists(txt) or not os.path.isdir(folder):
         raise FileNotFoundError(f"{voice.package}: prompts or texts missing ({folder}, {txt}): "
-                                f"apt-get install {voice.package} ffmpeg")
+                                f"apt-get install {voice.package} asterisk-core-sounds-{voice.language} "
+                                f"ffmpeg (the texts are in the second package)")
     out = []
     for name, text in textsrc.asterisk_prompt_lines(txt):
         path = os.path.join(folder, name + ".g722")
