@@ -43,7 +43,8 @@ def test_rate_one_is_whole_frames_and_the_old_crops():
 
 def test_sampler_targets_follow_the_tempo():
     d = _ramp_stream()
-    x, groups, rig, act, lmk, _ = Sampler(d, 120, 32, 0, tempo=0.3)()
+    b = Sampler(d, 120, 32, 0, tempo=0.3)()
+    x, groups, rig, lmk = b.feats, b.groups, b.rig, b.lmk
     pos = x[:, :, 0].numpy()                                   # where each frame read the audio
     near = rig[:, :, 0].numpy()                                # where it read its targets
     assert np.abs(near - pos).max() <= 0.5 + 1e-3              # the nearest frame
