@@ -150,6 +150,9 @@ def test_a_distilled_run_resumes_only_with_its_teacher(tmp_path):
                             log_every=1000, bf16=False, distil_weight=1.0, teacher="a" * 64,
                             net=student.cfg)
     train.train(data, cfg, str(tmp_path), model=student, teacher=nets.from_model(teacher))
+    with __import__("pytest").raises(ValueError, match="--distil-dtw"):
+        train.train(data, replace(cfg, distil_dtw=0.0), str(tmp_path), model=student,
+                    teacher=nets.from_model(teacher))
     cfg.teacher = "b" * 64
     with __import__("pytest").raises(ValueError, match="resume it with the same --teacher"):
         train.train(data, cfg, str(tmp_path), model=student, teacher=nets.from_model(teacher))
@@ -163,6 +166,9 @@ def test_the_cli_refuses_a_distil_weight_without_a_teacher_and_a_teacher_that_is
                                     capture_output=True, text=True, timeout=120)
     r = run("--distil-weight", "2")
     assert r.returncode == 2 and "--distil-weight needs --teacher" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    r = run("--distil-dtw", "0")
+    assert r.returncode == 2 and "--distil-dtw needs --teacher" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     bad = tmp_path / "teacher.json"
     bad.write_text("{}")

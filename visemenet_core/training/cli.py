@@ -135,11 +135,15 @@ def load_utterances(corpus, splits) -> List[tuple]:
     return out
 
 
-def _route_ids(corpora, route: str) -> List[str]:
-    """Ids of the utterances whose labels came from one label route (manifest text_source, e.g.
-    "recognised": recognised words, not a transcript; "espeak_dtw": the other-language voices)."""
+def _ids_by_route(corpora) -> Dict[str, List[str]]:
+    """{label route (manifest text_source, e.g. "recognised": recognised words, not a transcript;
+    "espeak_dtw": the other-language voices): ids of its utterances}, the manifests read once."""
     from .corpus.dataset import read_manifest
-    return [ln["id"] for c in corpora for ln in read_manifest(c) if ln.get("text_source") == route]
+    out: Dict[str, List[str]] = {}
+    for c in corpora:
+        for ln in read_manifest(c):
+            out.setdefault(ln.get("text_source", ""), []).append(ln["id"])
+    return out
 
 
 def _scores(run, utts, thresholds) -> Dict:
@@ -320,8 +324,9 @@ def cmd_train(args) -> int:
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
     hold = channel_normalised(hold_raw, feature_norm, mean)
     fit = channel_normalised([u for u in utts if not _holdout(u.utt_id)] or utts, feature_norm, mean)
-    data = stack_utterances(fit, silver_ids=_route_ids(corpora, "recognised"),
-                            dtw_ids=_route_ids(corpora, "espeak_dtw") if args.distil_dtw != 1.0 else ())
+    routes = _ids_by_route(corpora)
+    data = stack_utterances(fit, silver_ids=routes.get("recognised", ()),
+                            dtw_ids=routes.get("espeak_dtw", ()))
     n_fit = len(fit)
     del utts, fit     # data holds a copy: keeping the list too would double training's memory
     data.feats -= mean
