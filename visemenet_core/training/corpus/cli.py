@@ -5,7 +5,7 @@ import sys
 
 
 def add_parser(subparsers) -> None:
-    from .realspeech import DEBIAN_VOICES   # numpy-only: the help names the registry's voices
+    from .debian_voices import DEBIAN_VOICES   # the help names the registry's voices
     langs = "/".join(v.language for v in DEBIAN_VOICES)
     p = subparsers.add_parser("corpus", help="build the synthetic + real training corpus")
     sub = p.add_subparsers(dest="corpus_command", metavar="SUBCOMMAND")

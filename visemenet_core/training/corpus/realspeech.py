@@ -40,11 +40,12 @@ import csv
 import json
 import multiprocessing as mp
 import os
-from typing import Dict, Iterable, List, NamedTuple, Optional, Sequence
+from typing import Dict, Iterable, List, Optional, Sequence
 
 import numpy as np
 
 from . import text as textsrc
+from .debian_voices import ASTERISK_SOUNDS, DEBIAN_DEV_SPEAKER, DEBIAN_VOICES, DebianVoice  # noqa: F401
 
 REALSPEECH_DIR = os.path.normpath(os.environ.get("VISEMENET_REALSPEECH",
                                 os.path.join(os.path.dirname(__file__), "..", "..", "..", "..", "shared",
@@ -216,32 +217,7 @@ def label_all(out_dir: str, workers: int = 2, root: str = REALSPEECH_DIR, log=pr
 
 # ----------------------------------------------------------------------------------------------
 # Debian asterisk voices in other languages (route espeak_dtw)
-class DebianVoice(NamedTuple):
-    language: str             # espeak / manifest language code
-    package: str              # the Debian package with the G.722 prompts
-    folder: str               # its sounds folder
-    speaker: str
-    licence: str              # as /usr/share/doc/<package>/copyright states it
-    attribution: str
-
-
-ASTERISK_SOUNDS = "/usr/share/asterisk/sounds"
-DEBIAN_VOICES = (
-    DebianVoice("fr", "asterisk-core-sounds-fr-g722", "fr_CA_f_June", "asterisk-fr-CA-f-June",
-                "CC BY-SA 3.0", "Asterisk core sounds (French), recorded by June Wallack, translated by "
-                "Clod Patry, Kristopher Lalletti and June Wallack; Digium, Inc."),
-    DebianVoice("it", "asterisk-core-sounds-it-g722", "it_IT_m_Carlo", "asterisk-it-IT-m-Carlo",
-                "CC BY 3.0", "Asterisk core sounds (Italian), recorded by Carlo Flora, translated by "
-                "Silvia Petrin (segreterietelefoniche.it)"),
-    DebianVoice("ru", "asterisk-core-sounds-ru-g722", "ru_RU_f_IvrvoiceRU", "asterisk-ru-RU-f-IvrvoiceRU",
-                "CC BY 3.0", "Asterisk core sounds (Russian), provided by Maxim Topal (ivrvoice.ru)"),
-    # the English asterisk voice (Allison Smith) in Spanish: a training speaker already, so no
-    # leak into the held-out set; the only Romance voice with the held-out Italian's five vowels
-    DebianVoice("es", "asterisk-core-sounds-es-g722", "es_MX_f_Allison", "asterisk-es-MX-f-Allison",
-                "CC BY-SA 3.0", "Asterisk core sounds (Spanish), recorded by Allison Smith "
-                "(theivrvoice.com); Digium, Inc."),
-)
-DEBIAN_DEV_SPEAKER = "asterisk-it-IT-m-Carlo"
+# the voices' registry lives in debian_voices.py (light: the CLI's help reads it at start-up)
 DEBIAN_MIN_S = 0.5            # prompts shorter than this (single words) are kept out
 COST_MADS = 3.0               # dtw_cost outlier: residual above median + COST_MADS x 1.4826 x MAD
 
