@@ -2,9 +2,15 @@
 
     .venv/bin/python bench/real_dev.py [--labels corpus/realspeech --labels corpus/realspeech_debian]
         [--methods transcript,network,...] [--split realspeech_dev] [--model M]
-        [--json docs/real_dev.json] [--confusions]
+        [--json docs/real_dev.json] [--confusions] [--noise white:20]
 
 --confusions also counts the network's false closure runs by the truth phone under them.
+--noise KIND:SNR adds noise to every utterance before any method hears it (robustness: a voice
+recorded in a room, not a booth): KIND one of augment.NOISE_KINDS (white, pink, brown,
+speech_shaped, hum), SNR in dB against the speech's active RMS, as the corpus builder's
+augmentation draws it; the noise is seeded by the utterance's file name, so a run repeats.
+The method 'recognised' is left out with it (its phones are the stored recognitions of the
+clean audio).
 
 --labels may repeat (default: corpus/realspeech, plus corpus/realspeech_debian when it exists).
 Truth: the forced alignment of each utterance's transcript (labels.jsonl `gold_phones`); for a
@@ -26,8 +32,9 @@ import argparse
 import json
 import os
 import sys
+import zlib
 from collections import Counter, defaultdict
-from typing import Dict, List, NamedTuple
+from typing import Dict, List, NamedTuple, Optional
 
 import numpy as np
 
@@ -37,7 +44,7 @@ sys.path.insert(0, ROOT)
 from visemenet_core import exporters, features, mouth_measures as mm, pipeline, safe_io  # noqa: E402
 from visemenet_core.procedural import animator  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
-from visemenet_core.training.corpus import realspeech  # noqa: E402
+from visemenet_core.training.corpus import augment, realspeech  # noqa: E402
 
 METHODS = ("network", "rhubarb", "previous", "recognised", "transcript", "transcript_rhubarb")
 LABELS = {"network": "packaged model", "rhubarb": "packaged model, Rhubarb export",
@@ -58,6 +65,32 @@ DEFAULT_LABELS = ("corpus/realspeech", "corpus/realspeech_debian")
 truth_rows = realspeech.truth_rows
 
 
+class Noise(NamedTuple):
+    """--noise: what is added to each utterance before scoring."""
+    kind: str                 # one of augment.NOISE_KINDS
+    snr_db: float             # against the speech's active RMS (augment.active_rms)
+
+
+def parse_noise(text: str) -> Noise:
+    """'white:20' -> Noise('white', 20.0); ValueError naming the problem otherwise."""
+    kind, _, snr = text.partition(":")
+    if kind not in augment.NOISE_KINDS:
+        raise ValueError(f"--noise {text!r}: kind must be one of {', '.join(augment.NOISE_KINDS)}")
+    try:
+        return Noise(kind, float(snr))
+    except ValueError:
+        raise ValueError(f"--noise {text!r}: give KIND:SNR with the SNR in dB, e.g. white:20") from None
+
+
+def with_noise(x: np.ndarray, noise: Noise, seed_text: str) -> np.ndarray:
+    """16 kHz float32 speech + noise at noise.snr_db below its active RMS (the builder's
+    augment.apply does the same), seeded by seed_text."""
+    rng = np.random.default_rng(zlib.crc32(seed_text.encode("utf-8")))
+    n = augment.make_noise(noise.kind, len(x), rng, x)
+    y = x.astype(np.float64) + n * (augment.active_rms(x) / 10 ** (noise.snr_db / 20.0))
+    return np.clip(y, -1.0, 1.0).astype(np.float32)
+
+
 GOLD_ROW = "(all, gold truth)"        # pooled over the gold-truth utterances, when silver ones are scored too
 
 
@@ -68,7 +101,8 @@ class Scores(NamedTuple):
     false_at: Counter     # the phone under each of the network's false closure runs ("pause": none)
 
 
-def score(labels: List[Dict], methods, model=None, confusions: bool = False, previous=None) -> Scores:
+def score(labels: List[Dict], methods, model=None, confusions: bool = False, previous=None,
+          noise: Optional[Noise] = None) -> Scores:
     per = {m: defaultdict(mm.MouthCounts) for m in methods}
     conf, false_at = Counter(), Counter()
     mixed = any(not ln.get("gold_phones") and truth_rows(ln) for ln in labels)
@@ -77,6 +111,8 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
             continue
         gold = realspeech.phones_of(truth_rows(ln))
         x = load(realspeech.audio_path(ln)).samples
+        if noise is not None:
+            x = with_noise(x, noise, ln["file"])
         T = features.n_frames(len(x))
         spk = ln["speaker"]
         need_net = {"network", "rhubarb"} & set(methods)
@@ -164,7 +200,13 @@ def main(argv=None) -> int:
     ap.add_argument("--previous", default=None, help="the previous model file (method 'previous')")
     ap.add_argument("--json", default=None)
     ap.add_argument("--confusions", action="store_true")
+    ap.add_argument("--noise", default=None, metavar="KIND:SNR",
+                    help="add noise before scoring, e.g. white:20 (dB against the speech)")
     a = ap.parse_args(argv)
+    try:
+        noise = parse_noise(a.noise) if a.noise else None
+    except ValueError as ex:
+        ap.error(str(ex))
     methods = [m for m in a.methods.split(",") if m]
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
@@ -174,7 +216,12 @@ def main(argv=None) -> int:
     labels = [ln for d in dirs for ln in realspeech.read_labels(d, None if a.split == "all" else a.split)]
     if "previous" in methods and not a.previous:
         methods.remove("previous")
-    sc = score(labels, methods, a.model, a.confusions, a.previous)
+    if noise and "recognised" in methods:
+        # its phones are the label build's recognitions of the clean audio: no noise reaches them
+        methods.remove("recognised")
+        print("--noise: method 'recognised' left out (it reads the stored recognitions of the clean audio)",
+              file=sys.stderr)
+    sc = score(labels, methods, a.model, a.confusions, a.previous, noise)
     print(table(sc.per))
     if sc.confusions:
         print("top failing (phone, dominant viseme) frames:", sc.confusions.most_common(25))
