@@ -248,3 +248,23 @@ def test_rhubarb_minimum_hold_keeps_long_shapes_whole(T):
     assert _shapes(T, "DDDDDDDDDDCCDDEEEEE").endswith("EEEEE")
     assert _shapes(T, "XXXXXXXXXXBCCCC") == "XXXXXXXXXXXCCCC"
     assert _shapes(T, "DDDDDDDDBBCCCCCCCC") == "DDDDDDDDBBBBCCCCCC"     # extended into a long run
+
+
+def test_rhubarb_ih_shows_the_mouth_its_neighbour_viseme_agrees_on(T):
+    """Ih may show as B or C (the kit's table); it feeds both, and the next strongest viseme
+    decides: beside Eh (C only) it is C, beside Ee (B only) B, alone the first (B)."""
+    rh = T["rhubarb"]
+    assert rigmap.shape_sequence(rh, anim_with(Ih=0.8, Eh=0.3))[1] == (pytest.approx(0.10), "C")
+    assert rigmap.shape_sequence(rh, anim_with(Ih=0.8, Ee=0.3))[1] == (pytest.approx(0.10), "B")
+    assert rigmap.shape_sequence(rh, anim_with(Ih=0.8))[1] == (pytest.approx(0.10), "B")
+    # a stronger Eh is C and a stronger Ee B as before: the runner-up only breaks ties
+    assert rigmap.shape_sequence(rh, anim_with(Ih=0.5, Ee=0.8, Eh=0.7))[1] == (pytest.approx(0.10), "B")
+
+
+def test_runner_up_is_the_second_strongest_weighted_input(T):
+    rh = T["rhubarb"]
+    d = anim_with(Ih=0.8, Eh=0.3, S=0.5)
+    second = rigmap.runner_up_values(rh, d)[20]
+    assert second[rh.targets.index("B")] == pytest.approx(0.5)      # S, under Ih
+    assert second[rh.targets.index("C")] == pytest.approx(0.3)      # Eh, under Ih
+    assert second[rh.targets.index("A")] == 0.0                     # one input: no runner-up

@@ -16,7 +16,10 @@ Templates with "interpolation": "constant" (2D mouth charts) instead pick one sh
 ("select"): the control with the highest base value wins if it is at least `threshold`,
 otherwise the rest shape; a choice is held at least `min_hold_s`, except the shapes listed in
 `keep_short` (a lip closure can be shorter than the hold and must still show). The result is
-one-hot (0/1).
+one-hot (0/1). With `"combine": "max"` a base value is the strongest weighted input, not the sum;
+a channel may then feed two shapes alike (a viseme that may show as either mouth: rhubarb's Ih, B
+or C), and the tie goes to the shape whose next strongest input is stronger (Ih beside Eh shows
+C, beside Ee B).
 
 Validation errors name the file and the field (RigTemplateError).
 """
@@ -36,6 +39,7 @@ TEMPLATE_FORMAT = "visemenet.rig_template/1"
 KINDS = ("shape_key", "custom_property", "bone")
 STYLES = (None, "jaw", "lip")
 REST = "_rest"
+TIE_TOL = 1e-9                 # base values this close are a tie (one channel feeding two shapes)
 BONE_PROPS = ("location", "rotation_euler", "scale")
 TEMPLATE_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "rig_templates")
 
@@ -273,31 +277,53 @@ def _rest(dense, idx) -> np.ndarray:
     return 1.0 - np.max(dense[:, vis], axis=1) if vis else np.ones(len(dense))
 
 
+def _inputs(t: Template, dense, channels: Sequence[str]):
+    """Per control, its weighted inputs: a list of (T, k) arrays (k >= 1; zeros for no input)."""
+    dense, idx = _channel_matrix(dense, channels)
+    rest = None
+    out = []
+    for c in t.controls:
+        cols = []
+        for ch, w in c.inputs:
+            if ch == REST:
+                rest = _rest(dense, idx) if rest is None else rest
+                cols.append(w * rest)
+            elif ch in idx:
+                cols.append(w * dense[:, idx[ch]])
+        out.append(np.stack(cols, axis=1) if cols else np.zeros((dense.shape[0], 1)))
+    return out
+
+
+def _uses_max(t: Template) -> bool:
+    return (t.select or {}).get("combine", "sum") == "max"
+
+
 def base_values(t: Template, dense, channels: Sequence[str] = CHANNELS) -> np.ndarray:
     """(T, len(controls)) base control values: gamma(clamp(weighted sum)), before style/strength.
     A constant template with select.combine = "max" takes its strongest weighted input instead of
     the sum (one shape at a time: a shape fed by many channels must not win by adding them up)."""
-    dense, idx = _channel_matrix(dense, channels)
-    out = np.zeros((dense.shape[0], len(t.controls)))
-    rest = None
-    use_max = (t.select or {}).get("combine", "sum") == "max"
-    for j, c in enumerate(t.controls):
-        acc = np.zeros(dense.shape[0])
-        for ch, w in c.inputs:
-            if ch == REST:
-                rest = _rest(dense, idx) if rest is None else rest
-                v = w * rest
-            elif ch in idx:
-                v = w * dense[:, idx[ch]]
-            else:
-                continue
-            acc = np.maximum(acc, v) if use_max else acc + v
+    use_max = _uses_max(t)
+    ins = _inputs(t, dense, channels)
+    out = np.zeros((np.shape(dense)[0], len(t.controls)))
+    for j, (c, x) in enumerate(zip(t.controls, ins)):
+        acc = np.maximum(x.max(axis=1), 0.0) if use_max else x.sum(axis=1)
         lo, hi = c.clamp
         acc = np.clip(acc, lo, hi)
         if c.gamma != 1.0:
             # gamma on the [lo, hi] span keeps the ends fixed
             acc = lo + (hi - lo) * ((acc - lo) / (hi - lo)) ** c.gamma
         out[:, j] = acc
+    return out
+
+
+def runner_up_values(t: Template, dense, channels: Sequence[str] = CHANNELS) -> np.ndarray:
+    """(T, len(controls)): each control's second strongest weighted input (0 for a control with
+    one input). select_shapes breaks a tie of base values with it (combine "max")."""
+    ins = _inputs(t, dense, channels)
+    out = np.zeros((np.shape(dense)[0], len(t.controls)))
+    for j, x in enumerate(ins):
+        if x.shape[1] > 1:
+            out[:, j] = np.partition(x, x.shape[1] - 2, axis=1)[:, -2]
     return out
 
 
@@ -328,20 +354,29 @@ def apply_template(t: Template, dense, strength: float = 1.0, ja_gain: float = 1
     """Dense JALI curves -> (T, len(controls)) control values (one-hot holds for constant templates)."""
     base = base_values(t, dense, channels)
     if t.constant:
-        return select_shapes(t, base, fps)
+        second = runner_up_values(t, dense, channels) if _uses_max(t) else None
+        return select_shapes(t, base, fps, second)
     ja, li = style_field(t, dense, channels)
     return finish(t, base, ja, li, strength, ja_gain, li_gain)
 
 
-def select_shapes(t: Template, base: np.ndarray, fps: float = DENSE_FPS) -> np.ndarray:
-    """Constant templates: one shape per frame (one-hot), rest below the threshold, min hold."""
+def select_shapes(t: Template, base: np.ndarray, fps: float = DENSE_FPS,
+                  runner_up: Optional[np.ndarray] = None) -> np.ndarray:
+    """Constant templates: one shape per frame (one-hot), rest below the threshold, min hold.
+    runner_up: optional (T, n) second strongest inputs (runner_up_values); among shapes tied at
+    a frame's highest base value it picks the one with the stronger runner-up (without it, or on
+    a tie there too, the first in the template's order)."""
     sel = t.select or {}
     rest = t.targets.index(sel["rest"])
     thr = float(sel.get("threshold", 0.15))
     hold = max(1, int(round(float(sel.get("min_hold_s", 0.06)) * fps)))
     keep = {t.targets.index(k) for k in sel.get("keep_short", [])}
     T = base.shape[0]
-    choice = np.where(base.max(axis=1) >= thr, np.argmax(base, axis=1), rest) if T else np.zeros(0, int)
+    top = np.argmax(base, axis=1) if T else np.zeros(0, int)
+    if runner_up is not None and T:
+        tied = base >= base.max(axis=1, keepdims=True) - TIE_TOL
+        top = np.argmax(np.where(tied, runner_up, -np.inf), axis=1)
+    choice = np.where(base.max(axis=1) >= thr, top, rest) if T else np.zeros(0, int)
     # a run shorter than the minimum hold is extended over the start of the next run, so every
     # shape shows for at least min_hold_s (a 24 fps frame at 0.04 s) and a short vowel between two
     # others is not lost (issue 13: merging it into the previous shape instead cost the Rhubarb
