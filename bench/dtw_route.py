@@ -8,7 +8,10 @@ folder and scores it against that utterance's pocketsphinx alignment (`gold_phon
   * the kit's measures (mouth_measures) of the procedural animator's curves from the DTW phones,
     next to the same for the recognised route (`recognised_phones`) and transcript mode (gold);
   * boundary error: |start difference| of the phones both sequences share (edit-matched labels),
-    median and share within 50 ms.
+    median and share within 50 ms;
+  * silver_ceiling: the other way round, transcript mode's curves (gold) scored with the DTW
+    phones as truth: what a model as good as the forced alignment scores where the route's own
+    labels are the truth, as on the held-out Debian voice (real_dev.py), i.e. that row's ceiling.
 """
 from __future__ import annotations
 
@@ -37,7 +40,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     lines = [ln for ln in realspeech.read_labels(a.labels) if ln.get("gold_phones") and ln["text"]]
     lines = lines[:a.limit] if a.limit else lines
-    counts = {k: mm.MouthCounts() for k in ("espeak_dtw", "recognised", "transcript")}
+    counts = {k: mm.MouthCounts() for k in ("espeak_dtw", "recognised", "transcript", "silver_ceiling")}
     errs, failed, costs, t0 = [], [], [], time.time()
     for ln in lines:
         x = load(realspeech.audio_path(ln)).samples
@@ -50,7 +53,9 @@ def main(argv=None) -> int:
             continue
         costs.append(al.cost)
         counts["espeak_dtw"].add(mm.measure_curves(gold, animator.animate(al.phones, x, 16000, n_frames=T).dense))
-        counts["transcript"].add(mm.measure_curves(gold, animator.animate(gold, x, 16000, n_frames=T).dense))
+        gold_curves = animator.animate(gold, x, 16000, n_frames=T).dense
+        counts["transcript"].add(mm.measure_curves(gold, gold_curves))
+        counts["silver_ceiling"].add(mm.measure_curves(al.phones, gold_curves))
         rec = realspeech.phones_of(ln.get("recognised_phones") or [])
         counts["recognised"].add(mm.measure_curves(gold, animator.animate(rec, x, 16000, n_frames=T).dense))
         errs.append(dtw_align.boundary_errors(al.phones, gold))
