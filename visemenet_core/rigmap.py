@@ -302,9 +302,13 @@ def base_values(t: Template, dense, channels: Sequence[str] = CHANNELS) -> np.nd
     """(T, len(controls)) base control values: gamma(clamp(weighted sum)), before style/strength.
     A constant template with select.combine = "max" takes its strongest weighted input instead of
     the sum (one shape at a time: a shape fed by many channels must not win by adding them up)."""
+    return _combine(t, _inputs(t, dense, channels))
+
+
+def _combine(t: Template, ins) -> np.ndarray:
+    """base_values from _inputs' per-control arrays."""
     use_max = _uses_max(t)
-    ins = _inputs(t, dense, channels)
-    out = np.zeros((np.shape(dense)[0], len(t.controls)))
+    out = np.zeros((ins[0].shape[0] if ins else 0, len(t.controls)))
     for j, (c, x) in enumerate(zip(t.controls, ins)):
         acc = np.maximum(x.max(axis=1), 0.0) if use_max else x.sum(axis=1)
         lo, hi = c.clamp
@@ -319,8 +323,11 @@ def base_values(t: Template, dense, channels: Sequence[str] = CHANNELS) -> np.nd
 def runner_up_values(t: Template, dense, channels: Sequence[str] = CHANNELS) -> np.ndarray:
     """(T, len(controls)): each control's second strongest weighted input (0 for a control with
     one input). select_shapes breaks a tie of base values with it (combine "max")."""
-    ins = _inputs(t, dense, channels)
-    out = np.zeros((np.shape(dense)[0], len(t.controls)))
+    return _runner_up(_inputs(t, dense, channels))
+
+
+def _runner_up(ins) -> np.ndarray:
+    out = np.zeros((ins[0].shape[0] if ins else 0, len(ins)))
     for j, x in enumerate(ins):
         if x.shape[1] > 1:
             out[:, j] = np.partition(x, x.shape[1] - 2, axis=1)[:, -2]
@@ -352,10 +359,10 @@ def apply_template(t: Template, dense, strength: float = 1.0, ja_gain: float = 1
                    li_gain: float = 1.0, channels: Sequence[str] = CHANNELS,
                    fps: float = DENSE_FPS) -> np.ndarray:
     """Dense JALI curves -> (T, len(controls)) control values (one-hot holds for constant templates)."""
-    base = base_values(t, dense, channels)
+    ins = _inputs(t, dense, channels)          # once: the base values and the runner-ups read it
+    base = _combine(t, ins)
     if t.constant:
-        second = runner_up_values(t, dense, channels) if _uses_max(t) else None
-        return select_shapes(t, base, fps, second)
+        return select_shapes(t, base, fps, _runner_up(ins) if _uses_max(t) else None)
     ja, li = style_field(t, dense, channels)
     return finish(t, base, ja, li, strength, ja_gain, li_gain)
 
