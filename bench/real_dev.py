@@ -83,11 +83,10 @@ def parse_noise(text: str) -> Noise:
 
 
 def with_noise(x: np.ndarray, noise: Noise, seed_text: str) -> np.ndarray:
-    """16 kHz float32 speech + noise at noise.snr_db below its active RMS (the builder's
-    augment.apply does the same), seeded by seed_text."""
+    """16 kHz float32 speech + noise at noise.snr_db below its active RMS (augment.add_noise, as
+    the builder's augmentation adds it), seeded by seed_text."""
     rng = np.random.default_rng(zlib.crc32(seed_text.encode("utf-8")))
-    n = augment.make_noise(noise.kind, len(x), rng, x)
-    y = x.astype(np.float64) + n * (augment.active_rms(x) / 10 ** (noise.snr_db / 20.0))
+    y = augment.add_noise(x.astype(np.float64), noise.kind, noise.snr_db, rng, x)
     return np.clip(y, -1.0, 1.0).astype(np.float32)
 
 

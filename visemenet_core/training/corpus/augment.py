@@ -394,6 +394,14 @@ def lowpass(x: np.ndarray, hz: float) -> np.ndarray:
     return sosfiltfilt(sos, np.asarray(x, np.float64)).astype(np.float32)
 
 
+def add_noise(y: np.ndarray, kind: str, snr_db: float, rng: np.random.Generator,
+              ref: np.ndarray) -> np.ndarray:
+    """y (float64, 16 kHz) plus make_noise(kind) (its spectrum from `ref` for speech_shaped) at
+    snr_db below y's active RMS (active_rms: the speech, not its pauses)."""
+    noise = make_noise(kind, len(y), rng, ref)
+    return y + noise * (active_rms(np.asarray(y, np.float32)) / 10 ** (snr_db / 20.0))
+
+
 def apply(x: np.ndarray, a: Dict, pause_spans=()) -> Tuple[np.ndarray, np.ndarray]:
     """Apply the drawn augmentation (except tempo/pitch) to 16 kHz float32 speech. pause_spans:
     (start, end) seconds of its pauses (`pauses`), where the mouth noises go (none without them).
@@ -413,10 +421,7 @@ def apply(x: np.ndarray, a: Dict, pause_spans=()) -> Tuple[np.ndarray, np.ndarra
         y = fftconvolve(y, room_ir(r["rt60_s"], r["room_m"], r["seed"]))[:len(x)]
     if "noise" in a:
         nz = a["noise"]
-        rng = np.random.default_rng(nz["seed"])
-        noise = make_noise(nz["kind"], len(y), rng, clean)
-        sig = active_rms(y.astype(np.float32))
-        y = y + noise * (sig / 10 ** (nz["snr_db"] / 20.0))
+        y = add_noise(y, nz["kind"], nz["snr_db"], np.random.default_rng(nz["seed"]), clean)
     if "telephone" in a:
         y = telephone(y.astype(np.float32), a["telephone"]["codec"]).astype(np.float64)
     if "lowpass" in a:
