@@ -379,10 +379,11 @@ def select_shapes(t: Template, base: np.ndarray, fps: float = DENSE_FPS,
     hold = max(1, int(round(float(sel.get("min_hold_s", 0.06)) * fps)))
     keep = {t.targets.index(k) for k in sel.get("keep_short", [])}
     T = base.shape[0]
-    top = np.argmax(base, axis=1) if T else np.zeros(0, int)
     if runner_up is not None and T:
         tied = base >= base.max(axis=1, keepdims=True) - TIE_TOL
         top = np.argmax(np.where(tied, runner_up, -np.inf), axis=1)
+    else:
+        top = np.argmax(base, axis=1) if T else np.zeros(0, int)
     choice = np.where(base.max(axis=1) >= thr, top, rest) if T else np.zeros(0, int)
     # a run shorter than the minimum hold is extended over the start of the next run, so every
     # shape shows for at least min_hold_s (a 24 fps frame at 0.04 s) and a short vowel between two
