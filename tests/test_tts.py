@@ -20,7 +20,7 @@ def energy_check(r):
     """Vowels/voiced phones must be much louder than the silences the engine reports."""
     voiced, silent = [], []
     for p in r.phones:
-        g = phone_to_groups(p.label, tts.PHONE_SET[r.voice.engine])
+        g = phone_to_groups(p.label, p.phone_set)
         if p.duration < 0.03:
             continue
         # skip 20 ms at each edge: boundary smearing of the window
@@ -47,7 +47,7 @@ def test_synthesis_timings_match_audio(voice):
         assert b.start == pytest.approx(a.end, abs=1e-6)
         assert a.end > a.start
     for p in r.phones:
-        phone_to_groups(p.label, tts.PHONE_SET[voice.engine])   # every phone maps
+        phone_to_groups(p.label, p.phone_set)   # every phone maps
     v, s = energy_check(r)
     assert v > 10 * max(s, 1e-6), f"vowel RMS {v:.4f} vs silence RMS {s:.4f}"
 

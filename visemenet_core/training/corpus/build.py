@@ -195,19 +195,27 @@ def _realspeech_specs(real_labels, rng: random.Random, tiny: bool) -> Dict[str, 
 
 def make_plan(seed: int, hours: float, tiny: bool = False,
               real_labels: Union[None, str, Sequence[str]] = None,
-              pause_bank: Optional[str] = None) -> Dict:
+              pause_bank: Optional[str] = None,
+              voice_groups: Sequence[str] = voicesrc.DEFAULT_GROUPS) -> Dict:
     """Every utterance of the corpus, from the seed alone. tiny: a few utterances per engine.
     real_labels: a `corpus label-real` folder (or a list of them); their utterances become the
     realspeech splits. pause_bank: a `corpus label-real` folder whose training speakers' pause
     noises (pause_bank.py) go into augment.P_REAL_NOISE of the noisy pauses of the TTS training
     utterances (not the 8 kHz asterisk prompts: a wideband clip there would be a cue of its own;
-    the evaluation splits stay as without it)."""
+    the evaluation splits stay as without it). voice_groups: the TTS voice groups
+    (voices.GROUP_SHARE's names); any other set than voices.DEFAULT_GROUPS makes an add-on corpus
+    of those voices alone (no asterisk prompts, which the main corpus already holds)."""
+    voice_groups = list(voice_groups)
+    add_on = voice_groups != list(voicesrc.DEFAULT_GROUPS)
     only_real = hours == 0 and bool(real_labels) and not tiny
     if not tiny and not hours > 0 and not only_real:
         raise CorpusError(f"--hours must be positive (or 0 with --real-labels: only the realspeech "
                           f"splits), got {hours}")
     rng = random.Random(seed)
-    train_v, test_v = voicesrc.train_voices(), voicesrc.test_voices()
+    try:
+        train_v, test_v = voicesrc.train_voices(voice_groups), voicesrc.test_voices(voice_groups)
+    except ValueError as ex:
+        raise CorpusError(f"--voice-groups: {ex}") from None
     if tiny:
         train_v, test_v = _voices_tiny(train_v, 2), _voices_tiny(test_v, 1)
     specs: Dict[str, List[Dict]] = {s: [] for s in SPLITS}
@@ -234,7 +242,7 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
         fill(train_v, "train", lambda v: total * share[v.name], cur_train, 0.0)
         fill(test_v, "test_voices", lambda v: total * TEST_VOICE_SHARE / len(test_v), cur_train, 0.5)
         fill(train_v, "test_texts", lambda v: total * TEST_TEXT_SHARE / len(train_v), cur_test, 0.5)
-    prompts = [] if only_real else asterisk_prompts()
+    prompts = [] if only_real or add_on else asterisk_prompts()
     if tiny:
         prompts = [p for p in prompts if 6 <= len(p["text"].split()) <= 12][:6]
     for p in prompts:
@@ -300,7 +308,7 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
         shards.append({"index": k, "split": split, "utts": chunk})
     return {"version": PLAN_VERSION, "seed": seed, "hours": hours, "tiny": tiny,
             "real_labels": (lambda d: d[0] if len(d) == 1 else (d or None))(_label_dirs(real_labels)),
-            "pause_bank": bank_info,
+            "pause_bank": bank_info, "voice_groups": voice_groups,
             "n_utts": n, "shards": shards}
 
 
@@ -560,13 +568,15 @@ def _bank_name(info) -> str:
 def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = None,
           tiny: bool = False, nice: int = 0, log=print, max_shards: Optional[int] = None,
           real_labels: Union[None, str, Sequence[str]] = None,
-          pause_bank: Optional[str] = None) -> Dict:
+          pause_bank: Optional[str] = None,
+          voice_groups: Sequence[str] = voicesrc.DEFAULT_GROUPS) -> Dict:
     """Build (or resume) the corpus in out_dir. Returns the summary dict.
     real_labels: a `corpus label-real` folder (or a list) for the realspeech splits (none without it).
-    pause_bank: a `corpus label-real` folder whose training pauses' noises join the mouth noises."""
+    pause_bank: a `corpus label-real` folder whose training pauses' noises join the mouth noises.
+    voice_groups: the TTS voice groups (make_plan)."""
     t0 = time.time()
     # bad options (and a pause bank with no labels or no noisy pause) fail before anything is written
-    plan = make_plan(seed, hours, tiny, real_labels, pause_bank)
+    plan = make_plan(seed, hours, tiny, real_labels, pause_bank, voice_groups)
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise CorpusError(f"{out_dir}: exists and is not a folder")
     os.makedirs(os.path.join(out_dir, "shards"), exist_ok=True)
@@ -579,6 +589,10 @@ def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = No
             raise CorpusError(f"{out_dir} holds a build with seed {old.get('seed')}, hours "
                               f"{old.get('hours')}, tiny {old.get('tiny')}: resume it with the same "
                               f"options or use another --out")
+        if old.get("voice_groups", list(voicesrc.DEFAULT_GROUPS)) != plan["voice_groups"]:
+            raise CorpusError(f"{out_dir} holds a build of the voice groups "
+                              f"{','.join(old.get('voice_groups', voicesrc.DEFAULT_GROUPS))}: resume "
+                              f"it with the same --voice-groups or use another --out")
         if old.get("pause_bank") != plan["pause_bank"]:
             raise CorpusError(f"{out_dir} holds a build with pause bank "
                               f"{_bank_name(old.get('pause_bank'))}, this one "

@@ -6,6 +6,7 @@ import sys
 
 def add_parser(subparsers) -> None:
     from .debian_voices import DEBIAN_VOICES   # the help names the registry's voices
+    from .voices import DEFAULT_GROUPS, GROUP_SHARE
     langs = "/".join(v.language for v in DEBIAN_VOICES)
     p = subparsers.add_parser("corpus", help="build the synthetic + real training corpus")
     sub = p.add_subparsers(dest="corpus_command", metavar="SUBCOMMAND")
@@ -24,6 +25,11 @@ def add_parser(subparsers) -> None:
                    help="a `corpus label-real` folder: half the noisy pauses of the training "
                         "utterances get a real pause noise (a breath, a click, a sniff) cut from "
                         "its training speakers' pauses instead of a synthetic one (pause_bank.py)")
+    b.add_argument("--voice-groups", default=",".join(DEFAULT_GROUPS), metavar="G,G",
+                   help=f"TTS voice groups, comma-separated, of {', '.join(GROUP_SHARE)} (default "
+                        f"{','.join(DEFAULT_GROUPS)}); another set builds an add-on corpus of those "
+                        "voices alone, without the asterisk prompts (e.g. festival_it: the Italian "
+                        "festival voices, for train --extra-corpus)")
     b.set_defaults(func=_build)
     r = sub.add_parser("label-real", help="phone labels for the shared real speech (forced "
                        "alignment, or recognition then alignment), or with --debian for the Debian "
@@ -42,8 +48,10 @@ def add_parser(subparsers) -> None:
 def _build(args) -> int:
     from .build import build
     log = lambda msg: print(msg, file=sys.stderr, flush=True)
+    groups = [g.strip() for g in args.voice_groups.split(",") if g.strip()]
     s = build(args.out, 0.0 if args.tiny else args.hours, args.seed, args.workers, args.tiny,
-              args.nice, log=log, real_labels=args.real_labels, pause_bank=args.pause_bank)
+              args.nice, log=log, real_labels=args.real_labels, pause_bank=args.pause_bank,
+              voice_groups=groups)
     print(f"corpus in {args.out}: {s['hours']} hours per split, "
           f"{s['train_voice_configurations']} training voice configurations, "
           f"{s['failures']} failed utterances, {s['build_wall_seconds']} s")

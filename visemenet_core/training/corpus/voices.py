@@ -4,6 +4,9 @@ Every English festival voice and every usable flite voice is here (flite's awb_t
 limited-domain voice that only says clock times); espeak-ng gives 8 English accents with
 variants (espeak's "en" voice is its British English) and 6 further languages (the paper claims language-agnostic animation).
 Held out, never in training: festival ked_diphone, flite rms, and some espeak combinations.
+The Italian festival voices (group festival_it, issue 13: the held-out real Italian voice's
+unaspirated stops and five vowels) are not in a default build: `corpus build --voice-groups
+festival_it` makes an add-on corpus of them alone, for training's --extra-corpus.
 """
 from __future__ import annotations
 
@@ -13,6 +16,7 @@ from ..tts import Voice
 
 FESTIVAL_TRAIN = ("kal_diphone", "cmu_us_slt_arctic_hts")
 FESTIVAL_TEST = ("ked_diphone",)
+FESTIVAL_IT_TRAIN = ("lp_diphone", "pc_diphone")   # both trained on: there are only two
 FLITE_TRAIN = ("kal", "kal16", "awb", "slt")
 FLITE_TEST = ("rms",)
 
@@ -41,26 +45,45 @@ ESPEAK_OTHER_TRAIN: Tuple[Tuple[str, str, str], ...] = (
 ESPEAK_OTHER_TEST: Tuple[Tuple[str, str, str], ...] = (
     ("de", "klatt3", "de"), ("es", "f3", "es"), ("ru", "m2", "ru"),
 )
-# share of the training hours per voice group (equal share per voice inside a group)
-GROUP_SHARE = {"festival": 0.16, "flite": 0.20, "espeak_en": 0.38, "espeak_other": 0.26}
+# share of the training hours per voice group (equal share per voice inside a group); the
+# registry of groups: `corpus build --voice-groups` takes these names
+GROUP_SHARE = {"festival": 0.16, "flite": 0.20, "espeak_en": 0.38, "espeak_other": 0.26,
+               "festival_it": 0.10}
+DEFAULT_GROUPS = ("festival", "flite", "espeak_en", "espeak_other")   # a build without the option
 
 
 def _group(v: Voice) -> str:
+    if v.engine == "festival":
+        return "festival" if v.language == "en" else "festival_it"
     if v.engine != "espeak":
         return v.engine
     return "espeak_en" if v.language == "en" else "espeak_other"
 
 
-def train_voices() -> List[Voice]:
-    return ([Voice("festival", v) for v in FESTIVAL_TRAIN] + [Voice("flite", v) for v in FLITE_TRAIN]
-            + [Voice("espeak", a, b, "en") for a, b in ESPEAK_EN_TRAIN]
-            + [Voice("espeak", a, b, lang) for a, b, lang in ESPEAK_OTHER_TRAIN])
+def _check_groups(groups) -> None:
+    bad = [g for g in groups if g not in GROUP_SHARE]
+    if bad or not groups:
+        raise ValueError(f"voice groups {', '.join(bad) or '(none)'}: use some of "
+                         f"{', '.join(GROUP_SHARE)}")
 
 
-def test_voices() -> List[Voice]:
-    return ([Voice("festival", v) for v in FESTIVAL_TEST] + [Voice("flite", v) for v in FLITE_TEST]
-            + [Voice("espeak", a, b, "en") for a, b in ESPEAK_EN_TEST]
-            + [Voice("espeak", a, b, lang) for a, b, lang in ESPEAK_OTHER_TEST])
+def train_voices(groups=DEFAULT_GROUPS) -> List[Voice]:
+    """The training voices of the given groups (GROUP_SHARE's names)."""
+    _check_groups(groups)
+    vs = ([Voice("festival", v) for v in FESTIVAL_TRAIN] + [Voice("flite", v) for v in FLITE_TRAIN]
+          + [Voice("espeak", a, b, "en") for a, b in ESPEAK_EN_TRAIN]
+          + [Voice("espeak", a, b, lang) for a, b, lang in ESPEAK_OTHER_TRAIN]
+          + [Voice("festival", v, "", "it") for v in FESTIVAL_IT_TRAIN])
+    return [v for v in vs if _group(v) in groups]
+
+
+def test_voices(groups=DEFAULT_GROUPS) -> List[Voice]:
+    """The held-out voices of the given groups (festival_it has none)."""
+    _check_groups(groups)
+    vs = ([Voice("festival", v) for v in FESTIVAL_TEST] + [Voice("flite", v) for v in FLITE_TEST]
+          + [Voice("espeak", a, b, "en") for a, b in ESPEAK_EN_TEST]
+          + [Voice("espeak", a, b, lang) for a, b, lang in ESPEAK_OTHER_TEST])
+    return [v for v in vs if _group(v) in groups]
 
 
 def hour_shares(voices: List[Voice]) -> Dict[str, float]:

@@ -20,7 +20,6 @@ from ...phones import Phone
 from . import espeak, festival, flite
 
 ENGINES = ("festival", "flite", "espeak")
-PHONE_SET = {"festival": "festival", "flite": "flite", "espeak": "ipa"}
 _SILENCE = {"pau", "sil", "h#"}
 
 
@@ -45,7 +44,8 @@ class Voice:
 @dataclass
 class Rendering:
     samples: np.ndarray          # float32 mono, 16 kHz
-    phones: List[Phone]          # seconds, in PHONE_SET[engine]
+    phones: List[Phone]          # seconds; each in its own phone_set (festival English: "festival",
+                                 # festival Italian and espeak: "ipa", flite: "flite")
     voice: Voice
     text: str
     rate_factor: float = 1.0     # speaking rate relative to the voice default (>1 faster)

@@ -3,8 +3,10 @@
 Many sentences go through one festival process (its start-up is ~0.2 s); each sentence gives a
 RIFF wav and a .segs file ("end_time 100 phone" lines) in a temporary folder.
 Rate: `Duration_Stretch` works on the diphone voices; the HTS voice ignores it (the caller
-then changes tempo with sox, see tts.synthesize). Phones are festival's "radio" set (ARPAbet in
-lower case plus pau), phone_set="festival".
+then changes tempo with sox, see tts.synthesize). The English voices' phones are festival's
+"radio" set (ARPAbet in lower case plus pau), phone_set="festival"; the Italian voices' (the
+Italian FESTIVAL Modules' SAMPA-like set, italian_scm/italian_phoneset.scm) come back in IPA,
+phone_set="ipa", as espeak-ng's do.
 """
 from __future__ import annotations
 
@@ -18,9 +20,34 @@ import numpy as np
 
 from ...phones import Phone, from_end_times
 
-VOICES = ("kal_diphone", "ked_diphone", "cmu_us_slt_arctic_hts")
+VOICES = ("kal_diphone", "ked_diphone", "cmu_us_slt_arctic_hts", "lp_diphone", "pc_diphone")
+# voice -> language of the texts it reads (the others: "en"). lp (female) and pc (male) are the
+# Italian FESTIVAL Modules' diphone voices (Debian festvox-italp16k / festvox-itapc16k): diphones
+# cut from a real Italian speaker, unaspirated stops and geminates included
+LANGUAGE = {"lp_diphone": "it", "pc_diphone": "it"}
 # voices whose synthesis honours Duration_Stretch
-STRETCH_VOICES = frozenset({"kal_diphone", "ked_diphone"})
+STRETCH_VOICES = frozenset({"kal_diphone", "ked_diphone", "lp_diphone", "pc_diphone"})
+# the Italian phone set in IPA; a trailing "1" (stressed vowel) is dropped first. A geminate is
+# two phones in a row (l l), which the animator joins as one long phone
+ITALIAN_IPA = {"i": "i", "e": "e", "E": "ɛ", "a": "a", "o": "o", "O": "ɔ", "u": "u",
+               "j": "j", "w": "w", "p": "p", "t": "t", "k": "k", "b": "b", "d": "d", "g": "g",
+               "f": "f", "s": "s", "S": "ʃ", "v": "v", "z": "z", "Z": "ʒ",
+               "ts": "ts", "tS": "tʃ", "dz": "dz", "dZ": "dʒ",
+               "m": "m", "n": "n", "J": "ɲ", "ng": "ŋ", "nf": "ɱ", "l": "l", "L": "ʎ", "r": "r",
+               "#": "pau"}
+
+
+def phone_set(voice: str) -> str:
+    """The phone set (schema.PHONE_SETS) of a voice's phones."""
+    return "ipa" if LANGUAGE.get(voice, "en") == "it" else "festival"
+
+
+def italian_ipa(label: str) -> str:
+    """One Italian FESTIVAL phone -> IPA ("pau" for its pause "#"); unknown ones fail loudly."""
+    base = label[:-1] if label.endswith("1") and label[:-1] in ITALIAN_IPA else label
+    if base not in ITALIAN_IPA:
+        raise FestivalError(f"Italian festival phone {label!r} has no IPA entry in ITALIAN_IPA")
+    return ITALIAN_IPA[base]
 
 
 class FestivalError(RuntimeError):
@@ -33,7 +60,7 @@ def _scheme_string(text: str) -> str:
 
 
 def available_voices() -> List[str]:
-    """English voices festival can load here (asks festival itself)."""
+    """The VOICES festival can load here (asks festival itself)."""
     if not shutil.which("festival"):
         return []
     out = subprocess.run(["festival", "--pipe"], input="(print (voice.list))\n",
@@ -78,14 +105,18 @@ def synthesize_batch(texts: Sequence[str], voice: str, duration_stretch=1.0,
                 raise FestivalError(f"festival voice {voice}: no output for text {i} {t[:60]!r} "
                                     f"(stderr: {r.stderr.strip()[-300:]})")
             x, sr = sf.read(w, dtype="float32", always_2d=True)
-            out.append((x[:, 0].copy(), int(sr), read_segs(s, len(x) / sr)))
+            out.append((x[:, 0].copy(), int(sr), read_segs(s, len(x) / sr, voice)))
         return out
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def read_segs(path: str, total_s: Optional[float] = None) -> List[Phone]:
-    """Parse a festival .segs file (header up to '#', then 'end_time 100 phone')."""
+def read_segs(path: str, total_s: Optional[float] = None,
+              voice: str = "kal_diphone") -> List[Phone]:
+    """Parse a festival .segs file (header up to '#', then 'end_time 100 phone'); the phones in
+    phone_set(voice) (the Italian voices' mapped to IPA)."""
+    italian = phone_set(voice) == "ipa"
+
     def ends():
         body = False
         with open(path, encoding="latin-1") as f:
@@ -95,5 +126,5 @@ def read_segs(path: str, total_s: Optional[float] = None) -> List[Phone]:
                     continue
                 parts = line.split()
                 if len(parts) >= 3:
-                    yield parts[2], float(parts[0])
-    return from_end_times(ends(), "festival", total_s)
+                    yield (italian_ipa(parts[2]) if italian else parts[2]), float(parts[0])
+    return from_end_times(ends(), phone_set(voice), total_s)
