@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 if command -v apt-get >/dev/null; then
   export DEBIAN_FRONTEND=noninteractive
   APT_PKGS="festival flite espeak-ng libespeak-ng1 sox libsndfile1 festvox-kallpc16k festvox-kdlpc16k
-            festvox-us-slt-hts asterisk-core-sounds-en-wav asterisk-core-sounds-en
+            festvox-us-slt-hts festvox-italp16k festvox-itapc16k asterisk-core-sounds-en-wav asterisk-core-sounds-en
             fortunes fortunes-min fortunes-de fortunes-es fortunes-it fortunes-br fortunes-ru fortunes-pl
             blender xvfb xauth libxtst6 python3-numpy"   # last line: the real `blender -b` and UI tests (libxtst6: the Esc key event)
   missing=$(for p in $APT_PKGS; do dpkg -s "$p" >/dev/null 2>&1 || echo "$p"; done)

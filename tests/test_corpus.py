@@ -154,6 +154,30 @@ def test_full_plan_meets_the_issue(tmp_path):
     assert {u["augmentation"]["gain"]["kind"] for u in train} == {"quiet", "normal", "loud"}
 
 
+def test_voice_groups_make_an_add_on_corpus(tmp_path):
+    """--voice-groups festival_it: the Italian festival voices alone, no asterisk prompts; the
+    default plan leaves them out; a resume with other groups is refused."""
+    p = B.make_plan(0, 0.5, voice_groups=("festival_it",))
+    utts = [u for s in p["shards"] for u in s["utts"]]
+    assert {(u["engine"], u["voice"], u["language"]) for u in utts} == \
+        {("festival", "lp_diphone", "it"), ("festival", "pc_diphone", "it")}
+    assert {u["split"] for u in utts} == {"train", "test_texts"}
+    assert 0.5 * 3600 <= sum(u["est_s"] for u in utts if u["split"] == "train") < 0.6 * 3600
+    assert p["voice_groups"] == ["festival_it"]
+    full = B.make_plan(0, 1.0)
+    assert full["voice_groups"] == list(V.DEFAULT_GROUPS)
+    assert not {u["voice"] for s in full["shards"] for u in s["utts"]} & set(V.FESTIVAL_IT_TRAIN)
+    out = str(tmp_path / "it")
+    s = B.build(out, 0.0, seed=3, workers=1, tiny=True, log=lambda m: None,
+                voice_groups=("festival_it",))
+    assert s["complete"] and s["failures"] == 0
+    assert {ln["voice"] for ln in lines_of(out)} == set(V.FESTIVAL_IT_TRAIN)
+    with pytest.raises(B.CorpusError, match="same --voice-groups"):
+        B.build(out, 0.0, seed=3, workers=1, tiny=True, log=lambda m: None)
+    with pytest.raises(B.CorpusError, match="festival_xx"):
+        B.make_plan(0, 1.0, voice_groups=("festival_xx",))
+
+
 def test_bad_options_are_errors(tmp_path):
     with pytest.raises(B.CorpusError, match="--hours"):
         B.make_plan(0, 0.0)

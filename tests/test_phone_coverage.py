@@ -54,7 +54,9 @@ def test_festival_phone_sets(voice):
         pytest.fail(f"festival voice {voice} is not installed (scripts/setup.sh installs it)")
     phones = festival_phoneset(voice)
     assert len(phones) >= 40
-    assert unmapped(phones, "festival") == {}
+    if festival.phone_set(voice) == "ipa":      # the Italian voices: through festival.italian_ipa
+        phones = [festival.italian_ipa(p) for p in phones]
+    assert unmapped(phones, festival.phone_set(voice)) == {}
 
 
 @pytest.mark.parametrize("voice", flite.VOICES)

@@ -3,12 +3,14 @@ import numpy as np
 import pytest
 
 from visemenet_core.training import tts
-from visemenet_core.schema import SILENCE_GROUP, phone_to_groups
+from visemenet_core.schema import SILENCE_GROUP, VISEME_INDEX, phone_to_groups
 
 TEXT = "Bin blue at f two now, please. The ship sailed away."
 VOICES = [tts.Voice("festival", "kal_diphone"), tts.Voice("festival", "cmu_us_slt_arctic_hts"),
           tts.Voice("flite", "slt"), tts.Voice("flite", "kal"), tts.Voice("espeak", "en-us", "f3"),
-          tts.Voice("espeak", "de", "", "de")]
+          tts.Voice("espeak", "de", "", "de"), tts.Voice("festival", "pc_diphone", "", "it")]
+OTHER_TEXT = {"de": "Das Schiff segelte weit weg, bitte sehr.",
+              "it": "La nave è partita presto, e tutti erano contenti."}
 
 
 def frame_rms(x, t0, t1, rate=16000):
@@ -36,7 +38,7 @@ def energy_check(r):
 
 @pytest.mark.parametrize("voice", VOICES, ids=lambda v: v.name)
 def test_synthesis_timings_match_audio(voice):
-    text = TEXT if voice.language == "en" else "Das Schiff segelte weit weg, bitte sehr."
+    text = TEXT if voice.language == "en" else OTHER_TEXT[voice.language]
     r = tts.synthesize(voice, text)
     assert r.samples.dtype == np.float32 and r.samples.ndim == 1
     assert 1.0 < r.duration < 8.0
@@ -60,6 +62,22 @@ def test_rate_control_changes_duration_all_engines():
         assert 1.25 < ratio < 1.9, (voice.name, ratio)
         # the phone timings scale with the audio
         assert fast.phones[-1].end == pytest.approx(fast.duration, abs=0.011)
+
+
+@pytest.mark.parametrize("name", ["lp_diphone", "pc_diphone"])
+def test_italian_festival_voices_speak_their_text_in_ipa(name):
+    """The Italian diphone voices: IPA phones of the sentence's own sounds (the geminate of
+    "tutti" as two t's, rounded vowels as rounded groups), and Duration_Stretch works."""
+    voice = tts.Voice("festival", name, "", "it")
+    slow = tts.synthesize(voice, "Tutti gli uomini buoni.", rate_factor=0.8)
+    fast = tts.synthesize(voice, "Tutti gli uomini buoni.", rate_factor=1.3)
+    assert 1.25 < slow.duration / fast.duration < 1.9
+    labels = [p.label for p in slow.phones if phone_to_groups(p.label, p.phone_set) != (SILENCE_GROUP,)]
+    assert {p.phone_set for p in slow.phones} == {"ipa"}
+    assert labels[:4] == ["t", "u", "t", "t"], labels
+    assert "ʎ" in labels and "w" in labels, labels
+    rounded = {VISEME_INDEX["U"], VISEME_INDEX["Oh"]}
+    assert sum(phone_to_groups(x, "ipa")[0] in rounded for x in labels) == 3, labels   # u, o, ɔ
 
 
 def test_pitch_control_moves_f0():
