@@ -2,15 +2,18 @@
 
     .venv/bin/python bench/real_dev.py [--labels corpus/realspeech --labels corpus/realspeech_debian]
         [--methods transcript,network,...] [--split realspeech_dev] [--model M]
-        [--json docs/real_dev.json] [--confusions] [--noise white:20]
+        [--json docs/real_dev.json] [--confusions] [--noise white:20] [--channel telephone]
 
 --confusions also counts the network's false closure runs by the truth phone under them.
 --noise KIND:SNR adds noise to every utterance before any method hears it (robustness: a voice
 recorded in a room, not a booth): KIND one of augment.NOISE_KINDS (white, pink, brown,
 speech_shaped, hum), SNR in dB against the speech's active RMS, as the corpus builder's
 augmentation draws it; the noise is seeded by the utterance's file name, so a run repeats.
-The method 'recognised' is left out with it (its phones are the stored recognitions of the
-clean audio).
+--channel CHANNEL passes every utterance (after any noise) through a channel of the builder's
+augmentation: telephone (8 kHz, 300-3400 Hz, augment.telephone), mulaw (the same with mu-law
+quantisation) or lowpass:HZ (augment.lowpass: archival and broadcast bands), e.g. to see an 8 kHz
+call-centre voice. The method 'recognised' is left out with either (its phones are the stored
+recognitions of the clean audio).
 
 --labels may repeat (default: corpus/realspeech, plus corpus/realspeech_debian when it exists).
 Truth: the forced alignment of each utterance's transcript (labels.jsonl `gold_phones`); for a
@@ -90,6 +93,40 @@ def with_noise(x: np.ndarray, noise: Noise, seed_text: str) -> np.ndarray:
     return np.clip(y, -1.0, 1.0).astype(np.float32)
 
 
+class Channel(NamedTuple):
+    """--channel: the band every utterance is passed through before scoring."""
+    kind: str                 # one of CHANNELS
+    hz: float = 0.0           # lowpass: the cutoff (Hz); 0 for the others
+
+
+CHANNELS = ("telephone", "mulaw", "lowpass")
+
+
+def parse_channel(text: str) -> Channel:
+    """'telephone' / 'mulaw' / 'lowpass:4000' -> Channel; ValueError naming the problem otherwise."""
+    kind, _, hz = text.partition(":")
+    if kind not in CHANNELS:
+        raise ValueError(f"--channel {text!r}: use one of telephone, mulaw, lowpass:HZ")
+    if kind != "lowpass":
+        if hz:
+            raise ValueError(f"--channel {text!r}: only lowpass takes a value (lowpass:HZ)")
+        return Channel(kind)
+    try:
+        cut = float(hz)
+    except ValueError:
+        raise ValueError(f"--channel {text!r}: give lowpass:HZ, e.g. lowpass:4000") from None
+    if not 100.0 <= cut < 8000.0:
+        raise ValueError(f"--channel {text!r}: the cutoff must be 100-7999 Hz (16 kHz audio)")
+    return Channel(kind, cut)
+
+
+def with_channel(x: np.ndarray, channel: Channel) -> np.ndarray:
+    """16 kHz float32 speech through the channel (same length)."""
+    if channel.kind == "lowpass":
+        return augment.lowpass(x, channel.hz)
+    return augment.telephone(x, "mulaw" if channel.kind == "mulaw" else "linear")
+
+
 GOLD_ROW = "(all, gold truth)"        # pooled over the gold-truth utterances, when silver ones are scored too
 
 
@@ -101,7 +138,7 @@ class Scores(NamedTuple):
 
 
 def score(labels: List[Dict], methods, model=None, confusions: bool = False, previous=None,
-          noise: Optional[Noise] = None) -> Scores:
+          noise: Optional[Noise] = None, channel: Optional[Channel] = None) -> Scores:
     per = {m: defaultdict(mm.MouthCounts) for m in methods}
     conf, false_at = Counter(), Counter()
     mixed = any(not ln.get("gold_phones") and truth_rows(ln) for ln in labels)
@@ -112,6 +149,8 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
         x = load(realspeech.audio_path(ln)).samples
         if noise is not None:
             x = with_noise(x, noise, ln["file"])
+        if channel is not None:
+            x = with_channel(x, channel)
         T = features.n_frames(len(x))
         spk = ln["speaker"]
         need_net = {"network", "rhubarb"} & set(methods)
@@ -201,9 +240,13 @@ def main(argv=None) -> int:
     ap.add_argument("--confusions", action="store_true")
     ap.add_argument("--noise", default=None, metavar="KIND:SNR",
                     help="add noise before scoring, e.g. white:20 (dB against the speech)")
+    ap.add_argument("--channel", default=None, metavar="CHANNEL",
+                    help="pass the audio through a channel before scoring: telephone, mulaw or "
+                         "lowpass:HZ (after --noise)")
     a = ap.parse_args(argv)
     try:
         noise = parse_noise(a.noise) if a.noise else None
+        channel = parse_channel(a.channel) if a.channel else None
     except ValueError as ex:
         ap.error(str(ex))
     methods = [m for m in a.methods.split(",") if m]
@@ -215,12 +258,12 @@ def main(argv=None) -> int:
     labels = [ln for d in dirs for ln in realspeech.read_labels(d, None if a.split == "all" else a.split)]
     if "previous" in methods and not a.previous:
         methods.remove("previous")
-    if noise and "recognised" in methods:
+    if (noise or channel) and "recognised" in methods:
         # its phones are the label build's recognitions of the clean audio: no noise reaches them
         methods.remove("recognised")
-        print("--noise: method 'recognised' left out (it reads the stored recognitions of the clean audio)",
-              file=sys.stderr)
-    sc = score(labels, methods, a.model, a.confusions, a.previous, noise)
+        print(f"{'--noise' if noise else '--channel'}: method 'recognised' left out (it reads the "
+              f"stored recognitions of the clean audio)", file=sys.stderr)
+    sc = score(labels, methods, a.model, a.confusions, a.previous, noise, channel)
     print(table(sc.per))
     if sc.confusions:
         print("top failing (phone, dominant viseme) frames:", sc.confusions.most_common(25))

@@ -52,3 +52,35 @@ def test_noise_lands_at_the_asked_snr_and_repeats_per_file():
         assert abs(got - snr) < 0.2, (kind, got)
         assert np.array_equal(y, rd.with_noise(x, rd.Noise(kind, snr), "a/b.flac"))
         assert not np.array_equal(y, rd.with_noise(x, rd.Noise(kind, snr), "a/c.flac"))
+
+
+def test_a_bad_channel_is_one_line_naming_the_channels(tmp_path):
+    labels = tmp_path / "labels"
+    labels.mkdir()
+    (labels / "labels.jsonl").write_text("")
+    for arg, want in (("radio", "use one of telephone, mulaw, lowpass:HZ"),
+                      ("lowpass:bright", "e.g. lowpass:4000"), ("lowpass:9000", "100-7999 Hz"),
+                      ("telephone:8000", "only lowpass takes a value")):
+        r = subprocess.run([sys.executable, os.path.join(ROOT, "bench", "real_dev.py"), "--channel", arg,
+                            "--labels", str(labels)], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and "Traceback" not in r.stderr
+        assert want in r.stderr.strip().splitlines()[-1]
+
+
+def test_the_channels_cut_the_band_they_name():
+    """telephone keeps 300-3400 Hz and drops 5 kHz; lowpass:2000 keeps 1 kHz and drops 4 kHz;
+    every channel keeps the length (the phone times stay those of the truth)."""
+    import numpy as np
+    rd = _real_dev()
+    t = np.arange(16000) / 16000.0
+    tone = lambda hz: (0.1 * np.sin(2 * np.pi * hz * t)).astype(np.float32)
+    level = lambda y: float(np.sqrt(np.mean(y[2000:-2000].astype(np.float64) ** 2)))
+    tel = rd.parse_channel("telephone")
+    assert len(rd.with_channel(tone(1000), tel)) == 16000
+    assert level(rd.with_channel(tone(1000), tel)) > 0.5 * level(tone(1000))
+    assert level(rd.with_channel(tone(5000), tel)) < 0.01 * level(tone(5000))
+    assert level(rd.with_channel(tone(1000), rd.parse_channel("mulaw"))) > 0.5 * level(tone(1000))
+    lp = rd.parse_channel("lowpass:2000")
+    assert lp == rd.Channel("lowpass", 2000.0)
+    assert level(rd.with_channel(tone(1000), lp)) > 0.9 * level(tone(1000))
+    assert level(rd.with_channel(tone(4000), lp)) < 0.01 * level(tone(4000))
