@@ -100,13 +100,14 @@ class Channel(NamedTuple):
 
 
 CHANNELS = ("telephone", "mulaw", "lowpass")
+CHANNEL_SPELLING = tuple(c + ":HZ" if c == "lowpass" else c for c in CHANNELS)   # for help and errors
 
 
 def parse_channel(text: str) -> Channel:
     """'telephone' / 'mulaw' / 'lowpass:4000' -> Channel; ValueError naming the problem otherwise."""
     kind, _, hz = text.partition(":")
     if kind not in CHANNELS:
-        raise ValueError(f"--channel {text!r}: use one of telephone, mulaw, lowpass:HZ")
+        raise ValueError(f"--channel {text!r}: use one of {', '.join(CHANNEL_SPELLING)}")
     if kind != "lowpass":
         if hz:
             raise ValueError(f"--channel {text!r}: only lowpass takes a value (lowpass:HZ)")
@@ -241,8 +242,8 @@ def main(argv=None) -> int:
     ap.add_argument("--noise", default=None, metavar="KIND:SNR",
                     help="add noise before scoring, e.g. white:20 (dB against the speech)")
     ap.add_argument("--channel", default=None, metavar="CHANNEL",
-                    help="pass the audio through a channel before scoring: telephone, mulaw or "
-                         "lowpass:HZ (after --noise)")
+                    help="pass the audio through a channel before scoring, one of "
+                         f"{', '.join(CHANNEL_SPELLING)} (after --noise)")
     a = ap.parse_args(argv)
     try:
         noise = parse_noise(a.noise) if a.noise else None
@@ -270,7 +271,10 @@ def main(argv=None) -> int:
     if sc.false_at:
         print("the network's false closure runs by the phone under them:", sc.false_at.most_common(25))
     if a.json:
-        safe_io.write_text(a.json, json.dumps(pooled(sc.per), indent=1))   # atomic
+        # what the audio went through, so a noisy or band-limited run cannot pass for a clean one
+        cond = {"noise": noise._asdict() if noise else None,
+                "channel": channel._asdict() if channel else None}
+        safe_io.write_text(a.json, json.dumps({"conditions": cond, **pooled(sc.per)}, indent=1))   # atomic
     return 0
 
 

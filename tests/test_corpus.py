@@ -172,10 +172,28 @@ def test_voice_groups_make_an_add_on_corpus(tmp_path):
                 voice_groups=("festival_it",))
     assert s["complete"] and s["failures"] == 0
     assert {ln["voice"] for ln in lines_of(out)} == set(V.FESTIVAL_IT_TRAIN)
-    with pytest.raises(B.CorpusError, match="same --voice-groups"):
+    with pytest.raises(B.CorpusError, match="--voice-groups festival_it"):
         B.build(out, 0.0, seed=3, workers=1, tiny=True, log=lambda m: None)
     with pytest.raises(B.CorpusError, match="festival_xx"):
         B.make_plan(0, 1.0, voice_groups=("festival_xx",))
+    # a set, whatever the order or repeats: the default groups reordered are the default build
+    again = B.make_plan(0, 1.0, voice_groups=tuple(reversed(V.DEFAULT_GROUPS)) + ("flite",))
+    assert again["shards"] == full["shards"] and again["voice_groups"] == list(V.DEFAULT_GROUPS)
+
+
+def test_a_plan_from_before_voice_groups_resumes_as_the_default(tiny):
+    """plan.json written before --voice-groups existed has no such key: it is the default build,
+    resumes without the option and is refused with another set."""
+    out, _ = tiny
+    path = os.path.join(out, "plan.json")
+    plan = json.load(open(path))
+    del plan["voice_groups"]
+    with open(path, "w") as f:
+        json.dump(plan, f)
+    assert B.build(out, 0.0, seed=7, workers=1, tiny=True, log=lambda m: None)["complete"]
+    with pytest.raises(B.CorpusError, match="leave --voice-groups out"):
+        B.build(out, 0.0, seed=7, workers=1, tiny=True, log=lambda m: None,
+                voice_groups=("festival_it",))
 
 
 def test_bad_options_are_errors(tmp_path):

@@ -79,7 +79,9 @@ def test_the_channels_cut_the_band_they_name():
     assert len(rd.with_channel(tone(1000), tel)) == 16000
     assert level(rd.with_channel(tone(1000), tel)) > 0.5 * level(tone(1000))
     assert level(rd.with_channel(tone(5000), tel)) < 0.01 * level(tone(5000))
-    assert level(rd.with_channel(tone(1000), rd.parse_channel("mulaw"))) > 0.5 * level(tone(1000))
+    mulaw = rd.with_channel(tone(1000), rd.parse_channel("mulaw"))
+    assert level(mulaw) > 0.5 * level(tone(1000))
+    assert not np.array_equal(mulaw, rd.with_channel(tone(1000), tel))    # the codec's quantisation
     lp = rd.parse_channel("lowpass:2000")
     assert lp == rd.Channel("lowpass", 2000.0)
     assert level(rd.with_channel(tone(1000), lp)) > 0.9 * level(tone(1000))

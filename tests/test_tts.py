@@ -80,6 +80,13 @@ def test_italian_festival_voices_speak_their_text_in_ipa(name):
     assert sum(phone_to_groups(x, "ipa")[0] in rounded for x in labels) == 3, labels   # u, o, ɔ
 
 
+def test_an_italian_phone_without_ipa_is_refused_naming_the_table():
+    from visemenet_core.training.tts import festival
+    assert festival.italian_ipa("O1") == "ɔ" and festival.italian_ipa("#") == "pau"
+    with pytest.raises(festival.FestivalError, match="ITALIAN_IPA"):
+        festival.italian_ipa("x")
+
+
 def test_pitch_control_moves_f0():
     def f0(r):
         from visemenet_core.procedural.jali_field import frame_levels

@@ -48,13 +48,10 @@ ASTERISK_DIR = "/usr/share/asterisk/sounds/en"
 ASTERISK_TEXTS = ("/usr/share/doc/asterisk-core-sounds-en/core-sounds-en.txt.gz",
                   "/usr/share/doc/asterisk-core-sounds-en/core-sounds-en.txt")
 SPLIT_DOC = {
-    "train": "training voices (festival kal_diphone, cmu_us_slt_arctic_hts; flite kal, kal16, awb, "
-             "slt; 24 English and 18 other-language espeak-ng configurations) reading training "
-             "texts; augmented",
-    "test_voices": "held-out voices never in training (festival ked_diphone, flite rms, espeak-ng "
-                   + ", ".join(f"{a}+{b}" for a, b in voicesrc.ESPEAK_EN_TEST + tuple(
-                       (x, y) for x, y, _ in voicesrc.ESPEAK_OTHER_TEST))
-                   + ") reading training-pool texts; half clean, half augmented",
+    "train": "the training voices of the build's voice groups (voices.py; listed under `voices`) "
+             "reading training texts; augmented",
+    "test_voices": "held-out voices never in training (voices.py *_TEST; listed under `voices`) "
+                   "reading training-pool texts; half clean, half augmented",
     "test_texts": "training voices reading held-out texts (a fixed 5% of all texts by SHA-1 hash, "
                   "never read in train); half clean, half augmented",
     "real_dev": "Debian asterisk prompts (one real US female voice, 8 kHz) with pocketsphinx "
@@ -148,7 +145,7 @@ def _voices_tiny(vs: Sequence, per_engine: int) -> List:
     seen: Counter = Counter()
     out = []
     for v in vs:
-        key = v.engine if v.engine != "espeak" else ("espeak_en" if v.language == "en" else "espeak_x")
+        key = voicesrc.group_of(v)
         if seen[key] < per_engine:
             seen[key] += 1
             out.append(v)
@@ -203,19 +200,20 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
     noises (pause_bank.py) go into augment.P_REAL_NOISE of the noisy pauses of the TTS training
     utterances (not the 8 kHz asterisk prompts: a wideband clip there would be a cue of its own;
     the evaluation splits stay as without it). voice_groups: the TTS voice groups
-    (voices.GROUP_SHARE's names); any other set than voices.DEFAULT_GROUPS makes an add-on corpus
-    of those voices alone (no asterisk prompts, which the main corpus already holds)."""
-    voice_groups = list(voice_groups)
+    (voices.GROUP_SHARE's names, any order); any other set than voices.DEFAULT_GROUPS makes an
+    add-on corpus of those voices without the asterisk prompts, which the main corpus already holds
+    (the realspeech splits still come with real_labels)."""
+    try:
+        voice_groups = voicesrc.normalise_groups(voice_groups)
+    except ValueError as ex:
+        raise CorpusError(f"--voice-groups: {ex}") from None
     add_on = voice_groups != list(voicesrc.DEFAULT_GROUPS)
     only_real = hours == 0 and bool(real_labels) and not tiny
     if not tiny and not hours > 0 and not only_real:
         raise CorpusError(f"--hours must be positive (or 0 with --real-labels: only the realspeech "
                           f"splits), got {hours}")
     rng = random.Random(seed)
-    try:
-        train_v, test_v = voicesrc.train_voices(voice_groups), voicesrc.test_voices(voice_groups)
-    except ValueError as ex:
-        raise CorpusError(f"--voice-groups: {ex}") from None
+    train_v, test_v = voicesrc.train_voices(voice_groups), voicesrc.test_voices(voice_groups)
     if tiny:
         train_v, test_v = _voices_tiny(train_v, 2), _voices_tiny(test_v, 1)
     specs: Dict[str, List[Dict]] = {s: [] for s in SPLITS}
@@ -413,7 +411,7 @@ def build_shard(out_dir: str, shard: Dict) -> Dict:
             by_voice[s["voice"]].append(s)
     for v, ss in by_voice.items():
         try:
-            rs = synthesize_many(Voice("festival", v), [s["text"] for s in ss],
+            rs = synthesize_many(Voice("festival", v, "", ss[0]["language"]), [s["text"] for s in ss],
                                  [s["rate_factor"] for s in ss], [s["pitch"] for s in ss])
             renderings.update({s["index"]: r for s, r in zip(ss, rs)})
         except TTSError:
@@ -527,7 +525,8 @@ def summarize(out_dir: str, plan: Dict, wall_runs: List[float]) -> Dict:
     lic = dict(textsrc.LICENCES)
     lic.update({
         "festival": "festival 2.5 and festvox voices kal/ked (CSTR/CMU, free BSD-style licence), "
-                    "cmu_us_slt_arctic_hts (BSD-3-clause / EST)",
+                    "cmu_us_slt_arctic_hts (BSD-3-clause / EST); the Italian FESTIVAL Modules' "
+                    "lp/pc diphone voices (ISTC-SPFD CNR, ITC-irst; GPL-2.0-or-later)",
         "flite": "flite 2.2 and its voices (CMU, BSD-style)",
         "espeak-ng": "espeak-ng 1.51 program and data (GPL-3.0-or-later)",
         "pocketsphinx": "pocketsphinx 5.1.1 with the en-us model and CMU dictionary (BSD-2-clause)",
@@ -536,6 +535,7 @@ def summarize(out_dir: str, plan: Dict, wall_runs: List[float]) -> Dict:
     return {
         "seed": plan["seed"], "hours_requested": plan["hours"], "tiny": plan["tiny"],
         "pause_bank": plan.get("pause_bank"),
+        "voice_groups": plan.get("voice_groups", list(voicesrc.DEFAULT_GROUPS)),
         "complete": done == len(plan["shards"]), "shards_done": done, "shards": len(plan["shards"]),
         "splits": per,
         "hours": {s: per[s]["hours"] for s in SPLITS},
@@ -589,10 +589,12 @@ def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = No
             raise CorpusError(f"{out_dir} holds a build with seed {old.get('seed')}, hours "
                               f"{old.get('hours')}, tiny {old.get('tiny')}: resume it with the same "
                               f"options or use another --out")
-        if old.get("voice_groups", list(voicesrc.DEFAULT_GROUPS)) != plan["voice_groups"]:
-            raise CorpusError(f"{out_dir} holds a build of the voice groups "
-                              f"{','.join(old.get('voice_groups', voicesrc.DEFAULT_GROUPS))}: resume "
-                              f"it with the same --voice-groups or use another --out")
+        was = old.get("voice_groups", list(voicesrc.DEFAULT_GROUPS))   # plans before the option
+        if was != plan["voice_groups"]:
+            how = ("leave --voice-groups out" if was == list(voicesrc.DEFAULT_GROUPS)
+                   else f"--voice-groups {','.join(was)}")
+            raise CorpusError(f"{out_dir} holds a build of the voice groups {','.join(was)}: "
+                              f"resume it with the same groups ({how}) or use another --out")
         if old.get("pause_bank") != plan["pause_bank"]:
             raise CorpusError(f"{out_dir} holds a build with pause bank "
                               f"{_bank_name(old.get('pause_bank'))}, this one "

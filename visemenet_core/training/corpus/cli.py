@@ -1,4 +1,4 @@
-"""`visemenet corpus build --out DIR --hours N [--seed S] [--workers W] [--tiny]`."""
+"""`visemenet corpus build --out DIR --hours N [--seed S] [--workers W] [--tiny] [--voice-groups G,G]`."""
 from __future__ import annotations
 
 import sys
@@ -28,7 +28,7 @@ def add_parser(subparsers) -> None:
     b.add_argument("--voice-groups", default=",".join(DEFAULT_GROUPS), metavar="G,G",
                    help=f"TTS voice groups, comma-separated, of {', '.join(GROUP_SHARE)} (default "
                         f"{','.join(DEFAULT_GROUPS)}); another set builds an add-on corpus of those "
-                        "voices alone, without the asterisk prompts (e.g. festival_it: the Italian "
+                        "voices without the asterisk prompts (e.g. festival_it: the Italian "
                         "festival voices, for train --extra-corpus)")
     b.set_defaults(func=_build)
     r = sub.add_parser("label-real", help="phone labels for the shared real speech (forced "

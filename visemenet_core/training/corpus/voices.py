@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Dict, List, Tuple
 
-from ..tts import Voice
+from ..tts import Voice, festival
 
 FESTIVAL_TRAIN = ("kal_diphone", "cmu_us_slt_arctic_hts")
 FESTIVAL_TEST = ("ked_diphone",)
@@ -52,44 +52,52 @@ GROUP_SHARE = {"festival": 0.16, "flite": 0.20, "espeak_en": 0.38, "espeak_other
 DEFAULT_GROUPS = ("festival", "flite", "espeak_en", "espeak_other")   # a build without the option
 
 
-def _group(v: Voice) -> str:
+def group_of(v: Voice) -> str:
+    """The GROUP_SHARE group of a voice (festival English and Italian apart, espeak by language)."""
     if v.engine == "festival":
-        return "festival" if v.language == "en" else "festival_it"
+        return {"en": "festival", "it": "festival_it"}[v.language]
     if v.engine != "espeak":
         return v.engine
     return "espeak_en" if v.language == "en" else "espeak_other"
 
 
-def _check_groups(groups) -> None:
+def normalise_groups(groups) -> List[str]:
+    """Voice group names -> GROUP_SHARE's order without repeats (a set, written one way);
+    ValueError naming the unknown ones."""
     bad = [g for g in groups if g not in GROUP_SHARE]
     if bad or not groups:
         raise ValueError(f"voice groups {', '.join(bad) or '(none)'}: use some of "
                          f"{', '.join(GROUP_SHARE)}")
+    return [g for g in GROUP_SHARE if g in set(groups)]
+
+
+def _festival(names) -> List[Voice]:
+    return [Voice("festival", v, "", festival.LANGUAGE.get(v, "en")) for v in names]
 
 
 def train_voices(groups=DEFAULT_GROUPS) -> List[Voice]:
     """The training voices of the given groups (GROUP_SHARE's names)."""
-    _check_groups(groups)
-    vs = ([Voice("festival", v) for v in FESTIVAL_TRAIN] + [Voice("flite", v) for v in FLITE_TRAIN]
+    groups = normalise_groups(groups)
+    vs = (_festival(FESTIVAL_TRAIN) + [Voice("flite", v) for v in FLITE_TRAIN]
           + [Voice("espeak", a, b, "en") for a, b in ESPEAK_EN_TRAIN]
           + [Voice("espeak", a, b, lang) for a, b, lang in ESPEAK_OTHER_TRAIN]
-          + [Voice("festival", v, "", "it") for v in FESTIVAL_IT_TRAIN])
-    return [v for v in vs if _group(v) in groups]
+          + _festival(FESTIVAL_IT_TRAIN))
+    return [v for v in vs if group_of(v) in groups]
 
 
 def test_voices(groups=DEFAULT_GROUPS) -> List[Voice]:
     """The held-out voices of the given groups (festival_it has none)."""
-    _check_groups(groups)
-    vs = ([Voice("festival", v) for v in FESTIVAL_TEST] + [Voice("flite", v) for v in FLITE_TEST]
+    groups = normalise_groups(groups)
+    vs = (_festival(FESTIVAL_TEST) + [Voice("flite", v) for v in FLITE_TEST]
           + [Voice("espeak", a, b, "en") for a, b in ESPEAK_EN_TEST]
           + [Voice("espeak", a, b, lang) for a, b, lang in ESPEAK_OTHER_TEST])
-    return [v for v in vs if _group(v) in groups]
+    return [v for v in vs if group_of(v) in groups]
 
 
 def hour_shares(voices: List[Voice]) -> Dict[str, float]:
     """Voice name -> share of the hours (sums to 1 over `voices`)."""
     groups: Dict[str, List[Voice]] = {}
     for v in voices:
-        groups.setdefault(_group(v), []).append(v)
+        groups.setdefault(group_of(v), []).append(v)
     total = sum(GROUP_SHARE[g] for g in groups)
     return {v.name: GROUP_SHARE[g] / total / len(vs) for g, vs in groups.items() for v in vs}

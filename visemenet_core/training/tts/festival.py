@@ -25,6 +25,7 @@ VOICES = ("kal_diphone", "ked_diphone", "cmu_us_slt_arctic_hts", "lp_diphone", "
 # Italian FESTIVAL Modules' diphone voices (Debian festvox-italp16k / festvox-itapc16k): diphones
 # cut from a real Italian speaker, unaspirated stops and geminates included
 LANGUAGE = {"lp_diphone": "it", "pc_diphone": "it"}
+# language -> how its .segs labels become phones: (phone set, label mapper or None)
 # voices whose synthesis honours Duration_Stretch
 STRETCH_VOICES = frozenset({"kal_diphone", "ked_diphone", "lp_diphone", "pc_diphone"})
 # the Italian phone set in IPA; a trailing "1" (stressed vowel) is dropped first. A geminate is
@@ -37,17 +38,21 @@ ITALIAN_IPA = {"i": "i", "e": "e", "E": "ɛ", "a": "a", "o": "o", "O": "ɔ", "u"
                "#": "pau"}
 
 
-def phone_set(voice: str) -> str:
-    """The phone set (schema.PHONE_SETS) of a voice's phones."""
-    return "ipa" if LANGUAGE.get(voice, "en") == "it" else "festival"
-
-
 def italian_ipa(label: str) -> str:
     """One Italian FESTIVAL phone -> IPA ("pau" for its pause "#"); unknown ones fail loudly."""
     base = label[:-1] if label.endswith("1") and label[:-1] in ITALIAN_IPA else label
     if base not in ITALIAN_IPA:
-        raise FestivalError(f"Italian festival phone {label!r} has no IPA entry in ITALIAN_IPA")
+        raise FestivalError(f"Italian festival phone {label!r} has no IPA entry in "
+                            f"tts/festival.py ITALIAN_IPA: add it there")
     return ITALIAN_IPA[base]
+
+
+_PHONES_OF_LANGUAGE = {"en": ("festival", None), "it": ("ipa", italian_ipa)}
+
+
+def phone_set(voice: str) -> str:
+    """The phone set (schema.PHONE_SETS) of a voice's phones."""
+    return _PHONES_OF_LANGUAGE[LANGUAGE.get(voice, "en")][0]
 
 
 class FestivalError(RuntimeError):
@@ -105,17 +110,16 @@ def synthesize_batch(texts: Sequence[str], voice: str, duration_stretch=1.0,
                 raise FestivalError(f"festival voice {voice}: no output for text {i} {t[:60]!r} "
                                     f"(stderr: {r.stderr.strip()[-300:]})")
             x, sr = sf.read(w, dtype="float32", always_2d=True)
-            out.append((x[:, 0].copy(), int(sr), read_segs(s, len(x) / sr, voice)))
+            out.append((x[:, 0].copy(), int(sr), read_segs(s, voice, len(x) / sr)))
         return out
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def read_segs(path: str, total_s: Optional[float] = None,
-              voice: str = "kal_diphone") -> List[Phone]:
-    """Parse a festival .segs file (header up to '#', then 'end_time 100 phone'); the phones in
-    phone_set(voice) (the Italian voices' mapped to IPA)."""
-    italian = phone_set(voice) == "ipa"
+def read_segs(path: str, voice: str, total_s: Optional[float] = None) -> List[Phone]:
+    """Parse a festival .segs file (header up to '#', then 'end_time 100 phone') written by
+    `voice`; the phones in phone_set(voice) (the Italian voices' mapped to IPA)."""
+    pset, mapper = _PHONES_OF_LANGUAGE[LANGUAGE.get(voice, "en")]
 
     def ends():
         body = False
@@ -126,5 +130,5 @@ def read_segs(path: str, total_s: Optional[float] = None,
                     continue
                 parts = line.split()
                 if len(parts) >= 3:
-                    yield (italian_ipa(parts[2]) if italian else parts[2]), float(parts[0])
-    return from_end_times(ends(), phone_set(voice), total_s)
+                    yield (mapper(parts[2]) if mapper else parts[2]), float(parts[0])
+    return from_end_times(ends(), pset, total_s)
