@@ -3,8 +3,13 @@
     .venv/bin/python bench/real_dev.py [--labels corpus/realspeech --labels corpus/realspeech_debian]
         [--methods transcript,network,...] [--split realspeech_dev] [--model M]
         [--json docs/real_dev.json] [--confusions] [--noise white:20] [--channel telephone]
+        [--per-phone] [--speaker S] [--every N]
 
 --confusions also counts the network's false closure runs by the truth phone under them.
+--per-phone prints, for the network, each truth phone's scored frames, the share whose mouth
+agrees, and the visemes they show (what an accent or a language does to the mouth: the Italian T
+shown as MBP, docs/model.md round 19/20). --speaker S keeps one speaker's utterances and --every N
+each N-th utterance (a quick subset; the docs name the subset they used).
 --noise KIND:SNR adds noise to every utterance before any method hears it (robustness: a voice
 recorded in a room, not a booth): KIND one of augment.NOISE_KINDS (white, pink, brown,
 speech_shaped, hum), SNR in dB against the speech's active RMS, as the corpus builder's
@@ -136,12 +141,14 @@ class Scores(NamedTuple):
     per: Dict             # {method: {speaker: mm.MouthCounts}} (and GOLD_ROW when truth is mixed)
     confusions: Counter   # (phone, dominant viseme) of transcript mode's failing frames (confusions=True)
     false_at: Counter     # the phone under each of the network's false closure runs ("pause": none)
+    phone_pass: Counter   # (truth phone, dominant viseme, agrees) of the network's scored frames (per_phone=True)
 
 
 def score(labels: List[Dict], methods, model=None, confusions: bool = False, previous=None,
-          noise: Optional[Noise] = None, channel: Optional[Channel] = None) -> Scores:
+          noise: Optional[Noise] = None, channel: Optional[Channel] = None,
+          per_phone: bool = False) -> Scores:
     per = {m: defaultdict(mm.MouthCounts) for m in methods}
-    conf, false_at = Counter(), Counter()
+    conf, false_at, phone_pass = Counter(), Counter(), Counter()
     mixed = any(not ln.get("gold_phones") and truth_rows(ln) for ln in labels)
     for ln in labels:
         if not truth_rows(ln):
@@ -163,6 +170,8 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
                 c = mm.measure_curves(gold, net.dense)
                 if confusions:
                     false_at.update(p or "pause" for p in mm.false_closure_phones(gold, net.dense))
+                if per_phone:
+                    _phone_pass(gold, net.dense, phone_pass)
             elif m == "previous":
                 c = mm.measure_curves(gold, prev.dense)
             elif m == "rhubarb":
@@ -181,7 +190,7 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
             per[m][spk].add(c)
             if mixed and ln.get("gold_phones"):
                 per[m][GOLD_ROW].add(c)
-    return Scores(per, conf, false_at)
+    return Scores(per, conf, false_at, phone_pass)
 
 
 def _confusions(gold, dense, conf: Counter):
@@ -192,6 +201,30 @@ def _confusions(gold, dense, conf: Counter):
     shown = mm.dominant_names(dense)
     for t in np.flatnonzero(scored & ~ok):
         conf[(truth[t], shown[t])] += 1
+
+
+def _phone_pass(gold, dense, counts: Counter):
+    """Count (truth phone, dominant viseme, agrees) over the frames the shape measure scores."""
+    truth = mm.truth_track(gold, len(dense))
+    scored, ok = mm.shape_frames(truth, mm.mouth_track(dense))
+    shown = mm.dominant_names(dense)
+    for t in np.flatnonzero(scored):
+        counts[(truth[t], shown[t], bool(ok[t]))] += 1
+
+
+def phone_table(counts: Counter, top: int = 4) -> str:
+    """Markdown: per truth phone (most frames first) its frames, the share that agrees, and the
+    `top` visemes its frames show (frame counts)."""
+    frames, good, shown = Counter(), Counter(), defaultdict(Counter)
+    for (ph, vis, ok), n in counts.items():
+        frames[ph] += n
+        good[ph] += n if ok else 0
+        shown[ph][vis] += n
+    rows = ["| truth phone | frames | agrees | shown as |", "|---|---|---|---|"]
+    for ph, n in frames.most_common():
+        top_v = ", ".join(f"{v} {k}" for v, k in shown[ph].most_common(top))
+        rows.append(f"| {ph} | {n} | {good[ph] / n:.2f} | {top_v} |")
+    return "\n".join(rows)
 
 
 def pooled(per: Dict) -> Dict:
@@ -239,6 +272,11 @@ def main(argv=None) -> int:
     ap.add_argument("--previous", default=None, help="the previous model file (method 'previous')")
     ap.add_argument("--json", default=None)
     ap.add_argument("--confusions", action="store_true")
+    ap.add_argument("--per-phone", action="store_true",
+                    help="the network's pass share and shown visemes per truth phone")
+    ap.add_argument("--speaker", default=None, help="only this speaker's utterances (exact name)")
+    ap.add_argument("--every", type=int, default=1, metavar="N",
+                    help="only every N-th utterance (a quick subset; default 1: all)")
     ap.add_argument("--noise", default=None, metavar="KIND:SNR",
                     help="add noise before scoring, e.g. white:20 (dB against the speech)")
     ap.add_argument("--channel", default=None, metavar="CHANNEL",
@@ -256,7 +294,16 @@ def main(argv=None) -> int:
         ap.error(f"--methods: unknown {', '.join(unknown)}; known: {', '.join(METHODS)}")
     dirs = a.labels or [d for d in DEFAULT_LABELS if os.path.exists(os.path.join(d, "labels.jsonl"))
                         or d == DEFAULT_LABELS[0]]
+    if a.every < 1:
+        ap.error(f"--every {a.every}: give a whole number >= 1")
     labels = [ln for d in dirs for ln in realspeech.read_labels(d, None if a.split == "all" else a.split)]
+    if a.speaker is not None:
+        known = sorted({ln["speaker"] for ln in labels})
+        labels = [ln for ln in labels if ln["speaker"] == a.speaker]
+        if not labels:
+            ap.error(f"--speaker {a.speaker!r}: no such speaker in {', '.join(dirs)} "
+                     f"({a.split}); known: {', '.join(known[:20])}{' ...' if len(known) > 20 else ''}")
+    labels = [ln for ln in labels if truth_rows(ln)][::a.every]
     if "previous" in methods and not a.previous:
         methods.remove("previous")
     if (noise or channel) and "recognised" in methods:
@@ -264,8 +311,13 @@ def main(argv=None) -> int:
         methods.remove("recognised")
         print(f"{'--noise' if noise else '--channel'}: method 'recognised' left out (it reads the "
               f"stored recognitions of the clean audio)", file=sys.stderr)
-    sc = score(labels, methods, a.model, a.confusions, a.previous, noise, channel)
+    if a.per_phone and "network" not in methods:
+        ap.error("--per-phone counts the network's frames: keep 'network' in --methods")
+    sc = score(labels, methods, a.model, a.confusions, a.previous, noise, channel, a.per_phone)
     print(table(sc.per))
+    if sc.phone_pass:
+        print("\n**the network per truth phone** (scored frames, the share whose mouth agrees, the "
+              "visemes shown)\n\n" + phone_table(sc.phone_pass))
     if sc.confusions:
         print("top failing (phone, dominant viseme) frames:", sc.confusions.most_common(25))
     if sc.false_at:

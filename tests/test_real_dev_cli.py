@@ -86,3 +86,30 @@ def test_the_channels_cut_the_band_they_name():
     assert lp == rd.Channel("lowpass", 2000.0)
     assert level(rd.with_channel(tone(1000), lp)) > 0.9 * level(tone(1000))
     assert level(rd.with_channel(tone(4000), lp)) < 0.01 * level(tone(4000))
+
+
+def test_bad_subset_options_are_one_line(tmp_path):
+    """--every 0, a speaker the labels do not hold, --per-phone without the network: exit 2, one
+    line naming the problem (the speakers it knows, for the second)."""
+    import json
+    labels = tmp_path / "labels"
+    labels.mkdir()
+    line = {"speaker": "VCTK-p999", "split": "realspeech_dev", "file": "x.flac", "phones": []}
+    (labels / "labels.jsonl").write_text(json.dumps(line) + "\n")
+    for args, want in ((["--every", "0"], "--every 0: give a whole number >= 1"),
+                       (["--speaker", "JFK"], "known: VCTK-p999"),
+                       (["--per-phone", "--methods", "transcript"], "keep 'network' in --methods")):
+        r = subprocess.run([sys.executable, os.path.join(ROOT, "bench", "real_dev.py"), "--labels",
+                            str(labels)] + args, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        assert want in r.stderr.strip().splitlines()[-1]
+
+
+def test_phone_table_counts_frames_shares_and_what_they_show():
+    from collections import Counter
+    rd = _real_dev()
+    counts = Counter({("T", "MBP", False): 6, ("T", "LNTD", True): 3, ("T", "Schwa", True): 1,
+                      ("AO", "Oh", True): 2, ("AO", "Ah", False): 2})
+    rows = rd.phone_table(counts, top=2).splitlines()
+    assert rows[2] == "| T | 10 | 0.40 | MBP 6, LNTD 3 |"
+    assert rows[3] == "| AO | 4 | 0.50 | Oh 2, Ah 2 |"
