@@ -148,7 +148,7 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
           noise: Optional[Noise] = None, channel: Optional[Channel] = None,
           per_phone: bool = False) -> Scores:
     per = {m: defaultdict(mm.MouthCounts) for m in methods}
-    conf, false_at, phone_pass = Counter(), Counter(), Counter()
+    tr_pass, false_at, phone_pass = Counter(), Counter(), Counter()
     mixed = any(not ln.get("gold_phones") and truth_rows(ln) for ln in labels)
     for ln in labels:
         if not truth_rows(ln):
@@ -179,7 +179,7 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
             elif m == "transcript":
                 c = mm.measure_curves(gold, tr.dense)
                 if confusions:
-                    _confusions(gold, tr.dense, conf)
+                    _phone_pass(gold, tr.dense, tr_pass)
             elif m == "transcript_rhubarb":
                 c = mm.measure_mouths(gold, _rhubarb_mouths(tr, T))
             elif m == "recognised":
@@ -190,17 +190,8 @@ def score(labels: List[Dict], methods, model=None, confusions: bool = False, pre
             per[m][spk].add(c)
             if mixed and ln.get("gold_phones"):
                 per[m][GOLD_ROW].add(c)
+    conf = Counter({(ph, vis): n for (ph, vis, ok), n in tr_pass.items() if not ok})
     return Scores(per, conf, false_at, phone_pass)
-
-
-def _confusions(gold, dense, conf: Counter):
-    """Count (phone, dominant viseme) of the speech frames that fail the shape measure."""
-    mouths = mm.mouth_track(dense)
-    truth = mm.truth_track(gold, len(dense))
-    scored, ok = mm.shape_frames(truth, mouths)
-    shown = mm.dominant_names(dense)
-    for t in np.flatnonzero(scored & ~ok):
-        conf[(truth[t], shown[t])] += 1
 
 
 def _phone_pass(gold, dense, counts: Counter):

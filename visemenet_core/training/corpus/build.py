@@ -141,12 +141,12 @@ def _tts_spec(voice, item, rng: random.Random, split: str, clean: bool) -> Dict:
             "est_s": round(_est_seconds(item.text, rate * aug.get("tempo", 1.0)), 2)}
 
 
-def _voices_tiny(vs: Sequence, per_engine: int) -> List:
+def _voices_tiny(vs: Sequence, per_group: int) -> List:
     seen: Counter = Counter()
     out = []
     for v in vs:
         key = voicesrc.group_of(v)
-        if seen[key] < per_engine:
+        if seen[key] < per_group:
             seen[key] += 1
             out.append(v)
     return out
@@ -535,7 +535,7 @@ def summarize(out_dir: str, plan: Dict, wall_runs: List[float]) -> Dict:
     return {
         "seed": plan["seed"], "hours_requested": plan["hours"], "tiny": plan["tiny"],
         "pause_bank": plan.get("pause_bank"),
-        "voice_groups": plan.get("voice_groups", list(voicesrc.DEFAULT_GROUPS)),
+        "voice_groups": _voice_groups(plan),
         "complete": done == len(plan["shards"]), "shards_done": done, "shards": len(plan["shards"]),
         "splits": per,
         "hours": {s: per[s]["hours"] for s in SPLITS},
@@ -557,6 +557,11 @@ def _write_json(path: str, obj) -> None:
     with open(tmp, "w", encoding="utf-8") as f:
         json.dump(obj, f, indent=1, ensure_ascii=False)
     os.replace(tmp, path)
+
+
+def _voice_groups(plan: Dict) -> List[str]:
+    """A plan's voice groups; plans written before --voice-groups are the default build."""
+    return plan.get("voice_groups", list(voicesrc.DEFAULT_GROUPS))
 
 
 def _bank_name(info) -> str:
@@ -589,7 +594,7 @@ def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = No
             raise CorpusError(f"{out_dir} holds a build with seed {old.get('seed')}, hours "
                               f"{old.get('hours')}, tiny {old.get('tiny')}: resume it with the same "
                               f"options or use another --out")
-        was = old.get("voice_groups", list(voicesrc.DEFAULT_GROUPS))   # plans before the option
+        was = _voice_groups(old)
         if was != plan["voice_groups"]:
             how = ("leave --voice-groups out" if was == list(voicesrc.DEFAULT_GROUPS)
                    else f"--voice-groups {','.join(was)}")

@@ -25,11 +25,10 @@ VOICES = ("kal_diphone", "ked_diphone", "cmu_us_slt_arctic_hts", "lp_diphone", "
 # Italian FESTIVAL Modules' diphone voices (Debian festvox-italp16k / festvox-itapc16k): diphones
 # cut from a real Italian speaker, unaspirated stops and geminates included
 LANGUAGE = {"lp_diphone": "it", "pc_diphone": "it"}
-# language -> how its .segs labels become phones: (phone set, label mapper or None)
 # voices whose synthesis honours Duration_Stretch
 STRETCH_VOICES = frozenset({"kal_diphone", "ked_diphone", "lp_diphone", "pc_diphone"})
 # the Italian phone set in IPA; a trailing "1" (stressed vowel) is dropped first. A geminate is
-# two phones in a row (l l), which the animator joins as one long phone
+# two phones in a row ("tutti": t u t t i)
 ITALIAN_IPA = {"i": "i", "e": "e", "E": "ɛ", "a": "a", "o": "o", "O": "ɔ", "u": "u",
                "j": "j", "w": "w", "p": "p", "t": "t", "k": "k", "b": "b", "d": "d", "g": "g",
                "f": "f", "s": "s", "S": "ʃ", "v": "v", "z": "z", "Z": "ʒ",
@@ -47,6 +46,7 @@ def italian_ipa(label: str) -> str:
     return ITALIAN_IPA[base]
 
 
+# language -> how its .segs labels become phones: (phone set, label mapper or None)
 _PHONES_OF_LANGUAGE = {"en": ("festival", None), "it": ("ipa", italian_ipa)}
 
 
