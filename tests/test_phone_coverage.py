@@ -54,8 +54,7 @@ def test_festival_phone_sets(voice):
         pytest.fail(f"festival voice {voice} is not installed (scripts/setup.sh installs it)")
     phones = festival_phoneset(voice)
     assert len(phones) >= 40
-    if festival.phone_set(voice) == "ipa":      # the Italian voices: through festival.italian_ipa
-        phones = [festival.italian_ipa(p) for p in phones]
+    phones = [festival.phone_label(voice, p) for p in phones]   # the Italian voices' in IPA
     assert unmapped(phones, festival.phone_set(voice)) == {}
 
 

@@ -55,6 +55,12 @@ def phone_set(voice: str) -> str:
     return _PHONES_OF_LANGUAGE[LANGUAGE.get(voice, "en")][0]
 
 
+def phone_label(voice: str, label: str) -> str:
+    """One of the voice's own phone labels (.segs, its phone set) in phone_set(voice)."""
+    mapper = _PHONES_OF_LANGUAGE[LANGUAGE.get(voice, "en")][1]
+    return mapper(label) if mapper else label
+
+
 class FestivalError(RuntimeError):
     """festival missing, voice not installed, or a sentence failed (message says which)."""
 
@@ -119,8 +125,6 @@ def synthesize_batch(texts: Sequence[str], voice: str, duration_stretch=1.0,
 def read_segs(path: str, voice: str, total_s: Optional[float] = None) -> List[Phone]:
     """Parse a festival .segs file (header up to '#', then 'end_time 100 phone') written by
     `voice`; the phones in phone_set(voice) (the Italian voices' mapped to IPA)."""
-    pset, mapper = _PHONES_OF_LANGUAGE[LANGUAGE.get(voice, "en")]
-
     def ends():
         body = False
         with open(path, encoding="latin-1") as f:
@@ -130,5 +134,5 @@ def read_segs(path: str, voice: str, total_s: Optional[float] = None) -> List[Ph
                     continue
                 parts = line.split()
                 if len(parts) >= 3:
-                    yield (mapper(parts[2]) if mapper else parts[2]), float(parts[0])
-    return from_end_times(ends(), pset, total_s)
+                    yield phone_label(voice, parts[2]), float(parts[0])
+    return from_end_times(ends(), phone_set(voice), total_s)
