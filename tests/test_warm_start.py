@@ -117,6 +117,17 @@ def test_training_with_a_teacher_brings_the_student_closer_to_it():
     _, freed = _student_of_tiny()
     train.train(dtw_data, replace(cfg, distil_dtw=0.0), model=freed, teacher=t_net)
     assert all(torch.equal(v, alone.state_dict()[k]) for k, v in freed.state_dict().items())
+    # the same through its language (--distil-language it=0): teacher-free step for step again,
+    # and a language factor of 1 is the distilled run's
+    it_data = train.stack_utterances([utt], distil_factors={"hello": 0.0})
+    _, by_language = _student_of_tiny()
+    train.train(it_data, replace(cfg, distil_languages={"it": 0.0}), model=by_language,
+                teacher=t_net)
+    assert all(torch.equal(v, alone.state_dict()[k]) for k, v in by_language.state_dict().items())
+    _, kept = _student_of_tiny()
+    train.train(train.stack_utterances([utt], distil_factors={"hello": 1.0}),
+                replace(cfg, distil_languages={"it": 1.0}), model=kept, teacher=t_net)
+    assert gap(kept) == __import__("pytest").approx(gap(student), rel=1e-4)
 
 
 def test_distillation_frame_weights_free_the_zero_weighted_frames():
@@ -153,6 +164,9 @@ def test_a_distilled_run_resumes_only_with_its_teacher(tmp_path):
     with __import__("pytest").raises(ValueError, match="--distil-dtw"):
         train.train(data, replace(cfg, distil_dtw=0.0), str(tmp_path), model=student,
                     teacher=nets.from_model(teacher))
+    with __import__("pytest").raises(ValueError, match="--distil-language"):
+        train.train(data, replace(cfg, distil_languages={"it": 0.0}), str(tmp_path),
+                    model=student, teacher=nets.from_model(teacher))
     cfg.teacher = "b" * 64
     with __import__("pytest").raises(ValueError, match="resume it with the same --teacher"):
         train.train(data, cfg, str(tmp_path), model=student, teacher=nets.from_model(teacher))
@@ -170,6 +184,11 @@ def test_the_cli_refuses_a_distil_weight_without_a_teacher_and_a_teacher_that_is
     r = run("--distil-dtw", "0")
     assert r.returncode == 2 and "--distil-dtw needs --teacher" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    for spec, says in (("it", "give LANG=F"), ("it=-1", "give LANG=F"), ("=0", "give LANG=F"),
+                       ("it=0", "--distil-language needs --teacher")):
+        r = run("--distil-language", spec)
+        assert r.returncode == 2 and says in r.stderr, (spec, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     bad = tmp_path / "teacher.json"
     bad.write_text("{}")
     r = run("--teacher", str(bad))

@@ -15,7 +15,7 @@ import os
 import shutil
 import time
 from dataclasses import asdict, replace
-from typing import Dict, List, NamedTuple, Optional
+from typing import Dict, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -67,6 +67,10 @@ def add_parser(sub) -> None:
                    help="factor on the teacher's weight at the frames labelled by the espeak_dtw "
                         "route (the Debian voices in other languages, which the teacher shows "
                         "poorly; 0: their own targets only; default 1)")
+    p.add_argument("--distil-language", action="append", default=[], metavar="LANG=F",
+                   help="factor on the teacher's weight at the frames of the utterances whose "
+                        "manifest language is LANG (e.g. it=0: a language the teacher was not "
+                        "taught learns its own targets only; repeatable; times --distil-dtw)")
     p.add_argument("--warp", type=float, default=0.0,
                    help="voicewarp: each crop's spectral envelope stretched by a random factor in "
                         "[1-W, 1+W] (vocal-tract-length variation; e.g. 0.12)")
@@ -135,14 +139,32 @@ def load_utterances(corpus, splits) -> List[tuple]:
     return out
 
 
-def _ids_by_route(corpora) -> Dict[str, List[str]]:
-    """{label route (manifest text_source, e.g. "recognised": recognised words, not a transcript;
-    "espeak_dtw": the other-language voices): ids of its utterances}, the manifests read once."""
+def _ids_by(corpora, key: str) -> Dict[str, List[str]]:
+    """{manifest value of key: ids of its utterances}. key "text_source" gives the label routes
+    (e.g. "recognised": recognised words, not a transcript; "espeak_dtw": the other-language
+    voices), key "language" the languages."""
     from .corpus.dataset import read_manifest
     out: Dict[str, List[str]] = {}
     for c in corpora:
         for ln in read_manifest(c):
-            out.setdefault(ln.get("text_source", ""), []).append(ln["id"])
+            out.setdefault(ln.get(key, ""), []).append(ln["id"])
+    return out
+
+
+def parse_distil_languages(specs: Sequence[str]) -> Dict[str, float]:
+    """["it=0", "fr=0.5"] -> {"it": 0.0, "fr": 0.5} (--distil-language); ValueError naming the
+    spec that is not LANG=F with F >= 0."""
+    out: Dict[str, float] = {}
+    for spec in specs:
+        lang, sep, f = spec.partition("=")
+        try:
+            factor = float(f)
+        except ValueError:
+            factor = -1.0
+        if not sep or not lang or factor < 0:
+            raise ValueError(f"--distil-language {spec!r}: give LANG=F, a manifest language and a "
+                             f"factor of 0 or more (e.g. it=0)")
+        out[lang] = factor
     return out
 
 
@@ -286,6 +308,9 @@ def cmd_train(args) -> int:
         raise ValueError("--distil-weight needs --teacher MODEL.json and a weight above 0")
     if args.distil_dtw != 1.0 and (not args.teacher or args.distil_dtw < 0):
         raise ValueError("--distil-dtw needs --teacher MODEL.json and a factor of 0 or more")
+    distil_languages = parse_distil_languages(args.distil_language)
+    if distil_languages and not args.teacher:
+        raise ValueError("--distil-language needs --teacher MODEL.json")
     # a bad teacher fails now, not after the corpus loads
     teacher_file = model_io.load(args.teacher) if args.teacher else None
     os.makedirs(args.run, exist_ok=True)
@@ -324,9 +349,16 @@ def cmd_train(args) -> int:
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
     hold = channel_normalised(hold_raw, feature_norm, mean)
     fit = channel_normalised([u for u in utts if not _holdout(u.utt_id)] or utts, feature_norm, mean)
-    routes = _ids_by_route(corpora)
+    routes = _ids_by(corpora, "text_source")
+    languages = _ids_by(corpora, "language") if distil_languages else {}
+    for lang in distil_languages:
+        if lang not in languages:
+            raise ValueError(f"--distil-language {lang}: no utterance of the corpora has manifest "
+                             f"language {lang!r} (they have: {', '.join(sorted(languages))})")
     data = stack_utterances(fit, silver_ids=routes.get("recognised", ()),
-                            dtw_ids=routes.get("espeak_dtw", ()))
+                            dtw_ids=routes.get("espeak_dtw", ()),
+                            distil_factors={i: f for lang, f in distil_languages.items()
+                                            for i in languages.get(lang, ())})
     n_fit = len(fit)
     del utts, fit     # data holds a copy: keeping the list too would double training's memory
     data.feats -= mean
@@ -341,7 +373,7 @@ def cmd_train(args) -> int:
                       group_closure_weight=args.group_closure_weight,
                       rounding_weight=args.rounding_weight,
                       distil_weight=distil if teacher is not None else 0.0,
-                      distil_dtw=args.distil_dtw,
+                      distil_dtw=args.distil_dtw, distil_languages=distil_languages,
                       teacher=_file_sha256(args.teacher) if teacher is not None else "", net=net)
     print(f"training on {n_fit} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)

@@ -89,6 +89,10 @@ class TrainConfig:
     distil_dtw: float = 1.0      # factor on the distillation at espeak_dtw frames (Data.dtw: the
                                  # other-language voices, which the teacher shows poorly; 0: their
                                  # own targets only)
+    distil_languages: Dict[str, float] = field(default_factory=dict)  # {manifest language: factor
+                                 # on the distillation at its utterances' frames} (Data.distil_factor;
+                                 # e.g. {"it": 0}: a language the teacher was not taught learns its
+                                 # own targets only); with distil_dtw, the factors multiply
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -110,6 +114,8 @@ class Data:
                                              # words, not a transcript (None: no such frames)
     dtw: Optional[np.ndarray] = None         # (N,) bool: the frame's labels came from the
                                              # espeak_dtw route (None: no such frames)
+    distil_factor: Optional[np.ndarray] = None  # (N,) float32: factor on the distillation at
+                                                # the frame (TrainConfig.distil_languages; None: 1)
 
     @property
     def n_frames(self) -> int:
@@ -121,9 +127,11 @@ class Data:
 
 
 def stack_utterances(utts: Sequence[Utterance], silver_ids: Sequence[str] = (),
-                     dtw_ids: Sequence[str] = ()) -> Data:
+                     dtw_ids: Sequence[str] = (),
+                     distil_factors: Optional[Dict[str, float]] = None) -> Data:
     """[Utterance(feats, groups, rig, act, lmk, utt_id), ...] -> Data (unnormalised); the frames
-    of the utterances named in silver_ids are Data.silver, those in dtw_ids Data.dtw."""
+    of the utterances named in silver_ids are Data.silver, those in dtw_ids Data.dtw, and
+    distil_factors {utterance id: factor} gives Data.distil_factor (utterances not named: 1)."""
     off = np.cumsum([0] + [len(u.feats) for u in utts])
 
     def cat(field):
@@ -134,8 +142,13 @@ def stack_utterances(utts: Sequence[Utterance], silver_ids: Sequence[str] = (),
             return None
         names = set(map(str, ids))
         return np.concatenate([np.full(len(u.feats), str(u.utt_id) in names) for u in utts])
+    factor = None
+    if distil_factors:
+        factor = np.concatenate([np.full(len(u.feats), distil_factors.get(str(u.utt_id), 1.0),
+                                         np.float32) for u in utts])
     return Data(cat("feats").astype(np.float32), cat("groups"), cat("rig"), cat("act"), cat("lmk"),
-                off, [str(u.utt_id) for u in utts], silver=marked(silver_ids), dtw=marked(dtw_ids))
+                off, [str(u.utt_id) for u in utts], silver=marked(silver_ids), dtw=marked(dtw_ids),
+                distil_factor=factor)
 
 
 def norm_stats(feats: np.ndarray):
@@ -219,6 +232,14 @@ def distillation_loss(out: Dict[str, torch.Tensor], teacher: Dict[str, torch.Ten
     return W_PRE["c"] * lc + W_JOINT["a"] * la + W_JOINT["v"] * lv + W_JOINT["j"] * lj
 
 
+def distil_frame_weights(b: "Batch", cfg: TrainConfig) -> Optional[torch.Tensor]:
+    """(B, T) per-frame weights of distillation_loss: cfg.distil_dtw at the espeak_dtw frames
+    times each frame's language factor (b.distil_factor); None where every weight is 1."""
+    if cfg.distil_dtw == 1.0 and not cfg.distil_languages:
+        return None
+    return (1.0 + (cfg.distil_dtw - 1.0) * b.dtw.float()) * b.distil_factor
+
+
 class Batch(NamedTuple):
     """One training batch: B crops of T frames."""
     feats: torch.Tensor    # (B, T, 65) float32 normalised features, augmented
@@ -228,6 +249,7 @@ class Batch(NamedTuple):
     lmk: torch.Tensor      # (B, T, 76) float32 landmark displacements
     silver: torch.Tensor   # (B, T) bool: Data.silver at each frame (all False without it)
     dtw: torch.Tensor      # (B, T) bool: Data.dtw at each frame (all False without it)
+    distil_factor: torch.Tensor  # (B, T) float32: Data.distil_factor at each frame (all 1 without it)
 
 
 class Sampler:
@@ -263,7 +285,9 @@ class Sampler:
         return Batch(torch.from_numpy(np.ascontiguousarray(feats, np.float32)),
                      t(self.d.groups, torch.long), t(self.d.rig, torch.float32),
                      t(self.d.act, torch.float32), t(self.d.lmk, torch.float32),
-                     mask(self.d.silver), mask(self.d.dtw))
+                     mask(self.d.silver), mask(self.d.dtw),
+                     t(self.d.distil_factor, torch.float32) if self.d.distil_factor is not None
+                     else torch.ones(pos.nearest.shape))
 
 
 def _log(path: Optional[str], msg: str) -> None:
@@ -307,13 +331,16 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                              f"checkpoint of this version, or corrupt: {str(ex).splitlines()[0]}); "
                              f"move it away to start the run afresh") from None
         was = st.get("cfg") or {}
-        if ((was.get("distil_weight", 0.0), was.get("teacher", ""), was.get("distil_dtw", 1.0))
-                != (cfg.distil_weight, cfg.teacher, cfg.distil_dtw)):
+        if ((was.get("distil_weight", 0.0), was.get("teacher", ""), was.get("distil_dtw", 1.0),
+             was.get("distil_languages", {}))
+                != (cfg.distil_weight, cfg.teacher, cfg.distil_dtw, cfg.distil_languages)):
             raise ValueError(f"{ckpt}: this run was trained with distil weight "
                              f"{was.get('distil_weight', 0.0)} (espeak_dtw frames x"
-                             f"{was.get('distil_dtw', 1.0)}) and teacher "
+                             f"{was.get('distil_dtw', 1.0)}, languages "
+                             f"{was.get('distil_languages', {}) or 'x1'}) and teacher "
                              f"{was.get('teacher') or 'none'}; resume it with the same --teacher, "
-                             f"--distil-weight and --distil-dtw, or use another --run")
+                             f"--distil-weight, --distil-dtw and --distil-language, or use "
+                             f"another --run")
         model.load_state_dict(st["model"])
         opt.load_state_dict(st["opt"])
         step, elapsed = st["step"], st.get("elapsed", 0.0)
@@ -361,8 +388,7 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                 tc, sc = teacher.cfg, cfg.net
                 same = (tc.context_before, tc.context_after) == (sc.context_before, sc.context_after)
                 out_t = teacher(xw if same else window(x, tc.context_before, tc.context_after), x)
-            w = None if cfg.distil_dtw == 1.0 else 1.0 + (cfg.distil_dtw - 1.0) * b.dtw.float()
-            L["distil"] = distillation_loss(out, out_t, w)
+            L["distil"] = distillation_loss(out, out_t, distil_frame_weights(b, cfg))
             L["total"] = L["total"] + cfg.distil_weight * L["distil"]
         opt.zero_grad(set_to_none=True)
         L["total"].backward()
