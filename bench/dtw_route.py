@@ -1,9 +1,11 @@
 """The espeak_dtw label route measured where the truth is known (issue 13).
 
     nice .venv/bin/python bench/dtw_route.py [--labels corpus/realspeech] [--limit N] [--json F]
+                                             [--reference espeak|festival]
 
 Runs the route (visemenet_core/training/corpus/dtw_align.py: espeak-ng en-us rendering of the
-transcript, DTW onto the real audio) on every transcribed English utterance of a `label-real`
+transcript, DTW onto the real audio; --reference festival: festival's English diphone voices
+instead, dtw_align.FESTIVAL_VOICES) on every transcribed English utterance of a `label-real`
 folder and scores it against that utterance's pocketsphinx alignment (`gold_phones`):
   * the kit's measures (mouth_measures) of the procedural animator's curves from the DTW phones,
     next to the same for the recognised route (`recognised_phones`) and transcript mode (gold);
@@ -37,22 +39,25 @@ def main(argv=None) -> int:
     ap.add_argument("--labels", default="corpus/realspeech")
     ap.add_argument("--limit", type=int, default=None)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--reference", choices=dtw_align.REFERENCES, default="espeak",
+                    help="the renderings warped onto the audio (default espeak)")
     a = ap.parse_args(argv)
+    route = f"{a.reference}_dtw"
     lines = [ln for ln in realspeech.read_labels(a.labels) if ln.get("gold_phones") and ln["text"]]
     lines = lines[:a.limit] if a.limit else lines
-    counts = {k: mm.MouthCounts() for k in ("espeak_dtw", "recognised", "transcript", "silver_ceiling")}
+    counts = {k: mm.MouthCounts() for k in (route, "recognised", "transcript", "silver_ceiling")}
     errs, failed, costs, t0 = [], [], [], time.time()
     for ln in lines:
         x = load(realspeech.audio_path(ln)).samples
         T = features.n_frames(len(x))
         gold = realspeech.phones_of(ln["gold_phones"])
         try:
-            al = dtw_align.align(x, ln["text"], "en")
+            al = dtw_align.align(x, ln["text"], "en", reference=a.reference)
         except dtw_align.DtwError as ex:
             failed.append((ln["file"], str(ex)))
             continue
         costs.append(al.cost)
-        counts["espeak_dtw"].add(mm.measure_curves(gold, animator.animate(al.phones, x, 16000, n_frames=T).dense))
+        counts[route].add(mm.measure_curves(gold, animator.animate(al.phones, x, 16000, n_frames=T).dense))
         gold_curves = animator.animate(gold, x, 16000, n_frames=T).dense
         counts["transcript"].add(mm.measure_curves(gold, gold_curves))
         counts["silver_ceiling"].add(mm.measure_curves(al.phones, gold_curves))

@@ -114,14 +114,15 @@ def prompts():
     return [by_name[n] for n in PROMPTS]
 
 
-def test_route_agrees_with_forced_alignment(prompts):
+@pytest.mark.parametrize("reference", D.REFERENCES)
+def test_route_agrees_with_forced_alignment(prompts, reference):
     aligner = Aligner()
     total, blank, errs = mm.MouthCounts(), mm.MouthCounts(), []
     for p in prompts:
         x = load(p["wav"]).samples
         T = features.n_frames(len(x))
         gold = aligner.align(x, p["text"])
-        al = D.align(x, p["text"], "en")
+        al = D.align(x, p["text"], "en", reference=reference)
         assert al.phones[0].start == 0 and al.phones[-1].end == pytest.approx(len(x) / 16000)
         assert all(a.end == pytest.approx(b.start) for a, b in zip(al.phones, al.phones[1:]))
         assert all(q.end - q.start >= D.MIN_PHONE_S - 1e-9 for q in al.phones)
@@ -132,6 +133,14 @@ def test_route_agrees_with_forced_alignment(prompts):
     assert s["shape"] >= ROUTE_SHAPE_FLOOR and s["closure"] >= ROUTE_CLOSURE_FLOOR, s
     assert np.median(np.concatenate(errs)) <= ROUTE_BOUNDARY_MEDIAN_S
     assert blank.scores()["shape"] < 0.3          # the measure is not trivially satisfied
+
+
+def test_a_reference_without_the_language_or_unknown_fails_naming_what_to_do(prompts):
+    x = load(prompts[0]["wav"]).samples
+    with pytest.raises(D.DtwError, match="FESTIVAL_VOICES"):
+        D.align(x, "bonjour", "fr", reference="festival")
+    with pytest.raises(D.DtwError, match="known: espeak, festival"):
+        D.align(x, "hello", "en", reference="flite")
 
 
 # --- the label line schema (Debian voices) ---------------------------------------------------

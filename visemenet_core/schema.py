@@ -193,7 +193,9 @@ def ipa_segments(ipa: str) -> Tuple[str, ...]:
     return tuple(out)
 
 
-def _to_ipa(phone: str, phone_set: str) -> str:
+def to_ipa(phone: str, phone_set: str) -> str:
+    """One phone of a phone set (PHONE_SETS) in IPA; PhoneSetError for a phone no table knows
+    (silence symbols are not phones: callers test SILENCE_PHONES first)."""
     if phone_set == "ipa":
         return phone
     if phone_set in ("arpabet", "festival", "flite"):
@@ -224,7 +226,7 @@ def phone_to_groups(phone: str, phone_set: str = "ipa") -> Tuple[int, ...]:
     """
     if phone in SILENCE_PHONES or phone.strip() in SILENCE_PHONES:
         return (SILENCE_GROUP,)
-    ipa = _to_ipa(phone, phone_set)
+    ipa = to_ipa(phone, phone_set)
     groups = tuple(_IPA_GROUP[s] for s in ipa_segments(ipa))
     if not groups:
         return (SILENCE_GROUP,)

@@ -64,7 +64,7 @@ from ... import features
 from ...audio import SAMPLE_RATE, resample
 from ...keys.poses import true_runs
 from ...phones import Phone
-from ...schema import SILENCE_PHONES, PhoneSetError, ipa_segments
+from ...schema import SILENCE_PHONES, PhoneSetError, ipa_segments, to_ipa
 from .. import stop_closures
 from ..stop_closures import energy_of
 
@@ -87,6 +87,15 @@ DELTA_WEIGHT = 2.0        # weight of the cepstral deltas
 DEFAULT_WPM = 175
 VARIANTS: Tuple[str, ...] = ("+f3", "+m3", "+m7", "+f4")   # more espeak voice variants: median of 5 warps
 RATE_RANGE = (100, 320)     # espeak rates the reference rendering may use (wpm)
+# the renderings the warp can use (align's reference): espeak-ng (any VOICES language; the default)
+# or festival's diphone voices, cut from real speakers (FESTIVAL_VOICES: the languages they read).
+# Measured on English (bench/dtw_route.py --reference): festival shape 0.912 against 0.906, closure
+# 0.904 / 0.882, but rest 0.881 / 0.904 and the silver ceiling no higher (0.912 / 0.915): not the
+# default (docs/corpus.md, round 21)
+REFERENCES = ("espeak", "festival")
+FESTIVAL_VOICES: Dict[str, Tuple[str, ...]] = {"en": ("kal_diphone", "ked_diphone"),
+                                               "it": ("lp_diphone", "pc_diphone")}
+STRETCH_RANGE = (0.5, 2.0)  # festival Duration_Stretch the reference rendering may use
 
 IPA_ARPABET: Dict[str, str] = {
     # vowels
@@ -121,7 +130,8 @@ class DtwAlignment(NamedTuple):
     phones: List[Phone]       # ARPAbet (phone_set "arpabet", pauses "SIL"), seconds on the recording
     ipa: List[Phone]          # espeak's IPA phones with the warped times (phone_set "ipa")
     cost: float               # mean local feature distance per path step (outlier measure)
-    rate_wpm: int             # espeak speaking rate of the reference rendering
+    rate_wpm: int             # speaking rate of the reference rendering, espeak words per
+                              # minute (festival: DEFAULT_WPM / its Duration_Stretch)
     path: np.ndarray          # (K, 2) int: (recorded frame, reference frame), 10 ms frames
 
 
@@ -468,25 +478,46 @@ def voice_for(language: str) -> str:
     return VOICES[lang]
 
 
+def _as_reference(y: np.ndarray, sr: int, phones: Sequence[Phone]) -> Tuple[np.ndarray, List[Phone]]:
+    """A TTS rendering made a reference: 16 kHz float32 with REF_PAD_S of pause each side and a
+    NOISE_DBFS floor (its pauses are digital zero), IPA phones in seconds, starting and ending
+    with "sil" (any phone set's pauses become "sil")."""
+    y = resample(y, sr, SAMPLE_RATE)
+    pad = int(REF_PAD_S * SAMPLE_RATE)
+    y = np.concatenate([np.zeros(pad, np.float32), y, np.zeros(pad, np.float32)])
+    noise = np.random.default_rng(len(y)).standard_normal(len(y)).astype(np.float32)
+    y = y + noise * np.float32(10 ** (NOISE_DBFS / 20.0))
+    try:
+        shifted = [Phone("sil" if p.label in SILENCE_PHONES else to_ipa(p.label, p.phone_set),
+                         p.start + REF_PAD_S, p.end + REF_PAD_S, "ipa", p.word) for p in phones]
+    except PhoneSetError as ex:
+        raise DtwError(str(ex)) from None
+    total = len(y) / SAMPLE_RATE
+    return y, ([Phone("sil", 0.0, REF_PAD_S, "ipa")] + shifted
+               + [Phone("sil", shifted[-1].end, total, "ipa")] if shifted else [])
+
+
 def render(text: str, language: str, rate_wpm: int = DEFAULT_WPM,
            variant: str = "") -> Tuple[np.ndarray, List[Phone]]:
-    """espeak-ng rendering of `text` in `language`: (16 kHz float32 with REF_PAD_S of pause
-    each side and a NOISE_DBFS floor, IPA phones in seconds, starting and ending with "sil")."""
+    """espeak-ng rendering of `text` in `language` (a reference, as _as_reference)."""
     from ..tts import espeak
     try:
         y, sr, phones = espeak.synthesize(text, voice_for(language) + variant, rate_wpm=int(rate_wpm),
                                           stops_at_closure=False)
     except espeak.EspeakError as ex:
         raise DtwError(str(ex)) from None
-    y = resample(y, sr, SAMPLE_RATE)
-    pad = int(REF_PAD_S * SAMPLE_RATE)
-    y = np.concatenate([np.zeros(pad, np.float32), y, np.zeros(pad, np.float32)])
-    noise = np.random.default_rng(len(y)).standard_normal(len(y)).astype(np.float32)
-    y = y + noise * np.float32(10 ** (NOISE_DBFS / 20.0))
-    shifted = [Phone(p.label, p.start + REF_PAD_S, p.end + REF_PAD_S, p.phone_set, p.word) for p in phones]
-    total = len(y) / SAMPLE_RATE
-    return y, ([Phone("sil", 0.0, REF_PAD_S, "ipa")] + shifted
-               + [Phone("sil", shifted[-1].end, total, "ipa")] if shifted else [])
+    return _as_reference(y, sr, phones)
+
+
+def render_festival(text: str, voice: str, stretch: float = 1.0) -> Tuple[np.ndarray, List[Phone]]:
+    """festival rendering of `text` by `voice` at Duration_Stretch `stretch` (>1 slower; a
+    reference, as _as_reference)."""
+    from ..tts import festival
+    try:
+        (y, sr, phones), = festival.synthesize_batch([text], voice, stretch)
+    except festival.FestivalError as ex:
+        raise DtwError(str(ex)) from None
+    return _as_reference(y, sr, phones)
 
 
 def _speech_seconds(phones: Sequence[Phone]) -> float:
@@ -500,36 +531,77 @@ def speech_frames(c0: np.ndarray) -> int:
     return int((_smooth(c0) > levels(c0).threshold).sum())
 
 
-def align(x: np.ndarray, text: str, language: str, band: Optional[int] = None) -> DtwAlignment:
-    """Phones of `text` on the 16 kHz recording `x` (route "espeak_dtw"): render, match the
-    speaking rate, warp. The rate is the geometric mean of two estimates, each fragile alone:
-    the ratio of the speech spans (first to last speech frame; long pauses count) and of the
-    speech frames (pauses excluded; a loud burst raising the threshold counts), clipped to
-    RATE_RANGE wpm. Raises DtwError when the text, voice or audio cannot be aligned."""
+class _Speech(NamedTuple):
+    span: int       # frames from the first to the last speech frame of the recording
+    frames: int     # its speech frames (pauses excluded)
+
+
+def _length_ratio(y: np.ndarray, speech: _Speech) -> float:
+    """How much longer the rendering y speaks than the recording: the geometric mean of two
+    estimates, each fragile alone: the ratio of the speech spans (long pauses count) and of the
+    speech frames (pauses excluded; a loud burst raising the threshold counts)."""
+    cy = energy_of(features.compute(y))
+    ya, yb = speech_span(cy)
+    return float(np.sqrt((yb - ya) / speech.span * speech_frames(cy) / speech.frames))
+
+
+def _same_labels(a: Sequence[Phone], b: Sequence[Phone]) -> bool:
+    return [p.label for p in a if p.end > p.start] == [p.label for p in b if p.end > p.start]
+
+
+def _espeak_references(text: str, language: str, speech: _Speech):
+    """(rate wpm, [(rendering, phones)]): espeak at the recording's rate, its voice then the
+    VARIANTS that speak the same phones."""
+    y, phones = render(text, language, DEFAULT_WPM)
+    if _speech_seconds(phones) <= 0:
+        raise DtwError(f"espeak-ng spoke no phones for {text!r}")
+    rate = int(np.clip(round(DEFAULT_WPM * _length_ratio(y, speech)), *RATE_RANGE))
+    if abs(rate - DEFAULT_WPM) > 5:
+        y, phones = render(text, language, rate)
+    refs = [(y, phones)] + [render(text, language, rate, v) for v in VARIANTS]
+    return rate, [r for r in refs if _same_labels(r[1], phones)]
+
+
+def _festival_references(text: str, language: str, speech: _Speech):
+    """(rate wpm, [(rendering, phones)]): each of the language's FESTIVAL_VOICES stretched to the
+    recording's length; the voices whose phones differ from the first's (another lexicon) are
+    left out."""
+    lang = language.split("-")[0].split("_")[0].lower()
+    if lang not in FESTIVAL_VOICES:
+        raise DtwError(f"no festival reference voice for language {language!r}: add one to "
+                       f"dtw_align.FESTIVAL_VOICES, or use reference 'espeak'")
+    refs, stretches = [], []
+    for voice in FESTIVAL_VOICES[lang]:
+        y, phones = render_festival(text, voice)
+        if _speech_seconds(phones) <= 0:
+            raise DtwError(f"festival {voice} spoke no phones for {text!r}")
+        stretch = float(np.clip(1.0 / _length_ratio(y, speech), *STRETCH_RANGE))
+        if abs(stretch - 1.0) > 0.03:
+            y, phones = render_festival(text, voice, stretch)
+        refs.append((y, phones))
+        stretches.append(stretch)
+    return (int(round(DEFAULT_WPM / stretches[0])),
+            [r for r in refs if _same_labels(r[1], refs[0][1])])
+
+
+def align(x: np.ndarray, text: str, language: str, band: Optional[int] = None,
+          reference: str = "espeak") -> DtwAlignment:
+    """Phones of `text` on the 16 kHz recording `x` (route "espeak_dtw"): render with the
+    reference (REFERENCES), match the speaking rate (_length_ratio), warp each rendering and take
+    the median boundary. Raises DtwError when the text, voice or audio cannot be aligned."""
+    if reference not in REFERENCES:
+        raise DtwError(f"unknown DTW reference {reference!r}; known: {', '.join(REFERENCES)}")
     x = np.asarray(x, np.float32)
     fx = features.compute(x)          # once: the rate estimate and the warp read it
     cx = energy_of(fx)
     ra, rb = speech_span(cx)
-    n_real = speech_frames(cx)
-    if rb - ra < 3 or n_real < 3:
+    speech = _Speech(rb - ra, speech_frames(cx))
+    if speech.span < 3 or speech.frames < 3:
         raise DtwError("no speech found in the recording")
-    y, phones = render(text, language, DEFAULT_WPM)
-    if _speech_seconds(phones) <= 0:
-        raise DtwError(f"espeak-ng spoke no phones for {text!r}")
-    fy = features.compute(y)
-    cy = energy_of(fy)
-    ya, yb = speech_span(cy)
-    ratio = np.sqrt((yb - ya) / (rb - ra) * speech_frames(cy) / n_real)
-    rate = int(np.clip(round(DEFAULT_WPM * ratio), *RATE_RANGE))
-    if abs(rate - DEFAULT_WPM) > 5:
-        y, phones = render(text, language, rate)
-        fy = None                     # a new rendering: align_to_reference computes its own
-    more = []
-    for v in VARIANTS:
-        yv, pv = render(text, language, rate, v)
-        if [p.label for p in pv if p.end > p.start] == [p.label for p in phones if p.end > p.start]:
-            more.append((yv, pv))
-    return align_to_reference(x, y, phones, rate, band, more, x_feats=fx, ref_feats=fy)
+    find = _espeak_references if reference == "espeak" else _festival_references
+    rate, refs = find(text, language, speech)
+    (y, phones), more = refs[0], refs[1:]
+    return align_to_reference(x, y, phones, rate, band, more, x_feats=fx)
 
 
 # ---------------------------------------------------------------------------------------------
