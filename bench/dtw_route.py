@@ -65,7 +65,7 @@ def main(argv=None) -> int:
         counts["recognised"].add(mm.measure_curves(gold, animator.animate(rec, x, 16000, n_frames=T).dense))
         errs.append(dtw_align.boundary_errors(al.phones, gold))
     e = np.concatenate(errs) if errs else np.zeros(0)
-    out = {"utterances": len(lines) - len(failed), "failed": failed,
+    out = {"reference": a.reference, "utterances": len(lines) - len(failed), "failed": failed,
            "boundary_median_ms": round(float(np.median(e)) * 1000, 1) if len(e) else None,
            "boundary_within_50ms": round(float(np.mean(e <= 0.05)), 4) if len(e) else None,
            "matched_boundaries": int(len(e)), "cost_median": round(float(np.median(costs)), 3),

@@ -135,6 +135,14 @@ def test_route_agrees_with_forced_alignment(prompts, reference):
     assert blank.scores()["shape"] < 0.3          # the measure is not trivially satisfied
 
 
+def test_the_italian_festival_reference_speaks_ipa_phones_the_route_maps():
+    y, phones = D.render_festival("tutti in piedi", "lp_diphone")
+    labels = [p.label for p in phones if p.label != "sil"]
+    assert labels[:5] == ["t", "u", "t", "t", "i"]          # the geminate: two phones
+    assert all(D.ipa_to_arpabet(lab) for lab in labels)
+    assert phones[0].start == 0 and phones[-1].end == pytest.approx(len(y) / 16000)
+
+
 def test_a_reference_without_the_language_or_unknown_fails_naming_what_to_do(prompts):
     x = load(prompts[0]["wav"]).samples
     with pytest.raises(D.DtwError, match="FESTIVAL_VOICES"):

@@ -164,7 +164,14 @@ def test_a_distilled_run_resumes_only_with_its_teacher(tmp_path):
     with __import__("pytest").raises(ValueError, match="--distil-dtw"):
         train.train(data, replace(cfg, distil_dtw=0.0), str(tmp_path), model=student,
                     teacher=nets.from_model(teacher))
-    with __import__("pytest").raises(ValueError, match="--distil-language"):
+    it_data = train.stack_utterances([Utterance(feats, np.zeros(n, np.int64), np.zeros((n, 31), np.float32),
+                                                np.zeros((n, 29), np.float32), np.zeros((n, 76), np.float32), "u")],
+                                     distil_factors={"u": 0.0})
+    with __import__("pytest").raises(ValueError, match="--distil-language none"):
+        train.train(it_data, replace(cfg, distil_languages={"it": 0.0}), str(tmp_path),
+                    model=student, teacher=nets.from_model(teacher))
+    # the languages and the data's factors go together
+    with __import__("pytest").raises(ValueError, match="go together"):
         train.train(data, replace(cfg, distil_languages={"it": 0.0}), str(tmp_path),
                     model=student, teacher=nets.from_model(teacher))
     cfg.teacher = "b" * 64
@@ -185,10 +192,12 @@ def test_the_cli_refuses_a_distil_weight_without_a_teacher_and_a_teacher_that_is
     assert r.returncode == 2 and "--distil-dtw needs --teacher" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     for spec, says in (("it", "give LANG=F"), ("it=-1", "give LANG=F"), ("=0", "give LANG=F"),
-                       ("it=0", "--distil-language needs --teacher")):
+                       ("it=nan", "give LANG=F"), ("it=0", "--distil-language needs --teacher")):
         r = run("--distil-language", spec)
         assert r.returncode == 2 and says in r.stderr, (spec, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    r = run("--distil-language", "it=0", "--distil-language", "it=1")
+    assert r.returncode == 2 and "given twice" in r.stderr, r.stderr
     bad = tmp_path / "teacher.json"
     bad.write_text("{}")
     r = run("--teacher", str(bad))

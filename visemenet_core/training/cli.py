@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import shutil
 import time
@@ -69,8 +70,9 @@ def add_parser(sub) -> None:
                         "poorly; 0: their own targets only; default 1)")
     p.add_argument("--distil-language", action="append", default=[], metavar="LANG=F",
                    help="factor on the teacher's weight at the frames of the utterances whose "
-                        "manifest language is LANG (e.g. it=0: a language the teacher was not "
-                        "taught learns its own targets only; repeatable; times --distil-dtw)")
+                        "manifest language is LANG, relative to the batch's other frames (e.g. "
+                        "it=0: a language the teacher was not taught learns its own targets "
+                        "only; repeatable; times --distil-dtw)")
     p.add_argument("--warp", type=float, default=0.0,
                    help="voicewarp: each crop's spectral envelope stretched by a random factor in "
                         "[1-W, 1+W] (vocal-tract-length variation; e.g. 0.12)")
@@ -139,15 +141,18 @@ def load_utterances(corpus, splits) -> List[tuple]:
     return out
 
 
-def _ids_by(corpora, key: str) -> Dict[str, List[str]]:
-    """{manifest value of key: ids of its utterances}. key "text_source" gives the label routes
-    (e.g. "recognised": recognised words, not a transcript; "espeak_dtw": the other-language
-    voices), key "language" the languages."""
+def _ids_by(corpora, keys: Sequence[str]) -> Dict[str, Dict[str, List[str]]]:
+    """{key: {manifest value of key: ids of its utterances}}, the manifests read once (lines
+    without the key left out). "text_source" gives the label routes (e.g. "recognised":
+    recognised words, not a transcript; "espeak_dtw": the other-language voices), "language" the
+    languages."""
     from .corpus.dataset import read_manifest
-    out: Dict[str, List[str]] = {}
+    out: Dict[str, Dict[str, List[str]]] = {k: {} for k in keys}
     for c in corpora:
         for ln in read_manifest(c):
-            out.setdefault(ln.get(key, ""), []).append(ln["id"])
+            for k in keys:
+                if ln.get(k):
+                    out[k].setdefault(ln[k], []).append(ln["id"])
     return out
 
 
@@ -161,9 +166,11 @@ def parse_distil_languages(specs: Sequence[str]) -> Dict[str, float]:
             factor = float(f)
         except ValueError:
             factor = -1.0
-        if not sep or not lang or factor < 0:
+        if not sep or not lang or not 0 <= factor < math.inf:
             raise ValueError(f"--distil-language {spec!r}: give LANG=F, a manifest language and a "
                              f"factor of 0 or more (e.g. it=0)")
+        if lang in out:
+            raise ValueError(f"--distil-language {lang} is given twice: give each language once")
         out[lang] = factor
     return out
 
@@ -306,7 +313,7 @@ def cmd_train(args) -> int:
                         save_model, stack_utterances, train)
     if args.distil_weight is not None and (not args.teacher or args.distil_weight <= 0):
         raise ValueError("--distil-weight needs --teacher MODEL.json and a weight above 0")
-    if args.distil_dtw != 1.0 and (not args.teacher or args.distil_dtw < 0):
+    if args.distil_dtw != 1.0 and (not args.teacher or not 0 <= args.distil_dtw < math.inf):
         raise ValueError("--distil-dtw needs --teacher MODEL.json and a factor of 0 or more")
     distil_languages = parse_distil_languages(args.distil_language)
     if distil_languages and not args.teacher:
@@ -349,8 +356,8 @@ def cmd_train(args) -> int:
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
     hold = channel_normalised(hold_raw, feature_norm, mean)
     fit = channel_normalised([u for u in utts if not _holdout(u.utt_id)] or utts, feature_norm, mean)
-    routes = _ids_by(corpora, "text_source")
-    languages = _ids_by(corpora, "language") if distil_languages else {}
+    ids = _ids_by(corpora, ("text_source", "language"))
+    routes, languages = ids["text_source"], ids["language"]
     for lang in distil_languages:
         if lang not in languages:
             raise ValueError(f"--distil-language {lang}: no utterance of the corpora has manifest "

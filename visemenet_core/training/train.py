@@ -232,6 +232,11 @@ def distillation_loss(out: Dict[str, torch.Tensor], teacher: Dict[str, torch.Ten
     return W_PRE["c"] * lc + W_JOINT["a"] * la + W_JOINT["v"] * lv + W_JOINT["j"] * lj
 
 
+def _language_flags(factors: Dict[str, float]) -> str:
+    """{"it": 0.0} -> "it=0" (as --distil-language takes it; "none" for {})."""
+    return " ".join(f"{k}={v:g}" for k, v in sorted(factors.items())) or "none"
+
+
 def distil_frame_weights(b: "Batch", cfg: TrainConfig) -> Optional[torch.Tensor]:
     """(B, T) per-frame weights of distillation_loss: cfg.distil_dtw at the espeak_dtw frames
     times each frame's language factor (b.distil_factor); None where every weight is 1."""
@@ -307,6 +312,9 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
     gradients, for good)."""
     if cfg.distil_weight > 0 and teacher is None:
         raise ValueError("distil_weight > 0 needs a teacher network (visemenet train --teacher MODEL.json)")
+    if bool(cfg.distil_languages) != (data.distil_factor is not None):
+        raise ValueError("distil_languages and the data's distil_factor go together: build the "
+                         "data with stack_utterances(distil_factors=...) for the languages given")
     if teacher is not None:
         teacher.eval()
         for prm in teacher.parameters():
@@ -336,8 +344,8 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                 != (cfg.distil_weight, cfg.teacher, cfg.distil_dtw, cfg.distil_languages)):
             raise ValueError(f"{ckpt}: this run was trained with distil weight "
                              f"{was.get('distil_weight', 0.0)} (espeak_dtw frames x"
-                             f"{was.get('distil_dtw', 1.0)}, languages "
-                             f"{was.get('distil_languages', {}) or 'x1'}) and teacher "
+                             f"{was.get('distil_dtw', 1.0)}, --distil-language "
+                             f"{_language_flags(was.get('distil_languages', {}))}) and teacher "
                              f"{was.get('teacher') or 'none'}; resume it with the same --teacher, "
                              f"--distil-weight, --distil-dtw and --distil-language, or use "
                              f"another --run")

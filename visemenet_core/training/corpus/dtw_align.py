@@ -4,8 +4,10 @@ The one job of this module: align a transcript to a real recording when no align
 language exists here (pocketsphinx has en-us only). Route "espeak_dtw" (issue 13):
 
 1. render the text with espeak-ng in the utterance's language (tts/espeak.py: audio plus the exact
-   start of every phoneme, IPA), resampled to 16 kHz. The speaking rate is matched to the
-   recording in a second rendering (see `align`) so that the warp stays near the diagonal; the
+   start of every phoneme, IPA), resampled to 16 kHz (align's reference "espeak", the route's;
+   "festival" renders with festival's diphone voices of the language instead: measured and not
+   used, see FESTIVAL_VOICES). The speaking rate is matched to the recording
+   in a second rendering (see `align`) so that the warp stays near the diagonal; the
    voice and 4 of its variants (VARIANTS, other speakers of the same phones) are each warped and
    every boundary is the median of the 5 (measured on English: median boundary error 25 -> 22 ms,
    lip closure 0.84 -> 0.87 against one rendering);
@@ -56,7 +58,7 @@ the ARPAbet label as from the IPA; within the group the phonetically nearest. Ch
 """
 from __future__ import annotations
 
-from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -87,12 +89,12 @@ DELTA_WEIGHT = 2.0        # weight of the cepstral deltas
 DEFAULT_WPM = 175
 VARIANTS: Tuple[str, ...] = ("+f3", "+m3", "+m7", "+f4")   # more espeak voice variants: median of 5 warps
 RATE_RANGE = (100, 320)     # espeak rates the reference rendering may use (wpm)
-# the renderings the warp can use (align's reference): espeak-ng (any VOICES language; the default)
-# or festival's diphone voices, cut from real speakers (FESTIVAL_VOICES: the languages they read).
+# the renderings the warp can use (align's reference, REFERENCES below): espeak-ng (any VOICES
+# language; the default) or festival's diphone voices, cut from real speakers (FESTIVAL_VOICES:
+# the languages they read).
 # Measured on English (bench/dtw_route.py --reference): festival shape 0.912 against 0.906, closure
 # 0.904 / 0.882, but rest 0.881 / 0.904 and the silver ceiling no higher (0.912 / 0.915): not the
-# default (docs/corpus.md, round 21)
-REFERENCES = ("espeak", "festival")
+# default (docs/corpus.md, "Festival's diphone voices as the reference")
 FESTIVAL_VOICES: Dict[str, Tuple[str, ...]] = {"en": ("kal_diphone", "ked_diphone"),
                                                "it": ("lp_diphone", "pc_diphone")}
 STRETCH_RANGE = (0.5, 2.0)  # festival Duration_Stretch the reference rendering may use
@@ -128,7 +130,7 @@ class DtwError(ValueError):
 
 class DtwAlignment(NamedTuple):
     phones: List[Phone]       # ARPAbet (phone_set "arpabet", pauses "SIL"), seconds on the recording
-    ipa: List[Phone]          # espeak's IPA phones with the warped times (phone_set "ipa")
+    ipa: List[Phone]          # the reference's IPA phones with the warped times (phone_set "ipa")
     cost: float               # mean local feature distance per path step (outlier measure)
     rate_wpm: int             # speaking rate of the reference rendering, espeak words per
                               # minute (festival: DEFAULT_WPM / its Duration_Stretch)
@@ -437,7 +439,7 @@ def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phon
     """Carry the phones of a reference rendering `ref` (16 kHz, phones in seconds on it, IPA)
     onto the recording `x` (16 kHz) through the DTW path between their features.
     x_feats / ref_feats: features.compute of x / ref when the caller has them (else computed).
-    more_refs: further renderings of the same phones (other espeak voice variants); each is
+    more_refs: further renderings of the same phones (other voices or variants); each is
     warped on its own and every boundary is the median over all references (cost: the mean;
     path: the first reference's). A rendering whose phone labels differ is refused."""
     x = np.asarray(x, np.float32)
@@ -470,15 +472,21 @@ def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phon
     return DtwAlignment(to_arpabet(ipa), ipa, cost, int(rate_wpm), runs[0][2])
 
 
+def _language_code(language: str) -> str:
+    """"en-US", "it_IT", "it" -> "en", "it", "it": the keys of VOICES and FESTIVAL_VOICES."""
+    return language.split("-")[0].split("_")[0].lower()
+
+
 def voice_for(language: str) -> str:
-    lang = language.split("-")[0].split("_")[0].lower()
+    lang = _language_code(language)
     if lang not in VOICES:
         raise DtwError(f"no espeak-ng voice for language {language!r}: add it to dtw_align.VOICES "
                        f"(see `espeak-ng --voices`)")
     return VOICES[lang]
 
 
-def _as_reference(y: np.ndarray, sr: int, phones: Sequence[Phone]) -> Tuple[np.ndarray, List[Phone]]:
+def _as_reference(y: np.ndarray, sr: int,
+                  phones: Sequence[Phone]) -> Tuple[np.ndarray, List[Phone]]:
     """A TTS rendering made a reference: 16 kHz float32 with REF_PAD_S of pause each side and a
     NOISE_DBFS floor (its pauses are digital zero), IPA phones in seconds, starting and ending
     with "sil" (any phone set's pauses become "sil")."""
@@ -491,7 +499,7 @@ def _as_reference(y: np.ndarray, sr: int, phones: Sequence[Phone]) -> Tuple[np.n
         shifted = [Phone("sil" if p.label in SILENCE_PHONES else to_ipa(p.label, p.phone_set),
                          p.start + REF_PAD_S, p.end + REF_PAD_S, "ipa", p.word) for p in phones]
     except PhoneSetError as ex:
-        raise DtwError(str(ex)) from None
+        raise DtwError(f"{ex}: add it to the phone set's table in schema.py") from None
     total = len(y) / SAMPLE_RATE
     return y, ([Phone("sil", 0.0, REF_PAD_S, "ipa")] + shifted
                + [Phone("sil", shifted[-1].end, total, "ipa")] if shifted else [])
@@ -536,37 +544,44 @@ class _Speech(NamedTuple):
     frames: int     # its speech frames (pauses excluded)
 
 
-def _length_ratio(y: np.ndarray, speech: _Speech) -> float:
-    """How much longer the rendering y speaks than the recording: the geometric mean of two
-    estimates, each fragile alone: the ratio of the speech spans (long pauses count) and of the
-    speech frames (pauses excluded; a loud burst raising the threshold counts)."""
-    cy = energy_of(features.compute(y))
+def _length_ratio(fy: np.ndarray, speech: _Speech) -> float:
+    """How much longer a rendering speaks than the recording, from the rendering's features fy
+    (features.compute): the geometric mean of two estimates, each fragile alone: the ratio of the
+    speech spans (long pauses count) and of the speech frames (pauses excluded; a loud burst
+    raising the threshold counts). 0 when the rendering has no speech frames."""
+    cy = energy_of(fy)
     ya, yb = speech_span(cy)
-    return float(np.sqrt((yb - ya) / speech.span * speech_frames(cy) / speech.frames))
+    return float(np.sqrt(max(yb - ya, 0) / speech.span * speech_frames(cy) / speech.frames))
 
 
 def _same_labels(a: Sequence[Phone], b: Sequence[Phone]) -> bool:
     return [p.label for p in a if p.end > p.start] == [p.label for p in b if p.end > p.start]
 
 
-def _espeak_references(text: str, language: str, speech: _Speech):
-    """(rate wpm, [(rendering, phones)]): espeak at the recording's rate, its voice then the
-    VARIANTS that speak the same phones."""
+class _References(NamedTuple):
+    rate_wpm: int                                  # DtwAlignment.rate_wpm
+    renderings: List[Tuple[np.ndarray, List[Phone]]]   # (16 kHz audio, IPA phones), same labels
+    first_feats: Optional[np.ndarray]              # features.compute of the first, when known
+
+
+def _espeak_references(text: str, language: str, speech: _Speech) -> _References:
+    """espeak at the recording's rate, its voice then the VARIANTS that speak the same phones."""
     y, phones = render(text, language, DEFAULT_WPM)
     if _speech_seconds(phones) <= 0:
         raise DtwError(f"espeak-ng spoke no phones for {text!r}")
-    rate = int(np.clip(round(DEFAULT_WPM * _length_ratio(y, speech)), *RATE_RANGE))
+    fy = features.compute(y)
+    rate = int(np.clip(round(DEFAULT_WPM * _length_ratio(fy, speech)), *RATE_RANGE))
     if abs(rate - DEFAULT_WPM) > 5:
         y, phones = render(text, language, rate)
+        fy = None                     # a new rendering: align_to_reference computes its own
     refs = [(y, phones)] + [render(text, language, rate, v) for v in VARIANTS]
-    return rate, [r for r in refs if _same_labels(r[1], phones)]
+    return _References(rate, [r for r in refs if _same_labels(r[1], phones)], fy)
 
 
-def _festival_references(text: str, language: str, speech: _Speech):
-    """(rate wpm, [(rendering, phones)]): each of the language's FESTIVAL_VOICES stretched to the
-    recording's length; the voices whose phones differ from the first's (another lexicon) are
-    left out."""
-    lang = language.split("-")[0].split("_")[0].lower()
+def _festival_references(text: str, language: str, speech: _Speech) -> _References:
+    """Each of the language's FESTIVAL_VOICES stretched to the recording's length; the voices
+    whose phones differ from the first's (another lexicon) are left out."""
+    lang = _language_code(language)
     if lang not in FESTIVAL_VOICES:
         raise DtwError(f"no festival reference voice for language {language!r}: add one to "
                        f"dtw_align.FESTIVAL_VOICES, or use reference 'espeak'")
@@ -575,22 +590,27 @@ def _festival_references(text: str, language: str, speech: _Speech):
         y, phones = render_festival(text, voice)
         if _speech_seconds(phones) <= 0:
             raise DtwError(f"festival {voice} spoke no phones for {text!r}")
-        stretch = float(np.clip(1.0 / _length_ratio(y, speech), *STRETCH_RANGE))
+        ratio = _length_ratio(features.compute(y), speech)
+        if ratio <= 0:
+            raise DtwError(f"festival {voice}: no speech found in its rendering of {text!r}")
+        stretch = float(np.clip(1.0 / ratio, *STRETCH_RANGE))
         if abs(stretch - 1.0) > 0.03:
             y, phones = render_festival(text, voice, stretch)
         refs.append((y, phones))
         stretches.append(stretch)
-    return (int(round(DEFAULT_WPM / stretches[0])),
-            [r for r in refs if _same_labels(r[1], refs[0][1])])
+    return _References(int(round(DEFAULT_WPM / stretches[0])),
+                       [r for r in refs if _same_labels(r[1], refs[0][1])], None)
 
 
 def align(x: np.ndarray, text: str, language: str, band: Optional[int] = None,
           reference: str = "espeak") -> DtwAlignment:
-    """Phones of `text` on the 16 kHz recording `x` (route "espeak_dtw"): render with the
-    reference (REFERENCES), match the speaking rate (_length_ratio), warp each rendering and take
-    the median boundary. Raises DtwError when the text, voice or audio cannot be aligned."""
+    """Phones of `text` on the 16 kHz recording `x` (route "espeak_dtw" with the default
+    reference): render with the reference (REFERENCES), match the speaking rate
+    (_length_ratio), warp each rendering and take the median boundary. Raises DtwError when the
+    text, voice or audio cannot be aligned."""
     if reference not in REFERENCES:
         raise DtwError(f"unknown DTW reference {reference!r}; known: {', '.join(REFERENCES)}")
+    find = REFERENCES[reference]
     x = np.asarray(x, np.float32)
     fx = features.compute(x)          # once: the rate estimate and the warp read it
     cx = energy_of(fx)
@@ -598,10 +618,15 @@ def align(x: np.ndarray, text: str, language: str, band: Optional[int] = None,
     speech = _Speech(rb - ra, speech_frames(cx))
     if speech.span < 3 or speech.frames < 3:
         raise DtwError("no speech found in the recording")
-    find = _espeak_references if reference == "espeak" else _festival_references
-    rate, refs = find(text, language, speech)
-    (y, phones), more = refs[0], refs[1:]
-    return align_to_reference(x, y, phones, rate, band, more, x_feats=fx)
+    refs = find(text, language, speech)
+    (y, phones), more = refs.renderings[0], refs.renderings[1:]
+    return align_to_reference(x, y, phones, refs.rate_wpm, band, more, x_feats=fx,
+                              ref_feats=refs.first_feats)
+
+
+# reference name -> the function that renders it (see the comment at FESTIVAL_VOICES)
+REFERENCES: Dict[str, Callable[[str, str, _Speech], _References]] = {
+    "espeak": _espeak_references, "festival": _festival_references}
 
 
 # ---------------------------------------------------------------------------------------------
