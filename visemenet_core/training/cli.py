@@ -365,7 +365,7 @@ def cmd_train(args) -> int:
     data = stack_utterances(fit, silver_ids=routes.get("recognised", ()),
                             dtw_ids=routes.get("espeak_dtw", ()),
                             distil_factors={i: f for lang, f in distil_languages.items()
-                                            for i in languages.get(lang, ())})
+                                            for i in languages[lang]})
     n_fit = len(fit)
     del utts, fit     # data holds a copy: keeping the list too would double training's memory
     data.feats -= mean

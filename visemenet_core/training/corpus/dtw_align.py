@@ -431,6 +431,11 @@ def _warp_bounds(x: np.ndarray, fa: np.ndarray, span: Tuple[int, int], ref: np.n
     return np.clip(bounds, 0.0, total), cost, path + np.array([ra, ea])
 
 
+def _same_labels(a: Sequence[Phone], b: Sequence[Phone]) -> bool:
+    """The two renderings speak the same phones (zero-length ones not counted)."""
+    return [p.label for p in a if p.end > p.start] == [p.label for p in b if p.end > p.start]
+
+
 def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phone],
                        rate_wpm: int = DEFAULT_WPM, band: Optional[int] = None,
                        more_refs: Sequence[Tuple[np.ndarray, Sequence[Phone]]] = (),
@@ -458,7 +463,7 @@ def align_to_reference(x: np.ndarray, ref: np.ndarray, ref_phones: Sequence[Phon
     runs = [_warp_bounds(x, fa, span, ref, phones, band, ref_feats)]
     for y, ph in more_refs:
         ph = [p for p in ph if p.end > p.start]
-        if [p.label for p in ph] != [p.label for p in phones]:
+        if not _same_labels(ph, phones):
             raise DtwError("more_refs: a rendering with other phones than the first")
         runs.append(_warp_bounds(x, fa, span, y, ph, band))
     total = len(x) / SAMPLE_RATE
@@ -552,10 +557,6 @@ def _length_ratio(fy: np.ndarray, speech: _Speech) -> float:
     cy = energy_of(fy)
     ya, yb = speech_span(cy)
     return float(np.sqrt(max(yb - ya, 0) / speech.span * speech_frames(cy) / speech.frames))
-
-
-def _same_labels(a: Sequence[Phone], b: Sequence[Phone]) -> bool:
-    return [p.label for p in a if p.end > p.start] == [p.label for p in b if p.end > p.start]
 
 
 class _References(NamedTuple):
