@@ -135,3 +135,25 @@ def test_rounding_weight_counts_the_rounded_mouths_more_in_both_losses():
     assert la_u(False, rounding_weight=4.0) == pytest.approx(la_u(False), rel=1e-4)
     assert la("MBP", True, -2.0, rounding_weight=4.0) == pytest.approx(la("MBP", True, -2.0), rel=1e-4)
     assert train.ROUNDED == ["Oh", "Uh", "U", "Eu", "WA_PEDAL"]
+
+
+def test_closure_frames_bilabial_weighs_the_m_b_p_frames_only():
+    # a co-articulated vowel frame (MBP on beside an M) keeps its plain weight ...
+    assert la("Ah", True, -2.0, closure_weight=5.0, closure_frames="bilabial") == pytest.approx(
+        la("Ah", True, -2.0), rel=1e-4)
+    assert la("Ah", True, -2.0, closure_weight=5.0) > 4.0 * la("Ah", True, -2.0)
+    # ... and the bilabial's own frames still weigh closure_weight
+    assert la("MBP", True, -2.0, closure_weight=5.0, closure_frames="bilabial") == pytest.approx(
+        la("MBP", True, -2.0, closure_weight=5.0), rel=1e-4)
+    with pytest.raises(ValueError, match="closure_frames"):
+        la("Ah", True, -2.0, closure_frames="vowels")
+
+
+def test_closure_frames_choices_are_the_cli_s():
+    import argparse
+    from visemenet_core.training import cli
+    ap = argparse.ArgumentParser()
+    cli.add_parser(ap.add_subparsers())
+    action = next(a for sub in ap._subparsers._group_actions for p in sub.choices.values()
+                  for a in p._actions if a.dest == "closure_frames")
+    assert tuple(action.choices) == train.CLOSURE_FRAMES

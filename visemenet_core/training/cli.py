@@ -87,6 +87,14 @@ def add_parser(sub) -> None:
     p.add_argument("--closure-weight", type=float, default=1.0,
                    help="weight of active lip-closure frames (MBP, lips_MMM) in the activation "
                         "loss (e.g. 3: a missed closure costs 3x)")
+    # train.CLOSURE_FRAMES (train imports torch; the parser must not: tests/test_train_losses.py
+    # checks that the two agree)
+    p.add_argument("--closure-frames", choices=("active", "bilabial"), default="active",
+                   help="which active lip-closure frames --closure-weight weighs: active (every "
+                        "frame a closure control is on, the co-articulated vowels beside an M "
+                        "included) or bilabial (the M/B/P phone frames only: on a voice the "
+                        "network is unsure of, the co-articulated frames' weight pulls MBP up on "
+                        "every vowel and stop; docs/model.md round 22)")
     p.add_argument("--confuser-weight", type=float, default=1.0,
                    help="activation-loss weight of the lip-closure controls' inactive frames on "
                         "N/T/D/L, TH/DH and F/V (where real voices get false closures)")
@@ -375,7 +383,8 @@ def cmd_train(args) -> int:
                       batch=args.batch, crop=args.crop, lr=args.lr, threads=args.threads,
                       max_minutes=args.minutes, warp=args.warp, tilt=args.tilt,
                       tempo=args.tempo, time_mask=args.time_mask,
-                      closure_weight=args.closure_weight, confuser_weight=args.confuser_weight,
+                      closure_weight=args.closure_weight, closure_frames=args.closure_frames,
+                      confuser_weight=args.confuser_weight,
                       silver_negatives=args.silver_negatives,
                       group_closure_weight=args.group_closure_weight,
                       rounding_weight=args.rounding_weight,

@@ -42,6 +42,10 @@ CLOSURE_CONTROLS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
 # the phoneme groups whose frames the network most often closes the lips on in real speech (N, T,
 # D, L; DH, TH; F, V: bench/real_dev.py confusions on the dev set)
 CONFUSER_GROUPS = [PHONEME_GROUPS.index(g) for g in ("LNTD", "Th", "FV")]
+# TrainConfig.closure_frames: where a voice leaves the network unsure, closure_weight on the
+# co-articulated frames (a vowel's approach to an M: 8-13% of the vowel frames) outweighs the
+# vowels' open lips and pulls MBP up on all of them (docs/model.md round 22: the Italian voices)
+CLOSURE_FRAMES = ("active", "bilabial")
 # the visemes that show only rounded mouths (E, F) in the kit's shape measure, each also a phoneme
 # group: on held-out British voices the network shows Schwa/Ah/Eh on OW and Ih/Ee on a fronted UW
 # (round 7: a third of the OW frames and half of the UW frames fail the shape measure)
@@ -73,6 +77,9 @@ class TrainConfig:
                                   # that real voices make it close on (LNTD, FV, Th groups: N, DH, V)
     closure_weight: float = 1.0  # weight of the frames where a lip closure (MBP, lips_MMM) is
                                  # active in the activation loss: a missed closure costs this much more
+    closure_frames: str = "active"  # which of those frames closure_weight weighs (CLOSURE_FRAMES):
+                                 # "active", every one; "bilabial", only the M/B/P phone frames, not
+                                 # the vowels and stops beside them that co-articulation closes on
     silver_negatives: float = 1.0  # weight of the closure controls' inactive frames on silver
                                    # frames (Data.silver): recognition misses bilabials, so its
                                    # "lips open" is the least trusted target it gives (0: ignored)
@@ -165,11 +172,16 @@ def _ddt(x: torch.Tensor) -> torch.Tensor:
 def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
            closure_weight: float = 1.0, confuser_weight: float = 1.0,
            silver: Optional[torch.Tensor] = None, silver_negatives: float = 1.0,
-           group_closure_weight: float = 1.0, rounding_weight: float = 1.0) -> Dict[str, torch.Tensor]:
-    """The paper's losses of one batch (module docstring); silver (B, T) bool marks the frames whose
+           group_closure_weight: float = 1.0, rounding_weight: float = 1.0,
+           closure_frames: str = "active") -> Dict[str, torch.Tensor]:
+    """The paper's losses of one batch (module docstring); the closure controls' active frames
+    weigh closure_weight in La (closure_frames "bilabial": only those whose phoneme group is MBP);
+    silver (B, T) bool marks the frames whose
     closure controls' inactive targets weigh silver_negatives in La; the MBP group's frames weigh
     group_closure_weight in Lc and the rounded groups' rounding_weight (a weighted mean, so Lc keeps
     its scale); the rounded controls' active frames weigh rounding_weight in La."""
+    if closure_frames not in CLOSURE_FRAMES:
+        raise ValueError(f"closure_frames must be one of {', '.join(CLOSURE_FRAMES)}, got {closure_frames!r}")
     z, q = out["z"].float(), out["q"].float()
     # every weight is built, 1 where unused: a weight of ones is the plain (mean) loss
     cw = torch.ones(z.shape[-1], dtype=z.dtype, device=z.device)
@@ -183,7 +195,8 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
         a, v, j = out["a"].float(), out["v"].float(), out["j"].float()
         w = torch.ones_like(act)
         on = act[..., CLOSURE_CONTROLS]
-        w[..., CLOSURE_CONTROLS] += (closure_weight - 1.0) * on
+        weighed = on if closure_frames == "active" else on * (groups == MBP_GROUP).to(act.dtype)[..., None]
+        w[..., CLOSURE_CONTROLS] += (closure_weight - 1.0) * weighed
         w[..., ROUNDED_CONTROLS] += (rounding_weight - 1.0) * act[..., ROUNDED_CONTROLS]
         conf = sum((groups == g).to(act.dtype) for g in CONFUSER_GROUPS)
         w[..., CLOSURE_CONTROLS] += (confuser_weight - 1.0) * (1 - on) * conf[..., None]
@@ -390,7 +403,7 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                 out = {"z": z, "q": q}
         L = losses(out, b.groups, b.rig, b.act, b.lmk, joint, cfg.closure_weight,
                    cfg.confuser_weight, b.silver, cfg.silver_negatives, cfg.group_closure_weight,
-                   cfg.rounding_weight)
+                   cfg.rounding_weight, cfg.closure_frames)
         if joint and cfg.distil_weight > 0:
             with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 tc, sc = teacher.cfg, cfg.net
