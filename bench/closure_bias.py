@@ -1,7 +1,7 @@
 """How high the network's MBP activation sits off the bilabials, per voice: the lip-closure bias.
 
     .venv/bin/python bench/closure_bias.py [--model M] [--corpus DIR[:SPLIT] ...]
-        [--labels DIR[:SPLIT] ...] [--every N]
+        [--labels DIR[:SPLIT] ...] [--every N] [--by voice|language]
 
 For each voice the table gives the median MBP activation probability (the network's own output,
 before thresholds and post-processing) and the share of frames above 0.5, at the frames of four
@@ -16,6 +16,7 @@ Truth: the corpus's phoneme group per frame.
 --labels DIR[:SPLIT] reads a real-speech label folder (default split: realspeech_dev), rows per
 speaker; truth: realspeech.truth_rows (the gold alignment, or an espeak_dtw line's own phones).
 --every N keeps each N-th utterance (default 1). With neither source, the real-speech dev set.
+--by language pools each folder's rows by manifest language instead of by voice or speaker.
 """
 from __future__ import annotations
 
@@ -49,7 +50,8 @@ _AUGMENTED = ("noise", "reverb", "telephone")
 
 class Voice(NamedTuple):
     """One voice's frames: the MBP activation probabilities, by kind of truth."""
-    name: str                       # "corpus: language voice" or "labels: speaker"
+    name: str                       # "folder: language voice" or "folder: speaker" (--by voice),
+                                    # "folder: language" (--by language)
     probs: Dict[str, List[float]]   # kind (KINDS) -> MBP activation probability per frame
 
 
@@ -58,23 +60,26 @@ def _source(text: str, default_split: str) -> Tuple[str, str]:
     return folder, split or default_split
 
 
-def corpus_frames(eng, folder: str, split: str, every: int) -> Iterator[Tuple[str, str, np.ndarray]]:
-    """(voice name, kind, MBP probabilities at that kind's frames) per clean corpus utterance."""
+def corpus_frames(eng, folder: str, split: str, every: int,
+                  by: str = "voice") -> Iterator[Tuple[str, str, np.ndarray]]:
+    """(row name, kind, MBP probabilities at that kind's frames) per clean corpus utterance."""
     meta = {m["id"]: m for m in dataset.read_manifest(folder, split)}
     for i, u in enumerate(dataset.iter_split(folder, split, mmap=True)):
         m = meta.get(str(u.utt_id), {})
         if i % every or any(k in m.get("augmentation", {}) for k in _AUGMENTED):
             continue
         p = eng.run(np.asarray(u.feats), outputs=("a",)).activations[:, MBP]
-        name = f"{os.path.basename(folder)}: {m.get('language', '?')} {m.get('voice', '?')}"
+        name = f"{os.path.basename(folder)}: {m.get('language', '?')}"
+        name += f" {m.get('voice', '?')}" if by == "voice" else ""
         for g, kind in _GROUP_KIND.items():
             at = np.asarray(u.groups) == PHONEME_GROUPS.index(g)
             if at.any():
                 yield name, kind, p[at]
 
 
-def label_frames(eng, folder: str, split: str, every: int) -> Iterator[Tuple[str, str, np.ndarray]]:
-    """(speaker, kind, MBP probabilities at that kind's frames) per real-speech label line."""
+def label_frames(eng, folder: str, split: str, every: int,
+                 by: str = "voice") -> Iterator[Tuple[str, str, np.ndarray]]:
+    """(row name, kind, MBP probabilities at that kind's frames) per real-speech label line."""
     lines = [ln for ln in realspeech.read_labels(folder, split) if realspeech.truth_rows(ln)]
     for ln in lines[::every]:
         feats = features.compute(load(realspeech.audio_path(ln)).samples)
@@ -83,7 +88,8 @@ def label_frames(eng, folder: str, split: str, every: int) -> Iterator[Tuple[str
             kind = _PHONE_KIND.get(phone_key(ph.label))
             a, b = int(round(ph.start * 100)), int(round(ph.end * 100))
             if kind and b > a:
-                yield f"labels: {ln['speaker']}", kind, p[a:min(b, len(p))]
+                who = ln["speaker"] if by == "voice" else ln.get("language", "?")
+                yield f"{os.path.basename(folder)}: {who}", kind, p[a:min(b, len(p))]
 
 
 def table(voices: List[Voice]) -> str:
@@ -105,6 +111,7 @@ def main(argv=None) -> int:
     ap.add_argument("--corpus", action="append", default=[], metavar="DIR[:SPLIT]")
     ap.add_argument("--labels", action="append", default=[], metavar="DIR[:SPLIT]")
     ap.add_argument("--every", type=int, default=1, metavar="N")
+    ap.add_argument("--by", choices=("voice", "language"), default="voice")
     a = ap.parse_args(argv)
     if a.every < 1:
         ap.error("--every must be at least 1")
@@ -119,7 +126,7 @@ def main(argv=None) -> int:
                + [(label_frames, *_source(t, "realspeech_dev")) for t in labels])
     for frames, folder, split in sources:
         try:
-            for name, kind, p in frames(eng, folder, split, a.every):
+            for name, kind, p in frames(eng, folder, split, a.every, a.by):
                 probs[name][kind].extend(p.tolist())
         except (ValueError, FileNotFoundError, KeyError) as e:
             print(f"closure_bias: {folder}:{split}: {e}", file=sys.stderr)

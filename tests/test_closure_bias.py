@@ -26,7 +26,7 @@ def _labels(tmp_path):
     x = (0.1 * np.sin(2 * np.pi * 180 * t) * ((t > 0.2) & (t < 0.8))).astype(np.float32)
     wav = tmp_path / "a.wav"
     sf.write(str(wav), x, sr)
-    line = {"file": "a.wav", "path": str(wav), "speaker": "S1", "split": "realspeech_dev",
+    line = {"file": "a.wav", "path": str(wav), "speaker": "S1", "language": "en", "split": "realspeech_dev",
             "route": "transcript", "phones": PHONES, "gold_phones": PHONES}
     (tmp_path / "labels.jsonl").write_text(json.dumps(line) + "\n")
     return str(tmp_path)
@@ -36,10 +36,12 @@ def test_each_phone_s_frames_count_once_under_its_kind(tmp_path):
     eng = pipeline.get_engine(TINY)
     got = {}
     for name, kind, p in closure_bias.label_frames(eng, _labels(tmp_path), "realspeech_dev", 1):
-        assert name == "labels: S1"
+        assert name == os.path.basename(str(tmp_path)) + ": S1"
         got[kind] = got.get(kind, 0) + len(p)
         assert np.all((p >= 0) & (p <= 1))
     assert got == {"MBP": 10, "vowel": 30, "LNTD": 10, "FV": 10}     # 10 ms frames; silence left out
+    rows = {n for n, _, _ in closure_bias.label_frames(eng, str(tmp_path), "realspeech_dev", 1, "language")}
+    assert rows == {os.path.basename(str(tmp_path)) + ": en"}
     row = closure_bias.table([closure_bias.Voice("S1", {"vowel": [0.2, 0.6, 0.7]})]).splitlines()[-1]
     assert row == "| S1 | 0.60 / 0.67 (3) | - | - | - |"
 
