@@ -176,8 +176,8 @@ def losses(out: Dict[str, torch.Tensor], groups, rig, act, lmk, joint: bool,
            closure_frames: str = "active") -> Dict[str, torch.Tensor]:
     """The paper's losses of one batch (module docstring); the closure controls' active frames
     weigh closure_weight in La (closure_frames "bilabial": only those whose phoneme group is MBP);
-    silver (B, T) bool marks the frames whose
-    closure controls' inactive targets weigh silver_negatives in La; the MBP group's frames weigh
+    silver (B, T) bool marks the frames whose closure controls' inactive targets weigh
+    silver_negatives in La; the MBP group's frames weigh
     group_closure_weight in Lc and the rounded groups' rounding_weight (a weighted mean, so Lc keeps
     its scale); the rounded controls' active frames weigh rounding_weight in La."""
     if closure_frames not in CLOSURE_FRAMES:
