@@ -34,17 +34,13 @@ sys.path.insert(0, ROOT)
 from visemenet_core import features, pipeline  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
 from visemenet_core.mouth_measures import phone_key  # noqa: E402
-from visemenet_core.schema import PHONEME_GROUPS, VISEMES  # noqa: E402
+from visemenet_core.schema import PHONEME_GROUPS, VISEMES, VOWELS, phone_to_groups  # noqa: E402
 from visemenet_core.training.corpus import dataset, realspeech  # noqa: E402
 
 MBP = VISEMES.index("MBP")
 KINDS = ("vowel", "LNTD", "FV", "MBP")          # the table's columns, in order
-# corpus truth: phoneme group -> kind (the vowel groups are the first ten of PHONEME_GROUPS)
-_GROUP_KIND = {**{g: "vowel" for g in PHONEME_GROUPS[:10]}, "LNTD": "LNTD", "FV": "FV", "MBP": "MBP"}
-# real-speech truth: ARPAbet phone (stress stripped) -> kind
-_VOWELS = {"AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW", "OY", "UH", "UW"}
-_PHONE_KIND = {**{p: "vowel" for p in _VOWELS}, **{p: "LNTD" for p in ("T", "D", "N", "L")},
-               "F": "FV", "V": "FV", **{p: "MBP" for p in ("M", "B", "P")}}
+# truth: phoneme group -> kind (a real-speech phone takes its first group's, schema.phone_to_groups)
+_GROUP_KIND = {**{g: "vowel" for g in VOWELS}, "LNTD": "LNTD", "FV": "FV", "MBP": "MBP"}
 _AUGMENTED = ("noise", "reverb", "telephone")
 
 
@@ -85,7 +81,8 @@ def label_frames(eng, folder: str, split: str, every: int,
         feats = features.compute(load(realspeech.audio_path(ln)).samples)
         p = eng.run(feats, outputs=("a",)).activations[:, MBP]
         for ph in realspeech.phones_of(realspeech.truth_rows(ln)):
-            kind = _PHONE_KIND.get(phone_key(ph.label))
+            key = phone_key(ph.label)
+            kind = _GROUP_KIND.get(PHONEME_GROUPS[phone_to_groups(key, "arpabet")[0]]) if key else None
             a, b = int(round(ph.start * 100)), int(round(ph.end * 100))
             if kind and b > a:
                 who = ln["speaker"] if by == "voice" else ln.get("language", "?")
@@ -116,9 +113,9 @@ def main(argv=None) -> int:
     if a.every < 1:
         ap.error("--every must be at least 1")
     labels = a.labels or ([] if a.corpus else ["corpus/realspeech"])
-    for text in a.corpus + labels:
-        if not os.path.isdir(_source(text, "")[0]):
-            print(f"closure_bias: {_source(text, '')[0]}: no such folder", file=sys.stderr)
+    for folder in (_source(text, "")[0] for text in a.corpus + labels):
+        if not os.path.isdir(folder):
+            print(f"closure_bias: {folder}: no such folder", file=sys.stderr)
             return 2
     eng = pipeline.get_engine(a.model)
     probs: Dict[str, Dict[str, List[float]]] = defaultdict(lambda: defaultdict(list))
