@@ -7,14 +7,15 @@ For each voice the table gives the median MBP activation probability (the networ
 before thresholds and post-processing) and the share of frames above 0.5, at the frames of four
 kinds of truth: vowels, the tongue stops and nasals (T, D, N, L: the LNTD group), F/V, and the
 bilabials themselves. A network that knows a voice keeps the first three near 0 and the last near
-1; round 22 (docs/model.md) found the Italian and other Debian voices at 0.3-0.7 on vowels and
-stops, training voices among them, where English voices sit at 0.05-0.15.
+1; round 22 (docs/model.md) found the Italian and other Debian voices at 0.15-0.6 on vowels and
+stops, training voices among them, where English voices sit at 0.01-0.17.
 
 --corpus DIR[:SPLIT] reads a built corpus's stored features and targets (default split: train),
 rows per (language, voice); only utterances without added noise, reverb or telephone band count.
 Truth: the corpus's phoneme group per frame.
 --labels DIR[:SPLIT] reads a real-speech label folder (default split: realspeech_dev), rows per
-speaker; truth: realspeech.truth_rows (the gold alignment, or an espeak_dtw line's own phones).
+speaker; truth: realspeech.truth_rows (the gold alignment, or an espeak_dtw line's own phones)
+at each frame's centre, as the kit's measures read it (mouth_measures.truth_track).
 --every N keeps each N-th utterance (default 1). With neither source, the real-speech dev set.
 --by language pools each folder's rows by manifest language instead of by voice or speaker.
 """
@@ -33,7 +34,7 @@ sys.path.insert(0, ROOT)
 
 from visemenet_core import features, pipeline  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
-from visemenet_core.mouth_measures import phone_key  # noqa: E402
+from visemenet_core import mouth_measures as mm  # noqa: E402
 from visemenet_core.schema import PHONEME_GROUPS, VISEMES, VOWELS, phone_to_groups  # noqa: E402
 from visemenet_core.training.corpus import dataset, realspeech  # noqa: E402
 
@@ -80,13 +81,12 @@ def label_frames(eng, folder: str, split: str, every: int,
     for ln in lines[::every]:
         feats = features.compute(load(realspeech.audio_path(ln)).samples)
         p = eng.run(feats, outputs=("a",)).activations[:, MBP]
-        for ph in realspeech.phones_of(realspeech.truth_rows(ln)):
-            key = phone_key(ph.label)
-            kind = _GROUP_KIND.get(PHONEME_GROUPS[phone_to_groups(key, "arpabet")[0]]) if key else None
-            a, b = int(round(ph.start * 100)), int(round(ph.end * 100))
-            if kind and b > a:
-                who = ln["speaker"] if by == "voice" else ln.get("language", "?")
-                yield f"{os.path.basename(folder)}: {who}", kind, p[a:min(b, len(p))]
+        truth = np.array(mm.truth_track(realspeech.phones_of(realspeech.truth_rows(ln)), len(p)))
+        who = ln["speaker"] if by == "voice" else ln.get("language", "?")
+        for key in set(truth) - {""}:
+            kind = _GROUP_KIND.get(PHONEME_GROUPS[phone_to_groups(key, "arpabet")[0]])
+            if kind:
+                yield f"{os.path.basename(folder)}: {who}", kind, p[truth == key]
 
 
 def table(voices: List[Voice]) -> str:
