@@ -55,20 +55,32 @@ def test_silver_frames_weigh_their_open_lips_less():
         la("MBP", True, -2.0), rel=1e-4)
 
 
-def test_stacked_utterances_mark_their_silver_and_dtw_frames():
+def test_stacked_utterances_mark_their_silver_frames_and_distillation_factors():
     import numpy as np
     from visemenet_core.training.corpus.dataset import Utterance
     utts = [Utterance(np.zeros((n, 65)), np.zeros(n, int), np.zeros((n, 31)), np.zeros((n, 29)),
                       np.zeros((n, 76)), uid) for n, uid in ((3, "gold"), (5, "asr"), (2, "tts"))]
-    d = train.stack_utterances(utts, silver_ids=["asr"], dtw_ids=["tts"])
+    d = train.stack_utterances(utts, silver_ids=["asr"], distil_factors={"tts": 0.5})
     assert d.silver.tolist() == [False] * 3 + [True] * 5 + [False] * 2
-    assert d.dtw.tolist() == [False] * 8 + [True] * 2
+    assert d.distil_factor.tolist() == [1.0] * 8 + [0.5] * 2
     plain = train.stack_utterances(utts)
-    assert plain.silver is None and plain.dtw is None
+    assert plain.silver is None and plain.distil_factor is None
+    # {} (factors asked for, none of these utterances named) is all ones, not None
+    assert train.stack_utterances(utts, distil_factors={}).distil_factor.tolist() == [1.0] * 10
     b = train.Sampler(d, 4, 8, 0)()
-    for m in (b.silver, b.dtw):
-        assert m.shape == b.groups.shape and m.dtype == torch.bool
-    assert not train.Sampler(plain, 4, 8, 0)().dtw.any()
+    assert b.silver.shape == b.groups.shape and b.silver.dtype == torch.bool
+    assert set(b.distil_factor.unique().tolist()) <= {0.5, 1.0}
+    assert (train.Sampler(plain, 4, 8, 0)().distil_factor == 1).all()
+
+
+def test_distillation_factors_multiply_the_dtw_route_and_the_language():
+    cfg = train.TrainConfig(distil_dtw=0.5, distil_languages={"it": 0.0, "fr": 2.0})
+    got = train.distil_factors(cfg, ["fr1", "it1"], {"it": ["it1", "it2"], "fr": ["fr1"], "en": ["en1"]})
+    assert got == {"fr1": 1.0, "it1": 0.0, "it2": 0.0}
+    assert train.distil_factors(train.TrainConfig(distil_dtw=0.25), ["d"], {"it": ["i"]}) == {"d": 0.25}
+    assert train.distil_factors(train.TrainConfig(distil_languages={"it": 3.0}), ["d"],
+                                {"it": ["d"]}) == {"d": 3.0}
+    assert train.distil_factors(train.TrainConfig(), ["d"], {"it": ["d"]}) is None
 
 
 def test_stacked_stream_keeps_the_corpus_dtypes_and_batches_cast_them():

@@ -113,9 +113,10 @@ def test_training_with_a_teacher_brings_the_student_closer_to_it():
         train.train(data, cfg, model=student)
     # the same utterance marked as an espeak_dtw voice, with --distil-dtw 0: the teacher has no
     # say there, so the run is the teacher-free one step for step
-    dtw_data = train.stack_utterances([utt], dtw_ids=["hello"])
+    dtw_cfg = replace(cfg, distil_dtw=0.0)
+    dtw_data = train.stack_utterances([utt], distil_factors=train.distil_factors(dtw_cfg, ["hello"], {}))
     _, freed = _student_of_tiny()
-    train.train(dtw_data, replace(cfg, distil_dtw=0.0), model=freed, teacher=t_net)
+    train.train(dtw_data, dtw_cfg, model=freed, teacher=t_net)
     assert all(torch.equal(v, alone.state_dict()[k]) for k, v in freed.state_dict().items())
     # the same through its language (--distil-language it=0): teacher-free step for step again,
     # and a language factor of 1 is the distilled run's
@@ -161,19 +162,20 @@ def test_a_distilled_run_resumes_only_with_its_teacher(tmp_path):
                             log_every=1000, bf16=False, distil_weight=1.0, teacher="a" * 64,
                             net=student.cfg)
     train.train(data, cfg, str(tmp_path), model=student, teacher=nets.from_model(teacher))
+    u = Utterance(feats, np.zeros(n, np.int64), np.zeros((n, 31), np.float32),
+                  np.zeros((n, 29), np.float32), np.zeros((n, 76), np.float32), "u")
     with __import__("pytest").raises(ValueError, match="--distil-dtw"):
-        train.train(data, replace(cfg, distil_dtw=0.0), str(tmp_path), model=student,
-                    teacher=nets.from_model(teacher))
-    it_data = train.stack_utterances([Utterance(feats, np.zeros(n, np.int64), np.zeros((n, 31), np.float32),
-                                                np.zeros((n, 29), np.float32), np.zeros((n, 76), np.float32), "u")],
-                                     distil_factors={"u": 0.0})
+        train.train(train.stack_utterances([u], distil_factors={}), replace(cfg, distil_dtw=0.0),
+                    str(tmp_path), model=student, teacher=nets.from_model(teacher))
+    it_data = train.stack_utterances([u], distil_factors={"u": 0.0})
     with __import__("pytest").raises(ValueError, match="--distil-language none"):
         train.train(it_data, replace(cfg, distil_languages={"it": 0.0}), str(tmp_path),
                     model=student, teacher=nets.from_model(teacher))
-    # the languages and the data's factors go together
-    with __import__("pytest").raises(ValueError, match="go together"):
-        train.train(data, replace(cfg, distil_languages={"it": 0.0}), str(tmp_path),
-                    model=student, teacher=nets.from_model(teacher))
+    # the factors asked for and the data's factors go together
+    for asked in ({"distil_languages": {"it": 0.0}}, {"distil_dtw": 0.0}):
+        with __import__("pytest").raises(ValueError, match="go together"):
+            train.train(data, replace(cfg, **asked), str(tmp_path), model=student,
+                        teacher=nets.from_model(teacher))
     cfg.teacher = "b" * 64
     with __import__("pytest").raises(ValueError, match="resume it with the same --teacher"):
         train.train(data, cfg, str(tmp_path), model=student, teacher=nets.from_model(teacher))

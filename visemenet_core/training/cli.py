@@ -317,8 +317,8 @@ def cmd_train(args) -> int:
     import torch
     from .. import model_io
     from ..nets import NetConfig
-    from .train import (TrainConfig, channel_normalised, grid_thresholds, norm_stats, predict,
-                        save_model, stack_utterances, train)
+    from .train import (TrainConfig, channel_normalised, distil_factors, grid_thresholds,
+                        norm_stats, predict, save_model, stack_utterances, train)
     if args.distil_weight is not None and (not args.teacher or args.distil_weight <= 0):
         raise ValueError("--distil-weight needs --teacher MODEL.json and a weight above 0")
     if args.distil_dtw != 1.0 and (not args.teacher or not 0 <= args.distil_dtw < math.inf):
@@ -370,15 +370,6 @@ def cmd_train(args) -> int:
         if lang not in languages:
             raise ValueError(f"--distil-language {lang}: no utterance of the corpora has manifest "
                              f"language {lang!r} (they have: {', '.join(sorted(languages))})")
-    data = stack_utterances(fit, silver_ids=routes.get("recognised", ()),
-                            dtw_ids=routes.get("espeak_dtw", ()),
-                            distil_factors={i: f for lang, f in distil_languages.items()
-                                            for i in languages[lang]})
-    n_fit = len(fit)
-    del utts, fit     # data holds a copy: keeping the list too would double training's memory
-    data.feats -= mean
-    data.feats /= std
-    data.norm_mean, data.norm_std = mean, std
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
                       batch=args.batch, crop=args.crop, lr=args.lr, threads=args.threads,
                       max_minutes=args.minutes, warp=args.warp, tilt=args.tilt,
@@ -391,6 +382,13 @@ def cmd_train(args) -> int:
                       distil_weight=distil if teacher is not None else 0.0,
                       distil_dtw=args.distil_dtw, distil_languages=distil_languages,
                       teacher=_file_sha256(args.teacher) if teacher is not None else "", net=net)
+    factors = distil_factors(cfg, routes.get("espeak_dtw", ()), languages)
+    data = stack_utterances(fit, silver_ids=routes.get("recognised", ()), distil_factors=factors)
+    n_fit = len(fit)
+    del utts, fit     # data holds a copy: keeping the list too would double training's memory
+    data.feats -= mean
+    data.feats /= std
+    data.norm_mean, data.norm_std = mean, std
     print(f"training on {n_fit} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
     model = train(data, cfg, args.run, model=init_model, teacher=teacher)

@@ -93,9 +93,9 @@ class TrainConfig:
                                  # in the joint phase (0: off; above 0 train() needs its teacher)
     teacher: str = ""            # sha256 of the teacher's model file ("": none): a run resumes
                                  # only with the teacher it started with
-    distil_dtw: float = 1.0      # factor on the distillation at espeak_dtw frames (Data.dtw: the
+    distil_dtw: float = 1.0      # factor on the distillation at espeak_dtw frames (the
                                  # other-language voices, which the teacher shows poorly; 0: their
-                                 # own targets only)
+                                 # own targets only; Data.distil_factor carries it)
     distil_languages: Dict[str, float] = field(default_factory=dict)  # {manifest language: factor
                                  # on the distillation at its utterances' frames} (Data.distil_factor;
                                  # e.g. {"it": 0}: a language the teacher was not taught learns its
@@ -119,10 +119,9 @@ class Data:
     norm_std: Optional[np.ndarray] = None
     silver: Optional[np.ndarray] = None      # (N,) bool: the frame's labels came from recognised
                                              # words, not a transcript (None: no such frames)
-    dtw: Optional[np.ndarray] = None         # (N,) bool: the frame's labels came from the
-                                             # espeak_dtw route (None: no such frames)
     distil_factor: Optional[np.ndarray] = None  # (N,) float32: factor on the distillation at
-                                                # the frame (TrainConfig.distil_languages; None: 1)
+                                                # the frame (distil_factors(): TrainConfig's
+                                                # distil_dtw x distil_languages; None: 1)
 
     @property
     def n_frames(self) -> int:
@@ -133,12 +132,27 @@ class Data:
         return (self.feats[a:b], self.groups[a:b], self.rig[a:b], self.act[a:b], self.lmk[a:b])
 
 
+def distil_factors(cfg: TrainConfig, dtw_ids: Sequence[str],
+                   language_ids: Dict[str, Sequence[str]]) -> Optional[Dict[str, float]]:
+    """{utterance id: factor on the distillation at its frames}: cfg.distil_dtw for the
+    utterances labelled by the espeak_dtw route (dtw_ids) times cfg.distil_languages[lang] for
+    those whose manifest language is lang (language_ids {lang: ids}); ids not named weigh 1.
+    None where cfg asks for no factor at all (train() then needs no Data.distil_factor)."""
+    if cfg.distil_dtw == 1.0 and not cfg.distil_languages:
+        return None
+    out = {str(i): cfg.distil_dtw for i in dtw_ids} if cfg.distil_dtw != 1.0 else {}
+    for lang, f in cfg.distil_languages.items():
+        for i in language_ids.get(lang, ()):
+            out[str(i)] = out.get(str(i), 1.0) * f
+    return out
+
+
 def stack_utterances(utts: Sequence[Utterance], silver_ids: Sequence[str] = (),
-                     dtw_ids: Sequence[str] = (),
                      distil_factors: Optional[Dict[str, float]] = None) -> Data:
     """[Utterance(feats, groups, rig, act, lmk, utt_id), ...] -> Data (unnormalised); the frames
-    of the utterances named in silver_ids are Data.silver, those in dtw_ids Data.dtw, and
-    distil_factors {utterance id: factor} gives Data.distil_factor (utterances not named: 1)."""
+    of the utterances named in silver_ids are Data.silver, and distil_factors {utterance id:
+    factor} (from distil_factors(); {} included) gives Data.distil_factor (utterances not named:
+    1; None: no Data.distil_factor)."""
     off = np.cumsum([0] + [len(u.feats) for u in utts])
 
     def cat(field):
@@ -150,11 +164,11 @@ def stack_utterances(utts: Sequence[Utterance], silver_ids: Sequence[str] = (),
         names = set(map(str, ids))
         return np.concatenate([np.full(len(u.feats), str(u.utt_id) in names) for u in utts])
     factor = None
-    if distil_factors:
+    if distil_factors is not None:
         factor = np.concatenate([np.full(len(u.feats), distil_factors.get(str(u.utt_id), 1.0),
                                          np.float32) for u in utts])
     return Data(cat("feats").astype(np.float32), cat("groups"), cat("rig"), cat("act"), cat("lmk"),
-                off, [str(u.utt_id) for u in utts], silver=marked(silver_ids), dtw=marked(dtw_ids),
+                off, [str(u.utt_id) for u in utts], silver=marked(silver_ids),
                 distil_factor=factor)
 
 
@@ -251,11 +265,11 @@ def _language_flags(factors: Dict[str, float]) -> str:
 
 
 def distil_frame_weights(b: "Batch", cfg: TrainConfig) -> Optional[torch.Tensor]:
-    """(B, T) per-frame weights of distillation_loss: cfg.distil_dtw at the espeak_dtw frames
-    times each frame's language factor (b.distil_factor); None where every weight is 1."""
+    """(B, T) per-frame weights of distillation_loss: each frame's b.distil_factor (cfg.distil_dtw
+    x its language's factor, from distil_factors()); None where every weight is 1."""
     if cfg.distil_dtw == 1.0 and not cfg.distil_languages:
         return None
-    return (1.0 + (cfg.distil_dtw - 1.0) * b.dtw.float()) * b.distil_factor
+    return b.distil_factor
 
 
 class Batch(NamedTuple):
@@ -266,7 +280,6 @@ class Batch(NamedTuple):
     act: torch.Tensor      # (B, T, 29) float32 0/1 control activity
     lmk: torch.Tensor      # (B, T, 76) float32 landmark displacements
     silver: torch.Tensor   # (B, T) bool: Data.silver at each frame (all False without it)
-    dtw: torch.Tensor      # (B, T) bool: Data.dtw at each frame (all False without it)
     distil_factor: torch.Tensor  # (B, T) float32: Data.distil_factor at each frame (all 1 without it)
 
 
@@ -303,7 +316,7 @@ class Sampler:
         return Batch(torch.from_numpy(np.ascontiguousarray(feats, np.float32)),
                      t(self.d.groups, torch.long), t(self.d.rig, torch.float32),
                      t(self.d.act, torch.float32), t(self.d.lmk, torch.float32),
-                     mask(self.d.silver), mask(self.d.dtw),
+                     mask(self.d.silver),
                      t(self.d.distil_factor, torch.float32) if self.d.distil_factor is not None
                      else torch.ones(pos.nearest.shape))
 
@@ -325,9 +338,10 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
     gradients, for good)."""
     if cfg.distil_weight > 0 and teacher is None:
         raise ValueError("distil_weight > 0 needs a teacher network (visemenet train --teacher MODEL.json)")
-    if bool(cfg.distil_languages) != (data.distil_factor is not None):
-        raise ValueError("distil_languages and the data's distil_factor go together: build the "
-                         "data with stack_utterances(distil_factors=...) for the languages given")
+    if (distil_factors(cfg, (), {}) is not None) != (data.distil_factor is not None):
+        raise ValueError("distil_dtw / distil_languages and the data's distil_factor go together: "
+                         "build the data with stack_utterances(distil_factors=distil_factors(cfg, "
+                         "...))")
     if teacher is not None:
         teacher.eval()
         for prm in teacher.parameters():
