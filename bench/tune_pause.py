@@ -83,7 +83,7 @@ def main() -> int:
                 c, per_speaker = mm.MouthCounts(), {}
                 for row in cache:
                     level = row.level if tail else None
-                    m = mm.measure_curves(row.phones, P.to_dense(row.out, row.thresholds, level=level))
+                    m = mm.measure_curves(row.phones, P.to_dense(row.out, row.thresholds, row.closures, level=level))
                     c.add(m)
                     per_speaker.setdefault(row.speaker, mm.MouthCounts()).add(m)
                 s = c.scores()

@@ -1,27 +1,36 @@
 """Post-processing settings against the real-speech kit's measures, on gold-labelled real speech.
 
     .venv/bin/python bench/tune_post.py [--model M] [--labels corpus/realspeech] [--split realspeech_train]
+    .venv/bin/python bench/tune_post.py --model M --write OUT.json     # fit M's closure-event gates
 
 The network runs once per utterance (numpy engine, as shipped); each setting of the closure
 post-processing (postprocess.ClosureSettings: the closure events' activation and joint
 (activation x group posterior) gates, their hold and ramp, the minimum closure run, the snap peak
 and the snapped closures' sharpening) is then scored with the shape, lip-closure,
-false-closure and rest measures. Tune on the training
-speakers' gold labels (the default split), report on realspeech_dev (bench/real_dev.py).
+false-closure and rest measures, starting from the model's own settings (model_io.Model.closures).
+Tune on the training speakers' gold labels (the default split), report on realspeech_dev
+(bench/real_dev.py).
+
+--write (round 23): the closure events' gates depend on how sure the network is at a bilabial (a
+model trained with --closure-frames bilabial peaks lower there), so they are fitted per model, as
+its thresholds are: over GATE_GRID, the setting of the best shape + lip closure + rest on the
+split, among those whose false closures stay within FALSE_SLACK of the model's own settings' (a
+lower gate buys closures with false ones); the model's own settings win ties. The copy carries
+them as its "closures" (weights and thresholds as they were).
 """
 from __future__ import annotations
 
 import argparse
 import os
 import sys
-from typing import NamedTuple
+from typing import NamedTuple, Optional
 
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from visemenet_core import features, mouth_measures as mm, pipeline, postprocess as P  # noqa: E402
+from visemenet_core import features, model_io, mouth_measures as mm, pipeline, postprocess as P  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
 
@@ -32,6 +41,7 @@ class Cached(NamedTuple):
     phones: list              # truth: realspeech.phones_of (seconds)
     out: object               # the engine's outputs (inference.EngineOutputs; 10 ms frames)
     thresholds: np.ndarray    # (29,) the model's activation thresholds
+    closures: P.ClosureSettings  # the model's closure steps (model_io.Model.closures)
     level: np.ndarray         # (T,) log frame energy, nats (features.level), for the pause
                               # gate's word tails
     speaker: str              # the label line's speaker (the goal is per held-out speaker)
@@ -47,18 +57,52 @@ def outputs(labels, model):
             continue
         feats = features.compute(load(realspeech.audio_path(ln)).samples)
         out = eng.run(feats, outputs=("z", "a", "v", "j"))
-        yield Cached(realspeech.phones_of(rows), out, eng.model.thresholds, features.level(feats),
-                     ln["speaker"])
+        yield Cached(realspeech.phones_of(rows), out, eng.model.thresholds, eng.model.closures,
+                     features.level(feats), ln["speaker"])
 
 
-def kit(cache, thresholds=None, closures: P.ClosureSettings = P.DEFAULT_CLOSURES) -> dict:
+GATE_GRID = [(act, joint) for act in (0.25, 0.3, 0.4) for joint in (0.06, 0.08, 0.1, 0.12, 0.15)]
+FALSE_SLACK = 0.01      # false closures (share of closure runs on no M/B/P) a gate fit may add
+
+
+def kit(cache, thresholds=None, closures: Optional[P.ClosureSettings] = None) -> dict:
     """The kit's measures pooled over Cached rows, post-processed as shipped with `closures` and
-    `thresholds` (default: each row's model thresholds)."""
+    `thresholds` (default: each row's model's)."""
     c = mm.MouthCounts()
     for row in cache:
         thr = np.asarray(row.thresholds if thresholds is None else thresholds)
-        c.add(mm.measure_curves(row.phones, P.to_dense(row.out, thr, closures, level=row.level)))
+        cs = row.closures if closures is None else closures
+        c.add(mm.measure_curves(row.phones, P.to_dense(row.out, thr, cs, level=row.level)))
     return c.scores()
+
+
+def _sum(s: dict) -> float:
+    return s["shape"] + (s["closure"] or 0) + (s["rest"] or 0)
+
+
+def fit_gates(cache, start: P.ClosureSettings, log=print) -> P.ClosureSettings:
+    """start with the (event_act, event_joint) of GATE_GRID that scores the best shape + closure +
+    rest on cache, among those whose false closures stay within FALSE_SLACK of start's; of the
+    settings within 1e-4 of the best, the fewest false closures, then the nearest to start."""
+    base = kit(cache, closures=start)
+    log(f"start {start.event_act:g} / {start.event_joint:g}: {_line(base)}")
+    scored = [(start, base)]
+    for act, joint in GATE_GRID:
+        cs = start._replace(event_act=act, event_joint=joint)
+        s = kit(cache, closures=cs)
+        ok = (s["false_closure"] or 0) <= (base["false_closure"] or 0) + FALSE_SLACK
+        log(f"  act {act:g} joint {joint:g}: {_line(s)}{'' if ok else '  (too many false closures)'}")
+        if ok:
+            scored.append((cs, s))
+    top = max(_sum(s) for _, s in scored)
+    near = [(cs, s) for cs, s in scored if _sum(s) >= top - 1e-4]
+    dist = lambda cs: abs(cs.event_act - start.event_act) + abs(cs.event_joint - start.event_joint)
+    return min(near, key=lambda x: ((x[1]["false_closure"] or 0), dist(x[0])))[0]
+
+
+def _line(s: dict) -> str:
+    return (f"shape {s['shape']:.3f} closure {s['closure'] or 0:.3f} "
+            f"false {s['false_closure'] or 0:.3f} rest {s['rest'] or 0:.3f}")
 
 
 def main(argv=None) -> int:
@@ -66,10 +110,26 @@ def main(argv=None) -> int:
     ap.add_argument("--model", default=None)
     ap.add_argument("--labels", default="corpus/realspeech")
     ap.add_argument("--split", default="realspeech_train")
+    ap.add_argument("--write", default=None, metavar="OUT.json",
+                    help="fit the closure events' gates on the split and write a copy of --model "
+                         "that carries them")
     a = ap.parse_args(argv)
+    if a.write and not a.model:
+        ap.error("--write needs --model MODEL.json (the model whose gates to fit)")
+    if a.write and os.path.abspath(a.write) == os.path.abspath(a.model):
+        ap.error("--write must name a new file, not the model itself")
     cache = list(outputs(realspeech.read_labels(a.labels, a.split), a.model))
+    if not cache:
+        ap.error(f"{a.labels}: no utterance of split {a.split} has truth to tune on")
     print(f"{len(cache)} utterances")
-    D = P.DEFAULT_CLOSURES
+    D = cache[0].closures
+    if a.write:
+        best = fit_gates(cache, D)
+        model_io.save_copy(a.model, a.write, {"closures": best._asdict()},
+                           {"closures": f"bench/tune_post.py --labels {a.labels} --split {a.split} "
+                                        f"--write: act {best.event_act:g}, joint {best.event_joint:g}"})
+        print(f"wrote {a.write}: event_act {best.event_act:g}, event_joint {best.event_joint:g}")
+        return 0
     grid = [D, D._replace(event_act=1.01)]                      # event_act 1.01: no closure events
     grid += [D._replace(event_act=act, event_joint=joint)
              for act, joint in ((0.6, 0.12), (0.3, 0.08), (0.3, 0.1), (0.3, 0.15), (0.3, 0.2))]
@@ -78,8 +138,7 @@ def main(argv=None) -> int:
     grid += [D._replace(min_run=6), D._replace(snap_peak=0.6), D._replace(snap_peak=0.8)]
     for cs in grid:
         s = kit(cache, closures=cs)
-        print(f"{cs}: shape {s['shape']:.3f} closure {s['closure']:.3f} "
-              f"false {s['false_closure']:.3f} rest {s['rest']:.3f}", flush=True)
+        print(f"{cs}: {_line(s)}", flush=True)
     return 0
 
 

@@ -26,9 +26,7 @@ round 12's sb1 and sb3 kept the TTS precision floor and missed the recall floor 
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import shutil
 import sys
 from typing import Optional
 
@@ -37,7 +35,7 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from visemenet_core import evaluate, features, model_io, postprocess as P, safe_io  # noqa: E402
+from visemenet_core import evaluate, features, model_io, postprocess as P  # noqa: E402
 from visemenet_core.engine import Engine  # noqa: E402
 from visemenet_core.schema import ACTIVE_THRESHOLD, N_RIG  # noqa: E402
 
@@ -65,14 +63,14 @@ def cache(eng: Engine, corpus: str, max_utts: int):
     return out
 
 
-def per_control(cached, thresholds_for_all: float):
+def per_control(cached, thresholds_for_all: float, closures=P.DEFAULT_CLOSURES):
     """(tp, n_pred, n_true) per control with every control at one threshold."""
     tp = np.zeros(N_RIG)
     npred = np.zeros(N_RIG)
     ntrue = np.zeros(N_RIG)
     thr = np.full(N_RIG, thresholds_for_all)
     for res, rig, act, level in cached:
-        d = P.to_dense(res, thr, level=level)
+        d = P.to_dense(res, thr, closures, level=level)
         pa = d[:, :N_RIG] > ACTIVE_THRESHOLD
         ta = act[:len(d)] > 0.5
         tp += (pa & ta).sum(0)
@@ -81,10 +79,10 @@ def per_control(cached, thresholds_for_all: float):
     return tp, npred, ntrue
 
 
-def pooled(cached, thr) -> evaluate.Scores:
+def pooled(cached, thr, closures=P.DEFAULT_CLOSURES) -> evaluate.Scores:
     total = evaluate.Counts()
     for res, rig, act, level in cached:
-        total.add(evaluate.counts(P.to_dense(res, thr, level=level), rig, true_active=act))
+        total.add(evaluate.counts(P.to_dense(res, thr, closures, level=level), rig, true_active=act))
     return evaluate.scores(total)
 
 
@@ -116,18 +114,19 @@ def real_cache(model_path: str, label_dirs):
 
 def fit_real(cached_real, cached_tts, start: np.ndarray,
              precision_slack: float = PRECISION_SLACK,
-             recall_slack: Optional[float] = None) -> np.ndarray:
+             recall_slack: Optional[float] = None,
+             closures=P.DEFAULT_CLOSURES) -> np.ndarray:
     """Viseme thresholds by coordinate ascent on the kit's measures (see the module docstring);
     a change is kept only while the TTS hold-out's precision stays within precision_slack of
     where it started, and (recall_slack not None) its recall within recall_slack."""
     from visemenet_core.schema import N_VISEMES
     objective = lambda s: s["shape"] + 0.5 * (s["closure"] or 0) + (s["rest"] or 0)
-    at_start = pooled(cached_tts, start)
+    at_start = pooled(cached_tts, start, closures)
     floor = at_start.precision - precision_slack
     recall_floor = -1.0 if recall_slack is None else at_start.recall - recall_slack
 
     def tts_ok(t: np.ndarray) -> bool:
-        s = pooled(cached_tts, t)
+        s = pooled(cached_tts, t, closures)
         return s.precision >= floor and s.recall >= recall_floor
     thr, scores = start.copy(), kit(cached_real, start)
     for sweep in range(2):
@@ -176,41 +175,32 @@ def main(argv=None) -> int:
     cached = cache(Engine(m), a.corpus, a.max_utts)
     print(f"{len(cached)} hold-out utterances")
     start = np.array(m.thresholds, np.float64)
-    print(f"model's thresholds: {_line(pooled(cached, start))}")
+    print(f"model's thresholds: {_line(pooled(cached, start, m.closures))}")
     if a.real_labels:
         reals = real_cache(a.model, a.real_labels)
         if not reals:
             ap.error(f"{', '.join(a.real_labels)}: no gold-labelled realspeech_train utterance "
                      f"(route transcript) to fit on")
         print(f"{len(reals)} gold-labelled real utterances; model's thresholds: {kit(reals, start)}")
-        new = fit_real(reals, cached, start, a.precision_slack, a.recall_slack)
-        print(f"fitted: {_line(pooled(cached, new))}; real: {kit(reals, new)}")
+        new = fit_real(reals, cached, start, a.precision_slack, a.recall_slack, m.closures)
+        print(f"fitted: {_line(pooled(cached, new, m.closures))}; real: {kit(reals, new)}")
         print("  thresholds:", [round(float(x), 2) for x in new])
         how = (f"bench/tune_thresholds.py --real-labels {' '.join(a.real_labels)} "
                f"--precision-slack {a.precision_slack:g}"
                + ("" if a.recall_slack is None else f" --recall-slack {a.recall_slack:g}"))
     else:
-        stats = {g: per_control(cached, g) for g in GRID}
+        stats = {g: per_control(cached, g, m.closures) for g in GRID}
         chosen = {}
         for beta in a.beta:
             chosen[beta] = pick(stats, beta, start)
-            print(f"F{beta:g} thresholds: {_line(pooled(cached, chosen[beta]))}")
+            print(f"F{beta:g} thresholds: {_line(pooled(cached, chosen[beta], m.closures))}")
             print("  thresholds:", [round(float(x), 2) for x in chosen[beta]])
         new = chosen[a.beta[0]]
         how = f"bench/tune_thresholds.py --beta {a.beta[0]:g}"
     if a.write:
-        doc = json.load(open(a.model))
-        doc["thresholds"] = [round(float(t), 4) for t in new]
-        doc.setdefault("tuning", {})["thresholds"] = (
-            f"{how}, TTS guard: {len(cached)} hold-out utterances of "
-            f"{os.path.basename(os.path.normpath(a.corpus))}")
-        out_dir = os.path.dirname(os.path.abspath(a.write))
-        npz = os.path.join(out_dir, doc["weights_file"])
-        src_npz = os.path.join(os.path.dirname(os.path.abspath(a.model)), doc["weights_file"])
-        if os.path.abspath(npz) != os.path.abspath(src_npz):
-            shutil.copyfile(src_npz, npz)
-        safe_io.write_text(a.write, json.dumps(doc, indent=1) + "\n")
-        model_io.load(a.write)              # the copy loads (checksum, schema)
+        model_io.save_copy(a.model, a.write, {"thresholds": [round(float(t), 4) for t in new]},
+                           {"thresholds": f"{how}, TTS guard: {len(cached)} hold-out utterances of "
+                                          f"{os.path.basename(os.path.normpath(a.corpus))}"})
         print("wrote", a.write)
     return 0
 

@@ -20,12 +20,15 @@ def _variant(tmp_path, base, name, shift, **changes):
     out = str(tmp_path / f"{name}.json")
     model_io.save(out, w, base.config, changes.get("thresholds", base.thresholds),
                   changes.get("norm_mean", base.norm_mean), base.norm_std,
-                  meta={"name": name}, feature_norm=base.feature_norm)
+                  meta={"name": name}, feature_norm=base.feature_norm,
+                  closures=changes.get("closures"))
     return out
 
 
 def test_the_weighted_mean_is_saved_with_the_first_models_thresholds_and_sources(tmp_path, packaged):
-    a = _variant(tmp_path, packaged, "a", 0.0)
+    from visemenet_core.postprocess import DEFAULT_CLOSURES
+    gates = DEFAULT_CLOSURES._replace(event_joint=0.08)
+    a = _variant(tmp_path, packaged, "a", 0.0, closures=gates)
     b = _variant(tmp_path, packaged, "b", 0.5, thresholds=np.full(29, 0.9))
     out = str(tmp_path / "mean" / "m.json")
     rc = cli.main(["average", out, a, b + ":3"])
@@ -37,6 +40,7 @@ def test_the_weighted_mean_is_saved_with_the_first_models_thresholds_and_sources
         np.testing.assert_array_equal(m.weights[k], want.astype(np.float32))
         assert not np.array_equal(m.weights[k], wa[k])
     np.testing.assert_array_equal(m.thresholds, model_io.load(a).thresholds)
+    assert m.closures == gates != model_io.load(b).closures     # the first's closure gates too
     src = m.meta["averaged_from"]
     assert [s["path"] for s in src] == [a, b] and [s["weight"] for s in src] == [0.25, 0.75]
     assert src[1]["sha256"] == json.load(open(b))["sha256"] and m.meta["name"] == "a"

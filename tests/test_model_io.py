@@ -72,6 +72,11 @@ def test_json_that_is_not_an_object(model):
     ("config", [], "config is not an object"),
     ("config", {"hidden": -1}, "hidden"),
     ("config", {"cell": "transformer"}, "cell"),
+    ("closures", [0.1], "closures is not an object"),
+    ("closures", {"event_jont": 0.1}, "unknown settings event_jont"),
+    ("closures", {"event_joint": -0.1}, "closures event_joint = -0.1 must be a number >= 0"),
+    ("closures", {"event_joint": True}, "must be a number"),
+    ("closures", {"event_ramp": 2.5}, "must be a whole number"),
 ])
 def test_bad_values(model, field, value, msg):
     js, doc = model

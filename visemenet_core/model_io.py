@@ -5,6 +5,8 @@ A model is two files side by side:
   NAME.json  {"schema": "visemenet.model/1", "sha256": <of NAME.npz>, "config": NetConfig fields,
               "channels", "groups", "thresholds" (29), "norm_mean"/"norm_std" (65),
               "feature_norm" (channel_norm.FEATURE_NORMS; "global" when absent),
+              "closures" (optional: postprocess.ClosureSettings fields, the closure steps' gates
+              tuned for this network's calibration, as the thresholds are; absent: the defaults),
               "training": {...data summary...}, "evaluation": {...}}
 The loader checks the schema version, the checksum, the required fields, every array's name and
 shape against the config (`expected_shapes`, the same layout as nets.VisemeNet's state_dict), that
@@ -27,6 +29,7 @@ from . import safe_io
 from .channel_norm import FEATURE_NORMS, RunningCMN
 from .features import CONTEXT_AFTER, CONTEXT_BEFORE, N_FEAT
 from .landmarks import N_COORDS
+from .postprocess import DEFAULT_CLOSURES, ClosureSettings
 from .schema import CHANNELS, N_GROUPS, N_RIG, PHONEME_GROUPS
 
 _NPY_HEADER_MAX = 4096      # bytes an .npy member may hold beyond its data (its header)
@@ -52,6 +55,8 @@ class Model:
     path: Optional[str] = None
     feature_norm: str = "global"        # channel_norm.FEATURE_NORMS: "running_cmn" first removes
                                         # the clip's channel/speaker mean (causal), then the z-score
+    closures: ClosureSettings = DEFAULT_CLOSURES  # the closure steps' settings for this network
+                                        # (file key "closures"; bench/tune_post.py --write)
 
     def normaliser(self) -> Callable[[np.ndarray], np.ndarray]:
         """A fresh normaliser for one clip or stream: call it on successive (n, 65) blocks of raw
@@ -132,9 +137,11 @@ def expected_shapes(config: Dict) -> Dict[str, Tuple[int, ...]]:
 
 
 def save(path_json: str, weights: Dict[str, np.ndarray], config: Dict, thresholds, norm_mean,
-         norm_std, meta: Optional[Dict] = None, feature_norm: str = "global") -> None:
+         norm_std, meta: Optional[Dict] = None, feature_norm: str = "global",
+         closures: Optional[ClosureSettings] = None) -> None:
     """Write NAME.npz then NAME.json, each atomically (safe_io): a failed save leaves any earlier
-    model as it was (the JSON, written last, names the checksum of the npz beside it)."""
+    model as it was (the JSON, written last, names the checksum of the npz beside it). closures:
+    every field is written (later defaults do not move a tuned model); None: no "closures" key."""
     npz = os.path.splitext(path_json)[0] + ".npz"
     with safe_io.atomic_write(npz, "wb") as f:
         np.savez(f, **{k: np.asarray(v, np.float16) for k, v in weights.items()})
@@ -143,9 +150,33 @@ def save(path_json: str, weights: Dict[str, np.ndarray], config: Dict, threshold
            "thresholds": [round(float(t), 4) for t in thresholds],
            "norm_mean": [float(x) for x in norm_mean], "norm_std": [float(x) for x in norm_std],
            "feature_norm": feature_norm}
+    if closures is not None:
+        doc["closures"] = closures._asdict()
     doc.update(meta or {})
     with safe_io.atomic_write(path_json) as f:
         json.dump(doc, f, indent=1, allow_nan=False)
+
+
+def save_copy(src_json: str, out_json: str, changes: Dict, tuning: Optional[Dict] = None) -> "Model":
+    """A copy of the model file src_json at out_json with the top-level fields in `changes`
+    replaced (e.g. {"thresholds": [...]}, {"closures": {...}}) and `tuning` {what: how} merged into
+    its "tuning" record; the weights are untouched (their .npz is copied beside out_json when it
+    is in another folder). Refuses to write onto src_json; returns the copy, loaded (so checked)."""
+    if os.path.abspath(out_json) == os.path.abspath(src_json):
+        raise ValueError(f"{out_json}: name a new file, not the model itself")
+    with open(src_json) as f:
+        doc = json.load(f)
+    doc.update(changes)
+    if tuning:
+        doc.setdefault("tuning", {}).update(tuning)
+    out_dir = os.path.dirname(os.path.abspath(out_json))
+    npz = os.path.join(out_dir, doc["weights_file"])
+    src_npz = os.path.join(os.path.dirname(os.path.abspath(src_json)), doc["weights_file"])
+    if os.path.abspath(npz) != os.path.abspath(src_npz):
+        with open(src_npz, "rb") as f, safe_io.atomic_write(npz, "wb") as g:
+            g.write(f.read())
+    safe_io.write_text(out_json, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    return load(out_json)
 
 
 def _vector(doc: Dict, name: str, n: int, path: str) -> np.ndarray:
@@ -272,10 +303,35 @@ def load(path: Optional[str] = None) -> Model:
     if not isinstance(feature_norm, str) or feature_norm not in FEATURE_NORMS:
         raise ModelError(f"{path}: feature_norm {feature_norm!r} is not one this version computes "
                          f"({', '.join(FEATURE_NORMS)}); use a matching version or retrain")
+    closures = _closures(doc.get("closures"), path)
     weights = _read_weights(npz, shapes)
     meta = {k: v for k, v in doc.items()
-            if k not in ("thresholds", "norm_mean", "norm_std", "config", "feature_norm")}
-    return Model(weights, doc["config"], thr, mean, std, meta, path, feature_norm)
+            if k not in ("thresholds", "norm_mean", "norm_std", "config", "feature_norm", "closures")}
+    return Model(weights, doc["config"], thr, mean, std, meta, path, feature_norm, closures)
+
+
+def _closures(doc: Optional[Dict], path: str) -> ClosureSettings:
+    """The file's "closures" object -> ClosureSettings (fields it leaves out: the defaults); each
+    value a number >= 0 of its default's type (a whole number for the frame counts)."""
+    if doc is None:
+        return DEFAULT_CLOSURES
+    if not isinstance(doc, dict):
+        raise ModelError(f"{path}: closures is not an object; the model file is corrupt, reinstall it")
+    unknown = sorted(set(doc) - set(ClosureSettings._fields))
+    if unknown:
+        raise ModelError(f"{path}: closures has unknown settings {', '.join(unknown)} (this version "
+                         f"knows {', '.join(ClosureSettings._fields)}); use a matching version")
+    out = {}
+    for k, v in doc.items():
+        kind = type(getattr(DEFAULT_CLOSURES, k))
+        ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0
+              and (kind is float or float(v).is_integer()))
+        if not ok:
+            raise ModelError(f"{path}: closures {k} = {v!r} must be a "
+                             f"{'whole ' if kind is int else ''}number >= 0; the model file is "
+                             f"corrupt, reinstall or retune it")
+        out[k] = kind(v)
+    return DEFAULT_CLOSURES._replace(**out)
 
 
 def available(path: Optional[str] = None) -> bool:

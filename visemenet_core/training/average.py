@@ -9,9 +9,9 @@ hidden units correspond), and only between models that read their inputs alike: 
 configuration, feature normalisation and statistics must be equal, or this refuses.
 
 The mean is taken in float64 over the float32 weights (the fp16 files' values) and saved as
-fp16 like every model file (model_io.save). Thresholds and the descriptive fields (name,
-training, tuning) come from the first model; its `evaluation` is dropped (it scored other
-weights). Refit the thresholds of the result afterwards (bench/tune_thresholds.py), as the
+fp16 like every model file (model_io.save). Thresholds, the closure gates and the descriptive
+fields (name, training, tuning) come from the first model; its `evaluation` is dropped (it scored
+other weights). Refit the thresholds of the result afterwards (bench/tune_thresholds.py), as the
 weights moved. `averaged_from` records the inputs: their paths as given, sha256 and shares.
 """
 from __future__ import annotations
@@ -82,7 +82,8 @@ def average(out_json: str, parts: Sequence[Part]) -> model_io.Model:
     meta["averaged_from"] = [{"path": p.path, "sha256": m.meta.get("sha256"), "weight": round(w, 6)}
                              for p, m, w in zip(parts, models, shares)]
     model_io.save(out_json, weights, first.config, first.thresholds, first.norm_mean,
-                  first.norm_std, meta=meta, feature_norm=first.feature_norm)
+                  first.norm_std, meta=meta, feature_norm=first.feature_norm,
+                  closures=first.closures)      # the first part's, as its thresholds
     return model_io.load(out_json)
 
 

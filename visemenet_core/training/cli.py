@@ -183,14 +183,16 @@ def parse_distil_languages(specs: Sequence[str]) -> Dict[str, float]:
     return out
 
 
-def _scores(run, utts, thresholds) -> Dict:
+def _scores(run, utts, thresholds, closures=None) -> Dict:
     """Paper measures over utterances with raw features (the pause gate reads their log energy);
-    run(feats) -> outputs with "a" as probabilities."""
+    run(feats) -> outputs with "a" as probabilities; closures: the model's
+    postprocess.ClosureSettings (None: the defaults, as a freshly trained model has)."""
     from .. import evaluate, features, postprocess
     total, n = evaluate.Counts(), 0
     for feats, groups, rig, act, lmk, uid in utts:
         out = run(feats)
-        dense = postprocess.to_dense(out, thresholds, level=features.level(feats))
+        dense = postprocess.to_dense(out, thresholds, closures or postprocess.DEFAULT_CLOSURES,
+                                     level=features.level(feats))
         total.add(evaluate.counts(dense, rig.astype(np.float32), true_active=act,
                                   pred_groups=out["z"].argmax(1), true_groups=groups))
         n += 1
@@ -225,7 +227,7 @@ def score_model(model_json: Optional[str], corpus: str, splits=EVAL_SPLITS) -> D
         if not read_manifest(corpus, split):      # unknown split names raise ValueError
             continue                              # a split this corpus does not have
         res[split] = _scores(lambda f: eng.run(f, outputs=("z", "a", "v", "j")),
-                             iter_split(corpus, split), eng.model.thresholds)
+                             iter_split(corpus, split), eng.model.thresholds, eng.model.closures)
     return res
 
 

@@ -1,0 +1,83 @@
+"""bench/tune_post.py's closure-gate fit (round 23): a network that peaks low at its bilabials gets
+the lower closure-event gate that closes them, not one that buys them with false closures; the
+copy it writes carries the gates, and the engine's post-processing uses them."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from bench.tune_post import Cached, fit_gates, kit
+from visemenet_core import model_io, pipeline, postprocess as P
+from visemenet_core.phones import Phone
+from visemenet_core.schema import CHANNEL_INDEX as C
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+T = 100
+ACT = 0.4                      # the network's MBP activation at its bumps (under the 0.72 threshold)
+
+
+def _logit(posterior):
+    """The MBP group logit giving this posterior against 20 other groups at logit 0."""
+    return float(np.log(20 * posterior / (1 - posterior)))
+
+
+def _row(bumps):
+    """One 1 s utterance, AA M AA T AA, whose MBP activation is ACT at the M (frames 30-33) and
+    the T (frames 70-73), with the group stage's MBP posterior making activation x posterior
+    bumps[0] at the M and bumps[1] at the T (None: no bump there)."""
+    o = {"a": np.zeros((T, 29)), "v": np.zeros((T, 29)), "j": np.full((T, 2), 0.4),
+         "z": np.zeros((T, 21))}
+    o["v"][:, C["MBP"]] = 0.95
+    o["v"][:, C["Ah"]] = 0.8
+    o["a"][:, C["Ah"]] = 0.9
+    for lo, joint in zip((30, 70), bumps):
+        if joint is not None:
+            o["a"][lo:lo + 4, C["MBP"]] = ACT
+            o["z"][lo - 2:lo + 6, P.MBP_GROUP] = _logit(joint / ACT)
+    phones = [Phone(*p, "arpabet") for p in (("AA", 0.0, 0.3), ("M", 0.3, 0.34), ("AA", 0.34, 0.7),
+                                            ("T", 0.7, 0.74), ("AA", 0.74, 1.0))]
+    return Cached(phones, o, np.full(29, 0.72), P.DEFAULT_CLOSURES, None, "s")
+
+
+def test_a_low_peaking_bilabial_gets_the_gate_that_closes_it_and_no_false_closure():
+    # the M's joint evidence 0.09 is under the shipped gate (0.12); the T's 0.07 is a trap
+    cache = [_row((0.09, 0.07))]
+    assert kit(cache)["closure"] == 0.0
+    got = fit_gates(cache, P.DEFAULT_CLOSURES, log=lambda *_: None)
+    s = kit(cache, closures=got)
+    assert s["closure"] == 1.0 and s["false_closure"] == 0.0
+    assert 0.07 < got.event_joint <= 0.09 and got.event_act <= ACT
+    assert got._replace(event_act=0.3, event_joint=0.12) == P.DEFAULT_CLOSURES   # only the gates
+    # nothing to gain: the model's own gates stay
+    assert fit_gates([_row((0.2, None))], P.DEFAULT_CLOSURES, log=lambda *_: None) == P.DEFAULT_CLOSURES
+
+
+def test_a_model_file_carries_its_gates_and_the_pipeline_applies_them(tmp_path):
+    src = model_io.default_path()
+    # gates at 0: all of the clip is one run of closure evidence, closed at its most confident frame
+    cp = model_io.save_copy(src, str(tmp_path / "m.json"),
+                            {"closures": P.DEFAULT_CLOSURES._replace(event_act=0.0, event_joint=0.0)._asdict()},
+                            {"closures": "test"})
+    assert cp.closures.event_joint == 0.0 and cp.closures.min_run == P.DEFAULT_CLOSURES.min_run
+    assert cp.meta["sha256"] == model_io.load(src).meta["sha256"] and "closures" not in cp.meta
+    assert json.load(open(tmp_path / "m.json"))["tuning"]["closures"] == "test"
+    wav = os.path.join(ROOT, "examples", "hello.wav")
+    dense = lambda m: pipeline.animate(wav, model=m, keys=False).dense
+    got, shipped = dense(str(tmp_path / "m.json")), dense(src)
+    # the same weights and thresholds: only the closure-event channels move, and they do
+    differ = np.flatnonzero(np.abs(got - shipped).max(axis=0) > 1e-6)
+    assert set(differ) == {C["MBP"], C["lips_MMM"]}, differ
+    # never onto the model itself; and the packaged file (no "closures" key) has the defaults
+    import pytest
+    with pytest.raises(ValueError, match="not the model itself"):
+        model_io.save_copy(src, src, {})
+    assert model_io.load(src).closures == P.DEFAULT_CLOSURES
+
+
+def test_the_cli_refuses_write_without_a_model_in_one_line(tmp_path):
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "bench", "tune_post.py"), "--write",
+                        str(tmp_path / "o.json")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "--write needs --model" in r.stderr.strip().splitlines()[-1]
