@@ -20,6 +20,10 @@ speakers; the dev set is only reported, by bench/real_dev.py): coordinate ascent
 REAL_GRID, maximising shape + 0.5 x lip closure + rest in pauses, a change kept only while the
 TTS hold-out's precision stays within PRECISION_SLACK of where it started (real voices want
 lower thresholds on some vowels; TTS precision is the guard against a mouth that never rests).
+--precision-gain G (round 23, with --real-labels): instead of that fit, raise_precision lifts
+the TTS hold-out's precision by G, one threshold step at a time, each keeping the real-speech
+objective within --real-slack (a model whose weights show a vowel more readily than the one its
+thresholds came from loses TTS precision on it). --real-split realspeech_dev fits on the dev set.
 --recall-slack R guards the TTS hold-out's recall the same way (a raised threshold costs recall:
 round 12's sb1 and sb3 kept the TTS precision floor and missed the recall floor by 0.1).
 """
@@ -37,7 +41,7 @@ sys.path.insert(0, ROOT)
 
 from visemenet_core import evaluate, features, model_io, postprocess as P  # noqa: E402
 from visemenet_core.engine import Engine  # noqa: E402
-from visemenet_core.schema import ACTIVE_THRESHOLD, N_RIG  # noqa: E402
+from visemenet_core.schema import ACTIVE_THRESHOLD, CHANNELS, N_RIG  # noqa: E402
 
 # the closure controls keep the model's thresholds: on TTS the closure events already carry MBP,
 # so its curve-F1 threshold goes to 0.95 and real voices lose their closures (the closure steps,
@@ -63,12 +67,12 @@ def cache(eng: Engine, corpus: str, max_utts: int):
     return out
 
 
-def per_control(cached, thresholds_for_all: float, closures=P.DEFAULT_CLOSURES):
-    """(tp, n_pred, n_true) per control with every control at one threshold."""
+def per_control(cached, thresholds, closures=P.DEFAULT_CLOSURES):
+    """(tp, n_pred, n_true) per control, thresholds: one for every control or (29,)."""
     tp = np.zeros(N_RIG)
     npred = np.zeros(N_RIG)
     ntrue = np.zeros(N_RIG)
-    thr = np.full(N_RIG, thresholds_for_all)
+    thr = np.broadcast_to(np.asarray(thresholds, np.float64), (N_RIG,)).copy()
     for res, rig, act, level in cached:
         d = P.to_dense(res, thr, closures, level=level)
         pa = d[:, :N_RIG] > ACTIVE_THRESHOLD
@@ -104,12 +108,56 @@ def pick(stats, beta: float, start: np.ndarray) -> np.ndarray:
     return new
 
 
-def real_cache(model_path: str, label_dirs):
-    """tune_post.Cached rows of the gold-labelled training-speaker utterances (the set
-    bench/tune_post.py tunes on)."""
+def real_cache(model_path: str, label_dirs, split: str = "realspeech_train"):
+    """tune_post.Cached rows of the gold-labelled utterances of `split` (default: the training
+    speakers, the set bench/tune_post.py tunes on)."""
     from visemenet_core.training.corpus import realspeech
     return [row for d in label_dirs
-            for row in outputs(realspeech.read_labels(d, "realspeech_train"), model_path)]
+            for row in outputs(realspeech.read_labels(d, split), model_path)]
+
+
+def _real_objective(s: dict) -> float:
+    return s["shape"] + 0.5 * (s["closure"] or 0) + (s["rest"] or 0)
+
+
+def raise_precision(cached_real, cached_tts, start: np.ndarray, gain: float, real_slack: float,
+                    closures=P.DEFAULT_CLOSURES, log=print) -> np.ndarray:
+    """Thresholds raised, one control at a time, until the TTS hold-out's pooled precision is
+    `gain` over start's: each step takes the raise (to any higher GRID value) with the most
+    precision per recall lost whose real-speech objective (as fit_real's) stays within
+    real_slack of start's.
+    Columns are independent in postprocess.to_dense, so the TTS counts of every control at every
+    GRID value come from one pass per value. Stops short when no allowed raise adds precision."""
+    grid = {g: per_control(cached_tts, g, closures) for g in GRID}
+    tp, npred, ntrue = (x.copy() for x in per_control(cached_tts, start, closures))
+    floor = _real_objective(kit(cached_real, start)) - real_slack
+    target = tp.sum() / npred.sum() + gain
+    thr, refused = start.copy(), set()
+    while tp.sum() / npred.sum() < target:
+        prec, rec = tp.sum() / npred.sum(), tp.sum() / ntrue.sum()
+        moves = []
+        for c in (c for c in range(N_RIG) if c not in KEEP):
+            for g in (g for g in GRID if g > thr[c] + 1e-9 and (c, g) not in refused):
+                t2, n2 = tp.sum() - tp[c] + grid[g][0][c], npred.sum() - npred[c] + grid[g][1][c]
+                dp, dr = t2 / max(n2, 1) - prec, rec - t2 / ntrue.sum()
+                if dp > 0:
+                    moves.append((dp / max(dr, 1e-6), -g, c))     # ties: the smaller raise
+        if not moves:
+            log("  no raise adds precision within the real-speech slack")
+            break
+        _, g, c = max(moves)
+        g = -g
+        t = thr.copy()
+        t[c] = g
+        s = kit(cached_real, t)
+        if _real_objective(s) < floor:
+            refused.add((c, g))
+            continue
+        thr = t
+        tp[c], npred[c] = grid[g][0][c], grid[g][1][c]
+        log(f"  {CHANNELS[c]} -> {g:g}: TTS precision {tp.sum() / npred.sum():.4f} recall "
+            f"{tp.sum() / ntrue.sum():.4f}; real {s}")
+    return thr
 
 
 def fit_real(cached_real, cached_tts, start: np.ndarray,
@@ -120,7 +168,7 @@ def fit_real(cached_real, cached_tts, start: np.ndarray,
     a change is kept only while the TTS hold-out's precision stays within precision_slack of
     where it started, and (recall_slack not None) its recall within recall_slack."""
     from visemenet_core.schema import N_VISEMES
-    objective = lambda s: s["shape"] + 0.5 * (s["closure"] or 0) + (s["rest"] or 0)
+    objective = _real_objective
     at_start = pooled(cached_tts, start, closures)
     floor = at_start.precision - precision_slack
     recall_floor = -1.0 if recall_slack is None else at_start.recall - recall_slack
@@ -165,8 +213,21 @@ def main(argv=None) -> int:
     ap.add_argument("--real-labels", action="append", default=None, metavar="DIR",
                     help="fit the viseme thresholds to the kit's measures on these label-real "
                          "folders' gold-labelled training speakers (repeatable)")
+    ap.add_argument("--real-split", default="realspeech_train",
+                    help="with --real-labels: the split to fit on (default realspeech_train; "
+                         "realspeech_dev: the dev set, which then scores a model tuned on it)")
+    ap.add_argument("--precision-gain", type=float, default=None, metavar="G",
+                    help="with --real-labels: instead of the fit, raise thresholds until the TTS "
+                         "hold-out's precision is G over the model's, each raise keeping the "
+                         "real-speech objective within --real-slack (raise_precision)")
+    ap.add_argument("--real-slack", type=float, default=0.002, metavar="S",
+                    help="with --precision-gain: the real-speech objective (shape + 0.5 x "
+                         "closure + rest) the raises may cost, in all (default 0.002)")
     a = ap.parse_args(argv)
-    for name, v in (("--precision-slack", a.precision_slack), ("--recall-slack", a.recall_slack)):
+    if a.precision_gain is not None and not a.real_labels:
+        ap.error("--precision-gain needs --real-labels DIR (the real speech the raises must keep)")
+    for name, v in (("--precision-slack", a.precision_slack), ("--recall-slack", a.recall_slack),
+                    ("--precision-gain", a.precision_gain), ("--real-slack", a.real_slack)):
         if v is not None and not (v >= 0 and np.isfinite(v)):
             ap.error(f"{name} must be a finite number >= 0, got {v}")
     if a.write and os.path.abspath(a.write) == os.path.abspath(a.model):
@@ -177,17 +238,23 @@ def main(argv=None) -> int:
     start = np.array(m.thresholds, np.float64)
     print(f"model's thresholds: {_line(pooled(cached, start, m.closures))}")
     if a.real_labels:
-        reals = real_cache(a.model, a.real_labels)
+        reals = real_cache(a.model, a.real_labels, a.real_split)
         if not reals:
-            ap.error(f"{', '.join(a.real_labels)}: no gold-labelled realspeech_train utterance "
+            ap.error(f"{', '.join(a.real_labels)}: no gold-labelled {a.real_split} utterance "
                      f"(route transcript) to fit on")
         print(f"{len(reals)} gold-labelled real utterances; model's thresholds: {kit(reals, start)}")
-        new = fit_real(reals, cached, start, a.precision_slack, a.recall_slack, m.closures)
+        if a.precision_gain is not None:
+            new = raise_precision(reals, cached, start, a.precision_gain, a.real_slack, m.closures)
+            how = (f"bench/tune_thresholds.py --real-labels {' '.join(a.real_labels)} --real-split "
+                   f"{a.real_split} --precision-gain {a.precision_gain:g} --real-slack "
+                   f"{a.real_slack:g}")
+        else:
+            new = fit_real(reals, cached, start, a.precision_slack, a.recall_slack, m.closures)
+            how = (f"bench/tune_thresholds.py --real-labels {' '.join(a.real_labels)} --real-split "
+                   f"{a.real_split} --precision-slack {a.precision_slack:g}"
+                   + ("" if a.recall_slack is None else f" --recall-slack {a.recall_slack:g}"))
         print(f"fitted: {_line(pooled(cached, new, m.closures))}; real: {kit(reals, new)}")
         print("  thresholds:", [round(float(x), 2) for x in new])
-        how = (f"bench/tune_thresholds.py --real-labels {' '.join(a.real_labels)} "
-               f"--precision-slack {a.precision_slack:g}"
-               + ("" if a.recall_slack is None else f" --recall-slack {a.recall_slack:g}"))
     else:
         stats = {g: per_control(cached, g, m.closures) for g in GRID}
         chosen = {}
