@@ -378,8 +378,8 @@ def test_the_pipeline_gives_the_pause_gate_the_clips_level(flite_sentence):
     f = features.compute(x)
     eng = pipeline.get_engine()
     out = eng.run(f, outputs=("groups", "activations", "values", "jali"))
-    with_level = P.to_dense(out, eng.model.thresholds, level=features.level(f))
-    without = P.to_dense(out, eng.model.thresholds)
+    with_level = P.to_dense(out, eng.model.thresholds, eng.model.closures, level=features.level(f))
+    without = P.to_dense(out, eng.model.thresholds, eng.model.closures)
     assert np.abs(with_level - without).max() > 0.1
     shipped = pipeline.animate(x, 16000, keys=False).dense
     assert np.abs(shipped - with_level).max() < 1e-4

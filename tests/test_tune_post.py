@@ -69,11 +69,15 @@ def test_a_model_file_carries_its_gates_and_the_pipeline_applies_them(tmp_path):
     # the same weights and thresholds: only the closure-event channels move, and they do
     differ = np.flatnonzero(np.abs(got - shipped).max(axis=0) > 1e-6)
     assert set(differ) == {C["MBP"], C["lips_MMM"]}, differ
-    # never onto the model itself; and the packaged file (no "closures" key) has the defaults
+    # never onto the model itself; and a model file without "closures" (every model before
+    # round 23) has the defaults
     import pytest
     with pytest.raises(ValueError, match="not the model itself"):
         model_io.save_copy(src, src, {})
-    assert model_io.load(src).closures == P.DEFAULT_CLOSURES
+    doc = json.load(open(src))
+    doc.pop("closures", None)
+    (tmp_path / "old.json").write_text(json.dumps(doc))
+    assert model_io.load(str(tmp_path / "old.json")).closures == P.DEFAULT_CLOSURES
 
 
 def test_the_cli_refuses_write_without_a_model_in_one_line(tmp_path):
