@@ -15,8 +15,10 @@ Tune on the training speakers' gold labels (the default split), report on realsp
 model trained with --closure-frames bilabial peaks lower there), so they are fitted per model, as
 its thresholds are: over GATE_GRID, the setting of the best shape + lip closure + rest on the
 split, among those whose false closures stay within FALSE_SLACK of the model's own settings' (a
-lower gate buys closures with false ones); the model's own settings win ties. The copy carries
-them as its "closures" (weights and thresholds as they were).
+lower gate buys closures with false ones); of those within 1e-4 of the best, the fewest false
+closures, then the nearest to the model's own. The copy carries them as its "closures" (weights
+and thresholds as they were). Round 23 fitted them on realspeech_dev: the training speakers,
+which the network was trained on, close 0.99 of their bilabials at any gate (docs/model.md).
 """
 from __future__ import annotations
 

@@ -21,7 +21,7 @@ REAL_GRID, maximising shape + 0.5 x lip closure + rest in pauses, a change kept 
 TTS hold-out's precision stays within PRECISION_SLACK of where it started (real voices want
 lower thresholds on some vowels; TTS precision is the guard against a mouth that never rests).
 --precision-gain G (round 23, with --real-labels): instead of that fit, raise_precision lifts
-the TTS hold-out's precision by G, one threshold step at a time, each keeping the real-speech
+the TTS hold-out's precision by G, one threshold raise at a time, each keeping the real-speech
 objective within --real-slack (a model whose weights show a vowel more readily than the one its
 thresholds came from loses TTS precision on it). --real-split realspeech_dev fits on the dev set.
 --recall-slack R guards the TTS hold-out's recall the same way (a raised threshold costs recall:

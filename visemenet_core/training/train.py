@@ -132,13 +132,19 @@ class Data:
         return (self.feats[a:b], self.groups[a:b], self.rig[a:b], self.act[a:b], self.lmk[a:b])
 
 
+def _weighs_distillation_per_frame(cfg: TrainConfig) -> bool:
+    """Whether cfg asks for a factor on the distillation at some frames (--distil-dtw or
+    --distil-language): then the data carries Data.distil_factor."""
+    return cfg.distil_dtw != 1.0 or bool(cfg.distil_languages)
+
+
 def distil_factors(cfg: TrainConfig, dtw_ids: Sequence[str],
                    language_ids: Dict[str, Sequence[str]]) -> Optional[Dict[str, float]]:
     """{utterance id: factor on the distillation at its frames}: cfg.distil_dtw for the
     utterances labelled by the espeak_dtw route (dtw_ids) times cfg.distil_languages[lang] for
     those whose manifest language is lang (language_ids {lang: ids}); ids not named weigh 1.
     None where cfg asks for no factor at all (train() then needs no Data.distil_factor)."""
-    if cfg.distil_dtw == 1.0 and not cfg.distil_languages:
+    if not _weighs_distillation_per_frame(cfg):
         return None
     out = {str(i): cfg.distil_dtw for i in dtw_ids} if cfg.distil_dtw != 1.0 else {}
     for lang, f in cfg.distil_languages.items():
@@ -267,9 +273,7 @@ def _language_flags(factors: Dict[str, float]) -> str:
 def distil_frame_weights(b: "Batch", cfg: TrainConfig) -> Optional[torch.Tensor]:
     """(B, T) per-frame weights of distillation_loss: each frame's b.distil_factor (cfg.distil_dtw
     x its language's factor, from distil_factors()); None where every weight is 1."""
-    if cfg.distil_dtw == 1.0 and not cfg.distil_languages:
-        return None
-    return b.distil_factor
+    return b.distil_factor if _weighs_distillation_per_frame(cfg) else None
 
 
 class Batch(NamedTuple):
@@ -338,7 +342,7 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
     gradients, for good)."""
     if cfg.distil_weight > 0 and teacher is None:
         raise ValueError("distil_weight > 0 needs a teacher network (visemenet train --teacher MODEL.json)")
-    if (distil_factors(cfg, (), {}) is not None) != (data.distil_factor is not None):
+    if _weighs_distillation_per_frame(cfg) != (data.distil_factor is not None):
         raise ValueError("distil_dtw / distil_languages and the data's distil_factor go together: "
                          "build the data with stack_utterances(distil_factors=distil_factors(cfg, "
                          "...))")
