@@ -20,13 +20,13 @@ def main():
     f = features.compute(x)
     level = features.level(f)
     ref = eng.run_sequence(f)
-    ref_dense = postprocess.to_dense(ref, eng.model.thresholds, eng.model.closures, level=level)
+    ref_dense = postprocess.model_dense(ref, eng.model, level=level)
     rows = []
     for warm in (0, 10, 25, 50, 100, 200):
         out = eng.run(f, chunk=400, warmup=warm)
         raw = max(float(np.abs(getattr(out, k) - getattr(ref, k)).max())
                   for k in ("activations", "values", "jali"))
-        dense = postprocess.to_dense(out, eng.model.thresholds, eng.model.closures, level=level)
+        dense = postprocess.model_dense(out, eng.model, level=level)
         rows.append({"warmup_frames": warm, "max_abs_raw": raw,
                      "max_abs_dense": float(np.abs(dense - ref_dense).max()),
                      "mean_abs_dense": float(np.abs(dense - ref_dense).mean())})

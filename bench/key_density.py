@@ -40,8 +40,7 @@ def load(corpus, split, every, limit):
         if i % every:
             continue
         out = eng.run(u.feats, outputs=("groups", "activations", "values", "jali"))   # as shipped
-        rows.append((postprocess.to_dense(out, eng.model.thresholds, eng.model.closures,
-                                          level=features.level(u.feats)),
+        rows.append((postprocess.model_dense(out, eng.model, level=features.level(u.feats)),
                      np.asarray(u.rig, np.float32), u.act))
         if len(rows) >= limit:
             break

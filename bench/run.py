@@ -76,7 +76,7 @@ def bench_pipeline(seconds_list, repeats):
             feats = features.compute(x)
             out = eng.run(feats, outputs=("groups", "activations", "values", "jali"))
             level = features.level(feats)
-            dense = postprocess.to_dense(out, eng.model.thresholds, eng.model.closures, level=level)
+            dense = postprocess.model_dense(out, eng.model, level=level)
 
             dn = keyreduce.DENSITIES[keyreduce.DEFAULT_DENSITY]     # what the CLI and add-on write
 
@@ -87,15 +87,14 @@ def bench_pipeline(seconds_list, repeats):
             def whole():
                 f = features.compute(x)
                 o = eng.run(f, outputs=("groups", "activations", "values", "jali"))
-                d = postprocess.to_dense(o, eng.model.thresholds, eng.model.closures,
-                                         level=features.level(f))
+                d = postprocess.model_dense(o, eng.model, level=features.level(f))
                 return keyreduce.reduce_animation(d, CHANNELS, 100, dn.tolerance, scene_fps=grid,
                                                   poses=dn.poses)
             st = {
                 "features": median_time(lambda: features.compute(x), reps),
                 "network": median_time(lambda: eng.run(feats, outputs=("groups", "activations", "values", "jali")), reps),
-                "postprocess": median_time(lambda: postprocess.to_dense(
-                    out, eng.model.thresholds, eng.model.closures, level=level), reps),
+                "postprocess": median_time(lambda: postprocess.model_dense(
+                    out, eng.model, level=level), reps),
                 "keyreduce": median_time(keys, reps),
             }
             total = median_time(whole, reps)

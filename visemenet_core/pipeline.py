@@ -72,7 +72,7 @@ def animate(source, rate: Optional[int] = None, *, text: Optional[str] = None,
                       cancel=cancel, outputs=("groups", "activations", "values", "jali"))
         level = features.level(feats)   # the pause gate's word tails; feats is freed below
         del feats
-        dense = postprocess.to_dense(out, eng.model.thresholds, eng.model.closures, level=level)
+        dense = postprocess.model_dense(out, eng.model, level=level)
     check_finite(out, dense, eng.model.path or model_io.default_path())
     anim = Animation(dense=dense, channels=CHANNELS, fps=DENSE_FPS, source=source_name,
                      duration=duration, activations=out.activations,

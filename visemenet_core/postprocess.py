@@ -274,6 +274,13 @@ def _field(out, key: str) -> Optional[np.ndarray]:
         return None
 
 
+def model_dense(out: Dict[str, np.ndarray], model, level: Optional[np.ndarray] = None) -> np.ndarray:
+    """to_dense with the settings a model file carries (model_io.Model: its thresholds and its
+    closure gates), as shipped: one place that reads them, so the pipeline and the bench tools
+    cannot drift apart."""
+    return to_dense(out, model.thresholds, model.closures, level=level)
+
+
 def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
              closures: ClosureSettings = DEFAULT_CLOSURES,
              level: Optional[np.ndarray] = None) -> np.ndarray:
