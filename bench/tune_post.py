@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/tune_post.py [--model M] [--labels corpus/realspeech] [--split realspeech_train]
     .venv/bin/python bench/tune_post.py --model M --write OUT.json     # fit M's closure-event gates
+        [--corpus corpus/v3c:test_voices]                               # ... and check them on TTS
 
 The network runs once per utterance (numpy engine, as shipped); each setting of the closure
 post-processing (postprocess.ClosureSettings: the closure events' activation and joint
@@ -19,6 +20,12 @@ lower gate buys closures with false ones); of those within 1e-4 of the best, the
 closures, then the nearest to the model's own. The copy carries them as its "closures" (weights
 and thresholds as they were). Round 23 fitted them on realspeech_dev: the training speakers,
 which the network was trained on, close 0.99 of their bilabials at any gate (docs/model.md).
+
+--corpus DIR[:SPLIT] (round 24; default split test_voices) adds a second truth to every line: lip
+closure and false closures on a built corpus's held-out TTS voices, whose phoneme-group track
+marks each M/B/P (about 1,100 bilabials in corpus/v3c's test_voices against the dev set's 197).
+It only reports: a gate fitted on the dev set's few bilabials that loses closures or adds false
+ones there has fitted the dev set, not the network.
 """
 from __future__ import annotations
 
@@ -34,7 +41,8 @@ sys.path.insert(0, ROOT)
 
 from visemenet_core import features, model_io, mouth_measures as mm, pipeline, postprocess as P  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
-from visemenet_core.training.corpus import realspeech  # noqa: E402
+from visemenet_core.schema import PHONEME_GROUPS  # noqa: E402
+from visemenet_core.training.corpus import dataset, realspeech  # noqa: E402
 
 
 
@@ -63,6 +71,32 @@ def outputs(labels, model):
                      features.level(feats), ln["speaker"])
 
 
+class CorpusCached(NamedTuple):
+    """One utterance of a built corpus, run once: the closure measures' second truth."""
+    bilabial: np.ndarray      # (T,) bool: the frames whose phoneme group is MBP
+    out: object               # the engine's outputs (inference.EngineOutputs; 10 ms frames)
+    thresholds: np.ndarray    # (29,) the model's activation thresholds
+    level: np.ndarray         # (T,) log frame energy, nats (features.level)
+
+
+def corpus_outputs(folder: str, split: str, model):
+    """CorpusCached rows of every utterance of a corpus split (stored features, as built)."""
+    eng = pipeline.get_engine(model)
+    mbp = PHONEME_GROUPS.index("MBP")
+    for u in dataset.iter_split(folder, split, mmap=True):
+        feats = np.asarray(u.feats)
+        out = eng.run(feats, outputs=("z", "a", "v", "j"))
+        yield CorpusCached(np.asarray(u.groups) == mbp, out, eng.model.thresholds, features.level(feats))
+
+
+def corpus_kit(rows, closures: P.ClosureSettings) -> dict:
+    """Lip closure and false closures pooled over CorpusCached rows with `closures`."""
+    c = mm.MouthCounts()
+    for r in rows:
+        c.add(mm.measure_closures_at_frames(r.bilabial, P.to_dense(r.out, r.thresholds, closures, level=r.level)))
+    return c.scores()
+
+
 GATE_GRID = [(act, joint) for act in (0.25, 0.3, 0.4) for joint in (0.06, 0.08, 0.1, 0.12, 0.15)]
 FALSE_SLACK = 0.01      # false closures (share of closure runs on no M/B/P) a gate fit may add
 
@@ -82,24 +116,34 @@ def _sum(s: dict) -> float:
     return s["shape"] + (s["closure"] or 0) + (s["rest"] or 0)
 
 
-def fit_gates(cache, start: P.ClosureSettings, log=print) -> P.ClosureSettings:
+def fit_gates(cache, start: P.ClosureSettings, log=print, check=()) -> P.ClosureSettings:
     """start with the (event_act, event_joint) of GATE_GRID that scores the best shape + closure +
     rest on cache, among those whose false closures stay within FALSE_SLACK of start's; of the
-    settings within 1e-4 of the best, the fewest false closures, then the nearest to start."""
+    settings within 1e-4 of the best, the fewest false closures, then the nearest to start.
+    check: CorpusCached rows whose closures each logged line reports too (they do not choose)."""
     base = kit(cache, closures=start)
-    log(f"start {start.event_act:g} / {start.event_joint:g}: {_line(base)}")
+    log(f"start {start.event_act:g} / {start.event_joint:g}: {_line(base)}{_check(check, start)}")
     scored = [(start, base)]
     for act, joint in GATE_GRID:
         cs = start._replace(event_act=act, event_joint=joint)
         s = kit(cache, closures=cs)
         ok = (s["false_closure"] or 0) <= (base["false_closure"] or 0) + FALSE_SLACK
-        log(f"  act {act:g} joint {joint:g}: {_line(s)}{'' if ok else '  (too many false closures)'}")
+        log(f"  act {act:g} joint {joint:g}: {_line(s)}{_check(check, cs)}"
+            f"{'' if ok else '  (too many false closures)'}")
         if ok:
             scored.append((cs, s))
     top = max(_sum(s) for _, s in scored)
     near = [(cs, s) for cs, s in scored if _sum(s) >= top - 1e-4]
     dist = lambda cs: abs(cs.event_act - start.event_act) + abs(cs.event_joint - start.event_joint)
     return min(near, key=lambda x: ((x[1]["false_closure"] or 0), dist(x[0])))[0]
+
+
+def _check(rows, closures: P.ClosureSettings) -> str:
+    """' | corpus closure C false F' for CorpusCached rows, '' without them."""
+    if not rows:
+        return ""
+    s = corpus_kit(rows, closures)
+    return f" | corpus closure {s['closure'] or 0:.3f} false {s['false_closure'] or 0:.3f}"
 
 
 def _line(s: dict) -> str:
@@ -115,22 +159,42 @@ def main(argv=None) -> int:
     ap.add_argument("--write", default=None, metavar="OUT.json",
                     help="fit the closure events' gates on the split and write a copy of --model "
                          "that carries them")
+    ap.add_argument("--corpus", default=None, metavar="DIR[:SPLIT]",
+                    help="also report lip closure and false closures on a built corpus's split "
+                         "(default split test_voices; truth: its phoneme-group track)")
     a = ap.parse_args(argv)
     if a.write and not a.model:
         ap.error("--write needs --model MODEL.json (the model whose gates to fit)")
     if a.write and os.path.abspath(a.write) == os.path.abspath(a.model):
         ap.error("--write must name a new file, not the model itself")
-    cache = list(outputs(realspeech.read_labels(a.labels, a.split), a.model))
+    try:
+        labels = realspeech.read_labels(a.labels, a.split)
+    except FileNotFoundError as e:
+        print(f"tune_post: {e}", file=sys.stderr)
+        return 2
+    cache = list(outputs(labels, a.model))
     if not cache:
         ap.error(f"{a.labels}: no utterance of split {a.split} has truth to tune on")
     print(f"{len(cache)} utterances")
+    check = []
+    if a.corpus:
+        folder, _, split = a.corpus.partition(":")
+        try:
+            check = list(corpus_outputs(folder, split or "test_voices", a.model))
+        except (ValueError, FileNotFoundError) as e:
+            print(f"tune_post: --corpus {a.corpus}: {e}", file=sys.stderr)
+            return 2
+        print(f"{len(check)} corpus utterances ({folder}:{split or 'test_voices'})")
     D = cache[0].closures
     if a.write:
-        best = fit_gates(cache, D)
+        best = fit_gates(cache, D, check=check)
         model_io.save_copy(a.model, a.write, {"closures": best._asdict()},
                            {"closures": f"bench/tune_post.py --labels {a.labels} --split {a.split} "
-                                        f"--write: act {best.event_act:g}, joint {best.event_joint:g}"})
+                                        f"--write: act {best.event_act:g}, joint {best.event_joint:g}"
+                                        f"{_check(check, best)}"})
         print(f"wrote {a.write}: event_act {best.event_act:g}, event_joint {best.event_joint:g}")
+        if check:
+            print(f"corpus check, the model's own gates{_check(check, D)}; fitted{_check(check, best)}")
         return 0
     grid = [D, D._replace(event_act=1.01)]                      # event_act 1.01: no closure events
     grid += [D._replace(event_act=act, event_joint=joint)
@@ -140,7 +204,7 @@ def main(argv=None) -> int:
     grid += [D._replace(min_run=6), D._replace(snap_peak=0.6), D._replace(snap_peak=0.8)]
     for cs in grid:
         s = kit(cache, closures=cs)
-        print(f"{cs}: {_line(s)}", flush=True)
+        print(f"{cs}: {_line(s)}{_check(check, cs)}", flush=True)
     return 0
 
 

@@ -118,3 +118,22 @@ def test_false_closures_are_named_by_the_phone_under_them():
     assert mm.false_closure_phones(PHONES, d) == ["AA", ""]
     c = mm.measure_curves(PHONES, d)
     assert (c.closure_runs, c.false_closure) == (4, 2)
+
+
+def test_closures_against_a_frame_truth_count_as_against_the_alignment():
+    # the M of PHONES as a per-frame truth (frames 50-59, a built corpus's MBP group track):
+    # hits, misses and false closures come out as measure_curves counts them
+    bilabial = np.zeros(T, bool)
+    bilabial[50:60] = True
+    for hit_at in ((62, 63), (63, 64), (47, 48), (46, 47), (120, 126)):
+        d = curves(MBP=(*hit_at, 1.0))
+        got, want = mm.measure_closures_at_frames(bilabial, d), mm.measure_curves(PHONES, d)
+        assert (got.closure_hit, got.closure_n, got.false_closure, got.closure_runs) == \
+            (want.closure_hit, want.closure_n, want.false_closure, want.closure_runs), hit_at
+        assert got.shape_n == got.rest_n == 0          # only the closure counts
+    # two bilabial runs, one closed, one not; one closure on neither
+    bilabial[100:104] = True
+    d = curves(MBP=(52, 56, 1.0))
+    d[130:134, V["MBP"]] = 1.0
+    s = mm.measure_closures_at_frames(bilabial, d).scores()
+    assert (s["closure"], s["false_closure"], s["bilabials"]) == (0.5, 0.5, 2)

@@ -85,3 +85,54 @@ def test_the_cli_refuses_write_without_a_model_in_one_line(tmp_path):
                         str(tmp_path / "o.json")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "--write needs --model" in r.stderr.strip().splitlines()[-1]
+
+
+def _corpus(tmp_path, groups):
+    """A one-utterance corpus folder (split test_voices) in the builder's layout: a tone's
+    features and the given phoneme-group track; the other targets are zeros."""
+    from visemenet_core import features
+    sr = 16000
+    t = np.arange(len(groups) * 160) / sr
+    feats = features.compute((0.1 * np.sin(2 * np.pi * 180 * t)).astype(np.float32))[:len(groups)]
+    n = len(feats)
+    os.makedirs(tmp_path / "shards")
+    np.savez(tmp_path / "shards" / "shard_00000.npz", feats=feats, groups=np.asarray(groups[:n], np.int8),
+             rig=np.zeros((n, 31), np.float16), act=np.zeros((n, 29), np.uint8),
+             lmk=np.zeros((n, 76), np.float16))
+    line = {"id": "test_voices-000000", "split": "test_voices", "n_frames": n,
+            "shard": "shards/shard_00000.npz", "offset": 0}
+    (tmp_path / "manifest.jsonl").write_text(json.dumps(line) + "\n")
+    return str(tmp_path), n
+
+
+def test_the_corpus_check_reads_each_mbp_run_as_one_bilabial(tmp_path):
+    from bench.tune_post import corpus_kit, corpus_outputs
+    from visemenet_core.schema import PHONEME_GROUPS
+    g = np.full(120, PHONEME_GROUPS.index("sil"))
+    g[30:38] = g[80:86] = PHONEME_GROUPS.index("MBP")
+    folder, n = _corpus(tmp_path, g)
+    rows = list(corpus_outputs(folder, "test_voices", os.path.join(ROOT, "tests", "fixtures", "tiny_model.json")))
+    assert len(rows) == 1 and rows[0].bilabial.sum() == 14 and len(rows[0].level) == n
+    s = corpus_kit(rows, P.DEFAULT_CLOSURES)
+    assert s["bilabials"] == 2 and s["closure"] is not None and s["frames"] == 0
+
+
+def test_the_cli_names_missing_labels_or_a_bad_corpus_split_in_one_line(tmp_path):
+    import soundfile as sf
+    folder, _ = _corpus(tmp_path / "c", np.zeros(50, int))
+    labels = tmp_path / "labels"
+    labels.mkdir()
+    sf.write(str(labels / "a.wav"), np.zeros(16000, np.float32) + 0.01, 16000)
+    phones = [["SIL", 0.0, 0.3], ["M", 0.3, 0.4], ["AA1", 0.4, 0.7], ["SIL", 0.7, 1.0]]
+    line = {"file": "a.wav", "path": str(labels / "a.wav"), "speaker": "S1", "language": "en",
+            "split": "realspeech_dev", "route": "transcript", "phones": phones, "gold_phones": phones}
+    (labels / "labels.jsonl").write_text(json.dumps(line) + "\n")
+    script = os.path.join(ROOT, "bench", "tune_post.py")
+    tiny = os.path.join(ROOT, "tests", "fixtures", "tiny_model.json")
+    for args, want in (([ "--labels", str(tmp_path / "none")], "no real-speech labels"),
+                       (["--labels", str(labels), "--split", "realspeech_dev", "--corpus", folder + ":nosuch"],
+                        "unknown split 'nosuch'")):
+        r = subprocess.run([sys.executable, script, "--model", tiny, *args], capture_output=True,
+                           text=True, timeout=120)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        assert want in r.stderr.strip().splitlines()[-1]

@@ -182,6 +182,32 @@ def _bilabial_spans(phones: Sequence[Phone], n_frames: int, fps: float) -> List[
             for p in phones if phone_key(p.label) in CLOSURE_PHONES]
 
 
+def _count_closures(c: "MouthCounts", closed: np.ndarray, spans: List[Tuple[int, int]]) -> None:
+    """Adds lip closure (a span is hit when the lips close in it) and false closures (closed runs
+    that meet no span) of closed (T,) bool against bilabial spans [a, b) to c."""
+    for a, b in spans:
+        c.closure_n += 1
+        c.closure_hit += bool(b > a and closed[a:b].any())
+    runs = list(zip(*true_runs(closed)))
+    c.closure_runs += len(runs)
+    c.false_closure += len(_false_runs(runs, spans))
+
+
+def measure_closures_at_frames(bilabial: np.ndarray, dense: np.ndarray, fps: float = DENSE_FPS) -> MouthCounts:
+    """Lip closure and false closures (the other counts stay 0) of dense curves (T, >= 20) against
+    a per-frame truth instead of a phone alignment: bilabial (T,) bool, True at the frames of an
+    M/B/P (e.g. a built corpus's phoneme-group track == MBP, whose phones are not stored). Each
+    run of bilabial frames is one M/B/P, widened by CLOSURE_SLACK_S either side, as
+    measure_curves widens an aligned phone (two bilabials with no frame between count as one)."""
+    closed = _closed(dense)
+    T = len(closed)
+    slack = int(round(CLOSURE_SLACK_S * fps))
+    spans = [(max(a - slack, 0), min(b + slack, T)) for a, b in zip(*true_runs(np.asarray(bilabial, bool)))]
+    c = MouthCounts()
+    _count_closures(c, closed, spans)
+    return c
+
+
 def _false_runs(runs, spans) -> List[Tuple[int, int]]:
     """The closure runs [t, u) that meet no bilabial span."""
     return [(t, u) for t, u in runs if not any(a < u and t < b for a, b in spans)]
@@ -214,15 +240,8 @@ def measure(phones: Sequence[Phone], mouths: np.ndarray, closed: np.ndarray, res
     c = MouthCounts()
     scored, ok = shape_frames(truth, mouths)
     c.shape_n, c.shape_ok = int(scored.sum()), int(ok.sum())
-    # lip closure per aligned bilabial
-    spans = _bilabial_spans(phones, T, fps)
-    for a, b in spans:
-        c.closure_n += 1
-        c.closure_hit += bool(b > a and closed[a:b].any())
-    # false closures: predicted closure runs that meet no bilabial span
-    runs = list(zip(*true_runs(closed)))
-    c.closure_runs = len(runs)
-    c.false_closure = len(_false_runs(runs, spans))
+    # lip closure per aligned bilabial; false closures: closure runs that meet no bilabial span
+    _count_closures(c, closed, _bilabial_spans(phones, T, fps))
     # rest in pauses
     edge = int(round(PAUSE_EDGE_S * fps))
     for a, b in pause_spans(truth, fps):
