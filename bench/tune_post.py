@@ -24,8 +24,10 @@ which the network was trained on, close 0.99 of their bilabials at any gate (doc
 --corpus DIR[:SPLIT] (round 24; default split test_voices) adds a second truth to every line: lip
 closure and false closures on a built corpus's held-out TTS voices, whose phoneme-group track
 marks each M/B/P (about 1,100 bilabials in corpus/v3c's test_voices against the dev set's 197).
-It only reports: a gate fitted on the dev set's few bilabials that loses closures or adds false
-ones there has fitted the dev set, not the network.
+With --write the fit refuses a gate that loses more than CHECK_SLACK of lip closure there: a
+gate that the dev set's few bilabials favour but the larger truth does not has fitted the dev
+set, not the network (round 24: a higher gate split one dev run of evidence in two and gained a
+bilabial that the TTS voices and the Italian voice lose at the same gate).
 """
 from __future__ import annotations
 
@@ -99,6 +101,8 @@ def corpus_kit(rows, closures: P.ClosureSettings) -> dict:
 
 GATE_GRID = [(act, joint) for act in (0.25, 0.3, 0.4) for joint in (0.06, 0.08, 0.1, 0.12, 0.15)]
 FALSE_SLACK = 0.01      # false closures (share of closure runs on no M/B/P) a gate fit may add
+CHECK_SLACK = 0.002     # lip closure on the corpus check (--corpus) a gate fit may lose: round 24's
+                        # dev fit of a5 bought one dev bilabial with 0.3 points of TTS closures
 
 
 def kit(cache, thresholds=None, closures: Optional[P.ClosureSettings] = None) -> dict:
@@ -118,19 +122,25 @@ def _sum(s: dict) -> float:
 
 def fit_gates(cache, start: P.ClosureSettings, log=print, check=()) -> P.ClosureSettings:
     """start with the (event_act, event_joint) of GATE_GRID that scores the best shape + closure +
-    rest on cache, among those whose false closures stay within FALSE_SLACK of start's; of the
-    settings within 1e-4 of the best, the fewest false closures, then the nearest to start.
-    check: CorpusCached rows whose closures each logged line reports too (they do not choose)."""
+    rest on cache, among those whose false closures stay within FALSE_SLACK of start's and, with
+    check (CorpusCached rows: the second truth), whose lip closure there stays within
+    CHECK_SLACK of start's; of the settings within 1e-4 of the best, the fewest false closures,
+    then the nearest to start."""
     base = kit(cache, closures=start)
-    log(f"start {start.event_act:g} / {start.event_joint:g}: {_line(base)}{_check(check, start)}")
+    base_check = corpus_kit(check, start) if check else None
+    log(f"start {start.event_act:g} / {start.event_joint:g}: {_line(base)}{_check_line(base_check)}")
     scored = [(start, base)]
     for act, joint in GATE_GRID:
         cs = start._replace(event_act=act, event_joint=joint)
         s = kit(cache, closures=cs)
-        ok = (s["false_closure"] or 0) <= (base["false_closure"] or 0) + FALSE_SLACK
-        log(f"  act {act:g} joint {joint:g}: {_line(s)}{_check(check, cs)}"
-            f"{'' if ok else '  (too many false closures)'}")
-        if ok:
+        c = corpus_kit(check, cs) if check else None
+        why = ""
+        if (s["false_closure"] or 0) > (base["false_closure"] or 0) + FALSE_SLACK:
+            why = "too many false closures"
+        elif c and (c["closure"] or 0) < (base_check["closure"] or 0) - CHECK_SLACK:
+            why = "loses closures on the corpus"
+        log(f"  act {act:g} joint {joint:g}: {_line(s)}{_check_line(c)}{f'  ({why})' if why else ''}")
+        if not why:
             scored.append((cs, s))
     top = max(_sum(s) for _, s in scored)
     near = [(cs, s) for cs, s in scored if _sum(s) >= top - 1e-4]
@@ -138,12 +148,16 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=()) -> P.Closure
     return min(near, key=lambda x: ((x[1]["false_closure"] or 0), dist(x[0])))[0]
 
 
-def _check(rows, closures: P.ClosureSettings) -> str:
-    """' | corpus closure C false F' for CorpusCached rows, '' without them."""
-    if not rows:
+def _check_line(s: Optional[dict]) -> str:
+    """' | corpus closure C false F' of corpus_kit scores, '' without them."""
+    if not s:
         return ""
-    s = corpus_kit(rows, closures)
     return f" | corpus closure {s['closure'] or 0:.3f} false {s['false_closure'] or 0:.3f}"
+
+
+def _check(rows, closures: P.ClosureSettings) -> str:
+    """_check_line of CorpusCached rows under `closures`, '' without rows."""
+    return _check_line(corpus_kit(rows, closures)) if rows else ""
 
 
 def _line(s: dict) -> str:

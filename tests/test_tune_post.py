@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from bench.tune_post import Cached, fit_gates, kit
+from bench.tune_post import Cached, CorpusCached, fit_gates, kit
 from visemenet_core import model_io, pipeline, postprocess as P
 from visemenet_core.phones import Phone
 from visemenet_core.schema import CHANNEL_INDEX as C
@@ -136,3 +136,36 @@ def test_the_cli_names_missing_labels_or_a_bad_corpus_split_in_one_line(tmp_path
                            text=True, timeout=120)
         assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
         assert want in r.stderr.strip().splitlines()[-1]
+
+
+def _corpus_row(gap_joint):
+    """A corpus utterance (CorpusCached) with two bilabials, MBP-group frames 30-33 and 40-43, at
+    joint evidence 0.5, and gap_joint between them: a gate under gap_joint makes one run of
+    evidence of both, and one closure event, which cannot close the second."""
+    o = {"a": np.zeros((T, 29)), "v": np.zeros((T, 29)), "j": np.full((T, 2), 0.4),
+         "z": np.zeros((T, 21))}
+    o["v"][:, C["MBP"]] = 0.95
+    o["a"][30:44, C["MBP"]] = ACT
+    o["z"][30:44, P.MBP_GROUP] = _logit(gap_joint / ACT)
+    for lo in (30, 40):
+        o["a"][lo:lo + 4, C["MBP"]] = 0.6                   # still under the 0.72 threshold
+        o["z"][lo:lo + 4, P.MBP_GROUP] = _logit(0.5 / 0.6)
+    bilabial = np.zeros(T, bool)
+    bilabial[30:34] = bilabial[40:44] = True
+    return CorpusCached(bilabial, o, np.full(29, 0.72), None)
+
+
+def test_the_corpus_check_refuses_a_gate_that_merges_its_bilabials():
+    from bench.tune_post import corpus_kit
+    quiet = lambda *_: None
+    check = [_corpus_row(0.085)]
+    assert corpus_kit(check, P.DEFAULT_CLOSURES)["closure"] == 1.0          # gate 0.12: two events
+    low = P.DEFAULT_CLOSURES._replace(event_joint=0.08)
+    assert corpus_kit(check, low)["closure"] == 0.5                         # one run, one event
+    # the dev row's M (joint 0.09) closes only at a gate the corpus refuses: the fit keeps start
+    dev = [_row((0.09, None))]
+    assert fit_gates(dev, P.DEFAULT_CLOSURES, log=quiet).event_joint <= 0.09
+    assert fit_gates(dev, P.DEFAULT_CLOSURES, log=quiet, check=check) == P.DEFAULT_CLOSURES
+    # where the gap stays under every gate the M's gate is free again
+    got = fit_gates(dev, P.DEFAULT_CLOSURES, log=quiet, check=[_corpus_row(0.05)])
+    assert got.event_joint <= 0.09 and kit(dev, closures=got)["closure"] == 1.0
