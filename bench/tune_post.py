@@ -175,7 +175,8 @@ def main(argv=None) -> int:
                          "that carries them")
     ap.add_argument("--corpus", default=None, metavar="DIR[:SPLIT]",
                     help="also report lip closure and false closures on a built corpus's split "
-                         "(default split test_voices; truth: its phoneme-group track)")
+                         "(default split test_voices; truth: its phoneme-group track); with "
+                         "--write the fit refuses a gate that loses closures there")
     a = ap.parse_args(argv)
     if a.write and not a.model:
         ap.error("--write needs --model MODEL.json (the model whose gates to fit)")
