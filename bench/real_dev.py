@@ -40,7 +40,6 @@ import argparse
 import json
 import os
 import sys
-import zlib
 from collections import Counter, defaultdict
 from typing import Dict, List, NamedTuple, Optional
 
@@ -93,9 +92,7 @@ def parse_noise(text: str) -> Noise:
 def with_noise(x: np.ndarray, noise: Noise, seed_text: str) -> np.ndarray:
     """16 kHz float32 speech + noise at noise.snr_db below its active RMS (augment.add_noise, as
     the builder's augmentation adds it), seeded by seed_text."""
-    rng = np.random.default_rng(zlib.crc32(seed_text.encode("utf-8")))
-    y = augment.add_noise(x.astype(np.float64), noise.kind, noise.snr_db, rng, x)
-    return np.clip(y, -1.0, 1.0).astype(np.float32)
+    return augment.seeded_noise(x, noise.kind, noise.snr_db, seed_text)
 
 
 class Channel(NamedTuple):

@@ -146,3 +146,24 @@ def test_install_on_real_speech_ranks_by_the_dev_set(labelled, tmp_path):
     worse_tts = dict(tts_p, precision=tts_p["precision"] / 2)
     v = train_cli.beats_on_real(kit_p, kit_n, worse_tts, tts_p)
     assert not v.better and "TTS F1" in v.reason
+    # round 24's second guard: lip closures under the degradations must hold (a never-on model
+    # closes none of them, so it fails it against the packaged model, and not the other way)
+    clean, changed = train_cli.kit_scores(packaged, [out]), []
+    for d in train_cli._degradations():
+        kp = train_cli.kit_scores(packaged, [out], d.apply)
+        changed.append(kp != clean)
+        kn = train_cli.kit_scores(never, [out], d.apply)
+        assert kp["all gold"]["bilabials"] > 0 and kn["all gold"]["closure"] == 0.0
+        assert train_cli.closures_hold({d.name: kp}, {d.name: kn}).better
+        v = train_cli.closures_hold({d.name: kn}, {d.name: kp})
+        assert not v.better and d.name in v.reason
+    assert any(changed)                     # the degradation reaches what the model hears
+
+
+def test_degradations_keep_the_length_and_repeat():
+    from visemenet_core.training import cli as train_cli
+    x = (0.1 * np.sin(2 * np.pi * 200 * np.arange(16000) / 16000)).astype(np.float32)
+    for d in train_cli._degradations():
+        y = d.apply(x, "a.wav")
+        assert y.shape == x.shape and y.dtype == np.float32 and not np.array_equal(y, x)
+        assert np.array_equal(y, d.apply(x, "a.wav"))          # seeded by the file name

@@ -231,11 +231,12 @@ def score_model(model_json: Optional[str], corpus: str, splits=EVAL_SPLITS) -> D
     return res
 
 
-def kit_scores(model_json: Optional[str], label_dirs) -> Dict:
+def kit_scores(model_json: Optional[str], label_dirs, degrade=None) -> Dict:
     """The real-speech kit's measures (mouth_measures: shape, lip closure, false closures, rest)
     of a model file through what ships (pipeline.animate: numpy engine + post-processing) on the
     realspeech_dev utterances of label-real folders, per speaker and pooled ("all"; "all gold":
-    the utterances with gold, transcript-aligned truth)."""
+    the utterances with gold, transcript-aligned truth). degrade: optional Degradation.apply,
+    (16 kHz float32 samples, the line's file name) -> samples, run on each utterance first."""
     from .. import mouth_measures as mm, pipeline
     from ..audio import load
     from .corpus import realspeech
@@ -246,7 +247,10 @@ def kit_scores(model_json: Optional[str], label_dirs) -> Dict:
             rows = realspeech.truth_rows(ln)
             if not rows:
                 continue
-            anim = pipeline.animate(load(realspeech.audio_path(ln)), model=model_json, keys=False)
+            x = load(realspeech.audio_path(ln)).samples
+            if degrade is not None:
+                x = degrade(x, ln["file"])
+            anim = pipeline.animate(x, 16000, model=model_json, keys=False)
             c = mm.measure_curves(realspeech.phones_of(rows), anim.dense)
             per.setdefault(ln["speaker"], mm.MouthCounts()).add(c)
             if ln.get("gold_phones"):
@@ -465,6 +469,36 @@ def beats_on_real(new_kit: Dict, old_kit: Dict, new_tts: Dict, old_tts: Dict) ->
     return Verdict(True, f"real-speech dev {rn:.4f} beats {ro:.4f} (TTS F1 {fn} against {fo})")
 
 
+class Degradation(NamedTuple):
+    """A recording condition the real-speech install guard scores the dev set under."""
+    name: str         # for the log
+    apply: object     # (16 kHz float32 samples, file name) -> samples of the same length
+
+
+def _degradations() -> List[Degradation]:
+    """The install guard's conditions (round 24: a candidate tied on the clean dev set closed 3 of
+    197 bilabials fewer under white noise and 2 fewer through the telephone band)."""
+    from .corpus import augment
+    return [Degradation("white noise 20 dB", lambda x, name: augment.seeded_noise(x, "white", 20.0, name)),
+            Degradation("telephone band", lambda x, name: augment.telephone(x, "linear"))]
+
+
+ROBUST_SLACK = 1        # bilabials of the gold dev set a new model may close fewer under a degradation
+
+
+def closures_hold(new_kits: Dict[str, Dict], old_kits: Dict[str, Dict]) -> Verdict:
+    """The new model passes when, under each degradation (name -> kit_scores of the new / old
+    model), its lip closures on the gold-truth dev utterances are at most ROBUST_SLACK bilabials
+    fewer than the old model's."""
+    hits = lambda k: round((k["all gold"].get("closure") or 0.0) * (k["all gold"].get("bilabials") or 0))
+    worse = [f"{name} {hits(new_kits[name])} < {hits(old)}" for name, old in old_kits.items()
+             if hits(new_kits[name]) < hits(old) - ROBUST_SLACK]
+    if worse:
+        return Verdict(False, "lip closures fall on the degraded dev set: " + "; ".join(worse)
+                       + " bilabials")
+    return Verdict(True, "lip closures hold on the degraded dev set (" + ", ".join(old_kits) + ")")
+
+
 def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
                       new_scores: Optional[Dict] = None, real_labels=None,
                       new_kit: Optional[Dict] = None) -> bool:
@@ -472,8 +506,9 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
     voices of `corpus`, both scored now by score_model (same data, engine and post-processing;
     new_scores: the new model's test_voices scores when already measured). With real_labels
     (label-real folders) the comparison is the real-speech dev set instead (beats_on_real: the
-    kit's measures on the gold-truth utterances, the TTS voices as a guard; new_kit: the new
-    model's kit_scores on real_labels when already measured)."""
+    kit's measures on the gold-truth utterances, the TTS voices as a guard; then closures_hold:
+    its lip closures under each of _degradations(); new_kit: the new model's kit_scores on
+    real_labels when already measured)."""
     from .. import model_io
     new = json.load(open(model_json))
     dst = dst or model_io.default_path()
@@ -490,6 +525,11 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
                                  f"(transcript-aligned) truth to rank on; label them with "
                                  f"`visemenet corpus label-real` or install without --real-labels")
             ok, why = beats_on_real(new_kit, kit_scores(dst, real_labels), new_sc, old_sc)
+            if ok:      # and its closures hold where the recording is worse (round 24)
+                print(why)
+                runs = {d.name: (kit_scores(model_json, real_labels, d.apply),
+                                 kit_scores(dst, real_labels, d.apply)) for d in _degradations()}
+                ok, why = closures_hold({n: r[0] for n, r in runs.items()}, {n: r[1] for n, r in runs.items()})
             print(("" if ok else "not installed: ") + why)
             if not ok:
                 return False
