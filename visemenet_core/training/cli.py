@@ -128,7 +128,8 @@ def add_parser(sub) -> None:
                    help="copy the model into the package if it beats the packaged one here: on "
                         "the held-out TTS voices, or with --real-labels on the real-speech dev "
                         "set (gold truth; the TTS voices' F1 may fall at most "
-                        f"{TTS_F1_SLACK})")
+                        f"{TTS_F1_SLACK}, and its lip closures under each of "
+                        f"{', '.join(DEGRADATIONS)} at most {ROBUST_SLACK} bilabial fewer)")
     p.set_defaults(func=cmd_score)
 
 
@@ -475,12 +476,20 @@ class Degradation(NamedTuple):
     apply: object     # (16 kHz float32 samples, file name) -> samples of the same length
 
 
+# the install guard's conditions, by name (round 24: a candidate tied on the clean dev set closed 3
+# of 197 bilabials fewer under white noise and 2 fewer through the telephone band)
+DEGRADATIONS = {"white noise 20 dB": ("noise", "white", 20.0), "telephone band": ("telephone", "linear")}
+
+
 def _degradations() -> List[Degradation]:
-    """The install guard's conditions (round 24: a candidate tied on the clean dev set closed 3 of
-    197 bilabials fewer under white noise and 2 fewer through the telephone band)."""
+    """DEGRADATIONS as Degradation rows (augment's seeded noise and telephone channel)."""
     from .corpus import augment
-    return [Degradation("white noise 20 dB", lambda x, name: augment.seeded_noise(x, "white", 20.0, name)),
-            Degradation("telephone band", lambda x, name: augment.telephone(x, "linear"))]
+
+    def make(how):
+        if how[0] == "noise":
+            return lambda x, name: augment.seeded_noise(x, how[1], how[2], name)
+        return lambda x, name: augment.telephone(x, how[1])
+    return [Degradation(name, make(how)) for name, how in DEGRADATIONS.items()]
 
 
 ROBUST_SLACK = 1        # bilabials of the gold dev set a new model may close fewer under a degradation
