@@ -199,12 +199,16 @@ def main(argv=None) -> int:
         except (ValueError, FileNotFoundError) as e:
             print(f"tune_post: --corpus {a.corpus}: {e}", file=sys.stderr)
             return 2
+        if not check:
+            print(f"tune_post: --corpus {a.corpus}: no utterances to check on", file=sys.stderr)
+            return 2
         print(f"{len(check)} corpus utterances ({folder}:{split or 'test_voices'})")
     D = cache[0].closures
     if a.write:
         best = fit_gates(cache, D, check=check)
         model_io.save_copy(a.model, a.write, {"closures": best._asdict()},
                            {"closures": f"bench/tune_post.py --labels {a.labels} --split {a.split} "
+                                        f"{f'--corpus {a.corpus} ' if a.corpus else ''}"
                                         f"--write: act {best.event_act:g}, joint {best.event_joint:g}"
                                         f"{_check(check, best)}"})
         print(f"wrote {a.write}: event_act {best.event_act:g}, event_joint {best.event_joint:g}")

@@ -131,7 +131,9 @@ def test_the_cli_names_missing_labels_or_a_bad_corpus_split_in_one_line(tmp_path
     tiny = os.path.join(ROOT, "tests", "fixtures", "tiny_model.json")
     for args, want in (([ "--labels", str(tmp_path / "none")], "no real-speech labels"),
                        (["--labels", str(labels), "--split", "realspeech_dev", "--corpus", folder + ":nosuch"],
-                        "unknown split 'nosuch'")):
+                        "unknown split 'nosuch'"),
+                       (["--labels", str(labels), "--split", "realspeech_dev", "--corpus", folder + ":test_texts"],
+                        "no utterances to check on")):
         r = subprocess.run([sys.executable, script, "--model", tiny, *args], capture_output=True,
                            text=True, timeout=120)
         assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr

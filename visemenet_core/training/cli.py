@@ -239,7 +239,7 @@ def kit_scores(model_json: Optional[str], label_dirs, degrade=None) -> Dict:
     the utterances with gold, transcript-aligned truth). degrade: optional Degradation.apply,
     (16 kHz float32 samples, the line's file name) -> samples, run on each utterance first."""
     from .. import mouth_measures as mm, pipeline
-    from ..audio import load
+    from ..audio import SAMPLE_RATE, load
     from .corpus import realspeech
     per: Dict[str, mm.MouthCounts] = {}
     gold = mm.MouthCounts()
@@ -251,7 +251,7 @@ def kit_scores(model_json: Optional[str], label_dirs, degrade=None) -> Dict:
             x = load(realspeech.audio_path(ln)).samples
             if degrade is not None:
                 x = degrade(x, ln["file"])
-            anim = pipeline.animate(x, 16000, model=model_json, keys=False)
+            anim = pipeline.animate(x, SAMPLE_RATE, model=model_json, keys=False)
             c = mm.measure_curves(realspeech.phones_of(rows), anim.dense)
             per.setdefault(ln["speaker"], mm.MouthCounts()).add(c)
             if ln.get("gold_phones"):
@@ -536,8 +536,12 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
             ok, why = beats_on_real(new_kit, kit_scores(dst, real_labels), new_sc, old_sc)
             if ok:      # and its closures hold where the recording is worse (round 24)
                 print(why)
-                runs = {d.name: (kit_scores(model_json, real_labels, d.apply),
-                                 kit_scores(dst, real_labels, d.apply)) for d in _degradations()}
+                try:
+                    runs = {d.name: (kit_scores(model_json, real_labels, d.apply),
+                                     kit_scores(dst, real_labels, d.apply)) for d in _degradations()}
+                except ImportError as ex:       # the telephone channel needs scipy (the train extra)
+                    raise ValueError(f"--install --real-labels scores the dev set degraded too, which "
+                                     f"needs {ex.name}: pip install -e '.[train]'") from None
                 ok, why = closures_hold({n: r[0] for n, r in runs.items()}, {n: r[1] for n, r in runs.items()})
             print(("" if ok else "not installed: ") + why)
             if not ok:
