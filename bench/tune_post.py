@@ -206,14 +206,15 @@ def main(argv=None) -> int:
     D = cache[0].closures
     if a.write:
         best = fit_gates(cache, D, check=check)
+        fitted = _check(check, best)
         model_io.save_copy(a.model, a.write, {"closures": best._asdict()},
                            {"closures": f"bench/tune_post.py --labels {a.labels} --split {a.split} "
                                         f"{f'--corpus {a.corpus} ' if a.corpus else ''}"
                                         f"--write: act {best.event_act:g}, joint {best.event_joint:g}"
-                                        f"{_check(check, best)}"})
+                                        f"{fitted}"})
         print(f"wrote {a.write}: event_act {best.event_act:g}, event_joint {best.event_joint:g}")
         if check:
-            print(f"corpus check, the model's own gates{_check(check, D)}; fitted{_check(check, best)}")
+            print(f"corpus check, the model's own gates{_check(check, D)}; fitted{fitted}")
         return 0
     grid = [D, D._replace(event_act=1.01)]                      # event_act 1.01: no closure events
     grid += [D._replace(event_act=act, event_joint=joint)

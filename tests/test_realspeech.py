@@ -149,7 +149,7 @@ def test_install_on_real_speech_ranks_by_the_dev_set(labelled, tmp_path):
     # round 24's second guard: lip closures under the degradations must hold (a never-on model
     # closes none of them, so it fails it against the packaged model, and not the other way)
     clean, changed = train_cli.kit_scores(packaged, [out]), []
-    for d in train_cli._degradations():
+    for d in train_cli.DEGRADATIONS:
         kp = train_cli.kit_scores(packaged, [out], d.apply)
         changed.append(kp != clean)
         kn = train_cli.kit_scores(never, [out], d.apply)
@@ -163,7 +163,7 @@ def test_install_on_real_speech_ranks_by_the_dev_set(labelled, tmp_path):
 def test_degradations_keep_the_length_and_repeat():
     from visemenet_core.training import cli as train_cli
     x = (0.1 * np.sin(2 * np.pi * 200 * np.arange(16000) / 16000)).astype(np.float32)
-    for d in train_cli._degradations():
+    for d in train_cli.DEGRADATIONS:
         y = d.apply(x, "a.wav")
         assert y.shape == x.shape and y.dtype == np.float32 and not np.array_equal(y, x)
         assert np.array_equal(y, d.apply(x, "a.wav"))          # seeded by the file name

@@ -129,7 +129,8 @@ def add_parser(sub) -> None:
                         "the held-out TTS voices, or with --real-labels on the real-speech dev "
                         "set (gold truth; the TTS voices' F1 may fall at most "
                         f"{TTS_F1_SLACK}, and its lip closures under each of "
-                        f"{', '.join(DEGRADATIONS)} at most {ROBUST_SLACK} bilabial fewer)")
+                        f"{', '.join(d.name for d in DEGRADATIONS)} at most {ROBUST_SLACK} "
+                        "bilabial fewer)")
     p.set_defaults(func=cmd_score)
 
 
@@ -476,20 +477,20 @@ class Degradation(NamedTuple):
     apply: object     # (16 kHz float32 samples, file name) -> samples of the same length
 
 
-# the install guard's conditions, by name (round 24: a candidate tied on the clean dev set closed 3
-# of 197 bilabials fewer under white noise and 2 fewer through the telephone band)
-DEGRADATIONS = {"white noise 20 dB": ("noise", "white", 20.0), "telephone band": ("telephone", "linear")}
-
-
-def _degradations() -> List[Degradation]:
-    """DEGRADATIONS as Degradation rows (augment's seeded noise and telephone channel)."""
+def _white_noise_20db(x: np.ndarray, name: str) -> np.ndarray:
     from .corpus import augment
+    return augment.seeded_noise(x, "white", 20.0, name)
 
-    def make(how):
-        if how[0] == "noise":
-            return lambda x, name: augment.seeded_noise(x, how[1], how[2], name)
-        return lambda x, name: augment.telephone(x, how[1])
-    return [Degradation(name, make(how)) for name, how in DEGRADATIONS.items()]
+
+def _telephone_band(x: np.ndarray, name: str) -> np.ndarray:
+    from .corpus import augment     # its telephone channel needs scipy (the train extra)
+    return augment.telephone(x, "linear")
+
+
+# the install guard's conditions (round 24: a candidate tied on the clean dev set closed 3 of 197
+# bilabials fewer under white noise and 2 fewer through the telephone band)
+DEGRADATIONS = (Degradation("white noise 20 dB", _white_noise_20db),
+                Degradation("telephone band", _telephone_band))
 
 
 ROBUST_SLACK = 1        # bilabials of the gold dev set a new model may close fewer under a degradation
@@ -516,7 +517,7 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
     new_scores: the new model's test_voices scores when already measured). With real_labels
     (label-real folders) the comparison is the real-speech dev set instead (beats_on_real: the
     kit's measures on the gold-truth utterances, the TTS voices as a guard; then closures_hold:
-    its lip closures under each of _degradations(); new_kit: the new model's kit_scores on
+    its lip closures under each of DEGRADATIONS; new_kit: the new model's kit_scores on
     real_labels when already measured)."""
     from .. import model_io
     new = json.load(open(model_json))
@@ -537,12 +538,12 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
             if ok:      # and its closures hold where the recording is worse (round 24)
                 print(why)
                 try:
-                    runs = {d.name: (kit_scores(model_json, real_labels, d.apply),
-                                     kit_scores(dst, real_labels, d.apply)) for d in _degradations()}
+                    new_deg = {d.name: kit_scores(model_json, real_labels, d.apply) for d in DEGRADATIONS}
+                    old_deg = {d.name: kit_scores(dst, real_labels, d.apply) for d in DEGRADATIONS}
                 except ImportError as ex:       # the telephone channel needs scipy (the train extra)
                     raise ValueError(f"--install --real-labels scores the dev set degraded too, which "
                                      f"needs {ex.name}: pip install -e '.[train]'") from None
-                ok, why = closures_hold({n: r[0] for n, r in runs.items()}, {n: r[1] for n, r in runs.items()})
+                ok, why = closures_hold(new_deg, old_deg)
             print(("" if ok else "not installed: ") + why)
             if not ok:
                 return False

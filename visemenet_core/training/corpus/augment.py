@@ -14,6 +14,7 @@ direct-path peak), so phone times stay exact; the reverberant tail past the end 
 """
 from __future__ import annotations
 
+import zlib
 from typing import Dict, List, Tuple
 
 import numpy as np
@@ -402,14 +403,13 @@ def add_noise(y: np.ndarray, kind: str, snr_db: float, rng: np.random.Generator,
     return y + noise * (active_rms(np.asarray(y, np.float32)) / 10 ** (snr_db / 20.0))
 
 
-
 def seeded_noise(x: np.ndarray, kind: str, snr_db: float, seed_text: str) -> np.ndarray:
     """16 kHz float32 speech + noise of `kind` (NOISE_KINDS) at snr_db below its active RMS, as the
     builder adds it (add_noise), seeded by seed_text (e.g. the file name: a scoring run repeats)."""
-    import zlib
     rng = np.random.default_rng(zlib.crc32(seed_text.encode("utf-8")))
     y = add_noise(x.astype(np.float64), kind, snr_db, rng, x)
     return np.clip(y, -1.0, 1.0).astype(np.float32)
+
 
 def apply(x: np.ndarray, a: Dict, pause_spans=()) -> Tuple[np.ndarray, np.ndarray]:
     """Apply the drawn augmentation (except tempo/pitch) to 16 kHz float32 speech. pause_spans:
