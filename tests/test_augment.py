@@ -115,6 +115,25 @@ def test_each_source_gets_only_the_band_limits_it_lacks():
         A.draw(np.random.default_rng(0), "real")
 
 
+def test_a_degraded_draw_is_always_noisy_or_band_limited_and_apply_degrades_it():
+    draws = [A.draw_degraded(np.random.default_rng(s)) for s in range(400)]
+    assert all({"noise", "telephone"} & set(a) for a in draws)
+    assert not any({"tempo", "pitch_cents", "reverb", "mouth_noises", "lowpass"} & set(a) for a in draws)
+    assert abs(np.mean(["telephone" in a for a in draws]) - A.P_DEGRADED_PHONE) < 0.07
+    both = [a for a in draws if "telephone" in a]
+    assert abs(np.mean(["noise" in a for a in both]) - A.P_DEGRADED_BOTH) < 0.1
+    snr = [a["noise"]["snr_db"] for a in draws if "noise" in a]
+    assert min(snr) >= A.DEGRADED_SNR_DB[0] and max(snr) <= A.DEGRADED_SNR_DB[1]
+    assert {a["noise"]["kind"] for a in draws if "noise" in a} == set(A.DEGRADED_KINDS)
+    # a noisy draw adds noise at about its SNR (the clean level set by its gain)
+    rng = np.random.default_rng(3)
+    x = (0.1 * np.sin(2 * np.pi * 220 * np.arange(RATE) / RATE)).astype(np.float32)
+    a = next(d for d in draws if "noise" in d and "telephone" not in d)
+    y, clean = A.apply(x, a)
+    measured = 10 * np.log10(np.mean(clean.astype(np.float64) ** 2) / np.mean((y - clean) ** 2.0))
+    assert abs(measured - a["noise"]["snr_db"]) < 1.5, (measured, a)
+
+
 def test_the_lowpass_cuts_above_its_cutoff_and_keeps_the_speech_band_and_timing():
     rng = np.random.default_rng(5)
     x = (0.1 * rng.standard_normal(RATE)).astype(np.float32)

@@ -96,6 +96,28 @@ def test_realspeech_corpus_splits(labelled, tmp_path):
         B.make_plan(0, 0.0)
 
 
+def test_degraded_copies_join_the_training_split_only(labelled):
+    """--degraded-copies N: each real training utterance N more times, every copy noisy or band-
+    limited; the dev split stays clean, and without the option the plan is as before."""
+    _, out, _ = labelled
+    def utts(plan, split):       # the ids and indices number the whole plan, so they move
+        return [{k: v for k, v in u.items() if k not in ("id", "index")}
+                for sh in plan["shards"] if sh["split"] == split for u in sh["utts"]]
+    plain, more = B.make_plan(3, 0.0, real_labels=out), B.make_plan(3, 0.0, real_labels=out, degraded_copies=2)
+    assert plain == B.make_plan(3, 0.0, real_labels=out, degraded_copies=0)
+    assert utts(more, "realspeech_dev") == utts(plain, "realspeech_dev")
+    train = utts(more, "realspeech_train")
+    by_prompt = {}
+    for u in train:
+        by_prompt.setdefault(u["prompt"], []).append(u["augmentation"])
+    assert len(by_prompt) == 3 and all(len(v) == 4 for v in by_prompt.values())
+    for augs in by_prompt.values():
+        assert sum(1 for a in augs if not a) == 1                      # one clean copy
+        assert sum(1 for a in augs if {"noise", "telephone"} & set(a)) >= 2
+    with pytest.raises(B.CorpusError, match="--degraded-copies"):
+        B.make_plan(3, 1.0, degraded_copies=1)
+
+
 def test_score_reports_the_kit_measures_on_the_dev_split(labelled, tmp_path, capsys):
     """`visemenet score --real-labels DIR` adds the kit's three measures of the packaged model on
     the folder's realspeech_dev utterances (here the one dev prompt), per speaker and pooled, as

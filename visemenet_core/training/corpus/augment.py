@@ -100,6 +100,33 @@ def draw(rng: np.random.Generator, source: str = "tts") -> Dict:
     return a
 
 
+DEGRADED_SNR_DB = (8.0, 25.0)        # draw_degraded: noise well inside the dev set's range of
+DEGRADED_KINDS = ("white", "pink", "speech_shaped", "brown")   # rooms and handsets
+P_DEGRADED_PHONE = 0.5               # ... and half of them through the telephone band (with or
+P_DEGRADED_BOTH = 0.3                # without noise: these shares of the band-limited copies
+                                     # keep their noise too)
+
+
+def draw_degraded(rng: np.random.Generator) -> Dict:
+    """One augmentation that always degrades the speech as the install guard does
+    (training/cli.DEGRADATIONS): noise of DEGRADED_KINDS at DEGRADED_SNR_DB below the speech, the
+    telephone band (linear or mu-law), or both; a normal level and the noise floor as `draw`, no
+    tempo, pitch, reverb or mouth noises (their targets are `draw`'s copies' job). Why: a continued
+    run on `draw`'s copies (a fifth of them noisy at 0-30 dB, 8% band-limited) loses lip closures
+    on the noisy dev set (docs/model.md round 24)."""
+    a: Dict = {"gain": {"kind": "normal", "level_dbfs": round(float(rng.uniform(*LEVEL_NORMAL_DB)), 2)}}
+    phone = rng.random() < P_DEGRADED_PHONE
+    if not phone or rng.random() < P_DEGRADED_BOTH:
+        a["noise"] = {"kind": str(rng.choice(DEGRADED_KINDS)),
+                      "snr_db": round(float(rng.uniform(*DEGRADED_SNR_DB)), 2),
+                      "seed": int(rng.integers(2 ** 31))}
+    if phone:
+        a["telephone"] = {"codec": str(rng.choice(["linear", "mulaw"]))}
+    a["floor_dbfs"] = round(float(rng.uniform(*FLOOR_DB)), 2)
+    a["floor_seed"] = int(rng.integers(2 ** 31))
+    return a
+
+
 def pauses(phones, duration: float) -> List[Tuple[float, float]]:
     """(start, end) seconds of the pauses the rest measure scores (mouth_measures.pause_spans:
     silence phones and gaps between phones, at least PAUSE_MIN_S) in a clip of `duration` s."""

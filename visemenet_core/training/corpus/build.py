@@ -159,9 +159,12 @@ def _label_dirs(real_labels) -> List[str]:
     return [real_labels] if isinstance(real_labels, str) else list(real_labels)
 
 
-def _realspeech_specs(real_labels, rng: random.Random, tiny: bool) -> Dict[str, List[Dict]]:
+def _realspeech_specs(real_labels, rng: random.Random, tiny: bool,
+                      degraded_copies: int = 0) -> Dict[str, List[Dict]]:
     """realspeech_dev / realspeech_train specs from `visemenet corpus label-real` folders (one
-    or several, in order); a speaker may not be dev in one folder and train in another."""
+    or several, in order); a speaker may not be dev in one folder and train in another. Each
+    training utterance comes clean, once augmented (augment.draw) and degraded_copies more times
+    degraded (augment.draw_degraded: noise or the telephone band, always)."""
     from . import realspeech
     out: Dict[str, List[Dict]] = {s: [] for s in realspeech.SPLITS}
     lines = [ln for d in _label_dirs(real_labels) for ln in realspeech.read_labels(d)]
@@ -187,13 +190,17 @@ def _realspeech_specs(real_labels, rng: random.Random, tiny: bool) -> Dict[str, 
             aug = augment.draw(np.random.default_rng(rng.getrandbits(63)), source="wideband")
             out[ln["split"]].append(dict(base, split=ln["split"], augmentation=aug,
                                          est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
+            for _ in range(degraded_copies):
+                deg = augment.draw_degraded(np.random.default_rng(rng.getrandbits(63)))
+                out[ln["split"]].append(dict(base, split=ln["split"], augmentation=deg))
     return out
 
 
 def make_plan(seed: int, hours: float, tiny: bool = False,
               real_labels: Union[None, str, Sequence[str]] = None,
               pause_bank: Optional[str] = None,
-              voice_groups: Sequence[str] = voicesrc.DEFAULT_GROUPS) -> Dict:
+              voice_groups: Sequence[str] = voicesrc.DEFAULT_GROUPS,
+              degraded_copies: int = 0) -> Dict:
     """Every utterance of the corpus, from the seed alone. tiny: a few utterances per engine.
     real_labels: a `corpus label-real` folder (or a list of them); their utterances become the
     realspeech splits. pause_bank: a `corpus label-real` folder whose training speakers' pause
@@ -202,7 +209,11 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
     the evaluation splits stay as without it). voice_groups: the TTS voice groups
     (voices.GROUP_SHARE's names, any order); any other set than voices.DEFAULT_GROUPS makes an
     add-on corpus of those voices without the asterisk prompts, which the main corpus already holds
-    (the realspeech splits still come with real_labels)."""
+    (the realspeech splits still come with real_labels). degraded_copies: more copies of each
+    realspeech_train utterance, each noisy or band-limited (_realspeech_specs; needs real_labels)."""
+    if degraded_copies < 0 or (degraded_copies and not real_labels):
+        raise CorpusError(f"--degraded-copies {degraded_copies}: a count of 0 or more, and only with "
+                          f"--real-labels (it copies the real training utterances)")
     try:
         voice_groups = voicesrc.normalise_groups(voice_groups)
     except ValueError as ex:
@@ -259,7 +270,7 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
             specs["real_train"].append(dict(base, split="real_train", augmentation=aug,
                                             est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
     if real_labels:
-        specs.update(_realspeech_specs(real_labels, rng, tiny))
+        specs.update(_realspeech_specs(real_labels, rng, tiny, degraded_copies))
     bank_info = None
     if pause_bank:
         from .pause_bank import bank, fingerprint
@@ -307,7 +318,7 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
     return {"version": PLAN_VERSION, "seed": seed, "hours": hours, "tiny": tiny,
             "real_labels": (lambda d: d[0] if len(d) == 1 else (d or None))(_label_dirs(real_labels)),
             "pause_bank": bank_info, "voice_groups": voice_groups,
-            "n_utts": n, "shards": shards}
+            "degraded_copies": degraded_copies, "n_utts": n, "shards": shards}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -574,14 +585,15 @@ def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = No
           tiny: bool = False, nice: int = 0, log=print, max_shards: Optional[int] = None,
           real_labels: Union[None, str, Sequence[str]] = None,
           pause_bank: Optional[str] = None,
-          voice_groups: Sequence[str] = voicesrc.DEFAULT_GROUPS) -> Dict:
+          voice_groups: Sequence[str] = voicesrc.DEFAULT_GROUPS,
+          degraded_copies: int = 0) -> Dict:
     """Build (or resume) the corpus in out_dir. Returns the summary dict.
     real_labels: a `corpus label-real` folder (or a list) for the realspeech splits (none without it).
     pause_bank: a `corpus label-real` folder whose training pauses' noises join the mouth noises.
-    voice_groups: the TTS voice groups (make_plan)."""
+    voice_groups: the TTS voice groups and degraded_copies the degraded real copies (make_plan)."""
     t0 = time.time()
     # bad options (and a pause bank with no labels or no noisy pause) fail before anything is written
-    plan = make_plan(seed, hours, tiny, real_labels, pause_bank, voice_groups)
+    plan = make_plan(seed, hours, tiny, real_labels, pause_bank, voice_groups, degraded_copies)
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise CorpusError(f"{out_dir}: exists and is not a folder")
     os.makedirs(os.path.join(out_dir, "shards"), exist_ok=True)

@@ -30,6 +30,10 @@ def add_parser(subparsers) -> None:
                         f"{','.join(DEFAULT_GROUPS)}); another set builds an add-on corpus of those "
                         "voices without the asterisk prompts (e.g. festival_it: the Italian "
                         "festival voices, for train --extra-corpus)")
+    b.add_argument("--degraded-copies", type=int, default=0, metavar="N",
+                   help="with --real-labels: N more copies of each real training utterance, each "
+                        "with noise at 8-25 dB or through the telephone band (augment.draw_degraded; "
+                        "lip closures that hold in a noisy room)")
     b.set_defaults(func=_build)
     r = sub.add_parser("label-real", help="phone labels for the shared real speech (forced "
                        "alignment, or recognition then alignment), or with --debian for the Debian "
@@ -51,7 +55,7 @@ def _build(args) -> int:
     groups = [g.strip() for g in args.voice_groups.split(",") if g.strip()]
     s = build(args.out, 0.0 if args.tiny else args.hours, args.seed, args.workers, args.tiny,
               args.nice, log=log, real_labels=args.real_labels, pause_bank=args.pause_bank,
-              voice_groups=groups)
+              voice_groups=groups, degraded_copies=args.degraded_copies)
     print(f"corpus in {args.out}: {s['hours']} hours per split, "
           f"{s['train_voice_configurations']} training voice configurations, "
           f"{s['failures']} failed utterances, {s['build_wall_seconds']} s")
