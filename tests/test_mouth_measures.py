@@ -136,4 +136,4 @@ def test_closures_against_a_frame_truth_count_as_against_the_alignment():
     d = curves(MBP=(52, 56, 1.0))
     d[130:134, V["MBP"]] = 1.0
     s = mm.measure_closures_at_frames(bilabial, d).scores()
-    assert (s["closure"], s["false_closure"], s["bilabials"]) == (0.5, 0.5, 2)
+    assert (s["closure"], s["false_closure"], s["bilabials"], s["closed_bilabials"]) == (0.5, 0.5, 2, 1)

@@ -93,7 +93,8 @@ class MouthCounts:
         return {"shape": r(self.shape_ok, self.shape_n), "closure": r(self.closure_hit, self.closure_n),
                 "rest": r(self.rest_ok, self.rest_n),
                 "false_closure": r(self.false_closure, self.closure_runs),
-                "frames": self.shape_n, "bilabials": self.closure_n, "pause_frames": self.rest_n}
+                "frames": self.shape_n, "bilabials": self.closure_n,
+                "closed_bilabials": self.closure_hit, "pause_frames": self.rest_n}
 
 
 def dominant(dense: np.ndarray) -> np.ndarray:
