@@ -30,27 +30,21 @@ def _pcm16(x: np.ndarray) -> bytes:
 
 class Recogniser:
     def __init__(self):
-        from pocketsphinx import Decoder, get_model_path
+        from pocketsphinx import get_model_path
+        from visemenet_core.align import FreshDecoder     # each utterance from the same mean
         mp = get_model_path()
-        self.allphone = Decoder(allphone=os.path.join(mp, "en-us", "en-us-phone.lm.bin"), lm=None,
-                                samprate=16000, loglevel="FATAL", lw=2.0, beam=1e-20, pbeam=1e-20)
-        self.lvcsr = Decoder(samprate=16000, loglevel="FATAL")
+        self.allphone = FreshDecoder(allphone=os.path.join(mp, "en-us", "en-us-phone.lm.bin"), lm=None,
+                                     lw=2.0, beam=1e-20, pbeam=1e-20)
+        self.lvcsr = FreshDecoder()
 
     def phones(self, x: np.ndarray):
         from visemenet_core.phones import Phone
-        d = self.allphone
-        d.start_utt()
-        d.process_raw(_pcm16(x), full_utt=True)
-        d.end_utt()
+        d = self.allphone.decode(_pcm16(x))
         return [Phone(s.word, s.start_frame / 100.0, (s.end_frame + 1) / 100.0, "arpabet")
                 for s in d.seg() if s.word not in ("SIL", "+NSN+", "+SPN+")]
 
     def words(self, x: np.ndarray) -> str:
-        d = self.lvcsr
-        d.start_utt()
-        d.process_raw(_pcm16(x), full_utt=True)
-        d.end_utt()
-        h = d.hyp()
+        h = self.lvcsr.decode(_pcm16(x)).hyp()
         return h.hypstr if h is not None else ""
 
 

@@ -137,3 +137,29 @@ def test_annotation_tags_are_not_words():
     # a less-than sign is not a tag
     assert align.normalize_words("if x < 5 and y > 3 <laugh> go") == \
         ["if", "x", "five", "and", "y", "three", "go"]
+
+
+def test_a_result_does_not_depend_on_what_the_decoder_heard_before():
+    """pocketsphinx carries its feature state (the live cepstral mean) from each utterance into
+    the next; FreshDecoder starts every utterance from a new decoder's state, so aligning or recognising a clip gives the same
+    answer first or after another clip (here a loud, band-limited rendering of a TTS voice, whose
+    cepstral mean is far from the prompt's)."""
+    a = audio.load(PROMPT)
+    other = tts.synthesize(tts.Voice("flite", "slt"), TEXT).samples
+    from scipy.signal import butter, sosfilt
+    other = np.clip(8.0 * sosfilt(butter(4, 600, fs=16000, output="sos"), other), -1, 1).astype(np.float32)
+    first = align.Aligner().align(a.samples, PROMPT_TEXT)
+    al = align.Aligner()
+    for _ in range(2):
+        try:
+            al.align(other, TEXT)       # heard, aligned or not
+        except align.AlignmentError:
+            pass
+    assert al.align(a.samples, PROMPT_TEXT) == first
+    pcm = lambda x: (np.clip(x, -1, 1) * 32767).astype(np.int16).tobytes()
+    rec = align.FreshDecoder()
+    before = rec.decode(pcm(a.samples)).hyp().hypstr
+    rec.decode(pcm(other))
+    assert rec.decode(pcm(a.samples)).hyp().hypstr == before
+    rec.decode(pcm(other))                            # fresh=False keeps what it left
+    assert rec.decode(pcm(a.samples), fresh=False).hyp().hypstr != before

@@ -110,9 +110,33 @@ def festival_pronunciations(words: Sequence[str]) -> Dict[str, str]:
     return out
 
 
-def _decoder(opts: Dict):
-    from pocketsphinx import Decoder
-    return Decoder(lm=None, samprate=SAMPLE_RATE, loglevel="FATAL", **opts)
+class FreshDecoder:
+    """A pocketsphinx decoder whose every utterance starts from the feature state of a new one.
+    Why: pocketsphinx carries its feature state (the live cepstral mean, the noise estimate) from
+    each utterance into the next, so a recognition or an alignment depended on what the decoder
+    had heard before (in one process, 3 of 12 LibriSpeech recognitions and 1 of 10 VCTK alignments
+    changed with the order; resetting the mean alone is not enough), and so did the labels of
+    `corpus label-real` with its workers and a second clip in one Blender session.
+    opts: pocketsphinx.Decoder options (16 kHz, quiet)."""
+
+    def __init__(self, **opts):
+        from pocketsphinx import Decoder
+        self.decoder = Decoder(samprate=SAMPLE_RATE, loglevel="FATAL", **opts)
+
+    def decode(self, raw: bytes, fresh: bool = True):
+        """Decode one utterance of 16-bit PCM bytes; fresh=False continues from the state the last
+        utterance left (a second pass over the same audio). Returns the pocketsphinx decoder."""
+        d = self.decoder
+        if fresh:
+            d.reinit_feat()          # the feature computation as new (about a millisecond)
+        d.start_utt()
+        d.process_raw(raw, full_utt=True)
+        d.end_utt()
+        return d
+
+
+def _decoder(opts: Dict) -> FreshDecoder:
+    return FreshDecoder(lm=None, **opts)
 
 
 def _base(word: str) -> str:
@@ -123,7 +147,7 @@ class Aligner:
     """Reusable aligner (keeps the decoders and the out-of-vocabulary words it learnt)."""
 
     def __init__(self):
-        self._decoders: Dict[int, object] = {}
+        self._decoders: Dict[int, FreshDecoder] = {}
         self._added: Dict[str, str] = {}
 
     def _get(self, attempt: int):
@@ -131,11 +155,11 @@ class Aligner:
         if d is None:
             d = self._decoders[attempt] = _decoder(ATTEMPTS[attempt])
             for w, pron in self._added.items():
-                d.add_word(w, pron, True)
+                d.decoder.add_word(w, pron, True)
         return d
 
     def _ensure_words(self, words: Sequence[str]) -> None:
-        d = self._get(0)
+        d = self._get(0).decoder
         missing = sorted({w for w in words if w not in self._added and d.lookup_word(w) is None})
         if not missing:
             return
@@ -154,7 +178,7 @@ class Aligner:
         for w in missing:
             self._added[w] = prons[w]
             for dec in self._decoders.values():
-                dec.add_word(w, prons[w], True)
+                dec.decoder.add_word(w, prons[w], True)
 
     def align(self, samples: np.ndarray, text: str, rate: int = SAMPLE_RATE) -> List[Phone]:
         """Align `text` to 16 kHz mono float32 `samples`. Raises AlignmentError on any failure."""
@@ -175,12 +199,11 @@ class Aligner:
         raw = (np.concatenate([pad, x * scale, pad]) * 32767).astype(np.int16).tobytes()
         problems = []
         for attempt in range(len(ATTEMPTS)):
-            d = self._get(attempt)
+            fd = self._get(attempt)
+            d = fd.decoder
             try:
                 d.set_align_text(" ".join(words))
-                d.start_utt()
-                d.process_raw(raw, full_utt=True)
-                d.end_utt()
+                fd.decode(raw)
                 seg = d.seg() if d.hyp() is not None else None
                 if seg is None:
                     problems.append(f"attempt {attempt + 1}: the word pass found no path")
@@ -191,9 +214,7 @@ class Aligner:
                                     f"{len(words)} words")
                     continue
                 d.set_alignment()
-                d.start_utt()
-                d.process_raw(raw, full_utt=True)
-                d.end_utt()
+                fd.decode(raw, fresh=False)      # the state pass from the word pass's mean
                 got_phones = self._phones(d.get_alignment(), len(x) / SAMPLE_RATE)
             except RuntimeError as ex:   # pocketsphinx reports search failures this way
                 problems.append(f"attempt {attempt + 1}: {ex}")

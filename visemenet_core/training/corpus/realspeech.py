@@ -86,18 +86,14 @@ class Labeller:
     """Both routes with one aligner and one recogniser (pocketsphinx decoders are slow to make)."""
 
     def __init__(self, dev_speakers=DEV_SPEAKERS):
-        from pocketsphinx import Decoder
-        from ...align import Aligner
+        from ...align import Aligner, FreshDecoder
         self.aligner = Aligner()
-        self.lvcsr = Decoder(samprate=16000, loglevel="FATAL")
+        self.lvcsr = FreshDecoder()
         self.dev_speakers = frozenset(dev_speakers)
 
     def recognise(self, x: np.ndarray):
         """(recognised words, share of the audio inside recognised words)."""
-        d = self.lvcsr
-        d.start_utt()
-        d.process_raw((np.clip(x, -1, 1) * 32767).astype(np.int16).tobytes(), full_utt=True)
-        d.end_utt()
+        d = self.lvcsr.decode((np.clip(x, -1, 1) * 32767).astype(np.int16).tobytes())
         if d.hyp() is None:
             return "", 0.0
         words, frames = [], 0
