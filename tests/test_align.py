@@ -141,25 +141,28 @@ def test_annotation_tags_are_not_words():
 
 def test_a_result_does_not_depend_on_what_the_decoder_heard_before():
     """pocketsphinx carries its feature state (the live cepstral mean) from each utterance into
-    the next; FreshDecoder starts every utterance from a new decoder's state, so aligning or recognising a clip gives the same
-    answer first or after another clip (here a loud, band-limited rendering of a TTS voice, whose
-    cepstral mean is far from the prompt's)."""
-    a = audio.load(PROMPT)
-    other = tts.synthesize(tts.Voice("flite", "slt"), TEXT).samples
-    from scipy.signal import butter, sosfilt
-    other = np.clip(8.0 * sosfilt(butter(4, 600, fs=16000, output="sos"), other), -1, 1).astype(np.float32)
-    first = align.Aligner().align(a.samples, PROMPT_TEXT)
+    the next; FreshDecoder starts every utterance from a new decoder's state, so a clip aligns and
+    is recognised the same first or after another. Without the reset both halves fail: this
+    prompt pair's alignment moves (found by searching 40 prompts), and the recognition of a clip
+    after a loud, band-limited rendering of a TTS voice (a cepstral mean far from the prompt's)
+    changes."""
+    from visemenet_core.training.corpus.build import asterisk_prompts
+    by_name = {p["name"]: p for p in asterisk_prompts()}
+    before, clip = by_name["all-circuits-busy-now"], by_name["conf-noempty"]
+    x = audio.load(clip["wav"]).samples
+    first = align.Aligner().align(x, clip["text"])
     al = align.Aligner()
-    for _ in range(2):
-        try:
-            al.align(other, TEXT)       # heard, aligned or not
-        except align.AlignmentError:
-            pass
-    assert al.align(a.samples, PROMPT_TEXT) == first
-    pcm = lambda x: (np.clip(x, -1, 1) * 32767).astype(np.int16).tobytes()
+    al.align(audio.load(before["wav"]).samples, before["text"])
+    assert al.align(x, clip["text"]) == first
+    # recognition, and fresh=False (a second pass over the same audio) keeps what it left
+    from scipy.signal import butter, sosfilt
+    other = tts.synthesize(tts.Voice("flite", "slt"), TEXT).samples
+    other = np.clip(8.0 * sosfilt(butter(4, 600, fs=16000, output="sos"), other), -1, 1).astype(np.float32)
+    a = audio.load(PROMPT)
+    pcm = lambda y: (np.clip(y, -1, 1) * 32767).astype(np.int16).tobytes()
     rec = align.FreshDecoder()
-    before = rec.decode(pcm(a.samples)).hyp().hypstr
+    heard_first = rec.decode(pcm(a.samples)).hyp().hypstr
     rec.decode(pcm(other))
-    assert rec.decode(pcm(a.samples)).hyp().hypstr == before
-    rec.decode(pcm(other))                            # fresh=False keeps what it left
-    assert rec.decode(pcm(a.samples), fresh=False).hyp().hypstr != before
+    assert rec.decode(pcm(a.samples)).hyp().hypstr == heard_first
+    rec.decode(pcm(other))
+    assert rec.decode(pcm(a.samples), fresh=False).hyp().hypstr != heard_first

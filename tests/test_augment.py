@@ -126,7 +126,6 @@ def test_a_degraded_draw_is_always_noisy_or_band_limited_and_apply_degrades_it()
     assert min(snr) >= A.DEGRADED_SNR_DB[0] and max(snr) <= A.DEGRADED_SNR_DB[1]
     assert {a["noise"]["kind"] for a in draws if "noise" in a} == set(A.DEGRADED_KINDS)
     # a noisy draw adds noise at about its SNR (the clean level set by its gain)
-    rng = np.random.default_rng(3)
     x = (0.1 * np.sin(2 * np.pi * 220 * np.arange(RATE) / RATE)).astype(np.float32)
     a = next(d for d in draws if "noise" in d and "telephone" not in d)
     y, clean = A.apply(x, a)

@@ -96,9 +96,10 @@ def test_realspeech_corpus_splits(labelled, tmp_path):
         B.make_plan(0, 0.0)
 
 
-def test_degraded_copies_join_the_training_split_only(labelled):
+def test_degraded_copies_join_the_training_split_only(labelled, tmp_path):
     """--degraded-copies N: each real training utterance N more times, every copy noisy or band-
-    limited; the dev split stays clean, and without the option the plan is as before."""
+    limited and nothing else; the other copies and the dev split are those of a build without
+    the option."""
     _, out, _ = labelled
     def utts(plan, split):       # the ids and indices number the whole plan, so they move
         return [{k: v for k, v in u.items() if k not in ("id", "index")}
@@ -106,16 +107,23 @@ def test_degraded_copies_join_the_training_split_only(labelled):
     plain, more = B.make_plan(3, 0.0, real_labels=out), B.make_plan(3, 0.0, real_labels=out, degraded_copies=2)
     assert plain == B.make_plan(3, 0.0, real_labels=out, degraded_copies=0)
     assert utts(more, "realspeech_dev") == utts(plain, "realspeech_dev")
-    train = utts(more, "realspeech_train")
-    by_prompt = {}
-    for u in train:
-        by_prompt.setdefault(u["prompt"], []).append(u["augmentation"])
-    assert len(by_prompt) == 3 and all(len(v) == 4 for v in by_prompt.values())
-    for augs in by_prompt.values():
-        assert sum(1 for a in augs if not a) == 1                      # one clean copy
-        assert sum(1 for a in augs if {"noise", "telephone"} & set(a)) >= 2
-    with pytest.raises(B.CorpusError, match="--degraded-copies"):
+    train, before = utts(more, "realspeech_train"), utts(plain, "realspeech_train")
+    assert len(train) == 2 * len(before) == 3 * 4
+    added = [u for u in train if u not in before]
+    assert len(added) == 3 * 2 and all(u in train for u in before)
+    for u in added:
+        a = u["augmentation"]
+        assert {"noise", "telephone"} & set(a)
+        assert not {"tempo", "pitch_cents", "reverb", "mouth_noises", "lowpass"} & set(a)
+    # bad counts and a resume with another count are one line each, before anything is written
+    with pytest.raises(B.CorpusError, match="give 0 or more"):
+        B.make_plan(3, 0.0, real_labels=out, degraded_copies=-1)
+    with pytest.raises(B.CorpusError, match="add --real-labels"):
         B.make_plan(3, 1.0, degraded_copies=1)
+    corpus = str(tmp_path / "c")
+    B.build(corpus, 0.0, seed=3, workers=1, log=lambda m: None, real_labels=out, max_shards=0)
+    with pytest.raises(B.CorpusError, match="--degraded-copies 0: resume it with the same count"):
+        B.build(corpus, 0.0, seed=3, workers=1, log=lambda m: None, real_labels=out, degraded_copies=1)
 
 
 def test_score_reports_the_kit_measures_on_the_dev_split(labelled, tmp_path, capsys):

@@ -124,8 +124,9 @@ class FreshDecoder:
         self.decoder = Decoder(samprate=SAMPLE_RATE, loglevel="FATAL", **opts)
 
     def decode(self, raw: bytes, fresh: bool = True):
-        """Decode one utterance of 16-bit PCM bytes; fresh=False continues from the state the last
-        utterance left (a second pass over the same audio). Returns the pocketsphinx decoder."""
+        """Decode one utterance: raw is 16 kHz mono 16-bit PCM bytes; fresh=False continues from
+        the state the last utterance left (a second pass over the same audio). Returns the
+        pocketsphinx decoder (its hyp(), seg(), get_alignment())."""
         d = self.decoder
         if fresh:
             d.reinit_feat()          # the feature computation as new (about a millisecond)

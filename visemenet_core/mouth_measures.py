@@ -89,6 +89,10 @@ class MouthCounts:
         return self
 
     def scores(self) -> Dict[str, Optional[float]]:
+        """The measures as shares (4 decimals; None when nothing was scored): shape, closure
+        (of the aligned M/B/P), rest (of the pause frames), false_closure (of the closure runs);
+        and the counts behind them (ints): frames (scored speech frames), bilabials,
+        closed_bilabials, pause_frames."""
         r = lambda a, b: (round(a / b, 4) if b else None)
         return {"shape": r(self.shape_ok, self.shape_n), "closure": r(self.closure_hit, self.closure_n),
                 "rest": r(self.rest_ok, self.rest_n),

@@ -500,7 +500,7 @@ def closures_hold(new_kits: Dict[str, Dict], old_kits: Dict[str, Dict]) -> Verdi
     """The new model passes when, under each degradation (name -> kit_scores of the new / old
     model), its lip closures on the gold-truth dev utterances are at most ROBUST_SLACK bilabials
     fewer than the old model's."""
-    hits = lambda k: k["all gold"].get("closed_bilabials") or 0
+    hits = lambda k: k["all gold"]["closed_bilabials"]
     worse = [f"{name} {hits(new_kits[name])} < {hits(old)}" for name, old in old_kits.items()
              if hits(new_kits[name]) < hits(old) - ROBUST_SLACK]
     if worse:

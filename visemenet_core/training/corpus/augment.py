@@ -100,11 +100,11 @@ def draw(rng: np.random.Generator, source: str = "tts") -> Dict:
     return a
 
 
-DEGRADED_SNR_DB = (8.0, 25.0)        # draw_degraded: noise well inside the dev set's range of
-DEGRADED_KINDS = ("white", "pink", "speech_shaped", "brown")   # rooms and handsets
-P_DEGRADED_PHONE = 0.5               # ... and half of them through the telephone band (with or
-P_DEGRADED_BOTH = 0.3                # without noise: these shares of the band-limited copies
-                                     # keep their noise too)
+# draw_degraded: the rooms and handsets of the install guard's degradations
+DEGRADED_SNR_DB = (8.0, 25.0)        # noise this far below the speech's active RMS
+DEGRADED_KINDS = ("white", "pink", "speech_shaped", "brown")
+P_DEGRADED_PHONE = 0.5               # share of the copies through the telephone band ...
+P_DEGRADED_BOTH = 0.3                # ... and of those, the share that also gets noise
 
 
 def draw_degraded(rng: np.random.Generator) -> Dict:

@@ -159,12 +159,13 @@ def _label_dirs(real_labels) -> List[str]:
     return [real_labels] if isinstance(real_labels, str) else list(real_labels)
 
 
-def _realspeech_specs(real_labels, rng: random.Random, tiny: bool,
-                      degraded_copies: int = 0) -> Dict[str, List[Dict]]:
+def _realspeech_specs(real_labels, rng: random.Random, tiny: bool, degraded_copies: int = 0,
+                      degraded_rng: Optional[random.Random] = None) -> Dict[str, List[Dict]]:
     """realspeech_dev / realspeech_train specs from `visemenet corpus label-real` folders (one
     or several, in order); a speaker may not be dev in one folder and train in another. Each
-    training utterance comes clean, once augmented (augment.draw) and degraded_copies more times
-    degraded (augment.draw_degraded: noise or the telephone band, always)."""
+    training utterance comes clean, once augmented (augment.draw, from rng) and degraded_copies
+    more times degraded (augment.draw_degraded, from degraded_rng: a stream of their own, so the
+    other copies are those of a build without them)."""
     from . import realspeech
     out: Dict[str, List[Dict]] = {s: [] for s in realspeech.SPLITS}
     lines = [ln for d in _label_dirs(real_labels) for ln in realspeech.read_labels(d)]
@@ -191,7 +192,7 @@ def _realspeech_specs(real_labels, rng: random.Random, tiny: bool,
             out[ln["split"]].append(dict(base, split=ln["split"], augmentation=aug,
                                          est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
             for _ in range(degraded_copies):
-                deg = augment.draw_degraded(np.random.default_rng(rng.getrandbits(63)))
+                deg = augment.draw_degraded(np.random.default_rng(degraded_rng.getrandbits(63)))
                 out[ln["split"]].append(dict(base, split=ln["split"], augmentation=deg))
     return out
 
@@ -211,9 +212,11 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
     add-on corpus of those voices without the asterisk prompts, which the main corpus already holds
     (the realspeech splits still come with real_labels). degraded_copies: more copies of each
     realspeech_train utterance, each noisy or band-limited (_realspeech_specs; needs real_labels)."""
-    if degraded_copies < 0 or (degraded_copies and not real_labels):
-        raise CorpusError(f"--degraded-copies {degraded_copies}: a count of 0 or more, and only with "
-                          f"--real-labels (it copies the real training utterances)")
+    if degraded_copies < 0:
+        raise CorpusError(f"--degraded-copies {degraded_copies}: give 0 or more copies")
+    if degraded_copies and not real_labels:
+        raise CorpusError(f"--degraded-copies {degraded_copies} copies the real training utterances: "
+                          f"add --real-labels DIR (a `corpus label-real` folder)")
     try:
         voice_groups = voicesrc.normalise_groups(voice_groups)
     except ValueError as ex:
@@ -270,7 +273,8 @@ def make_plan(seed: int, hours: float, tiny: bool = False,
             specs["real_train"].append(dict(base, split="real_train", augmentation=aug,
                                             est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
     if real_labels:
-        specs.update(_realspeech_specs(real_labels, rng, tiny, degraded_copies))
+        specs.update(_realspeech_specs(real_labels, rng, tiny, degraded_copies,
+                                       random.Random(f"{seed}-degraded")))
     bank_info = None
     if pause_bank:
         from .pause_bank import bank, fingerprint
@@ -547,6 +551,7 @@ def summarize(out_dir: str, plan: Dict, wall_runs: List[float]) -> Dict:
         "seed": plan["seed"], "hours_requested": plan["hours"], "tiny": plan["tiny"],
         "pause_bank": plan.get("pause_bank"),
         "voice_groups": _voice_groups(plan),
+        "degraded_copies": plan.get("degraded_copies", 0),
         "complete": done == len(plan["shards"]), "shards_done": done, "shards": len(plan["shards"]),
         "splits": per,
         "hours": {s: per[s]["hours"] for s in SPLITS},
@@ -612,6 +617,10 @@ def build(out_dir: str, hours: float, seed: int = 0, workers: Optional[int] = No
                    else f"--voice-groups {','.join(was)}")
             raise CorpusError(f"{out_dir} holds a build of the voice groups {','.join(was)}: "
                               f"resume it with the same groups ({how}) or use another --out")
+        if old.get("degraded_copies", 0) != plan["degraded_copies"]:
+            raise CorpusError(f"{out_dir} holds a build with --degraded-copies "
+                              f"{old.get('degraded_copies', 0)}: resume it with the same count or "
+                              f"use another --out")
         if old.get("pause_bank") != plan["pause_bank"]:
             raise CorpusError(f"{out_dir} holds a build with pause bank "
                               f"{_bank_name(old.get('pause_bank'))}, this one "

@@ -30,10 +30,11 @@ def add_parser(subparsers) -> None:
                         f"{','.join(DEFAULT_GROUPS)}); another set builds an add-on corpus of those "
                         "voices without the asterisk prompts (e.g. festival_it: the Italian "
                         "festival voices, for train --extra-corpus)")
+    from .augment import DEGRADED_SNR_DB
     b.add_argument("--degraded-copies", type=int, default=0, metavar="N",
                    help="with --real-labels: N more copies of each real training utterance, each "
-                        "with noise at 8-25 dB or through the telephone band (augment.draw_degraded; "
-                        "lip closures that hold in a noisy room)")
+                        f"with noise at {DEGRADED_SNR_DB[0]:g}-{DEGRADED_SNR_DB[1]:g} dB, through the "
+                        "telephone band, or both (augment.draw_degraded)")
     b.set_defaults(func=_build)
     r = sub.add_parser("label-real", help="phone labels for the shared real speech (forced "
                        "alignment, or recognition then alignment), or with --debian for the Debian "
