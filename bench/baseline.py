@@ -23,15 +23,12 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-
-def _pcm16(x: np.ndarray) -> bytes:
-    return (np.clip(x, -1, 1) * 32767).astype(np.int16).tobytes()
+from visemenet_core.align import FreshDecoder, pcm16  # noqa: E402  (each utterance from a new decoder's state)
 
 
 class Recogniser:
     def __init__(self):
         from pocketsphinx import get_model_path
-        from visemenet_core.align import FreshDecoder     # each utterance from the same mean
         mp = get_model_path()
         self.allphone = FreshDecoder(allphone=os.path.join(mp, "en-us", "en-us-phone.lm.bin"), lm=None,
                                      lw=2.0, beam=1e-20, pbeam=1e-20)
@@ -39,12 +36,12 @@ class Recogniser:
 
     def phones(self, x: np.ndarray):
         from visemenet_core.phones import Phone
-        d = self.allphone.decode(_pcm16(x))
+        d = self.allphone.decode(pcm16(x))
         return [Phone(s.word, s.start_frame / 100.0, (s.end_frame + 1) / 100.0, "arpabet")
                 for s in d.seg() if s.word not in ("SIL", "+NSN+", "+SPN+")]
 
     def words(self, x: np.ndarray) -> str:
-        h = self.lvcsr.decode(_pcm16(x)).hyp()
+        h = self.lvcsr.decode(pcm16(x)).hyp()
         return h.hypstr if h is not None else ""
 
 

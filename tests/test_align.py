@@ -159,7 +159,7 @@ def test_a_result_does_not_depend_on_what_the_decoder_heard_before():
     other = tts.synthesize(tts.Voice("flite", "slt"), TEXT).samples
     other = np.clip(8.0 * sosfilt(butter(4, 600, fs=16000, output="sos"), other), -1, 1).astype(np.float32)
     a = audio.load(PROMPT)
-    pcm = lambda y: (np.clip(y, -1, 1) * 32767).astype(np.int16).tobytes()
+    pcm = align.pcm16
     rec = align.FreshDecoder()
     heard_first = rec.decode(pcm(a.samples)).hyp().hypstr
     rec.decode(pcm(other))

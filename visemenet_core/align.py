@@ -110,6 +110,11 @@ def festival_pronunciations(words: Sequence[str]) -> Dict[str, str]:
     return out
 
 
+def pcm16(x: np.ndarray) -> bytes:
+    """float samples in [-1, 1] (clipped) -> 16-bit PCM bytes, as pocketsphinx reads them."""
+    return (np.clip(x, -1, 1) * 32767).astype(np.int16).tobytes()
+
+
 class FreshDecoder:
     """A pocketsphinx decoder whose every utterance starts from the feature state of a new one.
     Why: pocketsphinx carries its feature state (the live cepstral mean, the noise estimate) from
@@ -197,7 +202,7 @@ class Aligner:
         pad = np.zeros(int(PAD_SECONDS * SAMPLE_RATE), np.float32)
         peak = float(np.max(np.abs(x))) or 1.0
         scale = 1.0 / peak if peak > 1.0 else 1.0
-        raw = (np.concatenate([pad, x * scale, pad]) * 32767).astype(np.int16).tobytes()
+        raw = pcm16(np.concatenate([pad, x * scale, pad]))
         problems = []
         for attempt in range(len(ATTEMPTS)):
             fd = self._get(attempt)

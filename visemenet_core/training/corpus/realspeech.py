@@ -93,7 +93,8 @@ class Labeller:
 
     def recognise(self, x: np.ndarray):
         """(recognised words, share of the audio inside recognised words)."""
-        d = self.lvcsr.decode((np.clip(x, -1, 1) * 32767).astype(np.int16).tobytes())
+        from ...align import pcm16
+        d = self.lvcsr.decode(pcm16(x))
         if d.hyp() is None:
             return "", 0.0
         words, frames = [], 0
