@@ -1,6 +1,6 @@
 """`visemenet` command line (also `python -m visemenet_core`).
 
-Subcommands: features, infer, align, eval, corpus, train, score, average, export. Each module
+Subcommands: features, infer, align, eval, corpus, train, score, average, widen, export. Each module
 that owns a subcommand provides `add_parser(subparsers)`.
 
 Errors: every failure a user can cause (bad audio, model, Animation JSON, option or output; any
@@ -22,6 +22,7 @@ _SUBCOMMAND_MODULES = (
     "visemenet_core.training.corpus.cli",   # corpus build, corpus label-real
     "visemenet_core.training.cli",          # train, score
     "visemenet_core.training.average",      # average
+    "visemenet_core.training.widen",        # widen
     "visemenet_core.exporters",       # export (rhubarb, moho)
 )
 

@@ -1,0 +1,80 @@
+"""visemenet widen: a wider copy of a model that computes the same outputs (Net2WiderNet), saved as
+a checked model file, whose new units can still learn apart from the units they copy."""
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from visemenet_core import audio, cli, engine, features, model_io, nets
+from visemenet_core.training import widen as wd
+
+TINY = os.path.join(os.path.dirname(__file__), "fixtures", "tiny_model.json")
+HELLO = os.path.join(os.path.dirname(__file__), "..", "examples", "hello.wav")
+
+
+@pytest.fixture(scope="module")
+def hello_feats():
+    return features.compute(audio.load(HELLO).samples)
+
+
+def test_the_widened_model_gives_the_original_outputs(tmp_path, hello_feats):
+    out = str(tmp_path / "wide" / "w.json")                  # a new run folder is made
+    rc = cli.main(["widen", out, TINY, "--hidden", "20", "--viseme-hidden", "31", "--fc", "24",
+                   "--noise", "0"])
+    assert rc == 0
+    wide, tiny = model_io.load(out), model_io.load(TINY)       # checksum and schema hold
+    assert (wide.config["hidden"], wide.config["viseme_hidden"], wide.config["fc"]) == (20, 31, 24)
+    assert wide.weights["shared.weight_hh_l1"].shape == (80, 20)
+    assert wide.weights["act_dec.0.weight"].shape == (24, 31)
+    want = engine.Engine(tiny).run(hello_feats)
+    got = engine.Engine(wide).run(hello_feats)
+    # fp16 storage of the split weights is the only difference
+    for field in ("activations", "values", "groups"):
+        a, b = getattr(want, field), getattr(got, field)
+        assert np.abs(a - b).max() < 2e-3 * max(1.0, np.abs(a).max()), field
+    np.testing.assert_array_equal(wide.thresholds, tiny.thresholds)
+    assert wide.feature_norm == tiny.feature_norm
+    src = wide.meta["widened_from"]
+    assert src["sha256"] == json.load(open(TINY))["sha256"] and src["widths"]["fc"] == 24
+
+
+def test_noise_moves_only_the_copies_and_the_copies_learn_apart(tmp_path, hello_feats):
+    out = str(tmp_path / "w.json")
+    wide = wd.widen(out, TINY, wd.Widths(hidden=24, viseme_hidden=12, fc=12), noise=0.05)
+    tiny = model_io.load(TINY)
+    w_new, w_old = wide.weights["shared.weight_ih_l0"], tiny.weights["shared.weight_ih_l0"]
+    new4, old4 = w_new.reshape(4, 24, -1), w_old.reshape(4, 12, -1)
+    np.testing.assert_allclose(new4[:, :12], old4, atol=1e-3)   # the original units: fp16 only
+    assert np.abs(new4[:, 12:] - old4).max() > 1e-3             # their copies: noisy
+    # one backward pass: a copy and its original get different gradients on their input rows
+    net = nets.from_model(model_io.load(out)).train()
+    x = torch.from_numpy(engine.Engine(wide).normalise(hello_feats).astype(np.float32))[None]
+    out_t = net(nets.window(x), x)
+    (out_t["z"].square().mean() + out_t["a"].square().mean()).backward()
+    g = net.shared.weight_ih_l0.grad.reshape(4, 24, -1)
+    assert not torch.allclose(g[:, 3], g[:, 15], rtol=0.05, atol=0.0)
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--hidden", "8"], "fewer units (8) than the model's (12)"),
+    (["--hidden", "16", "--fc", "4"], "fewer units (4)"),
+])
+def test_narrower_widths_are_refused_in_one_line(tmp_path, capsys, args, says):
+    out = str(tmp_path / "w.json")
+    assert cli.main(["widen", out, TINY, *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert says in err and len(err.splitlines()) == 1
+    assert os.listdir(tmp_path) == []
+
+
+def test_the_model_itself_may_not_be_the_output(tmp_path, capsys):
+    import shutil
+    src = tmp_path / "m.json"
+    shutil.copy(TINY, src)
+    shutil.copy(os.path.join(os.path.dirname(TINY), json.load(open(TINY))["weights_file"]), tmp_path)
+    before = {p: os.path.getmtime(tmp_path / p) for p in os.listdir(tmp_path)}
+    assert cli.main(["widen", str(src), str(src), "--hidden", "16"]) == 2
+    assert "is also an input" in capsys.readouterr().err
+    assert {p: os.path.getmtime(tmp_path / p) for p in os.listdir(tmp_path)} == before

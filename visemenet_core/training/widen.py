@@ -1,0 +1,184 @@
+"""Function-preserving widening (Net2WiderNet, Chen et al. 2016): a trained model -> the same
+network with more LSTM units and decoder units, computing the same outputs.
+
+    visemenet widen OUT.json MODEL.json --hidden 256 [--viseme-hidden H] [--fc F] [--seed S]
+
+Why: a wider network trained from scratch on two CPU cores never catches up with the packaged
+model's many hours of training (docs/model.md). A widened copy starts from the packaged model's
+outputs, so a continuation (`visemenet train --init OUT.json`) can spend the extra units on what
+the narrow network trades away, and can then be distilled back into the packaged width
+(`--teacher`).
+
+How (per LSTM layer of old width H, new width H2 >= H): new unit j copies old unit m[j] (m[:H] is
+the identity, the rest repeat 0..H-1 in turn), so its gate rows (i, f, g, o) are the old unit's and
+its state equals the old unit's at every step. Where a widened layer feeds on (the next layer's
+input and recurrent weights, the decoders' first layer) the old unit's outgoing column is split
+among its copies in random shares that add up to 1, so every sum the network computes is
+unchanged. The shares differ between copies, so the copies get different gradients; a little
+noise on the copies' incoming rows (`noise`, relative to each matrix's spread) breaks the rest
+of the symmetry, which Adam's per-weight step size would otherwise keep. The decoders' hidden
+layer (`fc`) is widened the same way (ReLU units copied, outgoing columns split).
+
+The widened weights are saved as fp16 like every model file, so outputs match the original to
+fp16 rounding (plus the noise's effect; `widen` returns the largest difference on a probe).
+Thresholds, closure gates, feature normalisation and the descriptive fields are the original's;
+`widened_from` records its path, sha256 and the new widths.
+"""
+from __future__ import annotations
+
+import os
+from typing import Dict, NamedTuple, Tuple
+
+import numpy as np
+
+from .. import model_io, safe_io
+
+# (LSTM module, the decoder it feeds) for each stack; the shared stage feeds two decoders
+_STACKS = (("shared", ("group_dec", "lmk_dec"), "hidden", "layers"),
+           ("act_rnn", ("act_dec",), "viseme_hidden", "viseme_layers"),
+           ("val_rnn", ("val_dec",), "viseme_hidden", "viseme_layers"),
+           ("jali_rnn", ("jali_dec",), "viseme_hidden", "viseme_layers"))
+
+
+class Widths(NamedTuple):
+    """The widths of a widened network (each at least the original's)."""
+    hidden: int           # LSTM units per layer, shared stage
+    viseme_hidden: int    # LSTM units per layer, each viseme-stage stack
+    fc: int               # hidden units of every decoder
+
+
+class _Split(NamedTuple):
+    """How one widened layer's units map onto the original's."""
+    source: np.ndarray    # (H2,) int: the original unit each new unit copies
+    share: np.ndarray     # (H2,) float: its share of the original unit's outgoing weights
+
+
+def _split(h_old: int, h_new: int, rng: np.random.Generator) -> _Split:
+    if h_new < h_old:
+        raise ValueError(f"a widened layer cannot have fewer units ({h_new}) than the "
+                         f"model's ({h_old}); give a width of at least {h_old}")
+    source = np.arange(h_new) % h_old
+    share = np.ones(h_new)
+    copies = np.bincount(source, minlength=h_old)
+    for u in np.flatnonzero(copies > 1):
+        idx = np.flatnonzero(source == u)
+        raw = rng.uniform(0.5, 1.5, len(idx))          # shares within a factor 3 of each other
+        share[idx] = raw / raw.sum()
+    return _Split(source, share)
+
+
+def _rows(w: np.ndarray, sp: _Split, gates: int) -> np.ndarray:
+    """Copy the rows of (gates*H, ...) per unit: -> (gates*H2, ...)."""
+    h = w.shape[0] // gates
+    return w.reshape(gates, h, *w.shape[1:])[:, sp.source].reshape(gates * len(sp.source), *w.shape[1:])
+
+
+def _cols(w: np.ndarray, sp: _Split) -> np.ndarray:
+    """Split the columns of (..., H) among the copies: -> (..., H2)."""
+    return w[:, sp.source] * sp.share[None, :]
+
+
+def _noisy(w: np.ndarray, h_old: int, sp: _Split, gates: int, noise: float,
+           rng: np.random.Generator) -> np.ndarray:
+    """Noise on the copies' rows only (units >= h_old), scaled by the matrix's spread."""
+    if noise <= 0 or len(sp.source) == h_old:
+        return w
+    w = w.copy()
+    h2 = len(sp.source)
+    v = w.reshape(gates, h2, -1)
+    v[:, h_old:] += rng.normal(0.0, noise * float(np.std(w)), v[:, h_old:].shape)
+    return v.reshape(w.shape)
+
+
+def widen_weights(weights: Dict[str, np.ndarray], config: Dict, widths: Widths,
+                  seed: int = 0, noise: float = 0.0) -> Dict[str, np.ndarray]:
+    """The original's weights (torch names, as in a model file) -> the widened network's.
+    config: the model's NetConfig dict (cell must be "lstm"). noise: std of the noise on the
+    copies' incoming rows, relative to each matrix's std (0: exactly the same function)."""
+    if config.get("cell", "lstm") != "lstm":
+        raise ValueError(f"widening handles LSTM models; this one has cell {config.get('cell')!r}")
+    rng = np.random.default_rng(seed)
+    w = {k: np.asarray(v, np.float64) for k, v in weights.items()}
+    out: Dict[str, np.ndarray] = {}
+    new_width = {"hidden": widths.hidden, "viseme_hidden": widths.viseme_hidden}
+    fc_split = _split(int(config["fc"]), widths.fc, rng)
+    for rnn, decoders, width_key, layers_key in _STACKS:
+        h_old, h_new = int(config[width_key]), new_width[width_key]
+        prev = None                                     # the split of the layer below
+        for k in range(int(config[layers_key])):
+            sp = _split(h_old, h_new, rng)
+            w_ih = _rows(w[f"{rnn}.weight_ih_l{k}"], sp, 4)
+            if prev is not None:
+                w_ih = _cols(w_ih, prev)
+            w_hh = _cols(_rows(w[f"{rnn}.weight_hh_l{k}"], sp, 4), sp)
+            out[f"{rnn}.weight_ih_l{k}"] = _noisy(w_ih, h_old, sp, 4, noise, rng)
+            out[f"{rnn}.weight_hh_l{k}"] = _noisy(w_hh, h_old, sp, 4, noise, rng)
+            for b in ("bias_ih", "bias_hh"):
+                out[f"{rnn}.{b}_l{k}"] = _rows(w[f"{rnn}.{b}_l{k}"], sp, 4)
+            prev = sp
+        for dec in decoders:
+            first = _cols(w[f"{dec}.0.weight"], prev)                     # (fc, H) -> (fc, H2)
+            out[f"{dec}.0.weight"] = _noisy(_rows(first, fc_split, 1), int(config["fc"]),
+                                            fc_split, 1, noise, rng)
+            out[f"{dec}.0.bias"] = _rows(w[f"{dec}.0.bias"], fc_split, 1)
+            out[f"{dec}.2.weight"] = _cols(w[f"{dec}.2.weight"], fc_split)
+            out[f"{dec}.2.bias"] = w[f"{dec}.2.bias"]
+    missing = set(w) - set(out)
+    if missing:
+        raise ValueError(f"widening does not know the weights {sorted(missing)}; this model's "
+                         "architecture is not the one this version builds")
+    return out
+
+
+def widen(out_json: str, src_json: str, widths: Widths, seed: int = 0,
+          noise: float = 0.0) -> model_io.Model:
+    """Write the widened copy of the model file src_json to out_json (+ its .npz); returns it
+    loaded."""
+    if not out_json.endswith(".json"):
+        raise ValueError(f"{out_json}: the output must be a model .json file (its .npz is written "
+                         "beside it)")
+    m = model_io.load(src_json)
+    config = dict(m.config)
+    weights = widen_weights(m.weights, config, widths, seed=seed, noise=noise)
+    folder = os.path.dirname(os.path.abspath(out_json))
+    if not os.path.exists(folder):
+        safe_io.check_out_dir(folder)
+    src_npz = os.path.join(os.path.dirname(os.path.abspath(src_json)), m.meta["weights_file"])
+    for out in (out_json, os.path.splitext(out_json)[0] + ".npz"):
+        safe_io.check_output(out, [src_json, src_npz])
+    config.update(widths._asdict())
+    meta = {k: v for k, v in m.meta.items()
+            if k not in ("schema", "sha256", "weights_file", "channels", "groups", "evaluation")}
+    meta["widened_from"] = {"path": src_json, "sha256": m.meta.get("sha256"),
+                            "widths": widths._asdict(), "seed": seed, "noise": noise}
+    model_io.save(out_json, weights, config, m.thresholds, m.norm_mean, m.norm_std, meta=meta,
+                  feature_norm=m.feature_norm, closures=m.closures)
+    return model_io.load(out_json)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("widen", help="a wider copy of a model computing the same outputs "
+                                     "(to continue training with more units)")
+    p.add_argument("out", metavar="OUT.json", help="the new model file (its .npz is written beside it)")
+    p.add_argument("model", metavar="MODEL.json", help="the model to widen")
+    p.add_argument("--hidden", type=int, required=True, help="LSTM units per layer, shared stage")
+    p.add_argument("--viseme-hidden", type=int, default=None,
+                   help="LSTM units per layer, each viseme stack (default: the model's)")
+    p.add_argument("--fc", type=int, default=None, help="decoder hidden units (default: the model's)")
+    p.add_argument("--noise", type=float, default=0.01,
+                   help="noise on the new units' incoming weights, relative to each matrix's std "
+                        "(breaks the copies' symmetry; 0: exactly the same function)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    m = model_io.load(args.model)
+    widths = Widths(hidden=args.hidden,
+                    viseme_hidden=args.viseme_hidden or int(m.config["viseme_hidden"]),
+                    fc=args.fc or int(m.config["fc"]))
+    out = widen(args.out, args.model, widths, seed=args.seed, noise=args.noise)
+    n = sum(int(np.prod(v.shape)) for v in out.weights.values())
+    print(f"wrote {args.out} (sha256 {out.meta['sha256'][:12]}): hidden {widths.hidden}, "
+          f"viseme_hidden {widths.viseme_hidden}, fc {widths.fc}; {n / 1e6:.2f} M parameters")
+    return 0
