@@ -120,7 +120,14 @@ def _sum(s: dict) -> float:
     return s["shape"] + (s["closure"] or 0) + (s["rest"] or 0)
 
 
-def fit_gates(cache, start: P.ClosureSettings, log=print, check=()) -> P.ClosureSettings:
+class GateFit(NamedTuple):
+    """What fit_gates chose, with the check scores it already has (main reports them)."""
+    closures: P.ClosureSettings       # start with the chosen event_act and event_joint
+    check_start: Optional[dict]       # corpus_kit scores of the check rows under start (None: no check)
+    check_fitted: Optional[dict]      # ... under the chosen settings
+
+
+def fit_gates(cache, start: P.ClosureSettings, log=print, check=()) -> GateFit:
     """start with the (event_act, event_joint) of GATE_GRID that scores the best shape + closure +
     rest on cache, among those whose false closures stay within FALSE_SLACK of start's and, with
     check (CorpusCached rows: the second truth), whose lip closure there stays within
@@ -129,7 +136,7 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=()) -> P.Closure
     base = kit(cache, closures=start)
     base_check = corpus_kit(check, start) if check else None
     log(f"start {start.event_act:g} / {start.event_joint:g}: {_line(base)}{_check_line(base_check)}")
-    scored = [(start, base)]
+    scored = [(start, base, base_check)]
     for act, joint in GATE_GRID:
         cs = start._replace(event_act=act, event_joint=joint)
         s = kit(cache, closures=cs)
@@ -141,11 +148,12 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=()) -> P.Closure
             why = "loses closures on the corpus"
         log(f"  act {act:g} joint {joint:g}: {_line(s)}{_check_line(c)}{f'  ({why})' if why else ''}")
         if not why:
-            scored.append((cs, s))
-    top = max(_sum(s) for _, s in scored)
-    near = [(cs, s) for cs, s in scored if _sum(s) >= top - 1e-4]
+            scored.append((cs, s, c))
+    top = max(_sum(s) for _, s, _ in scored)
+    near = [x for x in scored if _sum(x[1]) >= top - 1e-4]
     dist = lambda cs: abs(cs.event_act - start.event_act) + abs(cs.event_joint - start.event_joint)
-    return min(near, key=lambda x: ((x[1]["false_closure"] or 0), dist(x[0])))[0]
+    best, _, best_check = min(near, key=lambda x: ((x[1]["false_closure"] or 0), dist(x[0])))
+    return GateFit(best, base_check, best_check)
 
 
 def _check_line(s: Optional[dict]) -> str:
@@ -205,8 +213,8 @@ def main(argv=None) -> int:
         print(f"{len(check)} corpus utterances ({folder}:{split or 'test_voices'})")
     D = cache[0].closures
     if a.write:
-        best = fit_gates(cache, D, check=check)
-        fitted = _check(check, best)
+        fit = fit_gates(cache, D, check=check)
+        best, fitted = fit.closures, _check_line(fit.check_fitted)
         model_io.save_copy(a.model, a.write, {"closures": best._asdict()},
                            {"closures": f"bench/tune_post.py --labels {a.labels} --split {a.split} "
                                         f"{f'--corpus {a.corpus} ' if a.corpus else ''}"
@@ -214,7 +222,7 @@ def main(argv=None) -> int:
                                         f"{fitted}"})
         print(f"wrote {a.write}: event_act {best.event_act:g}, event_joint {best.event_joint:g}")
         if check:
-            print(f"corpus check, the model's own gates{_check(check, D)}; fitted{fitted}")
+            print(f"corpus check, the model's own gates{_check_line(fit.check_start)}; fitted{fitted}")
         return 0
     grid = [D, D._replace(event_act=1.01)]                      # event_act 1.01: no closure events
     grid += [D._replace(event_act=act, event_joint=joint)

@@ -45,13 +45,13 @@ def test_a_low_peaking_bilabial_gets_the_gate_that_closes_it_and_no_false_closur
     # the M's joint evidence 0.09 is under the shipped gate (0.12); the T's 0.07 is a trap
     cache = [_row((0.09, 0.07))]
     assert kit(cache)["closure"] == 0.0
-    got = fit_gates(cache, P.DEFAULT_CLOSURES, log=lambda *_: None)
+    got = fit_gates(cache, P.DEFAULT_CLOSURES, log=lambda *_: None).closures
     s = kit(cache, closures=got)
     assert s["closure"] == 1.0 and s["false_closure"] == 0.0
     assert 0.07 < got.event_joint <= 0.09 and got.event_act <= ACT
     assert got._replace(event_act=0.3, event_joint=0.12) == P.DEFAULT_CLOSURES   # only the gates
     # nothing to gain: the model's own gates stay
-    assert fit_gates([_row((0.2, None))], P.DEFAULT_CLOSURES, log=lambda *_: None) == P.DEFAULT_CLOSURES
+    assert fit_gates([_row((0.2, None))], P.DEFAULT_CLOSURES, log=lambda *_: None).closures == P.DEFAULT_CLOSURES
 
 
 def test_a_model_file_carries_its_gates_and_the_pipeline_applies_them(tmp_path):
@@ -166,8 +166,10 @@ def test_the_corpus_check_refuses_a_gate_that_merges_its_bilabials():
     assert corpus_kit(check, low)["closure"] == 0.5                         # one run, one event
     # the dev row's M (joint 0.09) closes only at a gate the corpus refuses: the fit keeps start
     dev = [_row((0.09, None))]
-    assert fit_gates(dev, P.DEFAULT_CLOSURES, log=quiet).event_joint <= 0.09
-    assert fit_gates(dev, P.DEFAULT_CLOSURES, log=quiet, check=check) == P.DEFAULT_CLOSURES
+    assert fit_gates(dev, P.DEFAULT_CLOSURES, log=quiet).closures.event_joint <= 0.09
+    fit = fit_gates(dev, P.DEFAULT_CLOSURES, log=quiet, check=check)
+    assert fit.closures == P.DEFAULT_CLOSURES
+    assert fit.check_start == fit.check_fitted == corpus_kit(check, P.DEFAULT_CLOSURES)
     # where the gap stays under every gate the M's gate is free again
-    got = fit_gates(dev, P.DEFAULT_CLOSURES, log=quiet, check=[_corpus_row(0.05)])
+    got = fit_gates(dev, P.DEFAULT_CLOSURES, log=quiet, check=[_corpus_row(0.05)]).closures
     assert got.event_joint <= 0.09 and kit(dev, closures=got)["closure"] == 1.0
