@@ -1,5 +1,5 @@
-"""visemenet widen: a wider copy of a model that computes the same outputs (Net2WiderNet), saved as
-a checked model file, whose new units can still learn apart from the units they copy."""
+"""visemenet widen: a wider copy of a model that computes the same outputs, saved as a checked model
+file, whose new units (fresh, or copies of old ones) can learn something of their own."""
 import json
 import os
 
@@ -19,10 +19,11 @@ def hello_feats():
     return features.compute(audio.load(HELLO).samples)
 
 
-def test_the_widened_model_gives_the_original_outputs(tmp_path, hello_feats):
+@pytest.mark.parametrize("units", ["fresh", "copy"])
+def test_the_widened_model_gives_the_original_outputs(tmp_path, hello_feats, units):
     out = str(tmp_path / "wide" / "w.json")                  # a new run folder is made
     rc = cli.main(["widen", out, TINY, "--hidden", "20", "--viseme-hidden", "31", "--fc", "24",
-                   "--noise", "0"])
+                   "--units", units, "--noise", "0"])
     assert rc == 0
     wide, tiny = model_io.load(out), model_io.load(TINY)       # checksum and schema hold
     assert (wide.config["hidden"], wide.config["viseme_hidden"], wide.config["fc"]) == (20, 31, 24)
@@ -38,11 +39,35 @@ def test_the_widened_model_gives_the_original_outputs(tmp_path, hello_feats):
     assert wide.feature_norm == tiny.feature_norm
     src = wide.meta["widened_from"]
     assert src["sha256"] == json.load(open(TINY))["sha256"] and src["widths"]["fc"] == 24
+    assert src["units"] == units
+
+
+def test_fresh_units_are_unseen_by_the_old_ones_and_learn_at_once(tmp_path, hello_feats):
+    out = str(tmp_path / "w.json")
+    wide = wd.widen(out, TINY, wd.Widths(hidden=24, viseme_hidden=12, fc=12))
+    tiny = model_io.load(TINY)
+    hh = wide.weights["shared.weight_hh_l0"].reshape(4, 24, 24)
+    np.testing.assert_array_equal(hh[:, :12, 12:], 0)             # no old unit reads a new one ...
+    assert np.abs(hh[:, 12:, 12:]).min() > 0                     # (the new ones read each other)
+    np.testing.assert_array_equal(wide.weights["shared.weight_ih_l1"].reshape(4, 24, 24)[:, :12, 12:], 0)
+    np.testing.assert_array_equal(wide.weights["group_dec.0.weight"][:, 12:], 0)
+    new = wide.weights["shared.weight_ih_l0"].reshape(4, 24, -1)[:, 12:]
+    old = tiny.weights["shared.weight_ih_l0"].reshape(4, 12, -1)
+    assert 0.8 / np.sqrt(24) < np.abs(new).max() <= 1 / np.sqrt(24)   # drawn as torch draws them
+    for u in range(12):                                                 # ... and none is a copy
+        assert np.abs(new[:, u:u + 1] - old).max(axis=(0, 2)).min() > 1e-2
+    # one backward pass: the weights that read the new units get gradients at once
+    net = nets.from_model(model_io.load(out)).train()
+    x = torch.from_numpy(engine.Engine(wide).normalise(hello_feats).astype(np.float32))[None]
+    o = net(nets.window(x), x)
+    (o["z"].square().mean() + o["q"].square().mean()).backward()
+    assert net.group_dec[0].weight.grad[:, 12:].abs().max() > 0
+    assert net.shared.weight_ih_l1.grad.reshape(4, 24, 24)[:, :, 12:].abs().max() > 0
 
 
 def test_noise_moves_only_the_copies_and_the_copies_learn_apart(tmp_path, hello_feats):
     out = str(tmp_path / "w.json")
-    wide = wd.widen(out, TINY, wd.Widths(hidden=24, viseme_hidden=12, fc=12), noise=0.05)
+    wide = wd.widen(out, TINY, wd.Widths(hidden=24, viseme_hidden=12, fc=12), noise=0.05, units="copy")
     tiny = model_io.load(TINY)
     w_new, w_old = wide.weights["shared.weight_ih_l0"], tiny.weights["shared.weight_ih_l0"]
     new4, old4 = w_new.reshape(4, 24, -1), w_old.reshape(4, 12, -1)

@@ -1,7 +1,7 @@
-"""Function-preserving widening (Net2WiderNet, Chen et al. 2016): a trained model -> the same
-network with more LSTM units and decoder units, computing the same outputs.
+"""Function-preserving widening: a trained model -> the same network with more LSTM units and
+decoder units, computing the same outputs.
 
-    visemenet widen OUT.json MODEL.json --hidden 256 [--viseme-hidden H] [--fc F] [--seed S]
+    visemenet widen OUT.json MODEL.json --hidden 256 [--viseme-hidden H] [--fc F] [--units fresh|copy]
 
 Why: a wider network trained from scratch on two CPU cores never catches up with the packaged
 model's many hours of training (docs/model.md). A widened copy starts from the packaged model's
@@ -9,20 +9,25 @@ outputs, so a continuation (`visemenet train --init OUT.json`) can spend the ext
 the narrow network trades away, and can then be distilled back into the packaged width
 (`--teacher`).
 
-How (per LSTM layer of old width H, new width H2 >= H): new unit j copies old unit m[j] (m[:H] is
-the identity, the rest repeat 0..H-1 in turn), so its gate rows (i, f, g, o) are the old unit's and
-its state equals the old unit's at every step. Where a widened layer feeds on (the next layer's
-input and recurrent weights, the decoders' first layer) the old unit's outgoing column is split
-among its copies in random shares that add up to 1, so every sum the network computes is
-unchanged. The shares differ between copies, so the copies get different gradients; a little
-noise on the copies' incoming rows (`noise`, relative to each matrix's spread) breaks the rest
-of the symmetry, which Adam's per-weight step size would otherwise keep. The decoders' hidden
-layer (`fc`) is widened the same way (ReLU units copied, outgoing columns split).
+Two ways to add the units (per LSTM layer of old width H, new width H2 >= H; the decoders'
+hidden layer `fc` likewise, ReLU units instead of LSTM cells):
+- `fresh` (default): the new units' incoming weights and biases are drawn as torch initialises
+  an LSTM (uniform within 1/sqrt(H2)), and every weight that reads a new unit (the next layer's
+  input weights, the recurrent weights, the decoders' first layer) is 0. The old units never see
+  the new ones, so the outputs are the original's exactly; the new units compute new features of
+  the input from the first step, and their outgoing weights get gradients at once.
+- `copy` (Net2WiderNet, Chen et al. 2016): new unit j copies old unit m[j]'s incoming weights
+  (m repeats 0..H-1), so its state equals the old unit's; the old unit's outgoing weights are split
+  among its copies in random shares that add up to 1, plus `noise` on the copies' incoming
+  weights (relative to each matrix's spread) to break the symmetry. Measured (round 26): under Adam
+  at lr 5e-5 the copies stay together (after 500 steps their incoming weights differed by 0.0007
+  on average, no more than the initial 1% noise): Adam's per-weight step size undoes the shares'
+  different gradient scales, so the extra units add little.
 
 The widened weights are saved as fp16 like every model file, so outputs match the original to
-fp16 rounding (plus the noise's effect; `widen` returns the largest difference on a probe).
-Thresholds, closure gates, feature normalisation and the descriptive fields are the original's;
-`widened_from` records its path, sha256 and the new widths.
+fp16 rounding (plus the noise's effect in `copy` mode). Thresholds, closure gates, feature
+normalisation and the descriptive fields are the original's; `widened_from` records its path,
+sha256, the new widths and how the units were added.
 """
 from __future__ import annotations
 
@@ -47,24 +52,32 @@ class Widths(NamedTuple):
     fc: int               # hidden units of every decoder
 
 
+UNITS = ("fresh", "copy")      # how new units are made (see the module docstring)
+
+
 class _Split(NamedTuple):
     """How one widened layer's units map onto the original's."""
-    source: np.ndarray    # (H2,) int: the original unit each new unit copies
+    source: np.ndarray    # (H2,) int: the original unit each new unit copies (fresh: any)
     share: np.ndarray     # (H2,) float: its share of the original unit's outgoing weights
+                          # (fresh: 1 for the old units, 0 for the new ones)
+    fresh: bool           # the new units' incoming weights are drawn anew
 
 
-def _split(h_old: int, h_new: int, rng: np.random.Generator) -> _Split:
+def _split(h_old: int, h_new: int, rng: np.random.Generator, units: str) -> _Split:
     if h_new < h_old:
         raise ValueError(f"a widened layer cannot have fewer units ({h_new}) than the "
                          f"model's ({h_old}); give a width of at least {h_old}")
     source = np.arange(h_new) % h_old
     share = np.ones(h_new)
+    if units == "fresh":
+        share[h_old:] = 0.0
+        return _Split(source, share, True)
     copies = np.bincount(source, minlength=h_old)
     for u in np.flatnonzero(copies > 1):
         idx = np.flatnonzero(source == u)
         raw = rng.uniform(0.5, 1.5, len(idx))          # shares within a factor 3 of each other
         share[idx] = raw / raw.sum()
-    return _Split(source, share)
+    return _Split(source, share, False)
 
 
 def _rows(w: np.ndarray, sp: _Split, gates: int) -> np.ndarray:
@@ -78,49 +91,60 @@ def _cols(w: np.ndarray, sp: _Split) -> np.ndarray:
     return w[:, sp.source] * sp.share[None, :]
 
 
-def _noisy(w: np.ndarray, h_old: int, sp: _Split, gates: int, noise: float,
-           rng: np.random.Generator) -> np.ndarray:
-    """Noise on the copies' rows only (units >= h_old), scaled by the matrix's spread."""
-    if noise <= 0 or len(sp.source) == h_old:
-        return w
-    w = w.copy()
+def _new_rows(w: np.ndarray, h_old: int, sp: _Split, gates: int, noise: float,
+              rng: np.random.Generator, fan: int) -> np.ndarray:
+    """The new units' rows (units >= h_old) of (gates*H2, ...) weights or biases: fresh, drawn
+    as torch draws them (uniform within 1/sqrt(fan): an LSTM's hidden size, a Linear's inputs);
+    copies, noise scaled by the matrix's spread."""
     h2 = len(sp.source)
-    v = w.reshape(gates, h2, -1)
-    v[:, h_old:] += rng.normal(0.0, noise * float(np.std(w)), v[:, h_old:].shape)
+    if h2 == h_old or (not sp.fresh and noise <= 0):
+        return w
+    v = w.copy().reshape(gates, h2, -1)
+    if sp.fresh:
+        bound = 1.0 / np.sqrt(fan)
+        v[:, h_old:] = rng.uniform(-bound, bound, v[:, h_old:].shape)
+    else:
+        v[:, h_old:] += rng.normal(0.0, noise * float(np.std(w)), v[:, h_old:].shape)
     return v.reshape(w.shape)
 
 
 def widen_weights(weights: Dict[str, np.ndarray], config: Dict, widths: Widths,
-                  seed: int = 0, noise: float = 0.0) -> Dict[str, np.ndarray]:
+                  seed: int = 0, noise: float = 0.0, units: str = "fresh") -> Dict[str, np.ndarray]:
     """The original's weights (torch names, as in a model file) -> the widened network's.
-    config: the model's NetConfig dict (cell must be "lstm"). noise: std of the noise on the
-    copies' incoming rows, relative to each matrix's std (0: exactly the same function)."""
+    config: the model's NetConfig dict (cell must be "lstm"). units: UNITS. noise (copy only):
+    std of the noise on the copies' incoming rows, relative to each matrix's std (0: exactly the
+    same function)."""
+    if units not in UNITS:
+        raise ValueError(f"units {units!r}: give one of {', '.join(UNITS)}")
     if config.get("cell", "lstm") != "lstm":
         raise ValueError(f"widening handles LSTM models; this one has cell {config.get('cell')!r}")
     rng = np.random.default_rng(seed)
     w = {k: np.asarray(v, np.float64) for k, v in weights.items()}
     out: Dict[str, np.ndarray] = {}
     new_width = {"hidden": widths.hidden, "viseme_hidden": widths.viseme_hidden}
-    fc_split = _split(int(config["fc"]), widths.fc, rng)
+    fc_split = _split(int(config["fc"]), widths.fc, rng, units)
     for rnn, decoders, width_key, layers_key in _STACKS:
         h_old, h_new = int(config[width_key]), new_width[width_key]
         prev = None                                     # the split of the layer below
         for k in range(int(config[layers_key])):
-            sp = _split(h_old, h_new, rng)
+            sp = _split(h_old, h_new, rng, units)
             w_ih = _rows(w[f"{rnn}.weight_ih_l{k}"], sp, 4)
             if prev is not None:
                 w_ih = _cols(w_ih, prev)
             w_hh = _cols(_rows(w[f"{rnn}.weight_hh_l{k}"], sp, 4), sp)
-            out[f"{rnn}.weight_ih_l{k}"] = _noisy(w_ih, h_old, sp, 4, noise, rng)
-            out[f"{rnn}.weight_hh_l{k}"] = _noisy(w_hh, h_old, sp, 4, noise, rng)
+            out[f"{rnn}.weight_ih_l{k}"] = _new_rows(w_ih, h_old, sp, 4, noise, rng, h_new)
+            out[f"{rnn}.weight_hh_l{k}"] = _new_rows(w_hh, h_old, sp, 4, noise, rng, h_new)
             for b in ("bias_ih", "bias_hh"):
-                out[f"{rnn}.{b}_l{k}"] = _rows(w[f"{rnn}.{b}_l{k}"], sp, 4)
+                out[f"{rnn}.{b}_l{k}"] = _new_rows(_rows(w[f"{rnn}.{b}_l{k}"], sp, 4), h_old, sp, 4,
+                                                   0.0, rng, h_new)
             prev = sp
         for dec in decoders:
             first = _cols(w[f"{dec}.0.weight"], prev)                     # (fc, H) -> (fc, H2)
-            out[f"{dec}.0.weight"] = _noisy(_rows(first, fc_split, 1), int(config["fc"]),
-                                            fc_split, 1, noise, rng)
-            out[f"{dec}.0.bias"] = _rows(w[f"{dec}.0.bias"], fc_split, 1)
+            n_fc, n_in = int(config["fc"]), first.shape[1]
+            out[f"{dec}.0.weight"] = _new_rows(_rows(first, fc_split, 1), n_fc, fc_split, 1, noise,
+                                               rng, n_in)
+            out[f"{dec}.0.bias"] = _new_rows(_rows(w[f"{dec}.0.bias"], fc_split, 1), n_fc, fc_split,
+                                             1, 0.0, rng, n_in)
             out[f"{dec}.2.weight"] = _cols(w[f"{dec}.2.weight"], fc_split)
             out[f"{dec}.2.bias"] = w[f"{dec}.2.bias"]
     missing = set(w) - set(out)
@@ -131,7 +155,7 @@ def widen_weights(weights: Dict[str, np.ndarray], config: Dict, widths: Widths,
 
 
 def widen(out_json: str, src_json: str, widths: Widths, seed: int = 0,
-          noise: float = 0.0) -> model_io.Model:
+          noise: float = 0.0, units: str = "fresh") -> model_io.Model:
     """Write the widened copy of the model file src_json to out_json (+ its .npz); returns it
     loaded."""
     if not out_json.endswith(".json"):
@@ -139,7 +163,7 @@ def widen(out_json: str, src_json: str, widths: Widths, seed: int = 0,
                          "beside it)")
     m = model_io.load(src_json)
     config = dict(m.config)
-    weights = widen_weights(m.weights, config, widths, seed=seed, noise=noise)
+    weights = widen_weights(m.weights, config, widths, seed=seed, noise=noise, units=units)
     folder = os.path.dirname(os.path.abspath(out_json))
     if not os.path.exists(folder):
         safe_io.check_out_dir(folder)
@@ -150,7 +174,8 @@ def widen(out_json: str, src_json: str, widths: Widths, seed: int = 0,
     meta = {k: v for k, v in m.meta.items()
             if k not in ("schema", "sha256", "weights_file", "channels", "groups", "evaluation")}
     meta["widened_from"] = {"path": src_json, "sha256": m.meta.get("sha256"),
-                            "widths": widths._asdict(), "seed": seed, "noise": noise}
+                            "widths": widths._asdict(), "units": units, "seed": seed,
+                            "noise": noise if units == "copy" else None}
     model_io.save(out_json, weights, config, m.thresholds, m.norm_mean, m.norm_std, meta=meta,
                   feature_norm=m.feature_norm, closures=m.closures)
     return model_io.load(out_json)
@@ -165,9 +190,12 @@ def add_parser(sub) -> None:
     p.add_argument("--viseme-hidden", type=int, default=None,
                    help="LSTM units per layer, each viseme stack (default: the model's)")
     p.add_argument("--fc", type=int, default=None, help="decoder hidden units (default: the model's)")
+    p.add_argument("--units", choices=UNITS, default="fresh",
+                   help="fresh (default): new units with their own weights, unseen by the old ones; "
+                        "copy: copies of the old units (Net2WiderNet)")
     p.add_argument("--noise", type=float, default=0.01,
-                   help="noise on the new units' incoming weights, relative to each matrix's std "
-                        "(breaks the copies' symmetry; 0: exactly the same function)")
+                   help="copy: noise on the copies' incoming weights, relative to each matrix's "
+                        "std (breaks the copies' symmetry; 0: exactly the same function)")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_run)
 
@@ -177,8 +205,9 @@ def _run(args) -> int:
     widths = Widths(hidden=args.hidden,
                     viseme_hidden=args.viseme_hidden or int(m.config["viseme_hidden"]),
                     fc=args.fc or int(m.config["fc"]))
-    out = widen(args.out, args.model, widths, seed=args.seed, noise=args.noise)
+    out = widen(args.out, args.model, widths, seed=args.seed, noise=args.noise, units=args.units)
     n = sum(int(np.prod(v.shape)) for v in out.weights.values())
     print(f"wrote {args.out} (sha256 {out.meta['sha256'][:12]}): hidden {widths.hidden}, "
-          f"viseme_hidden {widths.viseme_hidden}, fc {widths.fc}; {n / 1e6:.2f} M parameters")
+          f"viseme_hidden {widths.viseme_hidden}, fc {widths.fc}, {args.units} units; "
+          f"{n / 1e6:.2f} M parameters")
     return 0
