@@ -103,3 +103,45 @@ def test_the_model_itself_may_not_be_the_output(tmp_path, capsys):
     assert cli.main(["widen", str(src), str(src), "--hidden", "16"]) == 2
     assert "is also an input" in capsys.readouterr().err
     assert {p: os.path.getmtime(tmp_path / p) for p in os.listdir(tmp_path)} == before
+
+
+def test_new_units_learn_k_times_as_fast_while_the_old_weights_continue(tmp_path):
+    from visemenet_core import landmarks
+    from visemenet_core.procedural import animator
+    from visemenet_core.training import train
+    from visemenet_core.training.corpus.dataset import Utterance
+    from visemenet_core.training.tts import Voice, synthesize
+    out = str(tmp_path / "w.json")
+    wide = wd.widen(out, TINY, wd.Widths(hidden=24, viseme_hidden=12, fc=16))
+    speech = synthesize(Voice("flite", "rms"), "Please pass the bread and the butter.")
+    a = animator.animate(speech.phones, speech.samples)
+    f = engine.Engine(wide).normalise(features.compute(speech.samples)).astype(np.float32)
+    data = train.stack_utterances([Utterance(f, a.phoneme_groups, a.dense, a.activations,
+                                             landmarks.rig_to_landmarks(a.dense), "u")])
+    net0 = nets.from_model(wide)
+    masks = wd.new_unit_masks({k: tuple(v.shape) for k, v in net0.state_dict().items()},
+                              wide.config, wide.meta["widened_from"])
+    moved = {}
+    for k in (1.0, 10.0):
+        cfg = train.TrainConfig(pretrain_steps=0, joint_steps=6, batch=2, crop=50, threads=1,
+                                lr=1e-4, new_unit_lr=k, net=net0.cfg)
+        net = train.train(data, cfg, model=nets.from_model(wide),
+                          new_units=masks if k != 1.0 else None)
+        d = {n: (p.detach() - net0.state_dict()[n]).abs().numpy() for n, p in net.state_dict().items()}
+        moved[k] = (np.mean([d[n][m].mean() for n, m in masks.items() if m.any()]),
+                    np.mean([d[n][~m].mean() for n, m in masks.items() if (~m).any()]))
+    new_1, old_1 = moved[1.0]
+    new_10, old_10 = moved[10.0]
+    assert new_10 > 5 * new_1                       # the new units' weights: about 10 x the step
+    assert 0.5 < old_10 / old_1 < 2                 # the model's own weights: about the same
+    with pytest.raises(ValueError, match="masks"):
+        train.train(data, cfg, model=nets.from_model(wide))
+
+
+def test_a_new_unit_lr_needs_a_widened_model(tmp_path, capsys):
+    rc = cli.main(["train", "--corpus", str(tmp_path), "--run", str(tmp_path / "r"), "--init", TINY,
+                   "--new-unit-lr", "10"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1
+    assert "made by `visemenet widen`" in err and "tiny_model.json" in err
+    assert not os.path.exists(tmp_path / "r")                  # refused before anything is made

@@ -112,6 +112,10 @@ def add_parser(sub) -> None:
     p.add_argument("--feature-norm", choices=tuple(FEATURE_NORMS), default=None,
                    help="speaker/channel normalisation of the inputs (default: the --init model's, "
                         "else global): " + "; ".join(f"{k}: {v}" for k, v in FEATURE_NORMS.items()))
+    p.add_argument("--new-unit-lr", type=float, default=1.0, metavar="K",
+                   help="with --init a model made by `visemenet widen`: its new units' weights "
+                        "step K times as far as the others (e.g. 10: they learn at a fresh "
+                        "network's rate while the model's own weights continue at --lr)")
     p.add_argument("--install", action="store_true", help="copy into the package if it beats it")
     p.set_defaults(func=cmd_train)
 
@@ -124,6 +128,10 @@ def add_parser(sub) -> None:
                    help="a label-real folder (repeatable, e.g. corpus/realspeech and "
                         "corpus/realspeech_debian) whose realspeech_dev utterances are scored with "
                         "the real-speech kit's measures too")
+    p.add_argument("--new-unit-lr", type=float, default=1.0, metavar="K",
+                   help="with --init a model made by `visemenet widen`: its new units' weights "
+                        "step K times as far as the others (e.g. 10: they learn at a fresh "
+                        "network's rate while the model's own weights continue at --lr)")
     p.add_argument("--install", action="store_true",
                    help="copy the model into the package if it beats the packaged one here: on "
                         "the held-out TTS voices, or with --real-labels on the real-speech dev "
@@ -336,6 +344,13 @@ def cmd_train(args) -> int:
         raise ValueError("--distil-language needs --teacher MODEL.json")
     # a bad teacher fails now, not after the corpus loads
     teacher_file = model_io.load(args.teacher) if args.teacher else None
+    if args.new_unit_lr != 1.0:
+        if not (args.new_unit_lr > 0 and math.isfinite(args.new_unit_lr)):
+            raise ValueError(f"--new-unit-lr {args.new_unit_lr}: give a factor above 0, e.g. 10")
+        widened = model_io.load(args.init).meta.get("widened_from") if args.init else None
+        if not widened or "widths_before" not in widened:
+            raise ValueError(f"--new-unit-lr needs --init a model made by `visemenet widen` "
+                             f"({args.init or 'no --init given'}: no widened_from record)")
     os.makedirs(args.run, exist_ok=True)
     t0 = time.time()
     corpora = [args.corpus] + list(args.extra_corpus)
@@ -354,6 +369,11 @@ def cmd_train(args) -> int:
             init_model, fresh = warm_start(init, replace(init_model.cfg, viseme_layers=args.viseme_layers))
             print(f"warm start from {args.init} with {args.viseme_layers} viseme layers; "
                   f"fresh: {', '.join(fresh) or 'none'}", flush=True)
+    new_units = None
+    if args.new_unit_lr != 1.0:
+        from .widen import new_unit_masks
+        new_units = new_unit_masks({k: tuple(v.shape) for k, v in init_model.state_dict().items()},
+                                   init.config, init.meta["widened_from"])
     feature_norm = args.feature_norm or (init.feature_norm if init else "global")
     if init is not None:
         mean, std = init.norm_mean, init.norm_std
@@ -389,7 +409,8 @@ def cmd_train(args) -> int:
                       rounding_weight=args.rounding_weight,
                       distil_weight=distil if teacher is not None else 0.0,
                       distil_dtw=args.distil_dtw, distil_languages=distil_languages,
-                      teacher=_file_sha256(args.teacher) if teacher is not None else "", net=net)
+                      teacher=_file_sha256(args.teacher) if teacher is not None else "",
+                      new_unit_lr=args.new_unit_lr, net=net)
     factors = distil_factors(cfg, routes.get("espeak_dtw", ()), languages)
     data = stack_utterances(fit, silver_ids=routes.get("recognised", ()), distil_factors=factors)
     n_fit = len(fit)
@@ -399,7 +420,7 @@ def cmd_train(args) -> int:
     data.norm_mean, data.norm_std = mean, std
     print(f"training on {n_fit} utterances ({data.n_frames / 360000:.2f} h), "
           f"hold-out {len(hold)}; config {asdict(cfg)}", flush=True)
-    model = train(data, cfg, args.run, model=init_model, teacher=teacher)
+    model = train(data, cfg, args.run, model=init_model, teacher=teacher, new_units=new_units)
     torch.set_num_threads(args.threads)
     # thresholds on the hold-out
     probs, truth = [], []

@@ -100,6 +100,9 @@ class TrainConfig:
                                  # on the distillation at its utterances' frames} (Data.distil_factor;
                                  # e.g. {"it": 0}: a language the teacher was not taught learns its
                                  # own targets only); with distil_dtw, the factors multiply
+    new_unit_lr: float = 1.0     # factor on the step of a widened model's new units' weights
+                                 # (widen.new_unit_masks; train()'s new_units): they learn at a
+                                 # fresh network's rate while the old ones continue at lr
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -334,12 +337,16 @@ def _log(path: Optional[str], msg: str) -> None:
 
 
 def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
-          model: Optional[VisemeNet] = None, teacher: Optional[VisemeNet] = None) -> VisemeNet:
+          model: Optional[VisemeNet] = None, teacher: Optional[VisemeNet] = None,
+          new_units: Optional[Dict[str, np.ndarray]] = None) -> VisemeNet:
     """Pre-training then joint training; resumes from run_dir/ckpt.pt. data.feats must be normalised,
     and the teacher's inputs are the same: with cfg.distil_weight > 0 the joint phase adds
     distil_weight * distillation_loss against the teacher's outputs on every batch (the teacher
     sees its own context window; it is put in eval mode and its parameters stop requiring
-    gradients, for good)."""
+    gradients, for good). new_units ({parameter name: bool mask}, widen.new_unit_masks): with
+    cfg.new_unit_lr K, the masked weights move K times as far per step as Adam moves them."""
+    if cfg.new_unit_lr != 1.0 and not new_units:
+        raise ValueError("new_unit_lr needs the new units' masks (a model made by visemenet widen)")
     if cfg.distil_weight > 0 and teacher is None:
         raise ValueError("distil_weight > 0 needs a teacher network (visemenet train --teacher MODEL.json)")
     if _weighs_distillation_per_frame(cfg) != (data.distil_factor is not None):
@@ -356,6 +363,9 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
     pre_params = (list(model.shared.parameters()) + list(model.group_dec.parameters())
                   + list(model.lmk_dec.parameters()))
     total_steps = cfg.pretrain_steps + cfg.joint_steps
+    params = dict(model.named_parameters())
+    boosted = ([(params[k], torch.from_numpy(np.asarray(m, bool))) for k, m in new_units.items()
+                if m.any()] if new_units and cfg.new_unit_lr != 1.0 else [])
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     step, elapsed = 0, 0.0
     log = os.path.join(run_dir, "train.log") if run_dir else None
@@ -432,7 +442,12 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         opt.zero_grad(set_to_none=True)
         L["total"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters() if joint else pre_params, 1.0)
+        before = [prm.detach().clone() for prm, _ in boosted]
         opt.step()
+        with torch.no_grad():
+            for (prm, mask), was in zip(boosted, before):
+                # the new units' weights: K times Adam's step (K - 1 more on top of it)
+                prm.add_((prm - was) * mask * (cfg.new_unit_lr - 1.0))
         step += 1
         for k, v in L.items():
             fv = float(v.detach())

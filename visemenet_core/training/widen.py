@@ -174,7 +174,9 @@ def widen(out_json: str, src_json: str, widths: Widths, seed: int = 0,
     meta = {k: v for k, v in m.meta.items()
             if k not in ("schema", "sha256", "weights_file", "channels", "groups", "evaluation")}
     meta["widened_from"] = {"path": src_json, "sha256": m.meta.get("sha256"),
-                            "widths": widths._asdict(), "units": units, "seed": seed,
+                            "widths": widths._asdict(),
+                            "widths_before": {k: int(m.config[k]) for k in Widths._fields},
+                            "units": units, "seed": seed,
                             "noise": noise if units == "copy" else None}
     model_io.save(out_json, weights, config, m.thresholds, m.norm_mean, m.norm_std, meta=meta,
                   feature_norm=m.feature_norm, closures=m.closures)
@@ -211,3 +213,31 @@ def _run(args) -> int:
           f"viseme_hidden {widths.viseme_hidden}, fc {widths.fc}, {args.units} units; "
           f"{n / 1e6:.2f} M parameters")
     return 0
+
+
+def new_unit_masks(shapes: Dict[str, Tuple[int, ...]], config: Dict,
+                   widened_from: Dict) -> Dict[str, np.ndarray]:
+    """Which weights of a widened model belong to its new units. shapes: {weight name: shape} of
+    the widened network; config: its NetConfig dict; widened_from: its model file's record ->
+    {weight name: bool array of that shape}, True at a new unit's incoming weights and bias and at
+    every weight that reads a new unit. `visemenet train --new-unit-lr K` steps these K times as
+    far as the others: the old weights keep the model's function at a continuation's low rate
+    while the new ones learn at a fresh network's."""
+    old = widened_from["widths_before"]
+    masks = {name: np.zeros(shape, bool) for name, shape in shapes.items()}
+    fc_old = int(old["fc"])
+    for rnn, decoders, width_key, layers_key in _STACKS:
+        h_old, h = int(old[width_key]), int(config[width_key])
+        for k in range(int(config[layers_key])):
+            for name in (f"{rnn}.weight_ih_l{k}", f"{rnn}.weight_hh_l{k}",
+                         f"{rnn}.bias_ih_l{k}", f"{rnn}.bias_hh_l{k}"):
+                m = masks[name].reshape(4, h, -1)            # a view: rows per gate and unit
+                m[:, h_old:] = True                          # the new units' own rows
+                if name.startswith(f"{rnn}.weight_hh") or (k > 0 and "weight_ih" in name):
+                    m[:, :, h_old:] = True                   # the columns that read new units
+        for dec in decoders:
+            masks[f"{dec}.0.weight"][fc_old:] = True
+            masks[f"{dec}.0.weight"][:, h_old:] = True
+            masks[f"{dec}.0.bias"][fc_old:] = True
+            masks[f"{dec}.2.weight"][:, fc_old:] = True
+    return masks
