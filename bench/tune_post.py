@@ -132,7 +132,7 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=()) -> GateFit:
     rest on cache, among those whose false closures stay within FALSE_SLACK of start's and, with
     check (CorpusCached rows: the second truth), whose lip closure there stays within
     CHECK_SLACK of start's; of the settings within 1e-4 of the best, the fewest false closures,
-    then the nearest to start."""
+    then the nearest to start. Returns that choice with check's scores under start and under it."""
     base = kit(cache, closures=start)
     base_check = corpus_kit(check, start) if check else None
     log(f"start {start.event_act:g} / {start.event_joint:g}: {_line(base)}{_check_line(base_check)}")

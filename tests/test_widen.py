@@ -84,7 +84,11 @@ def test_noise_moves_only_the_copies_and_the_copies_learn_apart(tmp_path, hello_
 
 @pytest.mark.parametrize("args, says", [
     (["--hidden", "8"], "fewer units (8) than the model's (12)"),
-    (["--hidden", "16", "--fc", "4"], "fewer units (4)"),
+    (["--fc", "4"], "fewer units (4)"),
+    (["--hidden", "16", "--fc", "0"], "fewer units (0)"),
+    (["--hidden", "16", "--units", "copy", "--noise", "nan"], "finite number of 0 or more"),
+    (["--hidden", "16", "--units", "copy", "--noise", "-0.1"], "finite number of 0 or more"),
+    (["--hidden", "16", "--noise", "0.1"], "give --units copy"),
 ])
 def test_narrower_widths_are_refused_in_one_line(tmp_path, capsys, args, says):
     out = str(tmp_path / "w.json")
@@ -145,3 +149,29 @@ def test_a_new_unit_lr_needs_a_widened_model(tmp_path, capsys):
     assert rc == 2 and len(err.splitlines()) == 1
     assert "made by `visemenet widen`" in err and "tiny_model.json" in err
     assert not os.path.exists(tmp_path / "r")                  # refused before anything is made
+
+
+def test_the_masks_mark_exactly_the_new_units_weights(tmp_path):
+    """Widen a model whose weights are all 1 (fresh units): every weight the widening made (drawn
+    or 0) is a new unit's, every weight left at 1 is the model's own."""
+    tiny = model_io.load(TINY)
+    ones = {k: np.ones_like(v) for k, v in tiny.weights.items()}
+    src = str(tmp_path / "ones.json")
+    model_io.save(src, ones, tiny.config, tiny.thresholds, tiny.norm_mean, tiny.norm_std,
+                  feature_norm=tiny.feature_norm)
+    wide = wd.widen(str(tmp_path / "w.json"), src, wd.Widths(hidden=20, viseme_hidden=17, fc=15))
+    masks = wd.new_unit_masks({k: v.shape for k, v in wide.weights.items()}, wide.config,
+                              wide.meta["widened_from"])
+    assert masks.keys() == wide.weights.keys()
+    for k, w in wide.weights.items():
+        np.testing.assert_array_equal(masks[k], w != 1, err_msg=k)
+
+
+def test_a_new_unit_lr_does_not_go_with_another_viseme_layer_count(tmp_path, capsys):
+    out = str(tmp_path / "w.json")
+    wd.widen(out, TINY, wd.Widths(hidden=16, viseme_hidden=12, fc=12))
+    rc = cli.main(["train", "--corpus", str(tmp_path), "--run", str(tmp_path / "r"), "--init", out,
+                   "--new-unit-lr", "10", "--viseme-layers", "1"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "--viseme-layers 1 do not go together" in err and len(err.splitlines()) == 1
+    assert not os.path.exists(tmp_path / "r")

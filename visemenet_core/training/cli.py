@@ -128,10 +128,6 @@ def add_parser(sub) -> None:
                    help="a label-real folder (repeatable, e.g. corpus/realspeech and "
                         "corpus/realspeech_debian) whose realspeech_dev utterances are scored with "
                         "the real-speech kit's measures too")
-    p.add_argument("--new-unit-lr", type=float, default=1.0, metavar="K",
-                   help="with --init a model made by `visemenet widen`: its new units' weights "
-                        "step K times as far as the others (e.g. 10: they learn at a fresh "
-                        "network's rate while the model's own weights continue at --lr)")
     p.add_argument("--install", action="store_true",
                    help="copy the model into the package if it beats the packaged one here: on "
                         "the held-out TTS voices, or with --real-labels on the real-speech dev "
@@ -347,10 +343,15 @@ def cmd_train(args) -> int:
     if args.new_unit_lr != 1.0:
         if not (args.new_unit_lr > 0 and math.isfinite(args.new_unit_lr)):
             raise ValueError(f"--new-unit-lr {args.new_unit_lr}: give a factor above 0, e.g. 10")
-        widened = model_io.load(args.init).meta.get("widened_from") if args.init else None
+        init_file = model_io.load(args.init) if args.init else None
+        widened = init_file.meta.get("widened_from") if init_file else None
         if not widened or "widths_before" not in widened:
             raise ValueError(f"--new-unit-lr needs --init a model made by `visemenet widen` "
                              f"({args.init or 'no --init given'}: no widened_from record)")
+        if args.viseme_layers not in (None, init_file.config["viseme_layers"]):
+            raise ValueError(f"--new-unit-lr and --viseme-layers {args.viseme_layers} do not go "
+                             f"together: the new units are {args.init}'s, at its "
+                             f"{init_file.config['viseme_layers']} viseme layers; drop one of them")
     os.makedirs(args.run, exist_ok=True)
     t0 = time.time()
     corpora = [args.corpus] + list(args.extra_corpus)

@@ -390,6 +390,10 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                              f"{was.get('teacher') or 'none'}; resume it with the same --teacher, "
                              f"--distil-weight, --distil-dtw and --distil-language, or use "
                              f"another --run")
+        if was.get("new_unit_lr", 1.0) != cfg.new_unit_lr:
+            raise ValueError(f"{ckpt}: this run was trained with --new-unit-lr "
+                             f"{was.get('new_unit_lr', 1.0):g}; resume it with the same factor, or "
+                             f"use another --run")
         model.load_state_dict(st["model"])
         opt.load_state_dict(st["opt"])
         step, elapsed = st["step"], st.get("elapsed", 0.0)

@@ -116,6 +116,10 @@ def widen_weights(weights: Dict[str, np.ndarray], config: Dict, widths: Widths,
     same function)."""
     if units not in UNITS:
         raise ValueError(f"units {units!r}: give one of {', '.join(UNITS)}")
+    if not 0 <= noise < np.inf:
+        raise ValueError(f"noise {noise}: give a finite number of 0 or more (e.g. 0.01)")
+    if noise and units != "copy":
+        raise ValueError("noise applies to copied units only: give --units copy, or drop --noise")
     if config.get("cell", "lstm") != "lstm":
         raise ValueError(f"widening handles LSTM models; this one has cell {config.get('cell')!r}")
     rng = np.random.default_rng(seed)
@@ -188,26 +192,29 @@ def add_parser(sub) -> None:
                                      "(to continue training with more units)")
     p.add_argument("out", metavar="OUT.json", help="the new model file (its .npz is written beside it)")
     p.add_argument("model", metavar="MODEL.json", help="the model to widen")
-    p.add_argument("--hidden", type=int, required=True, help="LSTM units per layer, shared stage")
+    p.add_argument("--hidden", type=int, default=None,
+                   help="LSTM units per layer, shared stage (default: the model's)")
     p.add_argument("--viseme-hidden", type=int, default=None,
                    help="LSTM units per layer, each viseme stack (default: the model's)")
     p.add_argument("--fc", type=int, default=None, help="decoder hidden units (default: the model's)")
     p.add_argument("--units", choices=UNITS, default="fresh",
                    help="fresh (default): new units with their own weights, unseen by the old ones; "
                         "copy: copies of the old units (Net2WiderNet)")
-    p.add_argument("--noise", type=float, default=0.01,
-                   help="copy: noise on the copies' incoming weights, relative to each matrix's "
-                        "std (breaks the copies' symmetry; 0: exactly the same function)")
+    p.add_argument("--noise", type=float, default=None,
+                   help="--units copy: noise on the copies' incoming weights, relative to each "
+                        "matrix's std (default 0.01: breaks the copies' symmetry; 0: exactly the "
+                        "same function)")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
     m = model_io.load(args.model)
-    widths = Widths(hidden=args.hidden,
-                    viseme_hidden=args.viseme_hidden or int(m.config["viseme_hidden"]),
-                    fc=args.fc or int(m.config["fc"]))
-    out = widen(args.out, args.model, widths, seed=args.seed, noise=args.noise, units=args.units)
+    keep = lambda v, key: int(m.config[key]) if v is None else v
+    widths = Widths(hidden=keep(args.hidden, "hidden"),
+                    viseme_hidden=keep(args.viseme_hidden, "viseme_hidden"), fc=keep(args.fc, "fc"))
+    noise = (0.01 if args.units == "copy" else 0.0) if args.noise is None else args.noise
+    out = widen(args.out, args.model, widths, seed=args.seed, noise=noise, units=args.units)
     n = sum(int(np.prod(v.shape)) for v in out.weights.values())
     print(f"wrote {args.out} (sha256 {out.meta['sha256'][:12]}): hidden {widths.hidden}, "
           f"viseme_hidden {widths.viseme_hidden}, fc {widths.fc}, {args.units} units; "
