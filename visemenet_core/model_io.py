@@ -157,6 +157,33 @@ def save(path_json: str, weights: Dict[str, np.ndarray], config: Dict, threshold
         json.dump(doc, f, indent=1, allow_nan=False)
 
 
+# a model file's own fields, which a model made from others (visemenet average, widen) writes
+# anew: save() writes the first five, and the evaluation scored other weights
+_OWN_FIELDS = ("schema", "sha256", "weights_file", "channels", "groups", "evaluation")
+
+
+def carried_meta(model: "Model") -> Dict:
+    """The descriptive fields of `model` (name, training, tuning, ...) that a model made from it
+    carries over: all but the file's own fields (_OWN_FIELDS)."""
+    return {k: v for k, v in model.meta.items() if k not in _OWN_FIELDS}
+
+
+def weights_path(path_json: str, model: "Model") -> str:
+    """The .npz that the model file path_json (loaded as `model`) names, beside it."""
+    return os.path.join(os.path.dirname(path_json), model.meta["weights_file"])
+
+
+def check_derived_output(out_json: str, inputs) -> None:
+    """Refuse, before anything is written, the output of a model made from the files `inputs`
+    (the inputs' .json and .npz paths): out_json and the .npz beside it must be writable and
+    neither may be an input. A missing folder is made (a new run folder)."""
+    folder = os.path.dirname(os.path.abspath(out_json))
+    if not os.path.exists(folder):
+        safe_io.check_out_dir(folder)
+    for out in (out_json, os.path.splitext(out_json)[0] + ".npz"):
+        safe_io.check_output(out, inputs)
+
+
 def save_copy(src_json: str, out_json: str, changes: Dict, tuning: Optional[Dict] = None) -> "Model":
     """A copy of the model file src_json at out_json with the top-level fields in `changes`
     replaced (e.g. {"thresholds": [...]}, {"closures": {...}}) and `tuning` {what: how} merged into

@@ -17,12 +17,11 @@ weights moved. `averaged_from` records the inputs: their paths as given, sha256 
 from __future__ import annotations
 
 import math
-import os
 from typing import List, NamedTuple, Sequence
 
 import numpy as np
 
-from .. import model_io, safe_io
+from .. import model_io
 
 
 class Part(NamedTuple):
@@ -67,18 +66,12 @@ def average(out_json: str, parts: Sequence[Part]) -> model_io.Model:
                              "average only runs that continue one model")
     # neither the output nor the .npz beside it may be an input's file (a copy written by
     # tune_thresholds --write names its original's .npz)
-    inputs = [f for p, m in zip(parts, models)
-              for f in (p.path, os.path.join(os.path.dirname(p.path), m.meta["weights_file"]))]
-    folder = os.path.dirname(os.path.abspath(out_json))
-    if not os.path.exists(folder):
-        safe_io.check_out_dir(folder)                      # a new run folder, once all is checked
-    for out in (out_json, os.path.splitext(out_json)[0] + ".npz"):
-        safe_io.check_output(out, inputs)
+    model_io.check_derived_output(out_json, [f for p, m in zip(parts, models)
+                                             for f in (p.path, model_io.weights_path(p.path, m))])
     shares = [p.weight / total for p in parts]
     weights = {k: sum(w * m.weights[k].astype(np.float64) for w, m in zip(shares, models))
                for k in first.weights}
-    meta = {k: v for k, v in first.meta.items()
-            if k not in ("schema", "sha256", "weights_file", "channels", "groups", "evaluation")}
+    meta = model_io.carried_meta(first)
     meta["averaged_from"] = [{"path": p.path, "sha256": m.meta.get("sha256"), "weight": round(w, 6)}
                              for p, m, w in zip(parts, models, shares)]
     model_io.save(out_json, weights, first.config, first.thresholds, first.norm_mean,

@@ -340,18 +340,19 @@ def cmd_train(args) -> int:
         raise ValueError("--distil-language needs --teacher MODEL.json")
     # a bad teacher fails now, not after the corpus loads
     teacher_file = model_io.load(args.teacher) if args.teacher else None
+    init = None
     if args.new_unit_lr != 1.0:
         if not (args.new_unit_lr > 0 and math.isfinite(args.new_unit_lr)):
             raise ValueError(f"--new-unit-lr {args.new_unit_lr}: give a factor above 0, e.g. 10")
-        init_file = model_io.load(args.init) if args.init else None
-        widened = init_file.meta.get("widened_from") if init_file else None
+        init = model_io.load(args.init) if args.init else None     # loaded once, used below
+        widened = init.meta.get("widened_from") if init else None
         if not widened or "widths_before" not in widened:
             raise ValueError(f"--new-unit-lr needs --init a model made by `visemenet widen` "
                              f"({args.init or 'no --init given'}: no widened_from record)")
-        if args.viseme_layers not in (None, init_file.config["viseme_layers"]):
+        if args.viseme_layers not in (None, init.config["viseme_layers"]):
             raise ValueError(f"--new-unit-lr and --viseme-layers {args.viseme_layers} do not go "
                              f"together: the new units are {args.init}'s, at its "
-                             f"{init_file.config['viseme_layers']} viseme layers; drop one of them")
+                             f"{init.config['viseme_layers']} viseme layers; drop one of them")
     os.makedirs(args.run, exist_ok=True)
     t0 = time.time()
     corpora = [args.corpus] + list(args.extra_corpus)
@@ -360,11 +361,12 @@ def cmd_train(args) -> int:
         raise ValueError(f"{args.corpus}: no training utterances found")
     if args.max_utts:
         utts = utts[:args.max_utts]
-    init_model, init = None, None
+    init_model = None
     if args.init:
         # the warm start keeps the model's own normalisation: its first layer was fitted to it
         from ..nets import from_model, warm_start
-        init = model_io.load(args.init)
+        if init is None:                 # not loaded yet for the --new-unit-lr checks
+            init = model_io.load(args.init)
         init_model = from_model(init)
         if args.viseme_layers not in (None, init_model.cfg.viseme_layers):
             init_model, fresh = warm_start(init, replace(init_model.cfg, viseme_layers=args.viseme_layers))

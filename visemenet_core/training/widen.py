@@ -31,12 +31,11 @@ sha256, the new widths and how the units were added.
 """
 from __future__ import annotations
 
-import os
 from typing import Dict, NamedTuple, Tuple
 
 import numpy as np
 
-from .. import model_io, safe_io
+from .. import model_io
 
 # (LSTM module, the decoder it feeds) for each stack; the shared stage feeds two decoders
 _STACKS = (("shared", ("group_dec", "lmk_dec"), "hidden", "layers"),
@@ -168,15 +167,9 @@ def widen(out_json: str, src_json: str, widths: Widths, seed: int = 0,
     m = model_io.load(src_json)
     config = dict(m.config)
     weights = widen_weights(m.weights, config, widths, seed=seed, noise=noise, units=units)
-    folder = os.path.dirname(os.path.abspath(out_json))
-    if not os.path.exists(folder):
-        safe_io.check_out_dir(folder)
-    src_npz = os.path.join(os.path.dirname(os.path.abspath(src_json)), m.meta["weights_file"])
-    for out in (out_json, os.path.splitext(out_json)[0] + ".npz"):
-        safe_io.check_output(out, [src_json, src_npz])
+    model_io.check_derived_output(out_json, [src_json, model_io.weights_path(src_json, m)])
     config.update(widths._asdict())
-    meta = {k: v for k, v in m.meta.items()
-            if k not in ("schema", "sha256", "weights_file", "channels", "groups", "evaluation")}
+    meta = model_io.carried_meta(m)
     meta["widened_from"] = {"path": src_json, "sha256": m.meta.get("sha256"),
                             "widths": widths._asdict(),
                             "widths_before": {k: int(m.config[k]) for k in Widths._fields},
