@@ -69,6 +69,28 @@ def test_chunked_equals_one_sequence(eng, hello):
     assert maxdiff(cold, full) > 1e-2                # the test model's state carries over
 
 
+@pytest.mark.parametrize("block", [24, 37, 128])
+def test_window_projection_equals_the_windows_product(block):
+    """The DFT-block correlation gives what the 1560-wide windows times the weights give, on the
+    packaged model's trained weights and real speech, at the clip's edges (replicated), inside it,
+    for one frame and across block boundaries; a block of exactly the window's 24 frames works."""
+    m = model_io.load(model_io.default_path())
+    e = engine.Engine(m)
+    x = m.normalise(F.compute(audio.load(HELLO).samples))      # 587 frames
+    wp = engine._WindowProjection(e.shared.wih0_cat, e.shared.layers[0][2][0], e.before, e.after,
+                                  F.N_FEAT, block=block)
+    w64 = e.shared.wih0_cat.astype(np.float64)
+    for a, b in ((0, len(x)), (0, 1), (5, 6), (len(x) - 1, len(x)), (3, 300), (250, len(x))):
+        want = F.context_window_range(x, a, b, e.before, e.after).astype(np.float64) @ w64
+        want += e.shared.layers[0][2][0]
+        got = wp(x, a, b)
+        assert got.shape == want.shape and got.dtype == np.float32
+        assert np.abs(got - want).max() <= 2e-6 * np.abs(want).max(), (a, b)
+    with pytest.raises(ValueError, match="shorter than the 24-frame window"):
+        engine._WindowProjection(e.shared.wih0_cat, e.shared.layers[0][2][0], e.before, e.after,
+                                 F.N_FEAT, block=23)
+
+
 def test_outputs_subset(eng, hello):
     _, f = hello
     sub = eng.run(f, outputs=("activations", "values"))

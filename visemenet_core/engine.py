@@ -4,6 +4,8 @@ Offline: the clip is cut into chunks of CHUNK frames, each preceded by WARMUP fr
 that only warm up the LSTM state; chunks run together in batches, so the recurrent products are
 matrix-matrix, and WORKERS batches run side by side in threads. Memory is bounded by BATCH chunks
 in flight, whatever the clip length.
+The shared stage's layer-0 projections of the 24-frame windows are a correlation along time and
+are computed as one, in DFT blocks (_WindowProjection), at a fifth of the direct product's cost.
 Streaming: `Streamer` takes audio in any block size and returns outputs for frame t once the
 features of frame t+11 exist (the paper's 120 ms lag), carrying the LSTM state frame to frame.
 
@@ -32,7 +34,9 @@ WARMUP = 100
 BATCH = 80          # chunks in flight (all workers): a recurrent GEMM costs about the same for 16
                     # or 64 rows; 80 runs a 5-minute clip (75 chunks) as one batch per worker
 PROJ_BLOCK = 100    # time steps whose input projections are computed together
-WINDOW_BLOCK = 4096  # frames whose 1560-wide windows are built and projected together
+WINDOW_BLOCK = 4096  # frames whose window projections are computed together (_WindowProjection)
+DFT_BLOCK = 128     # frames per DFT block of _WindowProjection (105 outputs each with a 24-frame
+                    # window); 64-128 cost the same here, 256 half as much again
 TICK = 25           # LSTM steps between cancel checks
 # batches run side by side in threads, BLAS at one thread meanwhile (blas_threads): numpy releases
 # the GIL in its GEMMs and ufuncs, so the per-step work of the batches overlaps. 300 s on 2 idle
@@ -191,6 +195,65 @@ class _LSTM:
         return h_in
 
 
+class _WindowProjection:
+    """The shared stage's layer-0 input projections of the context windows, as a correlation along
+    time computed in DFT blocks:
+
+        P[t] = b + sum_k W_k x[t - before + k],   k = 0 .. before + after  (W_k: tap k's (4H, 65))
+
+    equal to project0(context_window_range(x, a, b)) to float32 rounding (about 1e-6 of the
+    projections' scale). Why: the direct product is 24 x 65 x 4H multiply-adds per frame, over a
+    quarter of the whole network's (2.9 M per frame, warm-up included, for the packaged model); here
+    a block of L = DFT_BLOCK frames gives L - 23 outputs from 65 complex products of (65, 4H) plus the
+    two transforms, about a fifth of that. The transforms are float32 matmuls with DFT matrices, not
+    numpy.fft (float64 only before numpy 2), so all of it runs in BLAS. For 4096 frames on this
+    machine, one thread: 75 ms direct, 22 ms here (4H = 512); 141 ms and 55 ms at 4H = 1024."""
+
+    def __init__(self, w_cat: np.ndarray, bias: np.ndarray, before: int, after: int, n_feat: int,
+                 block: int = DFT_BLOCK):
+        """w_cat (K * n_feat, N): the layer's input weights, rows in window order (oldest frame
+        first, as context_window_range); bias (N,); K = before + 1 + after <= block."""
+        K = before + 1 + after
+        if K > block:
+            raise ValueError(f"a DFT block of {block} frames is shorter than the {K}-frame window")
+        N = w_cat.shape[1]
+        L, n_freq = block, block // 2 + 1
+        self.before, self.L, self.n_freq, self.N = before, L, n_freq, N
+        self.M = L - K + 1                   # outputs per block (the rest would wrap around)
+        ang = 2 * np.pi * np.outer(np.arange(n_freq), np.arange(L)) / L             # (F, L)
+        # forward real DFT as one matmul: rows 0 .. F-1 the real parts, F .. 2F-1 the imaginary
+        self.fwd = np.concatenate([np.cos(ang), -np.sin(ang)]).astype(np.float32)     # (2F, L)
+        taps = w_cat.reshape(K, n_feat, N).astype(np.float64)
+        w_f = np.tensordot(np.exp(-1j * ang[:, :K]), taps, axes=(1, 0))              # (F, n_feat, N)
+        self.w_f = np.ascontiguousarray(np.conj(w_f)).astype(np.complex64)   # correlation, not convolution
+        # inverse of a real signal's half spectrum, outputs 0 .. M-1 only: bins 1 .. F-2 count twice
+        amp = np.full(n_freq, 2.0)
+        amp[0] = 1.0
+        if L % 2 == 0:
+            amp[-1] = 1.0
+        ang_i = 2 * np.pi * np.outer(np.arange(self.M), np.arange(n_freq)) / L      # (M, F)
+        self.inv = (np.concatenate([amp * np.cos(ang_i), -amp * np.sin(ang_i)], 1) / L).astype(np.float32)
+        self.bias = np.asarray(bias, np.float32)
+
+    def __call__(self, x: np.ndarray, a: int, b: int) -> np.ndarray:
+        """x (T, n_feat) normalised features -> (b - a, N) projections of frames a .. b-1 (bias
+        included), the window's edges replicated at x's own ends only, as context_window_range."""
+        T, D = x.shape
+        M, L, n_freq, N = self.M, self.L, self.n_freq, self.N
+        nb = _ceil_div(b - a, M)
+        # block i's L input frames start at a - before + i M (clipped: edges replicated)
+        rows = np.clip(a - self.before + np.arange(nb)[:, None] * M + np.arange(L), 0, T - 1)
+        seg = x[rows.T]                                                               # (L, nb, D)
+        spec = self.fwd @ seg.reshape(L, nb * D)                                      # (2F, nb D)
+        x_f = np.empty((n_freq, nb, D), np.complex64)
+        x_f.real = spec[:n_freq].reshape(n_freq, nb, D)
+        x_f.imag = spec[n_freq:].reshape(n_freq, nb, D)
+        p_f = np.matmul(x_f, self.w_f)                                                # (F, nb, N)
+        parts = np.concatenate([p_f.real, p_f.imag]).reshape(2 * n_freq, nb * N)
+        p = (self.inv @ parts).reshape(M, nb, N).transpose(1, 0, 2).reshape(nb * M, N)[:b - a]
+        return p + self.bias
+
+
 class _MLP:
     def __init__(self, w, prefix):
         self.w1, self.b1 = w[f"{prefix}.0.weight"].T.copy(), w[f"{prefix}.0.bias"]
@@ -213,6 +276,9 @@ class Engine:
         self.before, self.after = cfg["context_before"], cfg["context_after"]
         self.inputs = cfg.get("viseme_inputs", "zqx")
         self.shared = _LSTM(w, ["shared"])
+        _, _, b0, _ = self.shared.layers[0]
+        self.window_projection = _WindowProjection(self.shared.wih0_cat, b0[0], self.before,
+                                                   self.after, F.N_FEAT)
         self.group_dec, self.lmk_dec = _MLP(w, "group_dec"), _MLP(w, "lmk_dec")
         self.viseme = _LSTM(w, ["act_rnn", "val_rnn", "jali_rnn"])    # three stacks, one input
         self.act_dec, self.val_dec, self.jali_dec = (_MLP(w, n) for n in ("act_dec", "val_dec", "jali_dec"))
@@ -320,8 +386,8 @@ class Engine:
         # the batch's chunks cover one contiguous range of frames: project its windows once
         # (warm-up frames overlap the previous chunk and are not projected twice)
         A, E = group[0].a, group[-1].b
-        p_all = np.concatenate([self.shared.project0(self._edge_window(x, a, min(E, a + WINDOW_BLOCK)))
-                                for a in range(A, E, WINDOW_BLOCK)])
+        p_all = np.concatenate([self.window_projection(x, a, min(E, a + WINDOW_BLOCK))
+                                for a in range(A, E, WINDOW_BLOCK)])[:, None, :]   # (N, 1, 4H)
         n_steps = min(L, E - A)
         rows = np.full((len(group), n_steps), -1, np.int64)
         xb = np.zeros((len(group), n_steps, x.shape[1]), np.float32)
@@ -331,9 +397,6 @@ class Engine:
             xb[r, :c.b - c.a] = x[c.a:c.b]
             keep.append((c.start - c.a, c.b - c.start))
         return self._forward(p_all, rows, xb, keep, tick)
-
-    def _edge_window(self, x: np.ndarray, a: int, b: int) -> np.ndarray:
-        return F.context_window_range(x, a, b, self.before, self.after)
 
     def streamer(self) -> "Streamer":
         return Streamer(self)
