@@ -77,18 +77,17 @@ def test_window_projection_equals_the_windows_product(block):
     m = model_io.load(model_io.default_path())
     e = engine.Engine(m)
     x = m.normalise(F.compute(audio.load(HELLO).samples))      # 587 frames
-    wp = engine._WindowProjection(e.shared.wih0_cat, e.shared.layers[0][2][0], e.before, e.after,
-                                  F.N_FEAT, block=block)
+    bias = e.shared.layers[0][2][0]
+    wp = engine._WindowProjection(e.shared.wih0_cat, bias, e.before, e.after, block=block)
     w64 = e.shared.wih0_cat.astype(np.float64)
     for a, b in ((0, len(x)), (0, 1), (5, 6), (len(x) - 1, len(x)), (3, 300), (250, len(x))):
         want = F.context_window_range(x, a, b, e.before, e.after).astype(np.float64) @ w64
-        want += e.shared.layers[0][2][0]
+        want += bias
         got = wp(x, a, b)
         assert got.shape == want.shape and got.dtype == np.float32
         assert np.abs(got - want).max() <= 2e-6 * np.abs(want).max(), (a, b)
     with pytest.raises(ValueError, match="shorter than the 24-frame window"):
-        engine._WindowProjection(e.shared.wih0_cat, e.shared.layers[0][2][0], e.before, e.after,
-                                 F.N_FEAT, block=23)
+        engine._WindowProjection(e.shared.wih0_cat, bias, e.before, e.after, block=23)
 
 
 def test_outputs_subset(eng, hello):

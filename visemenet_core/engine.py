@@ -209,14 +209,14 @@ class _WindowProjection:
     numpy.fft (float64 only before numpy 2), so all of it runs in BLAS. For 4096 frames on this
     machine, one thread: 75 ms direct, 22 ms here (4H = 512); 141 ms and 55 ms at 4H = 1024."""
 
-    def __init__(self, w_cat: np.ndarray, bias: np.ndarray, before: int, after: int, n_feat: int,
+    def __init__(self, w_cat: np.ndarray, bias: np.ndarray, before: int, after: int,
                  block: int = DFT_BLOCK):
         """w_cat (K * n_feat, N): the layer's input weights, rows in window order (oldest frame
         first, as context_window_range); bias (N,); K = before + 1 + after <= block."""
         K = before + 1 + after
         if K > block:
             raise ValueError(f"a DFT block of {block} frames is shorter than the {K}-frame window")
-        N = w_cat.shape[1]
+        n_feat, N = w_cat.shape[0] // K, w_cat.shape[1]
         L, n_freq = block, block // 2 + 1
         self.before, self.L, self.n_freq, self.N = before, L, n_freq, N
         self.M = L - K + 1                   # outputs per block (the rest would wrap around)
@@ -251,7 +251,8 @@ class _WindowProjection:
         p_f = np.matmul(x_f, self.w_f)                                                # (F, nb, N)
         parts = np.concatenate([p_f.real, p_f.imag]).reshape(2 * n_freq, nb * N)
         p = (self.inv @ parts).reshape(M, nb, N).transpose(1, 0, 2).reshape(nb * M, N)[:b - a]
-        return p + self.bias
+        p += self.bias                   # in place: p is the matmul's own output (or its copy)
+        return p
 
 
 class _MLP:
@@ -278,7 +279,7 @@ class Engine:
         self.shared = _LSTM(w, ["shared"])
         _, _, b0, _ = self.shared.layers[0]
         self.window_projection = _WindowProjection(self.shared.wih0_cat, b0[0], self.before,
-                                                   self.after, F.N_FEAT)
+                                                   self.after)
         self.group_dec, self.lmk_dec = _MLP(w, "group_dec"), _MLP(w, "lmk_dec")
         self.viseme = _LSTM(w, ["act_rnn", "val_rnn", "jali_rnn"])    # three stacks, one input
         self.act_dec, self.val_dec, self.jali_dec = (_MLP(w, n) for n in ("act_dec", "val_dec", "jali_dec"))
