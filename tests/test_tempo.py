@@ -58,8 +58,9 @@ def test_time_mask_hides_one_span_and_keeps_the_targets():
     d = _ramp_stream()
     plain = Sampler(d, 100, 32, 7)()
     masked = Sampler(d, 100, 32, 7, time_mask=12)()
-    for a, b in zip(plain[1:], masked[1:]):
-        assert np.array_equal(a.numpy(), b.numpy())
+    for name in ("groups", "rig", "act", "lmk", "silver", "distil_factor"):   # the targets
+        assert np.array_equal(getattr(plain, name).numpy(), getattr(masked, name).numpy())
+    assert plain.teacher_feats is None and masked.teacher_feats is None
     hidden = (masked[0].numpy() == 0).all(axis=2)
     assert np.array_equal(masked[0].numpy()[~hidden], plain[0].numpy()[~hidden])
     widths = hidden.sum(axis=1)

@@ -60,5 +60,5 @@ def test_sampler_warps_features_only():
     plain = Sampler(data, 50, 4, 0)()
     warped = Sampler(data, 50, 4, 0, warp=0.1, tilt=0.5)()
     assert not np.allclose(plain[0].numpy(), warped[0].numpy())
-    for p, w in zip(plain[1:], warped[1:]):                    # same crops, same targets
-        assert np.array_equal(p.numpy(), w.numpy())
+    for name in ("groups", "rig", "act", "lmk", "silver", "distil_factor"):   # same crops, same targets
+        assert np.array_equal(getattr(plain, name).numpy(), getattr(warped, name).numpy())

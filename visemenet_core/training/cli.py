@@ -73,6 +73,11 @@ def add_parser(sub) -> None:
                         "manifest language is LANG, relative to the batch's other frames (e.g. "
                         "it=0: a language the teacher was not taught learns its own targets "
                         "only; repeatable; times --distil-dtw)")
+    p.add_argument("--distil-clean", action="store_true",
+                   help="the teacher hears each augmented utterance's clean copy (the same "
+                        "recording and length, unaugmented, in any of the corpora) while the "
+                        "student hears the augmented one: the student learns what the teacher "
+                        "shows on the clean recording (with --teacher; not with --tempo)")
     p.add_argument("--warp", type=float, default=0.0,
                    help="voicewarp: each crop's spectral envelope stretched by a random factor in "
                         "[1-W, 1+W] (vocal-tract-length variation; e.g. 0.12)")
@@ -167,6 +172,16 @@ def _ids_by(corpora, keys: Sequence[str]) -> Dict[str, Dict[str, List[str]]]:
             for k in keys:
                 if ln.get(k):
                     out[k].setdefault(ln[k], []).append(ln["id"])
+    return out
+
+
+def _manifest_lines(per_corpus) -> List[Dict]:
+    """[(corpus folder, its utterances), ...] -> each utterance's manifest line, in that order."""
+    from .corpus.dataset import read_manifest
+    out = []
+    for c, us in per_corpus:
+        by_id = {ln["id"]: ln for ln in read_manifest(c)}
+        out += [by_id[u.utt_id] for u in us]
     return out
 
 
@@ -329,6 +344,7 @@ def cmd_train(args) -> int:
     import torch
     from .. import model_io
     from ..nets import NetConfig
+    from . import clean_twins
     from .train import (TrainConfig, channel_normalised, distil_factors, grid_thresholds,
                         norm_stats, predict, save_model, stack_utterances, train)
     if args.distil_weight is not None and (not args.teacher or args.distil_weight <= 0):
@@ -356,11 +372,17 @@ def cmd_train(args) -> int:
     os.makedirs(args.run, exist_ok=True)
     t0 = time.time()
     corpora = [args.corpus] + list(args.extra_corpus)
-    utts = load_utterances(corpora, TRAIN_SPLITS)
+    if args.distil_clean and not args.teacher:
+        raise ValueError("--distil-clean needs --teacher MODEL.json")
+    # per corpus, so each utterance keeps its manifest line (ids repeat across corpora)
+    per_corpus = [(c, load_utterances(c, TRAIN_SPLITS)) for c in corpora]
+    utts = [u for _, us in per_corpus for u in us]
     if not utts:
         raise ValueError(f"{args.corpus}: no training utterances found")
+    lines = _manifest_lines(per_corpus) if args.distil_clean else None
     if args.max_utts:
         utts = utts[:args.max_utts]
+        lines = lines[:args.max_utts] if lines else lines
     init_model = None
     if args.init:
         # the warm start keeps the model's own normalisation: its first layer was fitted to it
@@ -394,7 +416,9 @@ def cmd_train(args) -> int:
     hold_raw = [_copied(u) for u in utts if _holdout(u.utt_id)]   # scored as inference sees a clip
     # CMN re-centres the log features on the training mean, so the z-score statistics still fit
     hold = channel_normalised(hold_raw, feature_norm, mean)
-    fit = channel_normalised([u for u in utts if not _holdout(u.utt_id)] or utts, feature_norm, mean)
+    fit_at = [i for i, u in enumerate(utts) if not _holdout(u.utt_id)] or list(range(len(utts)))
+    fit = channel_normalised([utts[i] for i in fit_at], feature_norm, mean)
+    twins = clean_twins.twin_indices([lines[i] for i in fit_at]) if lines else None
     ids = _ids_by(corpora, ("text_source", "language"))
     routes, languages = ids["text_source"], ids["language"]
     for lang in distil_languages:
@@ -413,10 +437,15 @@ def cmd_train(args) -> int:
                       distil_weight=distil if teacher is not None else 0.0,
                       distil_dtw=args.distil_dtw, distil_languages=distil_languages,
                       teacher=_file_sha256(args.teacher) if teacher is not None else "",
-                      new_unit_lr=args.new_unit_lr, net=net)
+                      distil_clean=args.distil_clean, new_unit_lr=args.new_unit_lr, net=net)
     factors = distil_factors(cfg, routes.get("espeak_dtw", ()), languages)
-    data = stack_utterances(fit, silver_ids=routes.get("recognised", ()), distil_factors=factors)
+    data = stack_utterances(fit, silver_ids=routes.get("recognised", ()), distil_factors=factors,
+                            twins=twins)
     n_fit = len(fit)
+    if twins is not None:
+        twinned = int((data.teacher_frames >= 0).sum())
+        print(f"--distil-clean: the teacher hears a clean twin at {twinned} of {data.n_frames} "
+              f"frames ({(twins >= 0).sum()} utterances)", flush=True)
     del utts, fit     # data holds a copy: keeping the list too would double training's memory
     data.feats -= mean
     data.feats /= std

@@ -100,6 +100,9 @@ class TrainConfig:
                                  # on the distillation at its utterances' frames} (Data.distil_factor;
                                  # e.g. {"it": 0}: a language the teacher was not taught learns its
                                  # own targets only); with distil_dtw, the factors multiply
+    distil_clean: bool = False   # the teacher hears each augmented utterance's clean twin where
+                                 # one is stacked (clean_twins; Data.teacher_frames), unwarped,
+                                 # while the student hears the augmented copy
     new_unit_lr: float = 1.0     # factor on the step of a widened model's new units' weights
                                  # (widen.new_unit_masks; train()'s new_units): they learn at a
                                  # fresh network's rate while the old ones continue at lr
@@ -125,6 +128,10 @@ class Data:
     distil_factor: Optional[np.ndarray] = None  # (N,) float32: factor on the distillation at
                                                 # the frame (distil_factors(): TrainConfig's
                                                 # distil_dtw x distil_languages; None: 1)
+    teacher_frames: Optional[np.ndarray] = None  # (N,) int64: the frame of the stream whose
+                                                 # features the teacher hears at this frame (its
+                                                 # clean twin's, clean_twins), -1 where it hears
+                                                 # the student's own (None: everywhere)
 
     @property
     def n_frames(self) -> int:
@@ -157,11 +164,14 @@ def distil_factors(cfg: TrainConfig, dtw_ids: Sequence[str],
 
 
 def stack_utterances(utts: Sequence[Utterance], silver_ids: Sequence[str] = (),
-                     distil_factors: Optional[Dict[str, float]] = None) -> Data:
+                     distil_factors: Optional[Dict[str, float]] = None,
+                     twins: Optional[Sequence[int]] = None) -> Data:
     """[Utterance(feats, groups, rig, act, lmk, utt_id), ...] -> Data (unnormalised); the frames
     of the utterances named in silver_ids are Data.silver, and distil_factors {utterance id:
     factor} (from distil_factors(); {} included) gives Data.distil_factor (utterances not named:
-    1; None: no Data.distil_factor)."""
+    1; None: no Data.distil_factor). twins: optional index per utterance of its clean twin in
+    utts (clean_twins.twin_indices; -1: none), which gives Data.teacher_frames; ValueError when a
+    twin's length differs."""
     off = np.cumsum([0] + [len(u.feats) for u in utts])
 
     def cat(field):
@@ -176,9 +186,22 @@ def stack_utterances(utts: Sequence[Utterance], silver_ids: Sequence[str] = (),
     if distil_factors is not None:
         factor = np.concatenate([np.full(len(u.feats), distil_factors.get(str(u.utt_id), 1.0),
                                          np.float32) for u in utts])
+    teacher_frames = None
+    if twins is not None:
+        if len(twins) != len(utts):
+            raise ValueError(f"twins names {len(twins)} utterances, the stack has {len(utts)}")
+        teacher_frames = np.full(off[-1], -1, np.int64)
+        for i, j in enumerate(twins):
+            if j < 0:
+                continue
+            n = off[i + 1] - off[i]
+            if off[j + 1] - off[j] != n:
+                raise ValueError(f"{utts[i].utt_id}: its twin {utts[j].utt_id} has "
+                                 f"{off[j + 1] - off[j]} frames, it has {n}")
+            teacher_frames[off[i]:off[i + 1]] = np.arange(off[j], off[j] + n)
     return Data(cat("feats").astype(np.float32), cat("groups"), cat("rig"), cat("act"), cat("lmk"),
                 off, [str(u.utt_id) for u in utts], silver=marked(silver_ids),
-                distil_factor=factor)
+                distil_factor=factor, teacher_frames=teacher_frames)
 
 
 def norm_stats(feats: np.ndarray):
@@ -288,6 +311,9 @@ class Batch(NamedTuple):
     lmk: torch.Tensor      # (B, T, 76) float32 landmark displacements
     silver: torch.Tensor   # (B, T) bool: Data.silver at each frame (all False without it)
     distil_factor: torch.Tensor  # (B, T) float32: Data.distil_factor at each frame (all 1 without it)
+    teacher_feats: Optional[torch.Tensor] = None  # (B, T, 65) float32: what the teacher hears
+                                 # (Data.teacher_frames: the clean twin's frame, unaugmented, or
+                                 # feats where there is none); None: feats
 
 
 class Sampler:
@@ -307,6 +333,12 @@ class Sampler:
         pos = draw_positions(self.rng, self.d.n_frames, self.crop, self.batch, self.tempo)
         t = lambda a, dt: torch.from_numpy(np.ascontiguousarray(a[pos.nearest])).to(dt)
         feats = gather_features(self.d.feats, pos) if self.tempo else self.d.feats[pos.lower]
+        twin = None
+        if self.d.teacher_frames is not None:
+            if self.tempo:      # a tempo crop interpolates between frames; the map is per frame
+                raise ValueError("a teacher that hears clean twins (Data.teacher_frames) and "
+                                 "tempo crops do not go together: drop --tempo or --distil-clean")
+            twin = self.d.teacher_frames[pos.lower]
         if self.warp or self.tilt:
             from .voicewarp import random_warp
             feats = random_warp(feats, self.rng, self.warp, self.tilt, self.d.norm_mean,
@@ -320,12 +352,16 @@ class Sampler:
                 feats[b, start[b]:start[b] + width[b]] = 0.0
         mask = lambda m: (t(m, torch.bool) if m is not None
                           else torch.zeros(pos.nearest.shape, dtype=torch.bool))
+        teacher = None
+        if twin is not None:    # the twin's own frames, not warped or masked: the clean recording
+            heard = np.where((twin >= 0)[..., None], self.d.feats[np.maximum(twin, 0)], feats)
+            teacher = torch.from_numpy(np.ascontiguousarray(heard, np.float32))
         return Batch(torch.from_numpy(np.ascontiguousarray(feats, np.float32)),
                      t(self.d.groups, torch.long), t(self.d.rig, torch.float32),
                      t(self.d.act, torch.float32), t(self.d.lmk, torch.float32),
                      mask(self.d.silver),
                      t(self.d.distil_factor, torch.float32) if self.d.distil_factor is not None
-                     else torch.ones(pos.nearest.shape))
+                     else torch.ones(pos.nearest.shape), teacher)
 
 
 def _log(path: Optional[str], msg: str) -> None:
@@ -353,6 +389,12 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         raise ValueError("distil_dtw / distil_languages and the data's distil_factor go together: "
                          "build the data with stack_utterances(distil_factors=distil_factors(cfg, "
                          "...))")
+    if cfg.distil_clean and (cfg.distil_weight <= 0 or cfg.tempo):
+        raise ValueError("distil_clean needs a teacher (distil_weight > 0) and no tempo crops "
+                         "(its twin map is per whole frame): give --teacher, drop --tempo")
+    if cfg.distil_clean != (data.teacher_frames is not None):
+        raise ValueError("distil_clean and the data's teacher_frames go together: build the data "
+                         "with stack_utterances(twins=clean_twins.twin_indices(lines))")
     if teacher is not None:
         teacher.eval()
         for prm in teacher.parameters():
@@ -381,15 +423,17 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                              f"move it away to start the run afresh") from None
         was = st.get("cfg") or {}
         if ((was.get("distil_weight", 0.0), was.get("teacher", ""), was.get("distil_dtw", 1.0),
-             was.get("distil_languages", {}))
-                != (cfg.distil_weight, cfg.teacher, cfg.distil_dtw, cfg.distil_languages)):
+             was.get("distil_languages", {}), was.get("distil_clean", False))
+                != (cfg.distil_weight, cfg.teacher, cfg.distil_dtw, cfg.distil_languages,
+                    cfg.distil_clean)):
             raise ValueError(f"{ckpt}: this run was trained with distil weight "
                              f"{was.get('distil_weight', 0.0)} (espeak_dtw frames x"
                              f"{was.get('distil_dtw', 1.0)}, --distil-language "
-                             f"{_language_flags(was.get('distil_languages', {}))}) and teacher "
+                             f"{_language_flags(was.get('distil_languages', {}))}"
+                             f"{', --distil-clean' if was.get('distil_clean') else ''}) and teacher "
                              f"{was.get('teacher') or 'none'}; resume it with the same --teacher, "
-                             f"--distil-weight, --distil-dtw and --distil-language, or use "
-                             f"another --run")
+                             f"--distil-weight, --distil-dtw, --distil-language and "
+                             f"--distil-clean, or use another --run")
         if was.get("new_unit_lr", 1.0) != cfg.new_unit_lr:
             raise ValueError(f"{ckpt}: this run was trained with --new-unit-lr "
                              f"{was.get('new_unit_lr', 1.0):g}; resume it with the same factor, or "
@@ -440,7 +484,11 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
             with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 tc, sc = teacher.cfg, cfg.net
                 same = (tc.context_before, tc.context_after) == (sc.context_before, sc.context_after)
-                out_t = teacher(xw if same else window(x, tc.context_before, tc.context_after), x)
+                if b.teacher_feats is not None:      # clean twins (cfg.distil_clean)
+                    xt = b.teacher_feats
+                    out_t = teacher(window(xt, tc.context_before, tc.context_after), xt)
+                else:
+                    out_t = teacher(xw if same else window(x, tc.context_before, tc.context_after), x)
             L["distil"] = distillation_loss(out, out_t, distil_frame_weights(b, cfg))
             L["total"] = L["total"] + cfg.distil_weight * L["distil"]
         opt.zero_grad(set_to_none=True)
