@@ -28,6 +28,13 @@ With --write the fit refuses a gate that loses more than CHECK_SLACK of lip clos
 gate that the dev set's few bilabials favour but the larger truth does not has fitted the dev
 set, not the network (round 24: a higher gate split one dev run of evidence in two and gained a
 bilabial that the TTS voices and the Italian voice lose at the same gate).
+
+--robust (round 28; with --write) fits under the install guard's own degraded-dev condition too
+(training/cli.closures_hold): the gold dev utterances under each of training/cli.DEGRADATIONS
+(white noise at 20 dB, the telephone band); a gate under which the copy would close more than
+ROBUST_SLACK fewer of their bilabials than the packaged model does is refused, and so are the
+model's own gates. Round 27's fit chose gates that the guard then refused (186 against 188
+bilabials through the telephone band) while the grid held settings that pass it.
 """
 from __future__ import annotations
 
@@ -59,15 +66,17 @@ class Cached(NamedTuple):
     speaker: str              # the label line's speaker (the goal is per held-out speaker)
 
 
-def outputs(labels, model):
+def outputs(labels, model, degrade=None):
     """Cached rows of each label line with truth (realspeech.truth_rows: the gold alignment; an
-    espeak_dtw line's own phones)."""
+    espeak_dtw line's own phones). degrade: optional (16 kHz samples, the line's file) -> samples
+    (a training/cli.Degradation's apply), run on each recording first."""
     eng = pipeline.get_engine(model)
     for ln in labels:
         rows = realspeech.truth_rows(ln)
         if not rows:
             continue
-        feats = features.compute(load(realspeech.audio_path(ln)).samples)
+        x = load(realspeech.audio_path(ln)).samples
+        feats = features.compute(x if degrade is None else degrade(x, ln["file"]))
         out = eng.run(feats, outputs=("z", "a", "v", "j"))
         yield Cached(realspeech.phones_of(rows), out, eng.model.thresholds, eng.model.closures,
                      features.level(feats), ln["speaker"])
@@ -120,6 +129,40 @@ def _sum(s: dict) -> float:
     return s["shape"] + (s["closure"] or 0) + (s["rest"] or 0)
 
 
+class RobustCheck(NamedTuple):
+    """One of the install guard's degradations, as the gate fit scores it (--robust)."""
+    name: str                 # the degradation (training/cli.Degradation.name)
+    rows: list                # Cached rows of the gold dev utterances under it, for the model fitted
+    reference: int            # bilabials of those the packaged model closes under it (the guard's bar)
+
+
+def robust_checks(labels_dir: str, model: str, log=print) -> list:
+    """RobustCheck of each of the install guard's DEGRADATIONS on the gold-truth realspeech_dev
+    lines of labels_dir, the reference from the packaged model as `visemenet score --install
+    --real-labels` measures it (training/cli.kit_scores)."""
+    from visemenet_core.training.cli import DEGRADATIONS, kit_scores
+    gold = [ln for ln in realspeech.read_labels(labels_dir, "realspeech_dev") if ln.get("gold_phones")]
+    out = []
+    for d in DEGRADATIONS:
+        ref = kit_scores(model_io.default_path(), [labels_dir], d.apply)["all gold"]["closed_bilabials"]
+        out.append(RobustCheck(d.name, list(outputs(gold, model, d.apply)), int(ref)))
+        log(f"{d.name}: the packaged model closes {ref} bilabials of the gold dev set")
+    return out
+
+
+def _robust_miss(robust, closures: P.ClosureSettings) -> str:
+    """'' when `closures` keeps the closures of every RobustCheck within ROBUST_SLACK of its
+    reference, else why not (for the fit's log)."""
+    from visemenet_core.training.cli import ROBUST_SLACK
+    for r in robust:
+        hits = sum(mm.measure_curves(row.phones, P.to_dense(row.out, row.thresholds, closures,
+                                                            level=row.level)).closure_hit
+                   for row in r.rows)
+        if hits < r.reference - ROBUST_SLACK:
+            return f"{r.name}: {hits} bilabials closed, the packaged model {r.reference}"
+    return ""
+
+
 class GateFit(NamedTuple):
     """What fit_gates chose, with the check scores it already has (main reports them)."""
     closures: P.ClosureSettings       # start with the chosen event_act and event_joint
@@ -127,16 +170,20 @@ class GateFit(NamedTuple):
     check_fitted: Optional[dict]      # ... under the chosen settings
 
 
-def fit_gates(cache, start: P.ClosureSettings, log=print, check=()) -> GateFit:
+def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -> GateFit:
     """start with the (event_act, event_joint) of GATE_GRID that scores the best shape + closure +
     rest on cache, among those whose false closures stay within FALSE_SLACK of start's and, with
     check (CorpusCached rows: the second truth), whose lip closure there stays within
-    CHECK_SLACK of start's; of the settings within 1e-4 of the best, the fewest false closures,
-    then the nearest to start. Returns that choice with check's scores under start and under it."""
+    CHECK_SLACK of start's, and, with robust (RobustCheck), that keep the install guard's
+    degraded closures (start's own gates too); of the settings within 1e-4 of the best, the fewest
+    false closures, then the nearest to start. Returns that choice (start where no setting
+    passes) with check's scores under start and under it."""
     base = kit(cache, closures=start)
     base_check = corpus_kit(check, start) if check else None
-    log(f"start {start.event_act:g} / {start.event_joint:g}: {_line(base)}{_check_line(base_check)}")
-    scored = [(start, base, base_check)]
+    start_miss = _robust_miss(robust, start)
+    log(f"start {start.event_act:g} / {start.event_joint:g}: {_line(base)}{_check_line(base_check)}"
+        f"{f'  (refused: {start_miss})' if start_miss else ''}")
+    scored = [] if start_miss else [(start, base, base_check)]
     for act, joint in GATE_GRID:
         cs = start._replace(event_act=act, event_joint=joint)
         s = kit(cache, closures=cs)
@@ -146,9 +193,15 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=()) -> GateFit:
             why = "too many false closures"
         elif c and (c["closure"] or 0) < (base_check["closure"] or 0) - CHECK_SLACK:
             why = "loses closures on the corpus"
+        else:
+            why = _robust_miss(robust, cs)
         log(f"  act {act:g} joint {joint:g}: {_line(s)}{_check_line(c)}{f'  ({why})' if why else ''}")
         if not why:
             scored.append((cs, s, c))
+    if not scored:
+        log("no gate setting keeps the degraded closures: the model's own gates stay, and the "
+            "install guard will refuse this model")
+        return GateFit(start, base_check, base_check)
     top = max(_sum(s) for _, s, _ in scored)
     near = [x for x in scored if _sum(x[1]) >= top - 1e-4]
     dist = lambda cs: abs(cs.event_act - start.event_act) + abs(cs.event_joint - start.event_joint)
@@ -181,6 +234,10 @@ def main(argv=None) -> int:
     ap.add_argument("--write", default=None, metavar="OUT.json",
                     help="fit the closure events' gates on the split and write a copy of --model "
                          "that carries them")
+    ap.add_argument("--robust", action="store_true",
+                    help="with --write: refuse a gate under which the install guard would refuse "
+                         "the copy (bilabials closed on the gold dev set under white noise and the "
+                         "telephone band, against the packaged model's)")
     ap.add_argument("--corpus", default=None, metavar="DIR[:SPLIT]",
                     help="also report lip closure and false closures on a built corpus's split "
                          "(default split test_voices; truth: its phoneme-group track); with "
@@ -190,6 +247,8 @@ def main(argv=None) -> int:
         ap.error("--write needs --model MODEL.json (the model whose gates to fit)")
     if a.write and os.path.abspath(a.write) == os.path.abspath(a.model):
         ap.error("--write must name a new file, not the model itself")
+    if a.robust and not a.write:
+        ap.error("--robust goes with --write (it is a condition of the gate fit)")
     try:
         labels = realspeech.read_labels(a.labels, a.split)
     except FileNotFoundError as e:
@@ -213,11 +272,13 @@ def main(argv=None) -> int:
         print(f"{len(check)} corpus utterances ({folder}:{split or 'test_voices'})")
     D = cache[0].closures
     if a.write:
-        fit = fit_gates(cache, D, check=check)
+        robust = robust_checks(a.labels, a.model) if a.robust else ()
+        fit = fit_gates(cache, D, check=check, robust=robust)
         best, fitted = fit.closures, _check_line(fit.check_fitted)
         model_io.save_copy(a.model, a.write, {"closures": best._asdict()},
                            {"closures": f"bench/tune_post.py --labels {a.labels} --split {a.split} "
                                         f"{f'--corpus {a.corpus} ' if a.corpus else ''}"
+                                        f"{'--robust ' if a.robust else ''}"
                                         f"--write: act {best.event_act:g}, joint {best.event_joint:g}"
                                         f"{fitted}"})
         print(f"wrote {a.write}: event_act {best.event_act:g}, event_joint {best.event_joint:g}")

@@ -173,3 +173,24 @@ def test_the_corpus_check_refuses_a_gate_that_merges_its_bilabials():
     # where the gap stays under every gate the M's gate is free again
     got = fit_gates(dev, P.DEFAULT_CLOSURES, log=quiet, check=[_corpus_row(0.05)]).closures
     assert got.event_joint <= 0.09 and kit(dev, closures=got)["closure"] == 1.0
+
+
+def test_the_fit_keeps_the_closures_the_install_guard_scores_under_degradation():
+    """--robust (round 28): clean, the M's joint evidence 0.2 closes at any gate of the grid and
+    the fit keeps the model's own gates; degraded, three utterances' M falls to 0.09, which the
+    own gate (0.12) misses while the packaged model closes all three: the fit must then choose a
+    gate that closes at least two of them (ROBUST_SLACK 1), and say so when none does."""
+    from bench.tune_post import RobustCheck
+    clean = [_row((0.2, None))]
+    quiet = lambda *_: None
+    assert fit_gates(clean, P.DEFAULT_CLOSURES, log=quiet).closures == P.DEFAULT_CLOSURES
+    degraded = RobustCheck("noise", [_row((0.09, None)) for _ in range(3)], 3)
+    got = fit_gates(clean, P.DEFAULT_CLOSURES, log=quiet, robust=[degraded]).closures
+    assert got.event_joint <= 0.09 and got.event_act <= ACT
+    assert kit(degraded.rows, closures=got)["closure"] == 1.0
+    # a degradation no gate of the grid survives: the own gates stay, and the log says why
+    lost = RobustCheck("telephone", [_row((0.03, None)) for _ in range(3)], 3)
+    said = []
+    assert fit_gates(clean, P.DEFAULT_CLOSURES, log=said.append, robust=[lost]).closures == P.DEFAULT_CLOSURES
+    assert "refused: telephone: 0 bilabials closed, the packaged model 3" in said[0]
+    assert "install guard will refuse" in said[-1]
