@@ -176,6 +176,14 @@ def test_a_distilled_run_resumes_only_with_its_teacher(tmp_path):
         with __import__("pytest").raises(ValueError, match="go together"):
             train.train(data, replace(cfg, **asked), str(tmp_path), model=student,
                         teacher=nets.from_model(teacher))
+    # a teacher that hears clean twins (--distil-clean) trains, and is part of what a run resumes with
+    twinned = train.stack_utterances([u, u], twins=[1, -1])
+    (tmp_path / "clean").mkdir()
+    train.train(twinned, replace(cfg, distil_clean=True), str(tmp_path / "clean"), model=student,
+                teacher=nets.from_model(teacher))
+    with __import__("pytest").raises(ValueError, match="and --distil-clean, or use another --run"):
+        train.train(twinned, replace(cfg, distil_clean=True), str(tmp_path), model=student,
+                    teacher=nets.from_model(teacher))
     cfg.teacher = "b" * 64
     with __import__("pytest").raises(ValueError, match="resume it with the same --teacher"):
         train.train(data, cfg, str(tmp_path), model=student, teacher=nets.from_model(teacher))
@@ -189,6 +197,9 @@ def test_the_cli_refuses_a_distil_weight_without_a_teacher_and_a_teacher_that_is
                                     capture_output=True, text=True, timeout=120)
     r = run("--distil-weight", "2")
     assert r.returncode == 2 and "--distil-weight needs --teacher" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    r = run("--distil-clean")
+    assert r.returncode == 2 and "--distil-clean needs --teacher" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     r = run("--distil-dtw", "0")
     assert r.returncode == 2 and "--distil-dtw needs --teacher" in r.stderr, r.stderr

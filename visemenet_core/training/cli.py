@@ -351,6 +351,8 @@ def cmd_train(args) -> int:
         raise ValueError("--distil-weight needs --teacher MODEL.json and a weight above 0")
     if args.distil_dtw != 1.0 and (not args.teacher or not 0 <= args.distil_dtw < math.inf):
         raise ValueError("--distil-dtw needs --teacher MODEL.json and a factor of 0 or more")
+    if args.distil_clean and not args.teacher:
+        raise ValueError("--distil-clean needs --teacher MODEL.json")
     distil_languages = parse_distil_languages(args.distil_language)
     if distil_languages and not args.teacher:
         raise ValueError("--distil-language needs --teacher MODEL.json")
@@ -372,8 +374,6 @@ def cmd_train(args) -> int:
     os.makedirs(args.run, exist_ok=True)
     t0 = time.time()
     corpora = [args.corpus] + list(args.extra_corpus)
-    if args.distil_clean and not args.teacher:
-        raise ValueError("--distil-clean needs --teacher MODEL.json")
     # per corpus, so each utterance keeps its manifest line (ids repeat across corpora)
     per_corpus = [(c, load_utterances(c, TRAIN_SPLITS)) for c in corpora]
     utts = [u for _, us in per_corpus for u in us]
