@@ -139,7 +139,10 @@ class RobustCheck(NamedTuple):
 def robust_checks(labels_dir: str, model: str, log=print) -> list:
     """RobustCheck of each of the install guard's DEGRADATIONS on the gold-truth realspeech_dev
     lines of labels_dir, the reference from the packaged model as `visemenet score --install
-    --real-labels` measures it (training/cli.kit_scores)."""
+    --real-labels` measures it (training/cli.kit_scores). The guard pools the gold lines of every
+    --real-labels folder; only corpus/realspeech has gold dev lines (the Debian voices' are
+    espeak_dtw labels), so labels_dir is that folder. Raises ImportError without scipy (the
+    telephone channel)."""
     from visemenet_core.training.cli import DEGRADATIONS, kit_scores
     gold = [ln for ln in realspeech.read_labels(labels_dir, "realspeech_dev") if ln.get("gold_phones")]
     out = []
@@ -165,7 +168,8 @@ def _robust_miss(robust, closures: P.ClosureSettings) -> str:
 
 class GateFit(NamedTuple):
     """What fit_gates chose, with the check scores it already has (main reports them)."""
-    closures: P.ClosureSettings       # start with the chosen event_act and event_joint
+    closures: Optional[P.ClosureSettings]  # start with the chosen event_act and event_joint
+                                      # (None: no setting passes the robust checks)
     check_start: Optional[dict]       # corpus_kit scores of the check rows under start (None: no check)
     check_fitted: Optional[dict]      # ... under the chosen settings
 
@@ -177,7 +181,7 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -
     CHECK_SLACK of start's, and, with robust (RobustCheck), that keep the install guard's
     degraded closures (start's own gates too); of the settings within 1e-4 of the best, the fewest
     false closures, then the nearest to start. Returns that choice (start where no setting
-    passes) with check's scores under start and under it."""
+    passes: None) with check's scores under start and under it."""
     base = kit(cache, closures=start)
     base_check = corpus_kit(check, start) if check else None
     start_miss = _robust_miss(robust, start)
@@ -199,9 +203,9 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -
         if not why:
             scored.append((cs, s, c))
     if not scored:
-        log("no gate setting keeps the degraded closures: the model's own gates stay, and the "
-            "install guard will refuse this model")
-        return GateFit(start, base_check, base_check)
+        log("no gate setting keeps the degraded closures: the install guard would refuse this "
+            "model at any of them")
+        return GateFit(None, base_check, None)
     top = max(_sum(s) for _, s, _ in scored)
     near = [x for x in scored if _sum(x[1]) >= top - 1e-4]
     dist = lambda cs: abs(cs.event_act - start.event_act) + abs(cs.event_joint - start.event_joint)
@@ -272,8 +276,17 @@ def main(argv=None) -> int:
         print(f"{len(check)} corpus utterances ({folder}:{split or 'test_voices'})")
     D = cache[0].closures
     if a.write:
-        robust = robust_checks(a.labels, a.model) if a.robust else ()
+        try:
+            robust = robust_checks(a.labels, a.model) if a.robust else ()
+        except ImportError as ex:       # the telephone channel needs scipy (the train extra)
+            print(f"tune_post: --robust scores the dev set through the telephone band, which "
+                  f"needs {ex.name}: pip install -e '.[train]'", file=sys.stderr)
+            return 2
         fit = fit_gates(cache, D, check=check, robust=robust)
+        if fit.closures is None:
+            print(f"not written: no gate setting of the grid keeps {a.model}'s closures under the "
+                  f"install guard's degradations", file=sys.stderr)
+            return 1
         best, fitted = fit.closures, _check_line(fit.check_fitted)
         model_io.save_copy(a.model, a.write, {"closures": best._asdict()},
                            {"closures": f"bench/tune_post.py --labels {a.labels} --split {a.split} "

@@ -69,3 +69,28 @@ def test_a_twin_of_another_length_and_tempo_crops_are_refused():
     with pytest.raises(ValueError, match="teacher_frames go together"):
         train.train(train.stack_utterances(utts), train.TrainConfig(distil_clean=True, distil_weight=1.0),
                     teacher=object())
+
+
+def test_each_stacked_utterance_gets_the_manifest_line_of_its_own_corpus(tmp_path):
+    """Ids count within one build, so two seeds' builds reuse them for other recordings: the line
+    of an utterance is looked up in its own corpus, and its twin may come from another."""
+    import json
+    from visemenet_core.training import cli as train_cli
+
+    def corpus(name, lines):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "manifest.jsonl").write_text("".join(
+            json.dumps(dict(ln, id=f"realspeech_train-{i:06d}-human-x", split="realspeech_train")) + "\n"
+            for i, ln in enumerate(lines)))
+        return str(d)
+    s0 = corpus("rs_s0", [line("a.flac", aug=NOISY), line("b.flac")])
+    s1 = corpus("rs_s1", [line("a.flac"), line("b.flac", aug=NOISY), line("a.flac", n=41, aug={"tempo": 0.98})])
+    ids = [f"realspeech_train-{i:06d}-human-x" for i in range(3)]
+    stack = [(s0, [utt(ids[0], 40, 0.0), utt(ids[1], 40, 0.0)]),
+             (s1, [utt(ids[0], 40, 0.0), utt(ids[1], 40, 0.0), utt(ids[2], 41, 0.0)])]
+    lines = train_cli._manifest_lines(stack)
+    assert [(ln["prompt"], bool(ln["augmentation"])) for ln in lines] == [
+        ("a.flac", True), ("b.flac", False), ("a.flac", False), ("b.flac", True), ("a.flac", True)]
+    # s0's noisy a.flac is twinned with s1's clean one, s1's noisy b.flac with s0's; no tempo twin
+    assert clean_twins.twin_indices(lines).tolist() == [2, -1, -1, 1, -1]

@@ -308,19 +308,12 @@ def test_better_model_replaces_the_installed_one(tiny, tmp_path):
 
 def test_train_pairs_each_stacked_utterance_with_its_own_manifest_line(tiny):
     """train --distil-clean reads every stacked utterance's manifest line (its recording and
-    augmentation, training/clean_twins) per corpus, in the stack's order: ids repeat across the
-    corpora one run stacks (one build per seed), so a line is found in its own corpus only."""
-    from visemenet_core.training import cli as train_cli, clean_twins
+    augmentation, training/clean_twins) per corpus, in the stack's order, from a real build:
+    the lines follow the shards' order, not the manifest's (tests/test_clean_twins.py: ids that
+    repeat across corpora)."""
+    from visemenet_core.training import cli as train_cli
     out, _ = tiny
     utts = train_cli.load_utterances(out, train_cli.TRAIN_SPLITS)
     lines = train_cli._manifest_lines([(out, utts), (out, utts[:2])])
     assert [ln["id"] for ln in lines] == [u.utt_id for u in utts] + [u.utt_id for u in utts[:2]]
     assert all(ln["n_frames"] == len(u.feats) for ln, u in zip(lines, utts + utts[:2]))
-    twins = clean_twins.twin_indices(lines)
-    # the second stacking of an augmented utterance is no clean copy of it; a clean one has no twin
-    for i, ln in enumerate(lines):
-        if clean_twins.is_clean(ln):
-            assert twins[i] == -1
-        elif twins[i] >= 0:
-            assert clean_twins.is_clean(lines[twins[i]])
-            assert clean_twins.recording_of(lines[twins[i]]) == clean_twins.recording_of(ln)

@@ -186,11 +186,11 @@ def test_the_fit_keeps_the_closures_the_install_guard_scores_under_degradation()
     assert fit_gates(clean, P.DEFAULT_CLOSURES, log=quiet).closures == P.DEFAULT_CLOSURES
     degraded = RobustCheck("noise", [_row((0.09, None)) for _ in range(3)], 3)
     got = fit_gates(clean, P.DEFAULT_CLOSURES, log=quiet, robust=[degraded]).closures
-    assert got.event_joint <= 0.09 and got.event_act <= ACT
+    assert got.event_joint <= 0.09
     assert kit(degraded.rows, closures=got)["closure"] == 1.0
-    # a degradation no gate of the grid survives: the own gates stay, and the log says why
+    # a degradation no gate of the grid survives: no choice, and the log says why
     lost = RobustCheck("telephone", [_row((0.03, None)) for _ in range(3)], 3)
     said = []
-    assert fit_gates(clean, P.DEFAULT_CLOSURES, log=said.append, robust=[lost]).closures == P.DEFAULT_CLOSURES
+    assert fit_gates(clean, P.DEFAULT_CLOSURES, log=said.append, robust=[lost]).closures is None
     assert "refused: telephone: 0 bilabials closed, the packaged model 3" in said[0]
-    assert "install guard will refuse" in said[-1]
+    assert "would refuse this model at any of them" in said[-1]

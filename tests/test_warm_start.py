@@ -201,6 +201,9 @@ def test_the_cli_refuses_a_distil_weight_without_a_teacher_and_a_teacher_that_is
     r = run("--distil-clean")
     assert r.returncode == 2 and "--distil-clean needs --teacher" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    r = run("--distil-clean", "--teacher", str(tmp_path / "t.json"), "--tempo", "0.1")
+    assert r.returncode == 2 and "--distil-clean and --tempo do not go together" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     r = run("--distil-dtw", "0")
     assert r.returncode == 2 and "--distil-dtw needs --teacher" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr

@@ -353,6 +353,9 @@ def cmd_train(args) -> int:
         raise ValueError("--distil-dtw needs --teacher MODEL.json and a factor of 0 or more")
     if args.distil_clean and not args.teacher:
         raise ValueError("--distil-clean needs --teacher MODEL.json")
+    if args.distil_clean and args.tempo:
+        raise ValueError("--distil-clean and --tempo do not go together (a tempo crop's frames lie "
+                         "between the clean twin's): drop one of them")
     distil_languages = parse_distil_languages(args.distil_language)
     if distil_languages and not args.teacher:
         raise ValueError("--distil-language needs --teacher MODEL.json")
@@ -380,6 +383,7 @@ def cmd_train(args) -> int:
     if not utts:
         raise ValueError(f"{args.corpus}: no training utterances found")
     lines = _manifest_lines(per_corpus) if args.distil_clean else None
+    del per_corpus      # views into whole shards: kept, they would outlive `del utts` below
     if args.max_utts:
         utts = utts[:args.max_utts]
         lines = lines[:args.max_utts] if lines else lines
