@@ -36,6 +36,9 @@ def add_parser(sub) -> None:
     p.add_argument("--pretrain-steps", type=int, default=1500)
     p.add_argument("--joint-steps", type=int, default=3000)
     p.add_argument("--minutes", type=float, default=1e9, help="wall-clock budget")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the crops, their warps and a fresh network's weights: a second run "
+                        "of one set-up with another seed measures the spread between runs")
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--crop", type=int, default=200)
     p.add_argument("--lr", type=float, default=1e-3)
@@ -431,6 +434,7 @@ def cmd_train(args) -> int:
                              f"language {lang!r} (they have: {', '.join(sorted(languages))})")
     cfg = TrainConfig(pretrain_steps=args.pretrain_steps, joint_steps=args.joint_steps,
                       batch=args.batch, crop=args.crop, lr=args.lr, threads=args.threads,
+                      seed=args.seed,
                       max_minutes=args.minutes, warp=args.warp, tilt=args.tilt,
                       tempo=args.tempo, time_mask=args.time_mask,
                       closure_weight=args.closure_weight, closure_frames=args.closure_frames,
