@@ -61,14 +61,16 @@ def closure_runs(row: "tune_post.Cached") -> List[ClosureRun]:
     truth = mm.truth_track(row.phones, T, mm.DENSE_FPS)
     group = P._softmax(np.asarray(row.out["z"], np.float64))[:, P.MBP_GROUP]
     act = np.asarray(row.out["a"])[:, CHANNEL_INDEX["MBP"]]
+    runs = list(zip(*true_runs(closed)))
+    false = set(mm._false_runs(runs, spans))      # the kit's own false closures
     out = []
-    for t, u in zip(*true_runs(closed)):
+    for t, u in runs:
         dip = float("nan")
         if row.level is not None:
             L = row.level
             inner = L[max(t - DIP_INSIDE, 0):min(u + DIP_INSIDE, T)].min()
             dip = float(min(L[max(t - DIP_CONTEXT, 0):t + 1].max(), L[u - 1:min(u + DIP_CONTEXT, T)].max()) - inner)
-        out.append(ClosureRun(int(t), int(u), any(a < u and t < b for a, b in spans),
+        out.append(ClosureRun(int(t), int(u), (t, u) not in false,
                               not closed0[t:u].any(), float(act[t:u].max()), float(group[t:u].max()),
                               dip, mm.phone_key(truth[(t + u - 1) // 2]) or "pause"))
     return out

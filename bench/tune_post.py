@@ -158,9 +158,7 @@ def _robust_miss(robust, closures: P.ClosureSettings) -> str:
     reference, else why not (for the fit's log)."""
     from visemenet_core.training.cli import ROBUST_SLACK
     for r in robust:
-        hits = sum(mm.measure_curves(row.phones, P.to_dense(row.out, row.thresholds, closures,
-                                                            level=row.level)).closure_hit
-                   for row in r.rows)
+        hits = kit(r.rows, closures=closures)["closed_bilabials"]
         if hits < r.reference - ROBUST_SLACK:
             return f"{r.name}: {hits} bilabials closed, the packaged model {r.reference}"
     return ""

@@ -389,9 +389,8 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
         raise ValueError("distil_dtw / distil_languages and the data's distil_factor go together: "
                          "build the data with stack_utterances(distil_factors=distil_factors(cfg, "
                          "...))")
-    if cfg.distil_clean and (cfg.distil_weight <= 0 or cfg.tempo):
-        raise ValueError("distil_clean needs a teacher (distil_weight > 0) and no tempo crops "
-                         "(its twin map is per whole frame): give --teacher, drop --tempo")
+    if cfg.distil_clean and cfg.distil_weight <= 0:     # (tempo crops: the Sampler refuses them)
+        raise ValueError("distil_clean needs a teacher (distil_weight > 0): give --teacher")
     if cfg.distil_clean != (data.teacher_frames is not None):
         raise ValueError("distil_clean and the data's teacher_frames go together: build the data "
                          "with stack_utterances(twins=clean_twins.twin_indices(lines))")
