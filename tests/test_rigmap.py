@@ -99,18 +99,17 @@ def test_rhubarb_one_shape_at_a_time(T):
 
 
 def test_rhubarb_short_shape_between_two_others(T):
-    """A 20 ms shape between two longer ones shows for the minimum hold (its frames, then the
-    next shape's first frames); before a closure, which must not lose frames, it merges into the
-    shape before it."""
+    """A 20 ms shape between two longer ones shows for the minimum hold, centred on its own
+    frames (one frame of the shape before it, one of the shape after it); before a closure, which
+    must not lose frames, it takes them all from the shape before it."""
     rh = T["rhubarb"]
     d = anim_with(Ah=0.9)                             # D over frames 10-40
     d[25:27, CHANNELS.index("Eh")] = 1.0              # 20 ms of C inside it
     seq = rigmap.shape_sequence(rh, d)
-    assert (pytest.approx(0.25), "C") in seq and (pytest.approx(0.29), "D") in seq
+    assert (pytest.approx(0.24), "C") in seq and (pytest.approx(0.28), "D") in seq
     d[27:30, CHANNELS.index("MBP")] = 1.0             # a closure right after the C
     seq = rigmap.shape_sequence(rh, d)
-    assert not any(name == "C" for _, name in seq)
-    assert (pytest.approx(0.27), "A") in seq
+    assert (pytest.approx(0.23), "C") in seq and (pytest.approx(0.27), "A") in seq
 
 
 def test_rhubarb_shape_is_the_strongest_input_not_the_sum(T):
@@ -241,13 +240,50 @@ def _shapes(T, letters):
     return "".join(rh.targets[k] for k in rigmap.select_shapes(rh, base, 100.0).argmax(axis=1))
 
 
-def test_rhubarb_minimum_hold_keeps_long_shapes_whole(T):
-    """Short runs merged or extended never cost a run that was long enough its frames (hold: 4
-    frames at 100 fps): a merge joins the run after it, and the clip's last run keeps a hold."""
-    assert _shapes(T, "DDDDDDDDDCDEEEEXXXXXXXX") == "DDDDDDDDDDDEEEEXXXXXXXX"
-    assert _shapes(T, "DDDDDDDDDDCCDDEEEEE").endswith("EEEEE")
-    assert _shapes(T, "XXXXXXXXXXBCCCC") == "XXXXXXXXXXXCCCC"
-    assert _shapes(T, "DDDDDDDDBBCCCCCCCC") == "DDDDDDDDBBBBCCCCCC"     # extended into a long run
+def test_rhubarb_short_shape_grows_centred_on_where_it_was(T):
+    """A shape shorter than the hold (4 frames at 100 fps) takes half the missing frames from the
+    run before it and half from the run after it, so it stays where the sound was."""
+    assert _shapes(T, "DDDDDDDDBBCCCCCCCC") == "DDDDDDDBBBBCCCCCCC"
+    assert _shapes(T, "DDDDDDDDBCCCCCCCC") == "DDDDDDDBBBBCCCCCC"     # 3 missing: 1 before, 2 after
+
+
+def test_rhubarb_hold_takes_from_the_side_that_can_give(T):
+    """A closure never gives frames, a run before keeps a hold, the clip's last run keeps a hold;
+    when one side cannot give, the other gives all; when neither can, the short run merges into
+    the run before it."""
+    assert _shapes(T, "DDDDDDDDAABCCCCCCCC") == "DDDDDDDDAABBBBCCCCC"     # after a closure: all after
+    assert _shapes(T, "XXXXXXXXXXBCCCC") == "XXXXXXXBBBBCCCC"         # before the clip's last run
+    assert _shapes(T, "DDDDDBAAAAAA") == "DDDDDDAAAAAA"               # neither side: merged
+    assert _shapes(T, "DDDDDDDDAACCCCCC") == "DDDDDDDDAACCCCCC"       # a short closure shows as it is
+
+
+def test_rhubarb_hold_leaves_no_short_run(T):
+    """On random choices, every run but a closure's and the clip's first is at least the hold,
+    every frame keeps one of the shapes chosen, and a long-enough run of the input still shows
+    (centre=False, before round 29, keeps these too)."""
+    rh = T["rhubarb"]
+    keep = {rh.targets.index("A")}
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        runs = rng.integers(1, 7, size=rng.integers(1, 30))
+        choice = np.repeat(rng.integers(0, len(rh.targets), size=len(runs)), runs)
+        for centre in (True, False):
+            out = rigmap.hold_runs(choice, 4, keep, centre)
+            assert out.shape == choice.shape and set(out) <= set(choice)
+            edges = np.flatnonzero(np.r_[True, out[1:] != out[:-1], True])
+            for a, b in zip(edges[1:-2], edges[2:-1]):
+                assert b - a >= 4 or out[a] in keep, (choice, out)
+
+
+def test_rhubarb_hold_without_centring_is_the_old_rule(T):
+    """centre=False extends a short run into the run after it only, as before round 29."""
+    rh = T["rhubarb"]
+    def old(letters):
+        ch = np.array([rh.targets.index(c) for c in letters])
+        return "".join(rh.targets[k] for k in rigmap.hold_runs(ch, 4, {0}, centre=False))
+    assert old("DDDDDDDDDCDEEEEXXXXXXXX") == "DDDDDDDDDDDEEEEXXXXXXXX"
+    assert old("XXXXXXXXXXBCCCC") == "XXXXXXXXXXXCCCC"
+    assert old("DDDDDDDDBBCCCCCCCC") == "DDDDDDDDBBBBCCCCCC"
 
 
 def test_rhubarb_ih_shows_the_mouth_its_neighbour_viseme_agrees_on(T):

@@ -14,8 +14,9 @@ compute from keyed "base" controls (min/max/product: a simple expression), so bo
 
 Templates with "interpolation": "constant" (2D mouth charts) instead pick one shape per frame
 ("select"): the control with the highest base value wins if it is at least `threshold`,
-otherwise the rest shape; a choice is held at least `min_hold_s`, except the shapes listed in
-`keep_short` (a lip closure can be shorter than the hold and must still show). The result is
+otherwise the rest shape; a choice is held at least `min_hold_s` (a shorter one grows to it,
+centred on its own frames: hold_runs), except the shapes listed in `keep_short` (a lip closure
+can be shorter than the hold and must still show). The result is
 one-hot (0/1). With `"combine": "max"` a base value is the strongest weighted input, not the sum;
 a channel may then feed two shapes alike (a viseme that may show as either mouth: rhubarb's Ih, B
 or C), and the tie goes to the shape whose next strongest input is stronger (Ih beside Eh shows
@@ -385,42 +386,59 @@ def select_shapes(t: Template, base: np.ndarray, fps: float = DENSE_FPS,
     else:
         top = np.argmax(base, axis=1) if T else np.zeros(0, int)
     choice = np.where(base.max(axis=1) >= thr, top, rest) if T else np.zeros(0, int)
-    # a run shorter than the minimum hold is extended over the start of the next run, so every
-    # shape shows for at least min_hold_s (a 24 fps frame at 0.04 s) and a short vowel between two
-    # others is not lost (issue 13: merging it into the previous shape instead cost the Rhubarb
-    # export 0.019 of shape agreement on real voices). A next run left short by it is extended in
-    # turn. Where the next run is a keep_short shape (a closure) or would have no frame left (the
-    # last run: fewer than min_hold_s left), or the clip ends, it merges into the previous shape;
-    # a first run is kept.
+    choice = hold_runs(choice, hold, keep)
+    onehot = np.zeros_like(base)
+    if T:
+        onehot[np.arange(T), choice] = 1.0
+    return onehot
+
+
+def hold_runs(choice: np.ndarray, hold: int, keep=frozenset(), centre: bool = True) -> np.ndarray:
+    """(T,) shape index per frame -> (T,) the same with every run at least `hold` frames long,
+    except runs of the shapes in `keep` (a lip closure shorter than the hold must still show) and
+    a first run (nothing before it to take frames from).
+
+    A short run grows to the hold centred on where it was: half the missing frames come from the
+    run before it, half from the run after it (issue 13, round 29: extending it into the next run
+    only moved each short vowel up to 30 ms late, and cost the Rhubarb export 0.010 of shape
+    agreement on the real-speech dev set against this). A neighbour gives frames only if it is not
+    a `keep` shape and keeps enough: the run before (already held) at least the hold, the run
+    after at least one frame (a whole hold when it ends the clip: no run after it could give it
+    frames back); a run after it left short grows in turn. When one side cannot give its half,
+    the other gives them all; when neither can, the short run merges into the run before it.
+    centre=False takes the frames from the run after it only (before round 29)."""
+    out = np.asarray(choice).tolist()
+    T = len(out)
+
     def run_end(a: int) -> int:
         b = a
         while b < T and out[b] == out[a]:
             b += 1
         return b
 
-    if T:
-        out = choice.tolist()
-        t, prev = 0, None
-        while t < T:
-            u = run_end(t)                                # this run: [t, u)
-            if u - t >= hold or out[t] in keep or prev is None:
-                prev, t = out[t], u
-                continue
-            v = run_end(u) if u < T else u                # the next run: [u, v)
-            # the next run must keep a frame (a whole hold when it ends the clip: no run after it
-            # could give it frames back)
-            spare = v - t > hold if v < T else v - t >= 2 * hold
-            if u < T and out[u] not in keep and spare:
-                out[u:t + hold] = [out[t]] * (t + hold - u)   # extend into the next run
-                prev, t = out[t], t + hold
-            else:
-                out[t:u] = [prev] * (u - t)               # merge into the previous shape
-                t = run_end(u) if u < T and out[u] == prev else u   # past a run it joined
-        choice = np.asarray(out, dtype=int)
-    onehot = np.zeros_like(base)
-    if T:
-        onehot[np.arange(T), choice] = 1.0
-    return onehot
+    t, start_prev = 0, None                               # the run before: [start_prev, t)
+    while t < T:
+        u = run_end(t)                                    # this run: [t, u)
+        if u - t >= hold or out[t] in keep or start_prev is None:
+            start_prev, t = t, u
+            continue
+        need = hold - (u - t)
+        v = run_end(u) if u < T else u                    # the run after: [u, v)
+        prev_gives = lambda n: out[start_prev] not in keep and (t - start_prev) - n >= hold
+        next_gives = lambda n: (u < T and out[u] not in keep
+                                and ((v - u) - n >= 1 if v < T else (v - u) - n >= hold))
+        left = need // 2 if centre else 0
+        if not (prev_gives(left) and next_gives(need - left)):
+            left = 0 if next_gives(need) else need if centre and prev_gives(need) else None
+        if left is None:                                  # merge into the run before
+            out[t:u] = [out[start_prev]] * (u - t)
+            t = run_end(u) if u < T and out[u] == out[start_prev] else u   # past a run it joined
+            continue
+        right = need - left
+        out[t - left:t] = [out[t]] * left
+        out[u:u + right] = [out[t]] * right
+        start_prev, t = t - left, u + right
+    return np.asarray(out, dtype=int)
 
 
 def shape_sequence(t: Template, dense, channels: Sequence[str] = CHANNELS,
