@@ -40,7 +40,23 @@ def test_cli_formats(tmp_path):
     assert main(["export", str(src), "--format", "moho", "-o", str(out), "--fps", "25"]) == 0
     assert out.read_text().splitlines()[:4] == ["MohoSwitch1", "1 X", "6 A", "13 D"]
     assert main(["export", str(src), "--format", "moho", "-o", str(out), "--preston-blair"]) == 0
-    assert out.read_text().splitlines()[1:3] == ["1 rest", "5 MBP"]
+    # at 24 fps the closure starts 0.8 into frame 5 (0-based 4): frame 6 is the first it covers most
+    assert out.read_text().splitlines()[1:3] == ["1 rest", "6 MBP"]
+
+
+def test_moho_keeps_a_closure_shorter_than_a_frame():
+    """A 30 ms closure between two 24 fps frames' starts shows on a frame of its own (before
+    round 29 the later of two cues in one frame showed, and the closure was lost)."""
+    d = np.zeros((100, len(CHANNELS)), np.float32)
+    d[10:40, CHANNELS.index("Ah")] = 0.9
+    d[42:45, CHANNELS.index("MBP")] = 1.0             # 0.42-0.45 s: inside frame 10 (0.417-0.458),
+    d[45:80, CHANNELS.index("Eh")] = 0.9              # and the next shape starts in it too
+    a = Animation(dense=d)
+    assert any(c[2] == "A" for c in exporters.mouth_cues(a))
+    lines = exporters.to_moho(a, fps=24.0).splitlines()
+    assert "11 A" in lines                            # 1-based frame 11 = 0-based 10
+    frames = [int(ln.split()[0]) for ln in lines[1:]]
+    assert frames == sorted(set(frames))               # one shape per frame, in order
 
 
 def test_cli_errors(tmp_path, capsys):

@@ -196,9 +196,41 @@ def test_reduce_curves_together_keeps_every_curves_tolerance():
     for j, k in enumerate(keys):
         interp = "CONSTANT" if const[j] else "BEZIER"
         t = scene_frame_times(len(d), 24, 1.0, 0.0)
-        if const[j]:       # a hold: the dense sample in effect at each frame
-            want = d[np.minimum(np.floor(t * 100 + 1e-6).astype(int), len(d) - 1), j]
+        if const[j]:       # a one-shape-at-a-time hold: the shape covering most of each frame
+            want = key_frames.hold_frames(d[:, [j]], 100, t)[:, 0]
             assert np.abs(bezier.evaluate_keys(k, t, interp) - want).max() <= 0.03 + 1e-9
         else:
             assert deviation(k, d[:, j], t) <= 0.03 + 1e-9
         assert abs(len(k) - len(alone[j])) <= max(2, 0.1 * len(alone[j]))
+
+
+def test_hold_frames_gives_a_short_closure_a_frame():
+    """A 10 ms closure inside a 24 fps frame that the next shape covers most still takes that
+    frame, from a run that keeps others; elsewhere each frame shows the shape covering most of it."""
+    lab = [3] * 39 + [8] * 3 + [0] * 1 + [2] * 30      # D, X 0.39-0.42 s, A 0.42-0.43 s, C
+    v = np.eye(9)[lab]
+    g = key_frames.scene_grid(0.72, 24, 1.0, 1.0)
+    shown = np.argmax(key_frames.hold_frames(v, 100, g), axis=1).tolist()
+    assert shown[9:12] == [8, 0, 2]                     # X, then A on frame 10, C from frame 11
+    assert shown[:9] == [3] * 9 and set(shown[11:]) == {2}
+    # the sample in effect at each frame's start never reads the closure
+    assert 0 not in [lab[min(int(np.floor(t * 100 + 1e-6)), len(lab) - 1)] for t in g]
+
+
+def test_hold_frames_never_takes_a_runs_only_frame():
+    """Two short shapes in one frame: one shows, and the run around them keeps its frames."""
+    lab = [3] * 42 + [0] * 1 + [1] * 1 + [3] * 40      # A and B, 10 ms each, inside frame 10
+    v = np.eye(9)[lab]
+    g = key_frames.scene_grid(0.83, 24, 1.0, 1.0)
+    shown = np.argmax(key_frames.hold_frames(v, 100, g), axis=1).tolist()
+    assert shown.count(3) == len(shown) - 1 and sum(s in (0, 1) for s in shown) == 1
+
+
+def test_reduce_curves_puts_a_charts_shapes_on_frames_together():
+    """The add-on's 2D path: one-hot held columns on a 24 fps grid show the closure."""
+    lab = [3] * 39 + [8] * 3 + [0] * 1 + [2] * 30
+    v = np.eye(9)[lab]
+    keys = kr.reduce_curves(v, 100, 0.03, scene_fps=24, constant=True)
+    t = key_frames.scene_grid(0.72, 24, 1.0, 0.0)
+    vals = np.stack([bezier.evaluate_keys(k, t, "CONSTANT") for k in keys], 1)
+    assert vals[10, 0] == 1.0 and vals.sum(axis=1).max() == 1.0

@@ -34,7 +34,7 @@ import numpy as np
 
 from . import rigmap, safe_io
 from .keys import reduce as keyreduce
-from .keys.frames import to_scene_frames
+from .keys.frames import hold_frames, scene_grid
 from .result import Animation
 
 MAX_FPS = 1000.0             # a Moho frame rate above this is a typo
@@ -75,18 +75,18 @@ def to_rhubarb_json(anim: Animation) -> str:
 
 
 def to_moho(anim: Animation, fps: float = 24.0, preston_blair: bool = False) -> str:
-    """Moho switch data; cue starts land on whole frames (keys.frames.to_scene_frames, 1-based)."""
-    cues = mouth_cues(anim)
+    """Moho switch data: "frame shape" at each change, frames 1-based at fps. Each frame shows
+    the shape that covers most of it, and a shape shorter than a frame still gets one
+    (keys.frames.hold_frames), so a 30 ms closure is not lost between two 24 fps frames."""
+    t = rigmap.get("rhubarb")
+    onehot = rigmap.apply_template(t, anim.dense, channels=anim.channels, fps=anim.fps)
+    grid = scene_grid(max(float(anim.duration), 0.0), fps, 1.0, 1.0)
+    shapes = np.argmax(hold_frames(onehot, anim.fps, grid), axis=1) if len(onehot) else \
+        np.full(len(grid), t.targets.index(t.select["rest"]))
     out = ["MohoSwitch1"]
-    last = None
-    for s, _, v in cues:
-        frame = int(np.floor(to_scene_frames(s, fps, 1.0, 1.0) + 1e-6))
-        name = PRESTON_BLAIR[v] if preston_blair else v
-        if out and last == frame:
-            out[-1] = f"{frame} {name}"       # two cues in one frame: the later one shows
-        else:
-            out.append(f"{frame} {name}")
-        last = frame
+    for k in np.flatnonzero(np.r_[True, shapes[1:] != shapes[:-1]]) if len(shapes) else []:
+        v = t.targets[shapes[k]]
+        out.append(f"{k + 1} {PRESTON_BLAIR[v] if preston_blair else v}")
     return "\n".join(out) + "\n"
 
 

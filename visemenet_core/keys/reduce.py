@@ -27,7 +27,7 @@ import numpy as np
 from ..schema import DENSE_FPS
 from . import poses as pose_keys
 from .bezier import evaluate_joined, evaluate_keys
-from .frames import scene_grid
+from .frames import hold_frames, scene_grid
 
 DEFAULT_TOLERANCE = 0.03
 POSE_TOLERANCE = 0.3         # poses: a key is added only where the ease misses by more
@@ -246,6 +246,11 @@ def _reduce_constant(gv: np.ndarray, tol: float) -> np.ndarray:
     return np.array(out, np.int64)
 
 
+def _one_hot(v: np.ndarray) -> bool:
+    """Whether (T, k) held values are one shape at a time: 0/1, at most one 1 per row."""
+    return bool(np.all((v == 0) | (v == 1)) and np.all(v.sum(axis=1) <= 1))
+
+
 def _on_grid(v: np.ndarray, fps_in: float, gt: np.ndarray, hold: bool) -> np.ndarray:
     """Dense curve at grid times: linear between samples, or the sample in effect (holds: a
     one-hot mouth shape stays 0/1 on every frame)."""
@@ -277,7 +282,10 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
     measures against.
 
     scene_fps/fps_base/frame_start: put keys on whole scene frames of a sound strip starting at
-    `frame_start`; without scene_fps keys are on dense samples.
+    `frame_start`; without scene_fps keys are on dense samples. Held columns that are one shape
+    at a time (a 2D chart's one-hot rows) are put on the frames together (frames.hold_frames:
+    each frame shows the shape covering most of it; a shape shorter than a frame still shows);
+    other held columns read the sample in effect at each frame.
     """
     d = np.asarray(values, np.float64)
     if d.ndim == 1:
@@ -288,6 +296,12 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
         return [np.zeros((0, 2)) for _ in range(C)]
     gt = _grid(T, fps_in, scene_fps, fps_base, frame_start)
     gvs = [_on_grid(d[:, j], fps_in, gt, bool(const[j])) for j in range(C)]
+    held = np.flatnonzero(const)
+    if scene_fps and len(held) and _one_hot(d[:, held]):
+        # a 2D chart's shapes go onto the frames together: each frame shows the shape that covers
+        # it most, and a closure shorter than a frame still gets one (frames.hold_frames)
+        for j, col in zip(held, hold_frames(d[:, held], fps_in, gt).T):
+            gvs[j] = col
     if poses:
         gvs = [g if const[j] else pose_keys.settle_rest(g) for j, g in enumerate(gvs)]
     idx: List[Optional[np.ndarray]] = [None] * C
