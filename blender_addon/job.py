@@ -215,11 +215,17 @@ def compute(job: Job, progress: Optional[Callable[[float], None]] = None,
                    GROUPS[category(t.controls[j])], vals[:, j]) for j in cols]
     check_cancel(cancel)
     # all curves reduced together (one numpy pass per step for every control)
+    # every lip closure's contact reaches a scene frame (keys.reduce.frames_on_contacts); the
+    # series are the controls of cols, then (drivers) the JALI fields
+    closing = set(rigmap.closure_targets(t))
+    contacts = [t.controls[j].target in closing for j in cols]
+    contacts += [False] * (len(series) - len(contacts))
     all_keys = keyreduce.reduce_curves(np.stack([v for *_, v in series], 1) if series else
                                        np.zeros((len(dense), 0)), schema.DENSE_FPS, s.tolerance,
                                        scene_fps=job.fps, fps_base=job.fps_base,
                                        frame_start=key_start, constant=t.constant,
-                                       poses=s.poses)
+                                       poses=s.poses,
+                                       contacts=contacts)
     check_cancel(cancel)
     for (owner, path, group, _), keys in zip(series, all_keys):
         frames = key_frames.to_scene_frames(keys[:, 0], job.fps, job.fps_base, key_start)

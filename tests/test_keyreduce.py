@@ -234,3 +234,46 @@ def test_reduce_curves_puts_a_charts_shapes_on_frames_together():
     t = key_frames.scene_grid(0.72, 24, 1.0, 0.0)
     vals = np.stack([bezier.evaluate_keys(k, t, "CONSTANT") for k in keys], 1)
     assert vals[10, 0] == 1.0 and vals.sum(axis=1).max() == 1.0
+
+
+def _closure_curve():
+    """100 fps: a lip closure ramping up over 20 ms, 30 ms at full contact (0.43-0.46 s, between
+    the 24 fps frames at 0.417 and 0.458 + ...), ramping down over 20 ms."""
+    v = np.zeros(100)
+    v[41:43] = [0.33, 0.67]
+    v[43:46] = 1.0
+    v[46:48] = [0.67, 0.33]
+    return v
+
+
+def test_contacts_put_a_closure_between_frames_on_one():
+    v = _closure_curve()
+    t = key_frames.scene_grid(0.99, 24, 1.0, 0.0)
+    plain = kr.reduce_curve(v, 100, 0.03, scene_fps=24, frame_start=0.0)
+    assert bezier.evaluate_keys(plain, t).max() < 0.95          # no frame reaches full contact
+    keys = kr.reduce_curves(v[:, None], 100, 0.03, scene_fps=24, frame_start=0.0, contacts=True)[0]
+    at = bezier.evaluate_keys(keys, t)
+    k = int(np.argmax(at))
+    assert at[k] == pytest.approx(1.0, abs=1e-9)
+    assert abs(t[k] - 0.445) <= 0.5 / 24 + 1e-9                 # the frame nearest its middle
+    # the other frames keep the curve within the tolerance
+    others = np.delete(np.arange(len(t)), k)
+    assert np.abs(at[others] - np.interp(t[others], np.arange(100) / 100, v)).max() <= 0.03 + 1e-9
+
+
+def test_contacts_leave_a_closure_a_frame_reads_alone():
+    v = _closure_curve()
+    v[43:48] = 1.0                                              # 0.43-0.48 s: the frame at 0.458 reads it
+    t = key_frames.scene_grid(0.99, 24, 1.0, 0.0)
+    gv = np.interp(t, np.arange(100) / 100, v)
+    assert np.array_equal(kr.frames_on_contacts(v, 100, t, gv), gv)
+
+
+def test_contacts_by_channel_name():
+    """reduce_animation's contacts name the channels: only those get their contact on a frame."""
+    v = _closure_curve()
+    t = key_frames.scene_grid(0.99, 24, 1.0, 0.0)
+    keys = kr.reduce_animation(np.stack([v, v], 1), ["MBP", "Ah"], 100, scene_fps=24,
+                               frame_start=0.0, contacts=["MBP"])
+    assert bezier.evaluate_keys(keys["MBP"], t).max() == pytest.approx(1.0, abs=1e-9)
+    assert bezier.evaluate_keys(keys["Ah"], t).max() < 0.95

@@ -380,6 +380,28 @@ def test_templates_on_demo_meshes(scene, addon, speech, naming, template, closur
     assert key.key_blocks[closure[0]].value > 0.4
 
 
+def test_closure_between_frames_reaches_full_contact_on_a_frame(scene, addon, speech, tmp_path):
+    """A lip closure whose 30 ms of full contact lies between two 24 fps frames keys full contact
+    on the frame nearest it (keys.reduce.frames_on_contacts), on a 3D rig and on a 2D chart."""
+    from visemenet_core.result import Animation
+    from visemenet_core.schema import CHANNELS
+    a = speech["anim"]
+    d = np.array(a.dense)
+    d[95:120, :len(VISEMES)] = 0.0
+    d[102:111, CHANNELS.index("MBP")] = [0.33, 0.67, 0.9, 1.0, 1.0, 1.0, 0.9, 0.67, 0.33]
+    path = str(tmp_path / "closure.json")      # full contact 1.05-1.07 s: frames 26 and 27 are
+    Animation(dense=d, fps=a.fps, source=a.source).to_json(path)    # at 1.042 and 1.083 s
+    ob, strip = setup(scene, addon, speech)
+    scene.lipsync.animation_path = path
+    bpy.ops.lipsync.generate()
+    kb = ob.data.shape_keys.key_blocks["MBP"]
+    seen = []
+    for f in (25, 26, 27, 28):
+        scene.frame_set(f)
+        seen.append(kb.value)
+    assert max(seen) >= 0.99, seen
+
+
 def test_2d_mouth_chart_holds(scene, addon, speech):
     scene.render.fps = 24
     me = bpy.data.meshes.new("Mouth2D")

@@ -246,6 +246,30 @@ def _reduce_constant(gv: np.ndarray, tol: float) -> np.ndarray:
     return np.array(out, np.int64)
 
 
+CONTACT = 0.95   # frames_on_contacts: a closure's contact is where the curve is within 5% of its peak
+
+
+def frames_on_contacts(v: np.ndarray, fps_in: float, gt: np.ndarray, gv: np.ndarray) -> np.ndarray:
+    """gv (a dense curve v read at the grid times gt) with each contact no grid time reads put on
+    the grid time nearest its middle, at the contact's peak value. A contact is a run of v within
+    CONTACT of the peak of a run at or above 0.5 (a lip closure snapped to full contact). Issue
+    13, round 29: keyed at 24 fps, 189 of the dev set's 194 closed bilabials reached 0.95 on a
+    frame (within the phone +-30 ms and half a frame), 193 with this: a 30-50 ms contact can
+    fall between two frames."""
+    out = np.array(gv, np.float64)
+    if len(gt) == 0:
+        return out
+    for a, b in zip(*pose_keys.true_runs(v >= 0.5)):
+        peak = float(v[a:b].max())
+        touch = np.flatnonzero(v[a:b] >= CONTACT * peak) + a
+        t0, t1 = touch[0] / fps_in, touch[-1] / fps_in
+        if np.any((gt >= t0 - 1e-9) & (gt <= t1 + 1e-9)):
+            continue                                     # a frame reads the contact already
+        k = int(np.argmin(np.abs(gt - 0.5 * (t0 + t1))))
+        out[k] = max(out[k], peak)
+    return out
+
+
 def _one_hot(v: np.ndarray) -> bool:
     """Whether (T, k) held values are one shape at a time: 0/1, at most one 1 per row."""
     return bool(np.all((v == 0) | (v == 1)) and np.all(v.sum(axis=1) <= 1))
@@ -269,7 +293,8 @@ def _grid(n: int, fps_in: float, scene_fps: Optional[float], fps_base: float, fr
 
 def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_TOLERANCE, *,
                   scene_fps: Optional[float] = None, fps_base: float = 1.0,
-                  frame_start: float = 0.0, constant=False, poses: bool = False) -> List[np.ndarray]:
+                  frame_start: float = 0.0, constant=False, poses: bool = False,
+                  contacts=False) -> List[np.ndarray]:
     """Dense curves (T, C) sampled at fps_in (sample i at i / fps_in seconds) -> one (n, 2) key
     array of (time_seconds, value) per column, whose auto-clamped Bezier (or hold, for columns
     with constant=True; a bool or one per column) stays within `tolerance` of the curve on the
@@ -286,6 +311,11 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
     at a time (a 2D chart's one-hot rows) are put on the frames together (frames.hold_frames:
     each frame shows the shape covering most of it; a shape shorter than a frame still shows);
     other held columns read the sample in effect at each frame.
+
+    contacts: columns (a bool or one per column: the rig's lip-closure controls) whose every
+    contact reaches a frame: where a closure's contact (the curve within CONTACT of a peak of at
+    least 0.5) lies between two scene frames, the frame nearest its middle takes the peak value
+    (frames_on_contacts), at most half a frame from where the curve has it.
     """
     d = np.asarray(values, np.float64)
     if d.ndim == 1:
@@ -296,6 +326,10 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
         return [np.zeros((0, 2)) for _ in range(C)]
     gt = _grid(T, fps_in, scene_fps, fps_base, frame_start)
     gvs = [_on_grid(d[:, j], fps_in, gt, bool(const[j])) for j in range(C)]
+    if scene_fps:
+        touch = np.broadcast_to(np.asarray(contacts, bool), (C,))
+        for j in np.flatnonzero(touch & ~const):
+            gvs[j] = frames_on_contacts(d[:, j], fps_in, gt, gvs[j])
     held = np.flatnonzero(const)
     if scene_fps and len(held) and _one_hot(d[:, held]):
         # a 2D chart's shapes go onto the frames together: each frame shows the shape that covers
@@ -335,17 +369,19 @@ def reduce_curve(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_T
 def reduce_animation(dense, channels: Sequence[str], fps: float = DENSE_FPS,
                      tolerance: float = DEFAULT_TOLERANCE, *, scene_fps: Optional[float] = None,
                      fps_base: float = 1.0, frame_start: float = 0.0,
-                     constant: Sequence[str] = (), poses: bool = False) -> Dict[str, np.ndarray]:
+                     constant: Sequence[str] = (), poses: bool = False,
+                     contacts: Sequence[str] = ()) -> Dict[str, np.ndarray]:
     """(T, C) dense curves at `fps` -> {channel: (n, 2) keys (time_seconds, value)}.
 
-    constant: names of channels keyed as holds (2D mouth shapes); poses: see reduce_curves."""
+    constant: names of channels keyed as holds (2D mouth shapes); poses, contacts (names): see
+    reduce_curves."""
     dense = np.asarray(dense, np.float64)
     if dense.ndim != 2 or dense.shape[1] != len(channels):
         raise ValueError(f"dense must be (frames, {len(channels)}), got {dense.shape}")
     const = set(constant)
     keys = reduce_curves(dense, fps, tolerance, scene_fps=scene_fps, fps_base=fps_base,
                          frame_start=frame_start, constant=[c in const for c in channels],
-                         poses=poses)
+                         poses=poses, contacts=[c in set(contacts) for c in channels])
     return dict(zip(channels, keys))
 
 
