@@ -427,9 +427,14 @@ def hold_runs(choice: np.ndarray, hold: int, keep=frozenset(), centre: bool = Tr
         prev_gives = lambda n: out[start_prev] not in keep and (t - start_prev) - n >= hold
         next_gives = lambda n: (u < T and out[u] not in keep
                                 and ((v - u) - n >= 1 if v < T else (v - u) - n >= hold))
-        left = need // 2 if centre else 0
-        if not (prev_gives(left) and next_gives(need - left)):
-            left = 0 if next_gives(need) else need if centre and prev_gives(need) else None
+        left = need // 2 if centre else 0                 # frames from the run before
+        if not (prev_gives(left) and next_gives(need - left)):   # a side cannot give its part
+            if next_gives(need):
+                left = 0
+            elif centre and prev_gives(need):
+                left = need
+            else:
+                left = None
         if left is None:                                  # merge into the run before
             out[t:u] = [out[start_prev]] * (u - t)
             t = run_end(u) if u < T and out[u] == out[start_prev] else u   # past a run it joined
