@@ -197,7 +197,7 @@ def test_reduce_curves_together_keeps_every_curves_tolerance():
         interp = "CONSTANT" if const[j] else "BEZIER"
         t = scene_frame_times(len(d), 24, 1.0, 0.0)
         if const[j]:       # a one-shape-at-a-time hold: the shape covering most of each frame
-            want = key_frames.hold_frames(d[:, [j]], 100, t)[:, 0]
+            want = key_frames.hold_frames(d[:, [j]], 100, t, 1 / 24)[:, 0]
             assert np.abs(bezier.evaluate_keys(k, t, interp) - want).max() <= 0.03 + 1e-9
         else:
             assert deviation(k, d[:, j], t) <= 0.03 + 1e-9
@@ -210,7 +210,7 @@ def test_hold_frames_gives_a_short_closure_a_frame():
     lab = [3] * 39 + [8] * 3 + [0] * 1 + [2] * 30      # D, X 0.39-0.42 s, A 0.42-0.43 s, C
     v = np.eye(9)[lab]
     g = key_frames.scene_grid(0.72, 24, 1.0, 1.0)
-    shown = np.argmax(key_frames.hold_frames(v, 100, g), axis=1).tolist()
+    shown = np.argmax(key_frames.hold_frames(v, 100, g, 1 / 24), axis=1).tolist()
     assert shown[9:12] == [8, 0, 2]                     # X, then A on frame 10, C from frame 11
     assert shown[:9] == [3] * 9 and set(shown[11:]) == {2}
     # the sample in effect at each frame's start never reads the closure
@@ -222,7 +222,7 @@ def test_hold_frames_never_takes_a_runs_only_frame():
     lab = [3] * 42 + [0] * 1 + [1] * 1 + [3] * 40      # A and B, 10 ms each, inside frame 10
     v = np.eye(9)[lab]
     g = key_frames.scene_grid(0.83, 24, 1.0, 1.0)
-    shown = np.argmax(key_frames.hold_frames(v, 100, g), axis=1).tolist()
+    shown = np.argmax(key_frames.hold_frames(v, 100, g, 1 / 24), axis=1).tolist()
     assert shown.count(3) == len(shown) - 1 and sum(s in (0, 1) for s in shown) == 1
 
 
@@ -277,3 +277,25 @@ def test_contacts_by_channel_name():
                                frame_start=0.0, contacts=["MBP"])
     assert bezier.evaluate_keys(keys["MBP"], t).max() == pytest.approx(1.0, abs=1e-9)
     assert bezier.evaluate_keys(keys["Ah"], t).max() < 0.95
+
+
+def test_hold_frames_gives_no_frame_to_a_shape_the_rig_lacks():
+    """All-zero rows (the chosen shape is not on the rig) never take a frame from a shape that
+    is there; a one-frame grid looks at the whole frame."""
+    v = np.zeros((83, 2))
+    v[:40, 0] = 1.0
+    v[43:, 1] = 1.0                                          # 40-43: no shape
+    g = key_frames.scene_grid(0.82, 24, 1.0, 1.0)
+    h = key_frames.hold_frames(v, 100, g, 1 / 24)
+    assert h.sum(axis=1).min() == 1.0
+    one = key_frames.hold_frames(np.eye(3)[[2, 0, 0, 0]], 100, [0.0], 1 / 24)
+    assert np.argmax(one[0]) == 0
+
+
+def test_contacts_two_in_one_closure_run():
+    """Two contacts inside one run above 0.5 are two: each reaches a frame."""
+    v = np.zeros(100)
+    v[40:49] = [0.6, 1, 1, 0.6, 0.6, 0.6, 1, 1, 0.6]         # contacts 0.41-0.42 and 0.46-0.47 s
+    t = key_frames.scene_grid(0.99, 24, 1.0, 0.0)
+    gv = kr.frames_on_contacts(v, 100, t, np.interp(t, np.arange(100) / 100, v))
+    assert gv[10] == pytest.approx(1.0) and gv[11] == pytest.approx(1.0)    # 0.417 and 0.458 s

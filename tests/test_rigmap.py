@@ -257,33 +257,67 @@ def test_rhubarb_hold_takes_from_the_side_that_can_give(T):
     assert _shapes(T, "DDDDDDDDAACCCCCC") == "DDDDDDDDAACCCCCC"       # a short closure shows as it is
 
 
-def test_rhubarb_hold_leaves_no_short_run(T):
-    """On random choices, every run but a closure's and the clip's first is at least the hold,
-    every frame keeps one of the shapes chosen, and a long-enough run of the input still shows
-    (centre=False, before round 29, keeps these too)."""
+def _old_hold(choice, hold, keep):
+    """The minimum hold before round 29 (select_shapes' loop then), for the comparison below."""
+    out, T = list(choice), len(choice)
+
+    def run_end(a):
+        b = a
+        while b < T and out[b] == out[a]:
+            b += 1
+        return b
+    t, prev = 0, None
+    while t < T:
+        u = run_end(t)
+        if u - t >= hold or out[t] in keep or prev is None:
+            prev, t = out[t], u
+            continue
+        v = run_end(u) if u < T else u
+        spare = v - t > hold if v < T else v - t >= 2 * hold
+        if u < T and out[u] not in keep and spare:
+            out[u:t + hold] = [out[t]] * (t + hold - u)
+            prev, t = out[t], t + hold
+        else:
+            out[t:u] = [prev] * (u - t)
+            t = run_end(u) if u < T and out[u] == prev else u
+    return out
+
+
+def _random_choices(n, shapes, seed=3):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        runs = rng.integers(1, 9, size=rng.integers(1, 30))
+        yield np.repeat(rng.integers(0, shapes, size=len(runs)), runs)
+
+
+def test_rhubarb_hold_leaves_no_short_run_and_loses_no_long_one(T):
+    """On random choices: every run but a closure's and the clip's first is at least the hold,
+    every frame keeps a shape that was chosen, and (centred) every run of the input that was at
+    least the hold still shows on its own frames (it gives at most hold - 1 of them to a short
+    neighbour on either side), a closure on all of them."""
     rh = T["rhubarb"]
     keep = {rh.targets.index("A")}
-    rng = np.random.default_rng(3)
-    for trial in range(200):
-        runs = rng.integers(1, 7, size=rng.integers(1, 30))
-        choice = np.repeat(rng.integers(0, len(rh.targets), size=len(runs)), runs)
+    for choice in _random_choices(300, len(rh.targets)):
         for centre in (True, False):
             out = rigmap.hold_runs(choice, 4, keep, centre)
             assert out.shape == choice.shape and set(out) <= set(choice)
             edges = np.flatnonzero(np.r_[True, out[1:] != out[:-1], True])
-            for a, b in zip(edges[1:-2], edges[2:-1]):
+            for a, b in zip(edges[1:-1], edges[2:]):
                 assert b - a >= 4 or out[a] in keep, (choice, out)
+        out = rigmap.hold_runs(choice, 4, keep)
+        edges = np.flatnonzero(np.r_[True, choice[1:] != choice[:-1], True])
+        for a, b in zip(edges[:-1], edges[1:]):
+            if choice[a] in keep:
+                assert np.all(out[a:b] == choice[a]), (choice, out)
+            elif b - a >= 4:
+                assert np.any(out[a:b] == choice[a]), (choice, out)
 
 
 def test_rhubarb_hold_without_centring_is_the_old_rule(T):
-    """centre=False extends a short run into the run after it only, as before round 29."""
-    rh = T["rhubarb"]
-    def old(letters):
-        ch = np.array([rh.targets.index(c) for c in letters])
-        return "".join(rh.targets[k] for k in rigmap.hold_runs(ch, 4, {0}, centre=False))
-    assert old("DDDDDDDDDCDEEEEXXXXXXXX") == "DDDDDDDDDDDEEEEXXXXXXXX"
-    assert old("XXXXXXXXXXBCCCC") == "XXXXXXXXXXXCCCC"
-    assert old("DDDDDDDDBBCCCCCCCC") == "DDDDDDDDBBBBCCCCCC"
+    """centre=False is the minimum hold as it was before round 29, on random choices."""
+    for hold in (1, 3, 4, 6):
+        for choice in _random_choices(300, 5, seed=hold):
+            assert rigmap.hold_runs(choice, hold, {0}, centre=False).tolist() == _old_hold(choice, hold, {0})
 
 
 def test_rhubarb_ih_shows_the_mouth_its_neighbour_viseme_agrees_on(T):

@@ -81,7 +81,7 @@ def to_moho(anim: Animation, fps: float = 24.0, preston_blair: bool = False) -> 
     t = rigmap.get("rhubarb")
     onehot = rigmap.apply_template(t, anim.dense, channels=anim.channels, fps=anim.fps)
     grid = scene_grid(max(float(anim.duration), 0.0), fps, 1.0, 1.0)
-    shapes = np.argmax(hold_frames(onehot, anim.fps, grid), axis=1) if len(onehot) else \
+    shapes = np.argmax(hold_frames(onehot, anim.fps, grid, 1.0 / fps), axis=1) if len(onehot) else \
         np.full(len(grid), t.targets.index(t.select["rest"]))
     out = ["MohoSwitch1"]
     for k in np.flatnonzero(np.r_[True, shapes[1:] != shapes[:-1]]) if len(shapes) else []:

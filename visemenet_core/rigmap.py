@@ -400,13 +400,13 @@ def hold_runs(choice: np.ndarray, hold: int, keep=frozenset(), centre: bool = Tr
 
     A short run grows to the hold centred on where it was: half the missing frames come from the
     run before it, half from the run after it (issue 13, round 29: extending it into the next run
-    only moved each short vowel up to 30 ms late, and cost the Rhubarb export 0.010 of shape
-    agreement on the real-speech dev set against this). A neighbour gives frames only if it is not
-    a `keep` shape and keeps enough: the run before (already held) at least the hold, the run
-    after at least one frame (a whole hold when it ends the clip: no run after it could give it
-    frames back); a run after it left short grows in turn. When one side cannot give its half,
-    the other gives them all; when neither can, the short run merges into the run before it.
-    centre=False takes the frames from the run after it only (before round 29)."""
+    only moved each short vowel up to 30 ms late: the Rhubarb export's shape agreement on the
+    real-speech dev set 0.878 -> 0.881 with this). A neighbour gives frames only if it is not
+    a `keep` shape and keeps at least the hold itself, so a run that was long enough never turns
+    short or vanishes. When one side cannot give its half, the other gives them all; when neither
+    can, the short run merges into the run before it.
+    centre=False is the rule before round 29: the frames come from the run after only, which
+    keeps at least one frame (a whole hold when it ends the clip) and, left short, grows in turn."""
     out = np.asarray(choice).tolist()
     T = len(out)
 
@@ -426,7 +426,7 @@ def hold_runs(choice: np.ndarray, hold: int, keep=frozenset(), centre: bool = Tr
         v = run_end(u) if u < T else u                    # the run after: [u, v)
         prev_gives = lambda n: out[start_prev] not in keep and (t - start_prev) - n >= hold
         next_gives = lambda n: (u < T and out[u] not in keep
-                                and ((v - u) - n >= 1 if v < T else (v - u) - n >= hold))
+                                and (v - u) - n >= (hold if centre or v == T else 1))
         left = need // 2 if centre else 0                 # frames from the run before
         if not (prev_gives(left) and next_gives(need - left)):   # a side cannot give its part
             if next_gives(need):

@@ -20,30 +20,29 @@ def scene_grid(duration_s: float, fps: float, fps_base: float = 1.0, frame_start
     return (frames - frame_start) / rate
 
 
-def hold_frames(onehot, fps_in: float, grid_s) -> np.ndarray:
+def hold_frames(onehot, fps_in: float, grid_s, frame_s: float) -> np.ndarray:
     """Held shapes (one-hot rows, or all zero for none, at fps_in: sample i covers
     [i / fps_in, (i + 1) / fps_in)) -> the shape each frame of a grid shows, (len(grid_s), C).
 
-    Frame k of the grid (seconds, evenly spaced: the scene's whole frames, scene_grid) holds from
-    grid_s[k] to the next frame, as a constant key there does in Blender or in a Moho switch.
+    Frame k of the grid (seconds: the scene's whole frames, scene_grid) holds from grid_s[k] for
+    frame_s seconds (fps_base / fps), as a constant key there does in Blender or in a Moho switch.
     It shows the shape that covers most of that time (a tie: the one that starts later). A run
     of a shape that wins no frame (shorter than a frame, or split across two) then takes the
     frame it covers most, if the run showing there keeps another frame, so a 30 ms lip closure
     at 24 fps still shows (issue 13, round 29: on the real-speech dev set at 24 fps, reading the
-    shape in effect at each frame's start gave the Rhubarb chart shape agreement 0.865 and 192
-    closed bilabials of 197, against its 100 fps cues' 0.882 and 194; this gives 0.881 and 194)."""
+    shape in effect at each frame's start gave the Rhubarb chart shape agreement 0.864 and 192
+    closed bilabials of 197, against its 100 fps cues' 0.881 and 194; this gives 0.879 and 194)."""
     v = np.asarray(onehot, np.float64)
     g = np.asarray(grid_s, np.float64)
     T, C = v.shape
     out = np.zeros((len(g), C))
-    if T == 0 or len(g) == 0:
+    if T == 0 or len(g) == 0 or C == 0:
         return out
     lab = np.where(v.max(axis=1) > 0.5, np.argmax(v, axis=1), -1)
     first = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
     r0 = first / float(fps_in)                                   # run start (s)
     r1 = np.r_[first[1:], T] / float(fps_in)                     # run end (s)
-    step = float(np.median(np.diff(g))) if len(g) > 1 else 1.0 / float(fps_in)
-    f1 = g + step
+    f1 = g + float(frame_s)
     win = np.zeros(len(g), np.int64)                             # the run each frame shows
     cover = [[] for _ in r0]                                     # per run: (seconds, frame)
     r = 0
@@ -61,7 +60,7 @@ def hold_frames(onehot, fps_in: float, grid_s) -> np.ndarray:
         if best < 0:                                             # past the curve's end
             win[k] = len(r0) - 1
     shown = np.bincount(win, minlength=len(r0))
-    for q in np.flatnonzero(shown == 0):
+    for q in np.flatnonzero((shown == 0) & (lab[first] >= 0)):    # no shape (a rig lacks it): no rescue
         for c, k in sorted(cover[q], reverse=True):
             if shown[win[k]] > 1:
                 shown[win[k]] -= 1

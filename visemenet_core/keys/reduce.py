@@ -250,23 +250,25 @@ CONTACT = 0.95   # frames_on_contacts: a closure's contact is where the curve is
 
 
 def frames_on_contacts(v: np.ndarray, fps_in: float, gt: np.ndarray, gv: np.ndarray) -> np.ndarray:
-    """gv (a dense curve v read at the grid times gt) with each contact no grid time reads put on
-    the grid time nearest its middle, at the contact's peak value. A contact is a run of v within
-    CONTACT of the peak of a run at or above 0.5 (a lip closure snapped to full contact). Issue
-    13, round 29: keyed at 24 fps, 189 of the dev set's 194 closed bilabials reached 0.95 on a
-    frame (within the phone +-30 ms and half a frame), 193 with this: a 30-50 ms contact can
-    fall between two frames."""
+    """gv (a dense curve v read at the grid times gt, ascending) with each contact no grid time
+    reads put on the grid time nearest its middle, at the contact's peak value. A contact is a
+    run of v within CONTACT of the peak of a run at or above 0.5 (a lip closure snapped to full
+    contact); two contacts in one such run are two. Issue 13, round 29: keyed at 24 fps, 189 of
+    the dev set's 194 closed bilabials reached 0.95 on a frame (within the phone +-30 ms and half
+    a frame), 193 with this: a 30-50 ms contact can fall between two frames."""
     out = np.array(gv, np.float64)
     if len(gt) == 0:
         return out
     for a, b in zip(*pose_keys.true_runs(v >= 0.5)):
         peak = float(v[a:b].max())
-        touch = np.flatnonzero(v[a:b] >= CONTACT * peak) + a
-        t0, t1 = touch[0] / fps_in, touch[-1] / fps_in
-        if np.any((gt >= t0 - 1e-9) & (gt <= t1 + 1e-9)):
-            continue                                     # a frame reads the contact already
-        k = int(np.argmin(np.abs(gt - 0.5 * (t0 + t1))))
-        out[k] = max(out[k], peak)
+        for c0, c1 in zip(*pose_keys.true_runs(v[a:b] >= CONTACT * peak)):
+            t0, t1 = (a + c0) / fps_in, (a + c1 - 1) / fps_in
+            i = int(np.searchsorted(gt, t0 - 1e-9))
+            if i < len(gt) and gt[i] <= t1 + 1e-9:
+                continue                                 # a frame reads the contact already
+            mid = 0.5 * (t0 + t1)
+            k = i if i == 0 or (i < len(gt) and gt[i] - mid < mid - gt[i - 1]) else i - 1
+            out[k] = max(out[k], float(v[a + c0:a + c1].max()))
     return out
 
 
@@ -334,7 +336,7 @@ def reduce_curves(values, fps_in: float = DENSE_FPS, tolerance: float = DEFAULT_
     if scene_fps and len(held) and _one_hot(d[:, held]):
         # a 2D chart's shapes go onto the frames together: each frame shows the shape that covers
         # it most, and a closure shorter than a frame still gets one (frames.hold_frames)
-        for j, col in zip(held, hold_frames(d[:, held], fps_in, gt).T):
+        for j, col in zip(held, hold_frames(d[:, held], fps_in, gt, fps_base / scene_fps).T):
             gvs[j] = col
     if poses:
         gvs = [g if const[j] else pose_keys.settle_rest(g) for j, g in enumerate(gvs)]
