@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from visemenet_core import exporters
+from visemenet_core import exporters, rigmap
 from visemenet_core.result import Animation
 from visemenet_core.cli import main
 from visemenet_core.schema import CHANNELS
@@ -121,3 +121,26 @@ def test_rig_json_bad_template_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "no_such_rig" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "r.json").exists()
+
+
+def _between_frames_closure():
+    """1 s at 100 fps: Ah, then a lip closure at full contact 0.43-0.45 s (between the 24 fps
+    frames at 0.417 and 0.458 s), then Eh."""
+    d = np.zeros((100, len(CHANNELS)), np.float32)
+    d[10:40, CHANNELS.index("Ah")] = 0.9
+    d[41:48, CHANNELS.index("MBP")] = [0.4, 0.8, 1.0, 1.0, 1.0, 0.8, 0.4]
+    d[48:80, CHANNELS.index("Eh")] = 0.9
+    return Animation(dense=d)
+
+
+def test_rig_json_frames_reach_a_closure_between_frames():
+    """Per-frame values keep a closure's full contact on the nearer frame (jali: MBP), and a 2D
+    chart's frames are one shape each (rhubarb: one-hot, the closure on a frame)."""
+    a = _between_frames_closure()
+    jali = rigmap.get("jali")
+    v = exporters.frame_values(a, jali, 24.0)
+    assert v[:, jali.targets.index("MBP")].max() == pytest.approx(1.0)
+    rh = rigmap.get("rhubarb")
+    h = exporters.frame_values(a, rh, 24.0)
+    assert set(np.unique(h)) <= {0.0, 1.0} and np.all(h.sum(axis=1) == 1.0)
+    assert h[:, rh.targets.index("A")].sum() >= 1

@@ -22,7 +22,9 @@ Formats (as Rhubarb Lip Sync writes them):
                 control names], "frames": [[one value per name] per frame]}: frame i at i / fps
                 seconds, from 0 to the end of the sound; --template picks the rig (a name or a
                 template .json path, default jali).
-Per-frame values are the dense 100 fps curves sampled linearly at each frame's time.
+Per-frame values are the dense 100 fps curves sampled linearly at each frame's time, except a 2D
+chart (one shape per frame: keys.frames.hold_frames) and a lip closure's full contact between two
+frames (on the nearer one: keys.reduce.frames_on_contacts), as the add-on keys them.
 """
 from __future__ import annotations
 
@@ -126,14 +128,24 @@ def _template(name_or_path: str) -> rigmap.Template:
 
 def frame_values(anim: Animation, template: rigmap.Template, fps: float) -> np.ndarray:
     """(n_frames, len(template.targets)) the template's control values at frames i / fps s,
-    i = 0 .. floor(duration * fps): the dense curves through the template, sampled linearly."""
+    i = 0 .. floor(duration * fps): the dense curves through the template, sampled linearly,
+    except that a 2D chart shows one shape per frame (keys.frames.hold_frames) and a lip
+    closure's full contact that falls between two frames is on the nearer one
+    (keys.reduce.frames_on_contacts), as the add-on keys them."""
     vals = rigmap.apply_template(template, anim.dense, channels=anim.channels, fps=anim.fps)
     n = int(np.floor(float(anim.duration) * fps + 1e-9)) + 1
-    t = np.arange(n) / fps * anim.fps              # in dense frames
+    ts = np.arange(n) / fps                        # seconds
     if len(vals) == 0:
         return np.zeros((n, len(template.targets)), np.float64)
-    src = np.arange(len(vals))
-    return np.stack([np.interp(t, src, vals[:, k]) for k in range(vals.shape[1])], axis=1)
+    if template.constant:
+        return hold_frames(vals, anim.fps, ts, 1.0 / fps)
+    src = np.arange(len(vals)) / float(anim.fps)
+    out = np.stack([np.interp(ts, src, vals[:, k]) for k in range(vals.shape[1])], axis=1)
+    closing = set(rigmap.closure_targets(template))
+    for k, name in enumerate(template.targets):
+        if name in closing:
+            out[:, k] = keyreduce.frames_on_contacts(vals[:, k], anim.fps, ts, out[:, k])
+    return out
 
 
 def _timecode(i: int, fps: float) -> str:
