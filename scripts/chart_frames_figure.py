@@ -18,6 +18,7 @@ from visemenet_core import features, mouth_measures as mm, pipeline, rigmap  # n
 from visemenet_core.audio import load  # noqa: E402
 from visemenet_core.keys.frames import hold_frames, scene_grid  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
+import mouth_figures  # noqa: E402  (scripts/, beside this file)
 
 
 def chart(dense, centre: bool) -> np.ndarray:
@@ -65,7 +66,7 @@ def main():
     truth = mm.truth_track(gold, T)
     t0, t1 = int(a.start * 100), min(T, int((a.start + a.seconds) * 100))
     fig, ax = plt.subplots(figsize=(14, 3.4))
-    colours = dict(zip(mm.MOUTHS, plt.cm.tab10(np.arange(9))))
+    colours = mouth_figures.colours(plt)
     for r, (name, shapes) in enumerate(reversed(rows)):
         bits = np.array([mm.mask(letters[k]) for k in shapes])
         scored, agrees = mm.shape_frames(truth, bits)
@@ -77,21 +78,10 @@ def main():
         c = mm.measure_mouths(gold, bits)
         ax.text(t1 / 100 + 0.02, r + 0.4, f"clip: shape {c.scores()['shape']:.3f}, "
                 f"{c.closure_hit}/{c.closure_n} closures", ha="left", va="center", fontsize=8)
-    for p in gold:
-        if t0 <= p.start * 100 < t1 and mm.phone_key(p.label):
-            ax.text((p.start + p.end) / 2, 4.1, p.label, ha="center", fontsize=7, rotation=90)
-            ax.axvline(p.start, color="0.85", lw=0.5, zorder=0)
-    ax.set_xlim(t0 / 100, t1 / 100)
-    ax.set_ylim(-0.2, 4.6)
-    ax.set_yticks([])
-    ax.set_xlabel("seconds")
-    ax.legend(handles=[plt.Rectangle((0, 0), 1, 1, color=colours[m]) for m in mm.MOUTHS],
-              labels=list(mm.MOUTHS), ncol=9, loc="upper right", bbox_to_anchor=(1, -0.25), fontsize=8)
-    ax.set_title(f"{ln['speaker']} (held out), the packaged model through the Rhubarb chart; faded = "
-                 f"disagrees with the phone within +-40 ms (A = lips closed)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(a.out, dpi=110)
-    print(a.out)
+    mouth_figures.finish(fig, ax, plt, gold, t0 / 100, t1 / 100, 4.1,
+                         f"{ln['speaker']} (held out), the packaged model through the Rhubarb "
+                         f"chart; faded = disagrees with the phone within +-40 ms (A = lips closed)",
+                         a.out)
 
 
 if __name__ == "__main__":

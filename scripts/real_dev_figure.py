@@ -17,6 +17,7 @@ from visemenet_core import features, mouth_measures as mm, pipeline  # noqa: E40
 from visemenet_core.audio import load  # noqa: E402
 from visemenet_core.procedural import animator  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
+import mouth_figures  # noqa: E402  (scripts/, beside this file)
 
 
 def main():
@@ -39,7 +40,7 @@ def main():
             ("previous model", pipeline.animate(x, 16000, model=a.previous, keys=False).dense)]
     truth = mm.truth_track(gold, T)
     fig, ax = plt.subplots(figsize=(14, 3.2))
-    colours = dict(zip(mm.MOUTHS, plt.cm.tab10(np.arange(9))))
+    colours = mouth_figures.colours(plt)
     for r, (name, dense) in enumerate(rows):
         bits = mm.mouth_track(dense[:T])
         scored, agrees = mm.shape_frames(truth, bits)
@@ -48,21 +49,9 @@ def main():
             ok = agrees[t] or not scored[t]
             ax.add_patch(plt.Rectangle((t / 100, r), 0.01, 0.8, color=colours[m], alpha=1 if ok else 0.35))
         ax.text(-0.02, r + 0.4, name, ha="right", va="center", fontsize=9)
-    for p in gold:
-        if p.start * 100 < T and mm.phone_key(p.label):
-            ax.text((p.start + p.end) / 2, 3.15, p.label, ha="center", fontsize=7, rotation=90)
-            ax.axvline(p.start, ymin=0, ymax=1, color="0.85", lw=0.5, zorder=0)
-    ax.set_xlim(0, T / 100)
-    ax.set_ylim(-0.2, 3.6)
-    ax.set_yticks([])
-    ax.set_xlabel("seconds")
-    ax.legend(handles=[plt.Rectangle((0, 0), 1, 1, color=colours[m]) for m in mm.MOUTHS],
-              labels=list(mm.MOUTHS), ncol=9, loc="upper right", bbox_to_anchor=(1, -0.25), fontsize=8)
-    ax.set_title(f"{ln['speaker']} (held out): the mouth shown per frame; faded = disagrees with the "
-                 f"phone within +-40 ms", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(a.out, dpi=110)
-    print(a.out)
+    mouth_figures.finish(fig, ax, plt, gold, 0.0, T / 100, 3.15,
+                         f"{ln['speaker']} (held out): the mouth shown per frame; faded = disagrees "
+                         f"with the phone within +-40 ms", a.out)
 
 
 if __name__ == "__main__":
