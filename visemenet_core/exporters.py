@@ -36,7 +36,7 @@ import numpy as np
 
 from . import rigmap, safe_io
 from .keys import reduce as keyreduce
-from .keys.frames import hold_frames, scene_grid
+from .keys.frames import hold_frames
 from .result import Animation
 
 MAX_FPS = 1000.0             # a Moho frame rate above this is a typo
@@ -81,10 +81,8 @@ def to_moho(anim: Animation, fps: float = 24.0, preston_blair: bool = False) -> 
     the shape that covers most of it, and a shape shorter than a frame still gets one
     (keys.frames.hold_frames), so a 30 ms closure is not lost between two 24 fps frames."""
     t = rigmap.get("rhubarb")
-    onehot = rigmap.apply_template(t, anim.dense, channels=anim.channels, fps=anim.fps)
-    grid = scene_grid(max(float(anim.duration), 0.0), fps, 1.0, 1.0)
-    shapes = np.argmax(hold_frames(onehot, anim.fps, grid, 1.0 / fps), axis=1) if len(onehot) else \
-        np.full(len(grid), t.targets.index(t.select["rest"]))
+    per = frame_values(anim, t, fps)                      # one shape per frame (hold_frames)
+    shapes = np.where(per.max(axis=1) > 0, np.argmax(per, axis=1), t.targets.index(t.select["rest"]))
     out = ["MohoSwitch1"]
     for k in np.flatnonzero(np.r_[True, shapes[1:] != shapes[:-1]]) if len(shapes) else []:
         v = t.targets[shapes[k]]

@@ -382,7 +382,7 @@ def test_templates_on_demo_meshes(scene, addon, speech, naming, template, closur
 
 def test_closure_between_frames_reaches_full_contact_on_a_frame(scene, addon, speech, tmp_path):
     """A lip closure whose 30 ms of full contact lies between two 24 fps frames keys full contact
-    on the frame nearest it (keys.reduce.frames_on_contacts), on a 3D rig and on a 2D chart."""
+    on the frame nearest it (keys.reduce.frames_on_contacts), on the demo face's MBP shape key."""
     from visemenet_core.result import Animation
     from visemenet_core.schema import CHANNELS
     a = speech["anim"]

@@ -380,10 +380,10 @@ def reduce_animation(dense, channels: Sequence[str], fps: float = DENSE_FPS,
     dense = np.asarray(dense, np.float64)
     if dense.ndim != 2 or dense.shape[1] != len(channels):
         raise ValueError(f"dense must be (frames, {len(channels)}), got {dense.shape}")
-    const = set(constant)
+    const, touch = set(constant), set(contacts)
     keys = reduce_curves(dense, fps, tolerance, scene_fps=scene_fps, fps_base=fps_base,
                          frame_start=frame_start, constant=[c in const for c in channels],
-                         poses=poses, contacts=[c in set(contacts) for c in channels])
+                         poses=poses, contacts=[c in touch for c in channels])
     return dict(zip(channels, keys))
 
 
