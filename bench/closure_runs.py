@@ -53,7 +53,7 @@ class ClosureRun(NamedTuple):
 def closure_runs(row: "tune_post.Cached") -> List[ClosureRun]:
     """The ClosureRuns of one cached utterance, post-processed with its model's own settings."""
     dense = P.to_dense(row.out, row.thresholds, row.closures, level=row.level)
-    no_events = P.to_dense(row.out, row.thresholds, row.closures._replace(event_act=1.01),
+    no_events = P.to_dense(row.out, row.thresholds, row.closures._replace(event_act=1.01, dip_db=0.0),
                            level=row.level)
     closed, closed0 = mm._closed(dense), mm._closed(no_events)
     T = len(closed)

@@ -296,7 +296,10 @@ def main(argv=None) -> int:
         if check:
             print(f"corpus check, the model's own gates{_check_line(fit.check_start)}; fitted{fitted}")
         return 0
-    grid = [D, D._replace(event_act=1.01)]                      # event_act 1.01: no closure events
+    grid = [D, D._replace(event_act=1.01, dip_db=0.0)]          # event_act 1.01, dip_db 0: no closure events
+    grid += [D._replace(dip_db=0.0)]                            # no dip events (before round 30)
+    grid += [D._replace(dip_act=act, dip_joint=joint, dip_db=db)
+             for act, joint, db in ((0.4, 0.07, 6.5), (0.5, 0.05, 6.5), (0.5, 0.07, 4.3), (0.5, 0.07, 8.7))]
     grid += [D._replace(event_act=act, event_joint=joint)
              for act, joint in ((0.6, 0.12), (0.3, 0.08), (0.3, 0.1), (0.3, 0.15), (0.3, 0.2))]
     grid += [D._replace(event_hold_max=h, event_ramp=r) for h, r in ((1, 2), (3, 2), (2, 4), (99, 4))]

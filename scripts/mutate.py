@@ -72,7 +72,10 @@ MUTANTS = [
     ("postprocess", CORE + "postprocess.py", "if a > 0 and level is not None:", "if a > 0 and b < T and level is not None:", POST, "no word tail where the pause closes the clip"),
     ("postprocess", CORE + "postprocess.py", "quiet = own + PAUSE_TAIL_DB * np.log(10.0) / 10.0", "quiet = own + PAUSE_TAIL_DB", POST, "tail margin in nats, not dB"),
     ("postprocess", CORE + "postprocess.py", "t, stop = lag, min(lag_max, len(level))", "t, stop = lag, len(level)", POST, "the word-tail hold not capped"),
-    ("pipeline", CORE + "pipeline.py", "dense = postprocess.to_dense(out, eng.model.thresholds, level=level)", "dense = postprocess.to_dense(out, eng.model.thresholds)", POST, "the pipeline does not give the pause gate the level"),
+    ("postprocess", CORE + "postprocess.py", "return (before - lev >= depth) & (after - lev >= depth)", "return (before - lev >= depth) | (after - lev >= depth)", POST, "a level dip needs a louder frame on one side only (a pause's edge counts)"),
+    ("postprocess", CORE + "postprocess.py", "depth = depth_db * np.log(10.0) / 10.0", "depth = depth_db", POST, "dip depth in nats, not dB"),
+    ("postprocess", CORE + "postprocess.py", 'events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures, level)', 'events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures)', POST, "to_dense does not give the closure events the level (no dip events)"),
+    ("pipeline", CORE + "pipeline.py", "dense = postprocess.model_dense(out, eng.model, level=level)", "dense = postprocess.model_dense(out, eng.model)", ["tests/test_postprocess.py", "tests/test_cli.py"], "the pipeline does not give the pause gate the level"),
     # keys
     ("keys", CORE + "keys/frames.py", "frames = np.arange(f0, f1 + 1)", "frames = np.arange(f0, f1)", KEYS, "scene-frame grid drops its last frame (issue 17 survivor)"),
     ("keys", CORE + "keys/bezier.py", "HANDLE_DIV = 2.5614", "HANDLE_DIV = 3.0", KEYS, "Bezier handle divisor 2.5614 -> 3.0 (issue 17 survivor)"),

@@ -178,6 +178,48 @@ def test_closure_needs_both_stages():
     assert P.to_dense(o, np.full(29, 0.72))[:, C["MBP"]].max() < 0.5
 
 
+def test_level_dips_are_quiet_frames_between_louder_ones():
+    lev = np.full(100, -3.0)
+    lev[48:53] = -3.0 - 2.0                 # 8.7 dB under the sound either side: a closure
+    lev[80:] = -9.0                         # a pause to the clip's end: no louder frame after it
+    dips = P.level_dips(lev, 6.5, 8)
+    assert dips[48:53].all() and dips.sum() == 5
+    assert not P.level_dips(lev, 9.0, 8).any()                 # deeper than the dip
+    assert (P.level_dips(lev + 4.0, 6.5, 8) == dips).all()     # the clip's gain does not move it
+    # the louder frame must lie within the window on both sides
+    wide = np.full(100, -3.0)
+    wide[30:70] = -6.0
+    assert not P.level_dips(wide, 6.5, 8)[40:60].any()
+
+
+def test_weak_closure_inside_a_level_dip_closes_the_lips():
+    """Step 4b: evidence under the joint gate but over the dip gates closes the lips only where
+    the audio dips (a closure's silence or murmur); without the level, or with dips off, or with
+    the activation under dip_act, it stays open."""
+    act = P.DIP_ACT + 0.05
+    logit = _group_logit((P.DIP_JOINT + P.CLOSURE_EVENT_JOINT) / 2 / act)   # between the gates
+    flat = np.full(100, -3.0)
+    dipped = flat.copy()
+    dipped[47:54] = -3.0 - 1.0 - P.DIP_DB * np.log(10.0) / 10.0
+
+    def mbp(level, settings=P.DEFAULT_CLOSURES, a=act):
+        o = outputs()
+        o["v"][:, C["MBP"]] = 0.95
+        o["a"][49:52, C["MBP"]] = a
+        o["z"] = np.zeros((100, 21))
+        o["z"][47:54, P.MBP_GROUP] = logit
+        return P.to_dense(o, np.full(29, 0.72), settings, level=level)[:, C["MBP"]]
+
+    assert mbp(dipped)[50] == 1.0
+    assert mbp(dipped).max() == 1.0 and (mbp(dipped) >= 0.5).sum() <= 10
+    assert mbp(flat).max() < 0.5
+    assert mbp(None).max() < 0.5
+    assert mbp(dipped, P.DEFAULT_CLOSURES._replace(dip_db=0.0)).max() < 0.5
+    assert mbp(dipped, a=P.DIP_ACT - 0.05).max() < 0.5
+    with pytest.raises(ValueError):
+        mbp(dipped[:-1])
+
+
 def test_snapped_closure_leaves_the_neighbouring_vowel_its_frames():
     """A 60 ms bilabial inside a quiet vowel: the mouth shows MBP (argmax) on the closure's frames
     only, so the vowel around it stays visible; without the sharpening the snapped segment's

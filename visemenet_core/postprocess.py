@@ -36,6 +36,16 @@
    0.947 -> 0.952 and on the dev set 0.879 -> 0.914, for false closures 0.39 -> 0.42 and
    0.45 -> 0.47 (the training speakers' closures saturate; the dev set chose among the gates
    that tie there).
+4b. Closures the audio shows (round 30): where the frame level is given, a frame at least DIP_DB
+   quieter than the loudest frame within DIP_WINDOW frames on each side (level_dips: a stop's
+   silence or a nasal's murmur between two louder sounds) needs only DIP_ACT activation and
+   DIP_JOINT joint evidence for an event. The cold-voiced MFA clip's "corpus" has its P's
+   closure 19 dB under the vowels with the group stage split between LNTD, Th and MBP (joint
+   0.08 under the packaged gate 0.10). Gold-labelled real speech, the packaged ai1dp: dev lip
+   closure 194 -> 195 of 197 (the MFA author 24 -> 25 of 27), false closures 0.616 -> 0.617,
+   shape 0.9145 -> 0.9148; training speakers shape 0.9449 -> 0.9448, false closures 0.562 ->
+   0.568; looser gates (activation 0.3-0.4, joint 0.03-0.05) added 1-3 Debian bilabials for up
+   to 0.07 more false closures.
 5. Pauses: where the phoneme-group stage's silence posterior (a 90 ms moving mean) is at least
    PAUSE_SIL_P for PAUSE_MIN_RUN frames or more (200 ms; PAUSE_MIN_RUN_EDGE, 100 ms, where the run
    opens or closes the clip), every rig control is faded to 0 from PAUSE_LAG frames after the
@@ -99,6 +109,10 @@ CLOSURE_EVENT_HOLD = 1      # frames at full contact either side of the event's 
 CLOSURE_EVENT_HOLD_MAX = 2  # ... and at most (a long run of evidence is one closure, not a held one)
 CLOSURE_EVENT_RAMP = 2      # frames of the linear ramp in and out
 CLOSURE_SHARPEN = 3.0       # exponent of a snapped MBP / lips_MMM segment's shape (step 3)
+DIP_DB = 6.5        # step 4b: a frame this much quieter (dB) than the loudest frame within ...
+DIP_WINDOW = 8      # ... this many frames on each side is a closure the audio shows; there ...
+DIP_ACT = 0.5       # ... an MBP activation of at least this ...
+DIP_JOINT = 0.07    # ... and activation x MBP group posterior of at least this make an event
 EVENT_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
 PAUSE_SMOOTH = 9     # step 5: frames of the moving mean of the silence posterior ...
 PAUSE_SIL_P = 0.2    # ... at least this (a breath or a sniff leaves it hovering at 0.2-0.7) ...
@@ -126,6 +140,11 @@ class ClosureSettings(NamedTuple):
     event_joint: float = CLOSURE_EVENT_JOINT  # ... and activation x MBP group posterior
     event_hold_max: int = CLOSURE_EVENT_HOLD_MAX  # frames at full contact either side, at most
     event_ramp: int = CLOSURE_EVENT_RAMP    # frames of the ramp in and out
+    dip_db: float = DIP_DB                  # step 4b: depth (dB) of the level dip that lets a
+                                            # weaker event through; 0: no dip events
+    dip_window: int = DIP_WINDOW            # frames each side where a louder frame must lie
+    dip_act: float = DIP_ACT                # MBP activation at least, inside a dip ...
+    dip_joint: float = DIP_JOINT            # ... and activation x group posterior at least
 
 
 DEFAULT_CLOSURES = ClosureSettings()
@@ -193,13 +212,32 @@ def _softmax(z: np.ndarray) -> np.ndarray:
     return e / e.sum(axis=1, keepdims=True)
 
 
+def level_dips(level: np.ndarray, depth_db: float, window: int) -> np.ndarray:
+    """(T,) log frame energy in nats (features.level) -> (T,) bool: frames at least depth_db
+    quieter than the loudest frame among the `window` frames before them and, too, than the
+    loudest among the `window` after them (a closure's silence or murmur between two louder
+    sounds; a pause's edges are not dips, it has no louder frame on one side). Relative levels
+    only: the clip's gain does not move it."""
+    lev = np.asarray(level, np.float64)
+    T = len(lev)
+    before = np.full(T, -np.inf)
+    after = np.full(T, -np.inf)
+    for s in range(1, min(window, T - 1) + 1):
+        np.maximum(before[s:], lev[:-s], out=before[s:])
+        np.maximum(after[:-s], lev[s:], out=after[:-s])
+    depth = depth_db * np.log(10.0) / 10.0                 # dB -> nats of power
+    return (before - lev >= depth) & (after - lev >= depth)
+
+
 def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
-                   settings: ClosureSettings = DEFAULT_CLOSURES) -> np.ndarray:
+                   settings: ClosureSettings = DEFAULT_CLOSURES,
+                   level: Optional[np.ndarray] = None) -> np.ndarray:
     """(T,) MBP activation probabilities and (T, 21) phoneme-group logits -> (T,) float32 closure
-    track: 1 over each event (frames where both stages point to a bilabial, see step 4), held
-    CLOSURE_EVENT_HOLD to settings.event_hold_max frames either side of its most confident frame
-    (half the run of evidence, within those bounds), ramped over settings.event_ramp frames either
-    side; 0 elsewhere."""
+    track: 1 over each event (frames where both stages point to a bilabial, see step 4; with
+    `level`, (T,) log frame energy in nats, also the weaker evidence inside a level dip, step
+    4b), held CLOSURE_EVENT_HOLD to settings.event_hold_max frames either side of its most
+    confident frame (half the run of evidence, within those bounds), ramped over
+    settings.event_ramp frames either side; 0 elsewhere."""
     T = len(prob_mbp)
     track = np.zeros(T, np.float32)
     if T == 0:
@@ -207,6 +245,9 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
     group = _softmax(np.asarray(group_logits, np.float64))[:, MBP_GROUP]
     joint = prob_mbp * group
     on = (prob_mbp >= settings.event_act) & (joint >= settings.event_joint)
+    if level is not None and settings.dip_db > 0:
+        dip = level_dips(level, settings.dip_db, settings.dip_window)
+        on |= dip & (prob_mbp >= settings.dip_act) & (joint >= settings.dip_joint)
     for a, b in zip(*true_runs(on)):
         centre = a + int(np.argmax(joint[a:b]))
         half = min(max(CLOSURE_EVENT_HOLD, (b - a) // 2), settings.event_hold_max)
@@ -287,8 +328,11 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
     """Engine outputs (a: (T,29) probabilities, v: (T,29), j: (T,2), z: (T,21) group logits,
     optional: without it steps 4 and 5 are skipped) -> dense (T, 31) in [0, 1], 100 fps.
     level: optional (T,) log frame energy in nats of the same frames (features.level, before
-    any channel normalisation); step 5 then keeps a word's fading tail (pause_gate)."""
+    any channel normalisation); step 4b then finds closures in its dips (closure_events) and
+    step 5 keeps a word's fading tail (pause_gate). Raises ValueError when level is not (T,)."""
     prob, val, jl = out["a"], out["v"], out["j"]
+    if level is not None and np.shape(level) != (len(prob),):
+        raise ValueError(f"level must be ({len(prob)},): one log energy per frame, got {np.shape(level)}")
     min_run = np.full(N_RIG, MIN_RUN)
     min_run[CLOSURE_CHANNELS] = closures.min_run
     active = _drop_short_runs(_median5(prob > thresholds[None, :]), min_run)
@@ -303,7 +347,7 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
                                      sharpen)
     groups = _field(out, "z")
     if groups is not None:
-        events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures)
+        events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures, level)
         for c in EVENT_CHANNELS:
             dense[:, c] = np.maximum(dense[:, c], events)
         dense[:, :N_RIG] *= pause_gate(groups, level)[:, None]
