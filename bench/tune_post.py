@@ -14,7 +14,7 @@ Tune on the training speakers' gold labels (the default split), report on realsp
 
 --write (round 23): the closure events' gates depend on how sure the network is at a bilabial (a
 model trained with --closure-frames bilabial peaks lower there), so they are fitted per model, as
-its thresholds are: over GATE_GRID, the setting of the best shape + lip closure + rest on the
+its thresholds are: over GATE_GRID (x DIP_ACT_GRID since round 30), the setting of the best shape + lip closure + rest on the
 split, among those whose false closures stay within FALSE_SLACK of the model's own settings' (a
 lower gate buys closures with false ones); of those within 1e-4 of the best, the fewest false
 closures, then the nearest to the model's own. The copy carries them as its "closures" (weights
@@ -109,6 +109,8 @@ def corpus_kit(rows, closures: P.ClosureSettings) -> dict:
 
 
 GATE_GRID = [(act, joint) for act in (0.25, 0.3, 0.4) for joint in (0.06, 0.08, 0.1, 0.12, 0.15)]
+DIP_ACT_GRID = (0.4, 0.5)   # round 30: the dip events' activation gate (step 4b), fitted with the
+                            # event gates (a network less sure at bilabials peaks lower in a dip too)
 FALSE_SLACK = 0.01      # false closures (share of closure runs on no M/B/P) a gate fit may add
 CHECK_SLACK = 0.002     # lip closure on the corpus check (--corpus) a gate fit may lose: round 24's
                         # dev fit of a5 bought one dev bilabial with 0.3 points of TTS closures
@@ -166,14 +168,14 @@ def _robust_miss(robust, closures: P.ClosureSettings) -> str:
 
 class GateFit(NamedTuple):
     """What fit_gates chose, with the check scores it already has (main reports them)."""
-    closures: Optional[P.ClosureSettings]  # start with the chosen event_act and event_joint
+    closures: Optional[P.ClosureSettings]  # start with the chosen event_act, event_joint, dip_act
                                       # (None: no setting passes the robust checks)
     check_start: Optional[dict]       # corpus_kit scores of the check rows under start (None: no check)
     check_fitted: Optional[dict]      # ... under the chosen settings
 
 
 def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -> GateFit:
-    """start with the (event_act, event_joint) of GATE_GRID that scores the best shape + closure +
+    """start with the (event_act, event_joint) of GATE_GRID and the dip_act of DIP_ACT_GRID that scores the best shape + closure +
     rest on cache, among those whose false closures stay within FALSE_SLACK of start's and, with
     check (CorpusCached rows: the second truth), whose lip closure there stays within
     CHECK_SLACK of start's, and, with robust (RobustCheck), that keep the install guard's
@@ -183,11 +185,11 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -
     base = kit(cache, closures=start)
     base_check = corpus_kit(check, start) if check else None
     start_miss = _robust_miss(robust, start)
-    log(f"start {start.event_act:g} / {start.event_joint:g}: {_line(base)}{_check_line(base_check)}"
+    log(f"start {start.event_act:g} / {start.event_joint:g} / dip act {start.dip_act:g}: {_line(base)}{_check_line(base_check)}"
         f"{f'  (refused: {start_miss})' if start_miss else ''}")
     scored = [] if start_miss else [(start, base, base_check)]
-    for act, joint in GATE_GRID:
-        cs = start._replace(event_act=act, event_joint=joint)
+    for (act, joint), dip_act in ((g, d) for g in GATE_GRID for d in DIP_ACT_GRID):
+        cs = start._replace(event_act=act, event_joint=joint, dip_act=dip_act)
         s = kit(cache, closures=cs)
         c = corpus_kit(check, cs) if check else None
         why = ""
@@ -197,7 +199,8 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -
             why = "loses closures on the corpus"
         else:
             why = _robust_miss(robust, cs)
-        log(f"  act {act:g} joint {joint:g}: {_line(s)}{_check_line(c)}{f'  ({why})' if why else ''}")
+        log(f"  act {act:g} joint {joint:g} dip act {dip_act:g}: {_line(s)}{_check_line(c)}"
+            f"{f'  ({why})' if why else ''}")
         if not why:
             scored.append((cs, s, c))
     if not scored:
@@ -206,7 +209,8 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -
         return GateFit(None, base_check, None)
     top = max(_sum(s) for _, s, _ in scored)
     near = [x for x in scored if _sum(x[1]) >= top - 1e-4]
-    dist = lambda cs: abs(cs.event_act - start.event_act) + abs(cs.event_joint - start.event_joint)
+    dist = lambda cs: (abs(cs.event_act - start.event_act) + abs(cs.event_joint - start.event_joint)
+                       + abs(cs.dip_act - start.dip_act))
     best, _, best_check = min(near, key=lambda x: ((x[1]["false_closure"] or 0), dist(x[0])))
     return GateFit(best, base_check, best_check)
 
@@ -290,9 +294,11 @@ def main(argv=None) -> int:
                            {"closures": f"bench/tune_post.py --labels {a.labels} --split {a.split} "
                                         f"{f'--corpus {a.corpus} ' if a.corpus else ''}"
                                         f"{'--robust ' if a.robust else ''}"
-                                        f"--write: act {best.event_act:g}, joint {best.event_joint:g}"
+                                        f"--write: act {best.event_act:g}, joint {best.event_joint:g}, "
+                                        f"dip act {best.dip_act:g}"
                                         f"{fitted}"})
-        print(f"wrote {a.write}: event_act {best.event_act:g}, event_joint {best.event_joint:g}")
+        print(f"wrote {a.write}: event_act {best.event_act:g}, event_joint {best.event_joint:g}, "
+              f"dip_act {best.dip_act:g}")
         if check:
             print(f"corpus check, the model's own gates{_check_line(fit.check_start)}; fitted{fitted}")
         return 0
