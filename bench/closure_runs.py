@@ -7,7 +7,7 @@ A closure run is a run of frames with MBP >= mouth_measures.CLOSED in the curves
 (numpy engine, post-processing with the model's own thresholds and gates); it is true when it
 meets an aligned M, B or P (+- 30 ms, as the kit's lip closure counts it), false otherwise (the
 kit's false closures). It is "events only" when the same curves without the closure events
-(event_act 1.01) have no closed frame in it. For each kind the table gives the percentiles of
+(event_act 1.01, dip_db 0) have no closed frame in it. For each kind the table gives the percentiles of
 what the post-processing could tell them apart by: the MBP activation's peak over the run, the
 phoneme-group stage's MBP posterior's peak, and the frame level's dip (nats: the run's lowest
 level, +-2 frames, under the quieter of the loudest levels in the 120 ms either side), then the

@@ -14,10 +14,11 @@ Tune on the training speakers' gold labels (the default split), report on realsp
 
 --write (round 23): the closure events' gates depend on how sure the network is at a bilabial (a
 model trained with --closure-frames bilabial peaks lower there), so they are fitted per model, as
-its thresholds are: over GATE_GRID (x DIP_ACT_GRID since round 30), the setting of the best shape + lip closure + rest on the
-split, among those whose false closures stay within FALSE_SLACK of the model's own settings' (a
-lower gate buys closures with false ones); of those within 1e-4 of the best, the fewest false
-closures, then the nearest to the model's own. The copy carries them as its "closures" (weights
+its thresholds are: over GATE_GRID (crossed with DIP_ACT_GRID, the dip events' activation gate,
+since round 30), the setting of the best shape + lip closure + rest on the split, among those
+whose false closures stay within FALSE_SLACK of the model's own settings' (a lower gate buys
+closures with false ones); of those within 1e-4 of the best, the fewest false closures, then the
+nearest to the model's own. The copy carries them as its "closures" (weights
 and thresholds as they were). Round 23 fitted them on realspeech_dev: the training speakers,
 which the network was trained on, close 0.99 of their bilabials at any gate (docs/model.md).
 
@@ -175,21 +176,24 @@ class GateFit(NamedTuple):
 
 
 def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -> GateFit:
-    """start with the (event_act, event_joint) of GATE_GRID and the dip_act of DIP_ACT_GRID that scores the best shape + closure +
-    rest on cache, among those whose false closures stay within FALSE_SLACK of start's and, with
-    check (CorpusCached rows: the second truth), whose lip closure there stays within
-    CHECK_SLACK of start's, and, with robust (RobustCheck), that keep the install guard's
+    """start with the (event_act, event_joint) of GATE_GRID and the dip_act of DIP_ACT_GRID (dip
+    events on at start's depth, or DIP_DB where start has them off: a record from before round 30)
+    that scores the best shape + closure + rest on cache, among those whose false closures stay
+    within FALSE_SLACK of start's and, with check (CorpusCached rows: the second truth), whose lip
+    closure there stays within CHECK_SLACK of start's, and, with robust (RobustCheck), that keep the install guard's
     degraded closures (start's own gates too); of the settings within 1e-4 of the best, the fewest
     false closures, then the nearest to start. Returns that choice (start where no setting
     passes: None) with check's scores under start and under it."""
     base = kit(cache, closures=start)
     base_check = corpus_kit(check, start) if check else None
     start_miss = _robust_miss(robust, start)
-    log(f"start {start.event_act:g} / {start.event_joint:g} / dip act {start.dip_act:g}: {_line(base)}{_check_line(base_check)}"
+    log(f"start {start.event_act:g} / {start.event_joint:g} / dip act {start.dip_act:g} "
+        f"({start.dip_db:g} dB): {_line(base)}{_check_line(base_check)}"
         f"{f'  (refused: {start_miss})' if start_miss else ''}")
+    dip_db = start.dip_db or P.DIP_DB
     scored = [] if start_miss else [(start, base, base_check)]
     for (act, joint), dip_act in ((g, d) for g in GATE_GRID for d in DIP_ACT_GRID):
-        cs = start._replace(event_act=act, event_joint=joint, dip_act=dip_act)
+        cs = start._replace(event_act=act, event_joint=joint, dip_act=dip_act, dip_db=dip_db)
         s = kit(cache, closures=cs)
         c = corpus_kit(check, cs) if check else None
         why = ""

@@ -35,8 +35,12 @@ def main():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    ln = next(l for l in realspeech.read_labels(a.labels, "realspeech_dev")
-              if l.get("gold_phones") and a.file in l["file"])
+    found = [l for l in realspeech.read_labels(a.labels, "realspeech_dev")
+             if l.get("gold_phones") and a.file in l["file"]]
+    if not found:
+        sys.exit(f"{a.labels}: no gold-labelled realspeech_dev utterance whose file contains "
+                 f"{a.file!r}; pass --file with part of a file name from its labels.jsonl")
+    ln = found[0]
     gold = realspeech.phones_of(ln["gold_phones"])
     feats = features.compute(load(realspeech.audio_path(ln)).samples)
     eng = pipeline.get_engine(None)
@@ -46,7 +50,9 @@ def main():
     on = P.to_dense(out, eng.model.thresholds, cs, level=level)[:, CHANNEL_INDEX["MBP"]]
     off = P.to_dense(out, eng.model.thresholds, cs._replace(dip_db=0.0), level=level)[:, CHANNEL_INDEX["MBP"]]
     act = np.asarray(out["a"])[:, CHANNEL_INDEX["MBP"]]
-    joint = act * P._softmax(np.asarray(out["z"], np.float64))[:, P.MBP_GROUP]
+    z = np.asarray(out["z"], np.float64)
+    group = np.exp(z - z.max(axis=1, keepdims=True))
+    joint = act * (group / group.sum(axis=1, keepdims=True))[:, P.MBP_GROUP]   # as step 4 reads it
     dips = P.level_dips(level, cs.dip_db, cs.dip_window)
 
     f0, f1 = int(a.start * 100), int((a.start + a.seconds) * 100)

@@ -338,8 +338,11 @@ def load(path: Optional[str] = None) -> Model:
 
 
 def _closures(doc: Optional[Dict], path: str) -> ClosureSettings:
-    """The file's "closures" object -> ClosureSettings (fields it leaves out: the defaults); each
-    value a number >= 0 of its default's type (a whole number for the frame counts)."""
+    """The file's "closures" object -> ClosureSettings (fields it leaves out: the defaults, except
+    that a record without "dip_db" gets 0: it was tuned before round 30's dip events existed, and
+    later defaults must not move a tuned model); each value a number >= 0 of its default's type (a
+    whole number for the frame counts). No record at all: the defaults, as a freshly trained
+    model has."""
     if doc is None:
         return DEFAULT_CLOSURES
     if not isinstance(doc, dict):
@@ -358,6 +361,7 @@ def _closures(doc: Optional[Dict], path: str) -> ClosureSettings:
                              f"{'whole ' if kind is int else ''}number >= 0; the model file is "
                              f"corrupt, reinstall or retune it")
         out[k] = kind(v)
+    out.setdefault("dip_db", 0.0)
     return DEFAULT_CLOSURES._replace(**out)
 
 

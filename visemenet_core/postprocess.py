@@ -38,14 +38,15 @@
    that tie there).
 4b. Closures the audio shows (round 30): where the frame level is given, a frame at least DIP_DB
    quieter than the loudest frame within DIP_WINDOW frames on each side (level_dips: a stop's
-   silence or a nasal's murmur between two louder sounds) needs only DIP_ACT activation and
-   DIP_JOINT joint evidence for an event. The cold-voiced MFA clip's "corpus" has its P's
+   silence or a nasal's murmur between two louder sounds) makes an event from DIP_ACT activation
+   and DIP_JOINT joint evidence: a lower joint gate than step 4's, with an activation gate of its
+   own (0.5, above the packaged model's 0.4). The cold-voiced MFA clip's "corpus" has its P's
    closure 19 dB under the vowels with the group stage split between LNTD, Th and MBP (joint
    0.08 under the packaged gate 0.10). Gold-labelled real speech, the packaged ai1dp: dev lip
    closure 194 -> 195 of 197 (the MFA author 24 -> 25 of 27), false closures 0.616 -> 0.617,
    shape 0.9145 -> 0.9148; training speakers shape 0.9449 -> 0.9448, false closures 0.562 ->
-   0.568; looser gates (activation 0.3-0.4, joint 0.03-0.05) added 1-3 Debian bilabials for up
-   to 0.07 more false closures.
+   0.568; looser gates (activation 0.3-0.4, joint 0.03-0.07, docs/model.md round 30) added up to
+   6 Debian bilabials for up to 0.07 more false closures.
 5. Pauses: where the phoneme-group stage's silence posterior (a 90 ms moving mean) is at least
    PAUSE_SIL_P for PAUSE_MIN_RUN frames or more (200 ms; PAUSE_MIN_RUN_EDGE, 100 ms, where the run
    opens or closes the clip), every rig control is faded to 0 from PAUSE_LAG frames after the
@@ -140,8 +141,8 @@ class ClosureSettings(NamedTuple):
     event_joint: float = CLOSURE_EVENT_JOINT  # ... and activation x MBP group posterior
     event_hold_max: int = CLOSURE_EVENT_HOLD_MAX  # frames at full contact either side, at most
     event_ramp: int = CLOSURE_EVENT_RAMP    # frames of the ramp in and out
-    dip_db: float = DIP_DB                  # step 4b: depth (dB) of the level dip that lets a
-                                            # weaker event through; 0: no dip events
+    dip_db: float = DIP_DB                  # step 4b: depth (dB) of the level dip in which a
+                                            # lower joint gate holds; 0: no dip events
     dip_window: int = DIP_WINDOW            # frames each side where a louder frame must lie
     dip_act: float = DIP_ACT                # MBP activation at least, inside a dip ...
     dip_joint: float = DIP_JOINT            # ... and activation x group posterior at least
@@ -216,8 +217,9 @@ def level_dips(level: np.ndarray, depth_db: float, window: int) -> np.ndarray:
     """(T,) log frame energy in nats (features.level) -> (T,) bool: frames at least depth_db
     quieter than the loudest frame among the `window` frames before them and, too, than the
     loudest among the `window` after them (a closure's silence or murmur between two louder
-    sounds; a pause's edges are not dips, it has no louder frame on one side). Relative levels
-    only: the clip's gain does not move it."""
+    sounds). A silence longer than 2 * window + 1 frames has frames with no louder one on one
+    side, so only its edges can be dips; a shorter gap between two words is a dip over its whole
+    length. Relative levels only: the clip's gain does not move it."""
     lev = np.asarray(level, np.float64)
     T = len(lev)
     before = np.full(T, -np.inf)
@@ -329,10 +331,15 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
     optional: without it steps 4 and 5 are skipped) -> dense (T, 31) in [0, 1], 100 fps.
     level: optional (T,) log frame energy in nats of the same frames (features.level, before
     any channel normalisation); step 4b then finds closures in its dips (closure_events) and
-    step 5 keeps a word's fading tail (pause_gate). Raises ValueError when level is not (T,)."""
+    step 5 keeps a word's fading tail (pause_gate). Raises ValueError when level is not (T,)
+    finite numbers."""
     prob, val, jl = out["a"], out["v"], out["j"]
     if level is not None and np.shape(level) != (len(prob),):
-        raise ValueError(f"level must be ({len(prob)},): one log energy per frame, got {np.shape(level)}")
+        raise ValueError(f"level must be ({len(prob)},): one log energy per frame, got "
+                         f"{np.shape(level)}; pass features.level(feats) of the same frames")
+    if level is not None and not np.isfinite(level).all():
+        raise ValueError("level has a frame that is not a finite number; pass features.level(feats) "
+                         "of the same frames (it floors silence at a finite log energy)")
     min_run = np.full(N_RIG, MIN_RUN)
     min_run[CLOSURE_CHANNELS] = closures.min_run
     active = _drop_short_runs(_median5(prob > thresholds[None, :]), min_run)
