@@ -59,7 +59,7 @@ def closure_runs(row: "tune_post.Cached") -> List[ClosureRun]:
     T = len(closed)
     spans = mm._bilabial_spans(row.phones, T, mm.DENSE_FPS)
     truth = mm.truth_track(row.phones, T, mm.DENSE_FPS)
-    group = P._softmax(np.asarray(row.out["z"], np.float64))[:, P.MBP_GROUP]
+    group = P.group_posteriors(row.out["z"])[:, P.MBP_GROUP]
     act = np.asarray(row.out["a"])[:, CHANNEL_INDEX["MBP"]]
     runs = list(zip(*true_runs(closed)))
     false = set(mm._false_runs(runs, spans))      # the kit's own false closures

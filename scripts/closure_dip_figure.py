@@ -50,9 +50,7 @@ def main():
     on = P.to_dense(out, eng.model.thresholds, cs, level=level)[:, CHANNEL_INDEX["MBP"]]
     off = P.to_dense(out, eng.model.thresholds, cs._replace(dip_db=0.0), level=level)[:, CHANNEL_INDEX["MBP"]]
     act = np.asarray(out["a"])[:, CHANNEL_INDEX["MBP"]]
-    z = np.asarray(out["z"], np.float64)
-    group = np.exp(z - z.max(axis=1, keepdims=True))
-    joint = act * (group / group.sum(axis=1, keepdims=True))[:, P.MBP_GROUP]   # as step 4 reads it
+    joint = act * P.group_posteriors(out["z"])[:, P.MBP_GROUP]    # as step 4 reads it
     dips = P.level_dips(level, cs.dip_db, cs.dip_window)
 
     f0, f1 = int(a.start * 100), int((a.start + a.seconds) * 100)

@@ -202,12 +202,12 @@ def test_weak_closure_inside_a_level_dip_closes_the_lips():
     dipped = flat.copy()
     dipped[47:54] = -3.0 - 1.0 - P.DIP_DB * np.log(10.0) / 10.0
 
-    def mbp(level, settings=P.DEFAULT_CLOSURES, a=act):
+    def mbp(level, settings=P.DEFAULT_CLOSURES, a=act, lg=logit):
         o = outputs()
         o["v"][:, C["MBP"]] = 0.95
         o["a"][49:52, C["MBP"]] = a
         o["z"] = np.zeros((100, 21))
-        o["z"][47:54, P.MBP_GROUP] = logit
+        o["z"][47:54, P.MBP_GROUP] = lg
         return P.to_dense(o, np.full(29, 0.72), settings, level=level)[:, C["MBP"]]
 
     assert mbp(dipped)[50] == 1.0
@@ -221,17 +221,7 @@ def test_weak_closure_inside_a_level_dip_closes_the_lips():
     with pytest.raises(ValueError, match="finite"):
         mbp(np.where(np.arange(100) == 3, np.nan, dipped))
     # the joint gate inside the dip: just under dip_joint stays open
-    logit_under = _group_logit((P.DIP_JOINT - 0.01) / act)
-
-    def mbp_joint(lg):
-        o = outputs()
-        o["v"][:, C["MBP"]] = 0.95
-        o["a"][49:52, C["MBP"]] = act
-        o["z"] = np.zeros((100, 21))
-        o["z"][47:54, P.MBP_GROUP] = lg
-        return P.to_dense(o, np.full(29, 0.72), level=dipped)[:, C["MBP"]]
-
-    assert mbp_joint(logit_under).max() < 0.5 and mbp_joint(logit).max() == 1.0
+    assert mbp(dipped, lg=_group_logit((P.DIP_JOINT - 0.01) / act)).max() < 0.5
     # the settings' own depth and window are the ones used, not the module's constants
     assert mbp(dipped, P.DEFAULT_CLOSURES._replace(dip_db=P.DIP_DB + 6.0)).max() < 0.5
 
@@ -239,8 +229,7 @@ def test_weak_closure_inside_a_level_dip_closes_the_lips():
 def test_level_dip_window_boundary():
     """A louder frame exactly `window` frames away counts; one frame further it does not."""
     for w in (3, 8):
-        lev = np.full(40, -8.0)
-        lev[20] = -8.0                      # the candidate dip frame
+        lev = np.full(40, -8.0)             # frame 20 is the candidate dip
         lev[20 - w] = lev[20 + w] = -2.0    # louder frames w frames either side
         assert P.level_dips(lev, 6.5, w)[20]
         assert not P.level_dips(lev, 6.5, w - 1)[20]

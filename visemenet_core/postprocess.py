@@ -208,9 +208,24 @@ def _plateau(lo: int, hi: int, ramp: int, T: int):
     return w0, w1, np.clip(1.0 - dist / float(ramp + 1), 0.0, 1.0).astype(np.float32)
 
 
-def _softmax(z: np.ndarray) -> np.ndarray:
+def group_posteriors(group_logits: np.ndarray) -> np.ndarray:
+    """(T, 21) phoneme-group logits -> (T, 21) float64 posteriors (softmax per frame), as steps 4
+    and 5 read them (MBP_GROUP, SILENCE)."""
+    z = np.asarray(group_logits, np.float64)
     e = np.exp(z - z.max(axis=1, keepdims=True))
     return e / e.sum(axis=1, keepdims=True)
+
+
+def _check_level(level: Optional[np.ndarray], T: int) -> None:
+    """Raise ValueError unless level is None or (T,) finite numbers (features.level of the frames)."""
+    if level is None:
+        return
+    if np.shape(level) != (T,):
+        raise ValueError(f"level must be ({T},): one log energy per frame, got "
+                         f"{np.shape(level)}; pass features.level(feats) of the same frames")
+    if not np.isfinite(level).all():
+        raise ValueError("level has a frame that is not a finite number; pass features.level(feats) "
+                         "of the same frames (it floors silence at a finite log energy)")
 
 
 def level_dips(level: np.ndarray, depth_db: float, window: int) -> np.ndarray:
@@ -244,7 +259,7 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
     track = np.zeros(T, np.float32)
     if T == 0:
         return track
-    group = _softmax(np.asarray(group_logits, np.float64))[:, MBP_GROUP]
+    group = group_posteriors(group_logits)[:, MBP_GROUP]
     joint = prob_mbp * group
     on = (prob_mbp >= settings.event_act) & (joint >= settings.event_joint)
     if level is not None and settings.dip_db > 0:
@@ -266,14 +281,13 @@ def pause_gate(group_logits: np.ndarray, level: Optional[np.ndarray] = None) -> 
     over PAUSE_RAMP frames either side; 1 elsewhere. Frames are the network's 10 ms frames.
     level: optional (T,) log frame energy in nats (features.level of the same frames);
     with it a pause's rest also waits out the word's fading tail (_tail_end). Raises ValueError
-    when level is not (T,)."""
+    when level is not (T,) finite numbers."""
     T = len(group_logits)
-    if level is not None and np.shape(level) != (T,):
-        raise ValueError(f"level must be ({T},): one log energy per frame, got {np.shape(level)}")
+    _check_level(level, T)
     keep = np.ones(T, np.float32)
     if T == 0:
         return keep
-    post = _softmax(np.asarray(group_logits, np.float64))[:, SILENCE]
+    post = group_posteriors(group_logits)[:, SILENCE]
     k = PAUSE_SMOOTH // 2
     mean = np.convolve(np.pad(post, (k, PAUSE_SMOOTH - 1 - k), mode="edge"),
                        np.full(PAUSE_SMOOTH, 1.0 / PAUSE_SMOOTH), mode="valid")
@@ -334,12 +348,7 @@ def to_dense(out: Dict[str, np.ndarray], thresholds: np.ndarray,
     step 5 keeps a word's fading tail (pause_gate). Raises ValueError when level is not (T,)
     finite numbers."""
     prob, val, jl = out["a"], out["v"], out["j"]
-    if level is not None and np.shape(level) != (len(prob),):
-        raise ValueError(f"level must be ({len(prob)},): one log energy per frame, got "
-                         f"{np.shape(level)}; pass features.level(feats) of the same frames")
-    if level is not None and not np.isfinite(level).all():
-        raise ValueError("level has a frame that is not a finite number; pass features.level(feats) "
-                         "of the same frames (it floors silence at a finite log energy)")
+    _check_level(level, len(prob))      # before step 4b reads it (pause_gate checks it too)
     min_run = np.full(N_RIG, MIN_RUN)
     min_run[CLOSURE_CHANNELS] = closures.min_run
     active = _drop_short_runs(_median5(prob > thresholds[None, :]), min_run)
