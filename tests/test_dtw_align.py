@@ -165,11 +165,11 @@ def test_debian_label_lines(prompts, tmp_path):
         wav = os.path.join(out, "audio", "en", p["name"] + ".wav")
         os.makedirs(os.path.dirname(wav), exist_ok=True)
         sf.write(wav, load(p["wav"]).samples, 16000, subtype="PCM_16")
-        lines.append(R.label_debian_one(voice, {"name": p["name"], "g722": "/nonexistent.g722",
+        lines.append(R.label_debian_one(voice, {"name": p["name"], "audio": "/nonexistent.g722",
                                                 "text": p["text"]}, out, dev_speaker="test-en-f"))
     short = os.path.join(out, "audio", "en", "short.wav")
     sf.write(short, np.zeros(4800, np.float32), 16000, subtype="PCM_16")
-    lines.append(R.label_debian_one(voice, {"name": "short", "g722": "/x.g722", "text": "yes"}, out,
+    lines.append(R.label_debian_one(voice, {"name": "short", "audio": "/x.g722", "text": "yes"}, out,
                                     dev_speaker="test-en-f"))
     R.apply_cost_rule(lines)
     for ln in lines:
@@ -210,6 +210,29 @@ def test_debian_label_lines(prompts, tmp_path):
         B.make_plan(0, 0.0, real_labels=[out, other])
 
 
+def test_a_voice_on_another_voices_texts_keeps_only_the_prompts_whose_text_fits(prompts, tmp_path):
+    """check_text (round 31: the second Italian voice speaks its own translations of the prompts
+    whose texts are the first's): each real prompt labelled with its own text is kept, and the
+    same audio labelled with another prompt's text is kept out, by the network's agreement with
+    the labels (realspeech.text_fit / text_fits)."""
+    voice = R.DebianVoice("en", "test-package", "en_test", "test-en-g", "CC BY-SA 3.0", "test",
+                          audio="wav", check_text=True)
+    out = str(tmp_path / "deb")
+    own = R.with_other_texts([{"name": p["name"], "audio": p["wav"], "text": p["text"]} for p in prompts])
+    assert all(q["other_text"] != q["text"] and q["other_text"] in [p["text"] for p in prompts] for q in own)
+    swapped = [dict(q, name=q["name"] + "-swapped", text=q["other_text"], other_text=q["text"]) for q in own]
+    lines = [R.label_debian_one(voice, q, out, dev_speaker="none") for q in own + swapped]
+    R.apply_cost_rule(lines)
+    for ln, q in zip(lines, own + swapped):
+        assert ln["path"] == os.path.abspath(q["audio"]) and not os.path.exists(os.path.join(out, "audio"))
+        assert set(ln["text_fit"]) == set(R.TextFit._fields) and ln["split"] == "realspeech_train"
+    kept = [ln["file"] for ln in lines if ln["phones"]]
+    assert kept == [f"en_test/{q['name']}" for q in own]
+    for ln in lines[len(own):]:
+        assert ln["phones"] == [] and "does not fit" in ln["error"] and ln["dtw_phones"]
+        assert ln["text_fit"]["agreement"] < ln["text_fit"]["other_agreement"]
+
+
 def test_a_missing_debian_voice_names_both_packages_to_install():
     voice = R.DebianVoice("xx", "asterisk-core-sounds-xx-g722", "xx_XX_f_None", "test-xx", "CC BY 3.0", "")
     with pytest.raises(FileNotFoundError) as ex:
@@ -223,4 +246,8 @@ def test_the_debian_registry_has_its_held_out_voice_and_a_g722_package_per_langu
     assert R.DEBIAN_DEV_SPEAKER in speakers and len(set(speakers)) == len(speakers)
     assert {v.language for v in R.DEBIAN_VOICES} >= {"fr", "it", "ru", "es"}
     for v in R.DEBIAN_VOICES:
-        assert v.package == f"asterisk-core-sounds-{v.language}-g722" and v.licence.startswith("CC BY")
+        assert v.licence.startswith("CC BY") and v.audio in ("g722", "wav")
+        if v.audio == "g722":
+            assert v.package == f"asterisk-core-sounds-{v.language}-g722"
+        # a voice that checks its prompts' texts names the language whose texts it speaks
+        assert v.texts or not v.check_text

@@ -141,7 +141,8 @@ def test_score_reports_the_kit_measures_on_the_dev_split(labelled, tmp_path, cap
     text = capsys.readouterr().out
     assert "real-speech dev set, kit measures" in text and "dev-a: shape" in text
     kit = json.load(open(js))["realspeech_kit"]
-    assert set(kit) == {"dev-a", "all", "all gold"}
+    assert set(kit) == {"dev-a", "all", "all gold", "all silver"}
+    assert kit["all silver"]["frames"] == 0          # every fixture line has gold truth
     direct = kit_scores(None, [out])
     assert kit["all"]["shape"] == pytest.approx(direct["all"]["shape"])
     assert 0.3 < kit["all"]["shape"] <= 1.0 and kit["all"]["frames"] > 100
@@ -188,6 +189,57 @@ def test_install_on_real_speech_ranks_by_the_dev_set(labelled, tmp_path):
         v = train_cli.closures_hold({d.name: kn}, {d.name: kp})
         assert not v.better and d.name in v.reason
     assert any(changed)                     # the degradation reaches what the model hears
+
+
+def test_the_install_rank_weighs_both_truths_with_a_margin(labelled):
+    """beats_on_real (round 31): the gold (English, forced-aligned) and silver (held-out Debian
+    voice) ranks must gain in sum and neither may fall by more than REAL_MARGIN; a kit without
+    silver utterances ranks on the gold alone."""
+    from visemenet_core.training import cli as train_cli
+    _, out, _ = labelled
+    kit = train_cli.kit_scores(None, [out])
+    tts = {"precision": 0.7, "recall": 0.8, "curve_diff": 0.2}
+    g, m = kit["all gold"], train_cli.REAL_MARGIN
+
+    def with_ranks(d_gold, d_silver):   # the same kit, its shape moved on each truth
+        silver = dict(g, shape=g["shape"] - 0.2 + d_silver)
+        return dict(kit, **{"all gold": dict(g, shape=g["shape"] + d_gold), "all silver": silver})
+
+    base = with_ranks(0.0, 0.0)
+    assert not train_cli.beats_on_real(base, base, tts, tts).better          # a tie is no win
+    assert train_cli.beats_on_real(with_ranks(0.0, 0.01), base, tts, tts).better
+    assert train_cli.beats_on_real(with_ranks(-m / 2, 0.01), base, tts, tts).better
+    v = train_cli.beats_on_real(with_ranks(-2 * m, 0.01), base, tts, tts)
+    assert not v.better and "falls more than" in v.reason and "silver" in v.reason
+    assert not train_cli.beats_on_real(with_ranks(0.01, -2 * m), base, tts, tts).better
+    assert not train_cli.beats_on_real(with_ranks(-m / 2, m / 4), base, tts, tts).better   # sum < 0
+    # no silver truth on either side: the gold alone, any gain wins (the rule before round 31)
+    assert kit["all silver"]["frames"] == 0
+    up = dict(kit, **{"all gold": dict(g, shape=g["shape"] + m / 10)})
+    assert train_cli.beats_on_real(up, kit, tts, tts).better
+    assert not train_cli.beats_on_real(kit, up, tts, tts).better
+
+
+def test_rank_noise_bootstrap_is_paired(labelled, tmp_path):
+    """bench/rank_noise.py: a model against itself differs by exactly 0 in every draw (the draw
+    is shared); the never-on model against the packaged one ranks lower on average."""
+    from bench import rank_noise
+    from test_corpus import _constant_model
+    from visemenet_core import pipeline
+    from visemenet_core.audio import load
+    _, out, _ = labelled
+    never = _constant_model(str(tmp_path / "never.json"), on=False)
+    counts = {"packaged": [], "never": []}
+    for ln in R.read_labels(out):
+        x, phones = load(R.audio_path(ln)).samples, R.phones_of(R.truth_rows(ln))
+        for name, m in (("packaged", None), ("never", never)):
+            counts[name].append(mm.measure_curves(phones, pipeline.animate(x, 16000, model=m, keys=False).dense))
+    same = rank_noise.paired_bootstrap(counts["packaged"], counts["packaged"], 50)
+    assert np.all(same == 0.0)
+    worse = rank_noise.paired_bootstrap(counts["never"], counts["packaged"], 50)
+    d = rank_noise.rank(counts["never"]) - rank_noise.rank(counts["packaged"])
+    assert d < 0 and worse.mean() < 0 and worse.std() > 0
+    assert worse.min() <= d <= worse.max()
 
 
 def test_degradations_keep_the_length_and_repeat():

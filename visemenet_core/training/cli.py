@@ -259,13 +259,14 @@ def kit_scores(model_json: Optional[str], label_dirs, degrade=None) -> Dict:
     """The real-speech kit's measures (mouth_measures: shape, lip closure, false closures, rest)
     of a model file through what ships (pipeline.animate: numpy engine + post-processing) on the
     realspeech_dev utterances of label-real folders, per speaker and pooled ("all"; "all gold":
-    the utterances with gold, transcript-aligned truth). degrade: optional Degradation.apply,
+    the utterances with gold, transcript-aligned truth; "all silver": the others, whose truth is
+    their label route's own, e.g. the held-out Debian voice's espeak_dtw labels). degrade: optional Degradation.apply,
     (16 kHz float32 samples, the line's file name) -> samples, run on each utterance first."""
     from .. import mouth_measures as mm, pipeline
     from ..audio import SAMPLE_RATE, load
     from .corpus import realspeech
     per: Dict[str, mm.MouthCounts] = {}
-    gold = mm.MouthCounts()
+    gold, silver = mm.MouthCounts(), mm.MouthCounts()
     for d in label_dirs:
         for ln in realspeech.read_labels(d, "realspeech_dev"):
             rows = realspeech.truth_rows(ln)
@@ -277,13 +278,12 @@ def kit_scores(model_json: Optional[str], label_dirs, degrade=None) -> Dict:
             anim = pipeline.animate(x, SAMPLE_RATE, model=model_json, keys=False)
             c = mm.measure_curves(realspeech.phones_of(rows), anim.dense)
             per.setdefault(ln["speaker"], mm.MouthCounts()).add(c)
-            if ln.get("gold_phones"):
-                gold.add(c)
+            (gold if ln.get("gold_phones") else silver).add(c)
     allc = mm.MouthCounts()
     for c in per.values():
         allc.add(c)
     out = {s: c.scores() for s, c in sorted(per.items())}
-    out["all"], out["all gold"] = allc.scores(), gold.scores()
+    out["all"], out["all gold"], out["all silver"] = allc.scores(), gold.scores(), silver.scores()
     return out
 
 
@@ -507,10 +507,18 @@ def _score(e: Dict) -> tuple:
 TTS_F1_SLACK = 0.01     # real-speech installs: the held-out TTS voices' F1 may fall this much
 
 
-def _real_rank(kit: Dict) -> float:
-    """Ranking of kit_scores on the gold-truth dev utterances: shape + lip closure + rest."""
-    g = kit.get("all gold") or {}
+def _real_rank(kit: Dict, part: str = "all gold") -> float:
+    """Ranking of kit_scores on one truth of the dev set ("all gold" or "all silver"): shape +
+    lip closure + rest (a measure the part cannot score counts 0 for both models)."""
+    g = kit.get(part) or {}
     return sum(g.get(k) or 0.0 for k in ("shape", "closure", "rest"))
+
+
+# Each truth may rank this much lower in a win (round 31). The goal is per speaker and the held-out
+# Debian voice is one of them, so a model that gains there while English stays level wins; below
+# this, English differences are noise: the paired bootstrap sd (over utterances) of the gold rank's
+# difference between two of the round's models is 0.004 (docs/model.md round 31).
+REAL_MARGIN = 0.001
 
 
 class Verdict(NamedTuple):
@@ -520,16 +528,25 @@ class Verdict(NamedTuple):
 
 
 def beats_on_real(new_kit: Dict, old_kit: Dict, new_tts: Dict, old_tts: Dict) -> Verdict:
-    """The new model wins when it ranks higher on the real-speech dev set (_real_rank) and
-    its held-out TTS F1 is at most TTS_F1_SLACK under the old one's."""
+    """The new model wins when its ranks on the dev set's two truths (_real_rank: the gold,
+    transcript-aligned utterances, and the silver ones, the held-out Debian voice) gain in sum,
+    neither falls by more than REAL_MARGIN, and its held-out TTS F1 is at most TTS_F1_SLACK
+    under the old one's. Without silver utterances (in either kit) the gold rank alone decides,
+    as before round 31."""
     rn, ro = _real_rank(new_kit), _real_rank(old_kit)
+    has_silver = all((k.get("all silver") or {}).get("frames") for k in (new_kit, old_kit))
+    sn, so = ((_real_rank(new_kit, "all silver"), _real_rank(old_kit, "all silver"))
+              if has_silver else (0.0, 0.0))
     fn, fo = _score(new_tts)[0], _score(old_tts)[0]
-    if rn <= ro:
-        return Verdict(False, f"real-speech dev {rn:.4f} does not beat {ro:.4f}")
+    ranks = f"real-speech dev gold {rn:.4f} against {ro:.4f}" + (
+        f", silver {sn:.4f} against {so:.4f}" if has_silver else "")
+    if (rn - ro) + (sn - so) <= 0:
+        return Verdict(False, f"{ranks}: no gain")
+    if rn < ro - REAL_MARGIN or sn < so - REAL_MARGIN:
+        return Verdict(False, f"{ranks}: one truth falls more than {REAL_MARGIN}")
     if fn < fo - TTS_F1_SLACK:
-        return Verdict(False, f"real-speech dev {rn:.4f} beats {ro:.4f}, but TTS F1 {fn} < {fo} "
-                              f"- {TTS_F1_SLACK}")
-    return Verdict(True, f"real-speech dev {rn:.4f} beats {ro:.4f} (TTS F1 {fn} against {fo})")
+        return Verdict(False, f"{ranks}, but TTS F1 {fn} < {fo} - {TTS_F1_SLACK}")
+    return Verdict(True, f"{ranks}: better (TTS F1 {fn} against {fo})")
 
 
 class Degradation(NamedTuple):

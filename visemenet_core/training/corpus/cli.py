@@ -46,6 +46,10 @@ def add_parser(subparsers) -> None:
                    help="label the Debian " + ", ".join(v.package for v in DEBIAN_VOICES) + " voices instead "
                         "(route espeak_dtw; needs those packages and ffmpeg), e.g. --out "
                         "corpus/realspeech_debian --workers 1")
+    r.add_argument("--voice", action="append", default=None, metavar="SPEAKER",
+                   choices=[v.speaker for v in DEBIAN_VOICES],
+                   help="with --debian: only this voice (repeatable; default all): "
+                        + ", ".join(v.speaker for v in DEBIAN_VOICES))
     r.set_defaults(func=_label_real)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
@@ -66,9 +70,13 @@ def _build(args) -> int:
 def _label_real(args) -> int:
     from . import realspeech
     log = lambda msg: print(msg, file=sys.stderr, flush=True)
+    if args.voice and not args.debian:
+        print("visemenet corpus label-real: --voice picks Debian voices; add --debian", file=sys.stderr)
+        return 2
     if args.debian:
         try:
-            lines = realspeech.label_debian(args.out, args.workers, log)
+            voices = [v for v in realspeech.DEBIAN_VOICES if not args.voice or v.speaker in args.voice]
+            lines = realspeech.label_debian(args.out, args.workers, log, voices=voices)
         except FileNotFoundError as ex:
             print(f"visemenet corpus label-real --debian: {ex}", file=sys.stderr)
             return 2

@@ -13,6 +13,12 @@ class DebianVoice(NamedTuple):
     speaker: str              # the label lines' speaker name
     licence: str              # as /usr/share/doc/<package>/copyright states it
     attribution: str          # the credit DATA.md gives (the package's CREDITS)
+    texts: str = ""           # the language of the asterisk-core-sounds-LANG texts its prompts
+                              # speak ("": its own language's)
+    audio: str = "g722"       # its prompts' files: "g722" (decoded with ffmpeg) or "wav" (read as they are)
+    check_text: bool = False  # the texts are another voice's translation of the same prompts,
+                              # which this voice may have worded otherwise: a prompt is labelled
+                              # only where its text fits the audio (realspeech.text_fit)
 
 
 ASTERISK_SOUNDS = "/usr/share/asterisk/sounds"
@@ -30,5 +36,11 @@ DEBIAN_VOICES = (
     DebianVoice("es", "asterisk-core-sounds-es-g722", "es_MX_f_Allison", "asterisk-es-MX-f-Allison",
                 "CC BY-SA 3.0", "Asterisk core sounds (Spanish), recorded by Allison Smith "
                 "(theivrvoice.com); Digium, Inc."),
+    # a second Italian voice (female, 8 kHz, round 31) for the held-out Italian male's vowels; its
+    # package has no texts, so it speaks the core-sounds-it translations where they fit its audio
+    DebianVoice("it", "asterisk-prompt-it-menardi-wav", "it_IT_f_Menardi", "asterisk-it-IT-f-Menardi",
+                "CC BY-SA 3.0 IT", "Italian prompts by Marco Menardi and Paola Dal Zot (the voice), "
+                "http://www.voip.ammdomus.it; the English texts they translate: Digium, Inc.",
+                texts="it", audio="wav", check_text=True),
 )
 DEBIAN_DEV_SPEAKER = "asterisk-it-IT-m-Carlo"

@@ -40,7 +40,7 @@ import csv
 import json
 import multiprocessing as mp
 import os
-from typing import Dict, Iterable, List, Optional, Sequence
+from typing import Dict, Iterable, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -220,24 +220,39 @@ COST_MADS = 3.0               # dtw_cost outlier: residual above median + COST_M
 
 
 def debian_prompts(voice: DebianVoice) -> List[Dict]:
-    """(name, g722 path, text) of the voice's prompts that have speech text and a sound file
-    (skipped: texts in brackets or wholly in parentheses, the silence/ files)."""
+    """(name, audio path, text) of the voice's prompts that have speech text and a sound file
+    (skipped: texts in brackets or wholly in parentheses, the silence/ files). The texts are
+    core-sounds-LANG.txt's, LANG = voice.texts or its language. A check_text voice's prompts also
+    get `other_text`: the text nearest in length (characters; then by name) that differs from
+    theirs, the wrong text text_fit holds the right one against."""
     import re
-    txt = f"/usr/share/doc/asterisk-core-sounds-{voice.language}/core-sounds-{voice.language}.txt.gz"
+    lang = voice.texts or voice.language
+    txt = f"/usr/share/doc/asterisk-core-sounds-{lang}/core-sounds-{lang}.txt.gz"
     folder = os.path.join(ASTERISK_SOUNDS, voice.folder)
     if not os.path.exists(txt) or not os.path.isdir(folder):
         raise FileNotFoundError(f"{voice.package}: prompts or texts missing ({folder}, {txt}): "
-                                f"apt-get install {voice.package} asterisk-core-sounds-{voice.language} "
+                                f"apt-get install {voice.package} asterisk-core-sounds-{lang} "
                                 f"ffmpeg (the texts are in the second package)")
     out = []
     for name, text in textsrc.asterisk_prompt_lines(txt):
-        path = os.path.join(folder, name + ".g722")
+        path = os.path.join(folder, f"{name}.{voice.audio}")
         # no speech text: "[ascending tones]", "(beep)", "(10 secondi di silenzio)", silence/N
         if (not text or "[" in text or re.fullmatch(r"\(.*\)", text) or name.startswith("silence/")
                 or not os.path.exists(path)):
             continue
-        out.append({"name": name, "g722": path, "text": text})
-    return out
+        out.append({"name": name, "audio": path, "text": text})
+    return with_other_texts(out) if voice.check_text else out
+
+
+def with_other_texts(prompts: List[Dict]) -> List[Dict]:
+    """Each prompt (name, text) gets `other_text`: the text nearest its own in length
+    (characters; ties by name) that differs from it; none where every text is the same."""
+    for p in prompts:
+        others = [q for q in prompts if q["text"] != p["text"]]
+        if others:
+            p["other_text"] = min(others, key=lambda q: (abs(len(q["text"]) - len(p["text"])),
+                                                         q["name"]))["text"]
+    return prompts
 
 
 def decode_g722(src: str, dst: str) -> None:
@@ -264,10 +279,15 @@ def decode_g722(src: str, dst: str) -> None:
 
 def label_debian_one(voice: DebianVoice, prompt: Dict, out_dir: str,
                      dev_speaker: str = DEBIAN_DEV_SPEAKER) -> Dict:
-    """One Debian prompt -> its label line (decoded audio under out_dir/audio/LANG/)."""
+    """One Debian prompt -> its label line (G.722 decoded under out_dir/audio/LANG/; a wav voice's
+    line points at its file as installed). A check_text voice's line gets `text_fit`
+    (TextFit fields), which apply_cost_rule reads."""
     from ...audio import AudioError, load
     from . import dtw_align
-    wav = os.path.join(out_dir, "audio", voice.language, prompt["name"] + ".wav")
+    if voice.audio == "wav":
+        wav = prompt["audio"]
+    else:
+        wav = os.path.join(out_dir, "audio", voice.language, prompt["name"] + ".wav")
     out = {"file": f"{voice.folder}/{prompt['name']}", "path": os.path.abspath(wav),
            "speaker": voice.speaker, "language": voice.language, "duration": 0.0,
            "split": "realspeech_dev" if voice.speaker == dev_speaker else "realspeech_train",
@@ -275,8 +295,8 @@ def label_debian_one(voice: DebianVoice, prompt: Dict, out_dir: str,
            "error": "", "licence": voice.licence, "source": voice.package, "dtw_phones": [],
            "ipa_phones": [], "dtw_cost": None, "rate_wpm": None}
     try:
-        if not os.path.exists(wav):
-            decode_g722(prompt["g722"], wav)
+        if not os.path.exists(wav) and voice.audio != "wav":
+            decode_g722(prompt["audio"], wav)
         x = load(wav).samples
     except (RuntimeError, AudioError, OSError) as ex:
         out["error"] = str(ex)
@@ -287,12 +307,59 @@ def label_debian_one(voice: DebianVoice, prompt: Dict, out_dir: str,
         return out
     try:
         al = dtw_align.align(x, prompt["text"], voice.language)
+        if voice.check_text:
+            fit = text_fit(x, al, prompt.get("other_text", ""), voice.language)
     except dtw_align.DtwError as ex:
         out["error"] = f"espeak_dtw: {ex}"
         return out
     out.update(dtw_phones=_rows(al.phones), ipa_phones=_rows(al.ipa), dtw_cost=round(al.cost, 4),
                rate_wpm=al.rate_wpm)
+    if voice.check_text:
+        out["text_fit"] = fit._asdict()
     return out
+
+
+# ----------------------------------------------------------------------------------------------
+# A voice that speaks another voice's texts (DebianVoice.check_text): does the text fit?
+# The DTW cost alone cannot tell a text from a wrong one of its length (docs/model.md round 19);
+# the network's mouths can: against the labels of the right text they agree at a median 0.80,
+# against a wrong text's at 0.58 (40 Menardi prompts, round 31).
+TEXT_AGREE_MIN = 0.7          # the network's shape agreement with the text's labels, at least
+TEXT_AGREE_GAP = 0.1          # and this much above its agreement with the other text's labels
+
+
+class TextFit(NamedTuple):
+    """How well a prompt's text fits its audio, held against another prompt's text (a label
+    line's `text_fit`, as a dict)."""
+    agreement: float          # shape agreement (mouth_measures) of the packaged model's curves
+                              # with the text's espeak_dtw labels
+    other_agreement: float    # the same with the other text's labels (-1: no other text)
+    cost: float               # the text's DTW cost (dtw_align.DtwAlignment.cost)
+    other_cost: float         # the other text's (inf: no other text)
+    model: str                # sha256 of the network's weights (the labels depend on it)
+
+
+def text_fit(x: np.ndarray, al, other_text: str, language: str,
+             model: Optional[str] = None) -> TextFit:
+    """x: 16 kHz samples; al: dtw_align.align(x, text, language). The network (a model file, or
+    the packaged model) runs once; the other text is aligned as the text was."""
+    from ... import model_io, mouth_measures as mm, pipeline
+    from . import dtw_align
+    m = model_io.load(model)
+    dense = pipeline.animate(x, 16000, model=m.path, keys=False).dense
+    agree = lambda a: mm.measure_curves(phones_of(_rows(a.phones)), dense).scores()["shape"] or 0.0
+    other = dtw_align.align(x, other_text, language) if other_text else None
+    return TextFit(round(agree(al), 4), round(agree(other), 4) if other else -1.0,
+                   round(al.cost, 4), round(other.cost, 4) if other else float("inf"),
+                   m.meta.get("sha256") or "")
+
+
+def text_fits(fit: Dict) -> bool:
+    """A label line's text_fit passes: the network agrees with the text's labels at
+    TEXT_AGREE_MIN and TEXT_AGREE_GAP more than with the other text's. (The costs are recorded,
+    not ruled on: a right and a wrong text often warp within 1% of each other.)"""
+    return (fit["agreement"] >= TEXT_AGREE_MIN
+            and fit["agreement"] - fit["other_agreement"] >= TEXT_AGREE_GAP)
 
 
 def apply_cost_rule(lines: List[Dict]) -> List[Dict]:
@@ -318,6 +385,12 @@ def apply_cost_rule(lines: List[Dict]) -> List[Dict]:
                 ln["phones"] = []
                 ln["error"] = (f"dtw_cost {ln['dtw_cost']:.3f} is an outlier for its length (residual "
                                f"{r:.3f} above the voice's limit {limit:.3f})")
+            elif ln.get("text_fit") and not text_fits(ln["text_fit"]):
+                f = ln["text_fit"]
+                ln["phones"] = []
+                ln["error"] = (f"its text does not fit the audio: the network agrees {f['agreement']:.2f} "
+                               f"with its labels, {f['other_agreement']:.2f} with another text's "
+                               f"(at least {TEXT_AGREE_MIN} and {TEXT_AGREE_GAP} more are needed)")
             else:
                 ln["phones"], ln["error"] = ln["dtw_phones"], ""
     return lines
@@ -343,8 +416,11 @@ def label_debian(out_dir: str, workers: int = 1, log=print, voices: Sequence[Deb
     path = os.path.join(out_dir, "labels.jsonl")
     prompts = {v: debian_prompts(v) for v in voices}
     wanted = {f"{v.folder}/{p['name']}" for v, ps in prompts.items() for p in ps}
-    # lines of prompts the code no longer labels (e.g. a no-speech rule added) are dropped
-    lines = [ln for ln in (read_labels(out_dir) if os.path.exists(path) else []) if ln["file"] in wanted]
+    # lines of these voices' prompts the code no longer labels (e.g. a no-speech rule added) are
+    # dropped; other voices' lines stay as they are
+    mine = {v.speaker for v in voices}
+    lines = [ln for ln in (read_labels(out_dir) if os.path.exists(path) else [])
+             if ln["file"] in wanted or ln["speaker"] not in mine]
     done = {ln["file"] for ln in lines}
     jobs = []
     for v in voices:
