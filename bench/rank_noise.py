@@ -10,8 +10,9 @@ packaged model). For each of the guard's two truths (training/cli._real_rank: sh
 + rest over the gold, forced-aligned utterances, and over the silver ones, the held-out Debian
 voice) it prints the new model's rank difference, and, resampling the utterances with
 replacement (the same draw for both models, so what they share cancels), the difference's
-standard deviation and 90% interval. Round 31 set training/cli.REAL_MARGIN from it: a gold
-difference under a quarter of its sd is not a difference the dev set can show.
+standard deviation and 90% interval. Round 31 set training/cli.REAL_MARGIN (0.001) from it: the
+gold difference's sd was 0.0013 to 0.011 between the round's models, so a gold difference under
+0.001 is not one the dev set can show.
 """
 from __future__ import annotations
 

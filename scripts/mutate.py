@@ -39,6 +39,8 @@ AVERAGE = ["tests/test_average.py"]
 TTS = ["tests/test_tts.py"]
 FAILF = ["tests/test_fail_frames.py"]
 STOPS = ["tests/test_stop_closures.py"]
+DEBIAN = ["tests/test_dtw_align.py"]
+GUARD = ["tests/test_realspeech.py"]
 JSON = ["tests/test_result_contract.py", "tests/test_schema.py", "tests/test_exporters.py"]
 BL = ["tests/blender/test_values.py", "tests/blender/test_addon.py::test_keys_land_and_match_dense",
       "tests/blender/test_addon.py::test_trimmed_strip_offsets",
@@ -85,10 +87,10 @@ MUTANTS = [
     ("keys", CORE + "keys/frames.py", "f0 = np.ceil(frame_start - 1e-9)", "f0 = np.floor(frame_start + 1e-9)", KEYS, "grid starts on the frame before a mid-frame start"),
     ("keys", CORE + "keys/poses.py", "lo, hi = max(a - 1, 0), min(b, n - 1)          # onset and release (rest samples)", "lo, hi = max(a - 1, 0), min(b - 1, n - 1)          # onset and release (rest samples)", KEYS, "release key on the last active sample"),
     # rig templates
-    ("rigmap", CORE + "rigmap.py", "                v = w * dense[:, idx[ch]]", "                v = dense[:, idx[ch]]", RIG, "template weights ignored"),
+    ("rigmap", CORE + "rigmap.py", "                cols.append(w * dense[:, idx[ch]])", "                cols.append(dense[:, idx[ch]])", RIG, "template weights ignored"),
     ("rigmap", CORE + "rigmap.py", "acc = lo + (hi - lo) * ((acc - lo) / (hi - lo)) ** c.gamma", "acc = lo + (hi - lo) * ((acc - lo) / (hi - lo))", RIG, "gamma ignored"),
     ("rigmap", CORE + "rigmap.py", "            v = v * ja_gain * ja / t.style_neutral", "            v = v * ja_gain", RIG, "jaw style field ignored"),
-    ("rigmap", CORE + "rigmap.py", "use_max = (t.select or {}).get(\"combine\", \"sum\") == \"max\"", "use_max = False", RIG, "2D charts sum their inputs instead of the strongest"),
+    ("rigmap", CORE + "rigmap.py", "    use_max = _uses_max(t)", "    use_max = False", RIG, "2D charts sum their inputs instead of the strongest"),
     # audio
     ("audio", CORE + "audio.py", "return Audio((resampler or resample)(x, rate, SAMPLE_RATE), SAMPLE_RATE, source, rate, warnings)", "return Audio(x, SAMPLE_RATE, source, rate, warnings)", AUDIO, "array input not resampled"),
     ("audio", CORE + "audio.py", "x = x.astype(np.float32) / float(np.iinfo(x.dtype).max)", "x = x.astype(np.float32) / 65535.0", AUDIO, "int16 scaled by 65535"),
@@ -114,11 +116,14 @@ MUTANTS = [
     # docs tooling
     ("results", "scripts/results.py", "f.write(kept + \"\\n\".join(L) + \"\\n\")", "f.write(\"\\n\".join(L) + \"\\n\")", RESULTS, "results.py overwrites the hand-written page above its marker again"),
     ("average", CORE + "training/average.py", "shares = [p.weight / total for p in parts]", "shares = [1 / len(parts) for p in parts]", AVERAGE, "the shares ignored (an unweighted mean)"),
-    ("average", CORE + "training/average.py", "for f in (p.path, os.path.join(os.path.dirname(p.path), m.meta[\"weights_file\"]))]", "for f in (p.path,)]", AVERAGE, "an input's .npz may be the output's (a tuned copy's weights overwritten)"),
+    ("average", CORE + "training/average.py", "for f in (p.path, model_io.weights_path(p.path, m))])", "for f in (p.path,)])", AVERAGE, "an input's .npz may be the output's (a tuned copy's weights overwritten)"),
     ("espeak", CORE + "training/tts/espeak.py", '_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}, "pt": {"y": "ɪ"}}', '_LANGUAGE_IPA_FIX = {"ru": {"y": "ɨ"}}', TTS, "Portuguese final e labelled rounded again (espeak's 'y')"),
     ("fail_frames", "bench/fail_frames.py", "starts, ends = true_runs(scored & ~ok)", "starts, ends = true_runs(~ok)", FAILF, "silence frames counted as failing"),
     ("espeak", CORE + "training/tts/espeak.py", "return x, sr, (stop_closures.snap_phones(phones, x, sr) if stops_at_closure else phones)", "return x, sr, phones", STOPS, "espeak's stops start at their release again (closure given to the phone before)"),
     ("stop_closures", CORE + "training/stop_closures.py", "side = min(c0[max(m - reach, 0):m + 1].max(), c0[m:m + reach + 1].max())", "side = c0[m:m + reach + 1].max()", STOPS, "a dip needs one loud side only (a slope into a pause taken for a closure)"),
+    ("realspeech", CORE + "training/corpus/realspeech.py", "            and fit[\"agreement\"] - fit[\"other_agreement\"] >= TEXT_AGREE_GAP)", "            and True)", DEBIAN, "a text kept without beating another text (round 31)"),
+    ("realspeech", CORE + "training/corpus/realspeech.py", "             if ln[\"file\"] in wanted or ln[\"speaker\"] not in mine]", "             if ln[\"file\"] in wanted]", DEBIAN, "label-real --debian --voice drops the folder's other voices (round 31)"),
+    ("guard", CORE + "training/cli.py", "    if rn < ro - REAL_MARGIN or sn < so - REAL_MARGIN:", "    if rn < ro - REAL_MARGIN:", GUARD, "the install guard lets the held-out Debian voice fall (round 31)"),
 ]
 
 

@@ -233,6 +233,17 @@ def test_a_voice_on_another_voices_texts_keeps_only_the_prompts_whose_text_fits(
         assert ln["text_fit"]["agreement"] < ln["text_fit"]["other_agreement"]
 
 
+def test_labelling_some_voices_keeps_the_folders_other_voices(tmp_path):
+    """label-real --debian --voice: a folder's lines of the voices not labelled stay as they are
+    (round 31: the second Italian voice labelled into a folder that holds the others)."""
+    out = str(tmp_path / "deb")
+    os.makedirs(out)
+    other = {"file": "xx_XX_f_None/p1", "path": "/nonexistent.wav", "speaker": "test-xx", "split":
+             "realspeech_train", "route": "espeak_dtw", "phones": [["a", 0.0, 0.1]], "error": ""}
+    R._write_lines(os.path.join(out, "labels.jsonl"), [other])
+    assert R.label_debian(out, voices=(), log=lambda m: None) == [other]
+
+
 def test_a_missing_debian_voice_names_both_packages_to_install():
     voice = R.DebianVoice("xx", "asterisk-core-sounds-xx-g722", "xx_XX_f_None", "test-xx", "CC BY 3.0", "")
     with pytest.raises(FileNotFoundError) as ex:

@@ -516,8 +516,9 @@ def _real_rank(kit: Dict, part: str = "all gold") -> float:
 
 # Each truth may rank this much lower in a win (round 31). The goal is per speaker and the held-out
 # Debian voice is one of them, so a model that gains there while English stays level wins; below
-# this, English differences are noise: the paired bootstrap sd (over utterances) of the gold rank's
-# difference between two of the round's models is 0.004 (docs/model.md round 31).
+# this the dev set cannot show an English difference: the paired bootstrap sd (over utterances,
+# bench/rank_noise.py) of the gold rank's difference between the round's models is 0.0013 (an
+# average with the packaged model) to 0.011 (an unaveraged student; docs/model.md round 31).
 REAL_MARGIN = 0.001
 
 
