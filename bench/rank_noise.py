@@ -28,6 +28,7 @@ sys.path.insert(0, ROOT)
 
 from visemenet_core import model_io, mouth_measures as mm, pipeline  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
+from visemenet_core.training import cli as train_cli  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
 
 
@@ -36,8 +37,7 @@ def rank(counts: List[mm.MouthCounts]) -> float:
     total = mm.MouthCounts()
     for c in counts:
         total.add(c)
-    s = total.scores()
-    return sum(s.get(k) or 0.0 for k in ("shape", "closure", "rest"))
+    return train_cli._real_rank({"all gold": total.scores()})
 
 
 def paired_bootstrap(new: List[mm.MouthCounts], old: List[mm.MouthCounts], draws: int,
@@ -62,7 +62,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     old = args.old or model_io.default_path()
     parts = {"gold": ([], []), "silver": ([], [])}
-    for d in args.labels or ["corpus/realspeech", "corpus/realspeech_debian2"]:
+    for d in args.labels or [os.path.join(ROOT, "corpus", n) for n in ("realspeech", "realspeech_debian2")]:
         for ln in realspeech.read_labels(d, "realspeech_dev"):
             rows = realspeech.truth_rows(ln)
             if not rows:

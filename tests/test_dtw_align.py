@@ -233,15 +233,47 @@ def test_a_voice_on_another_voices_texts_keeps_only_the_prompts_whose_text_fits(
         assert ln["text_fit"]["agreement"] < ln["text_fit"]["other_agreement"]
 
 
-def test_labelling_some_voices_keeps_the_folders_other_voices(tmp_path):
-    """label-real --debian --voice: a folder's lines of the voices not labelled stay as they are
-    (round 31: the second Italian voice labelled into a folder that holds the others)."""
+def test_labelling_some_voices_keeps_the_folders_other_voices(prompts, tmp_path, monkeypatch):
+    """label-real --debian --voice (round 31): the lines of the voices labelled that the code no
+    longer lists are dropped, the folder's other voices' lines are kept as they are."""
+    voice = R.DebianVoice("en", "test-package", "en_test", "test-en-v", "CC BY-SA 3.0", "test",
+                          audio="wav")
+    listed = [{"name": p["name"], "audio": p["wav"], "text": p["text"]} for p in prompts[:1]]
+    monkeypatch.setattr(R, "debian_prompts", lambda v: listed if v == voice else [])
     out = str(tmp_path / "deb")
     os.makedirs(out)
     other = {"file": "xx_XX_f_None/p1", "path": "/nonexistent.wav", "speaker": "test-xx", "split":
              "realspeech_train", "route": "espeak_dtw", "phones": [["a", 0.0, 0.1]], "error": ""}
-    R._write_lines(os.path.join(out, "labels.jsonl"), [other])
-    assert R.label_debian(out, voices=(), log=lambda m: None) == [other]
+    stale = dict(other, file="en_test/no-longer-listed", speaker="test-en-v")
+    R._write_lines(os.path.join(out, "labels.jsonl"), [other, stale])
+    lines = R.label_debian(out, voices=(voice,), log=lambda m: None, dev_speaker="none")
+    assert lines[0] == other and [ln["file"] for ln in lines[1:]] == [f"en_test/{prompts[0]['name']}"]
+    assert lines[1]["phones"] and lines[1]["path"] == os.path.abspath(prompts[0]["wav"])
+
+
+def test_an_8khz_recording_is_not_band_limited_again(prompts, tmp_path):
+    """build: a realspeech_train line whose file is 8 kHz (the second Italian voice) draws its
+    augmentation as telephone speech (no telephone band, no low-pass), a 16 kHz one as wideband."""
+    from visemenet_core.audio import resample
+    out = str(tmp_path / "deb")
+    os.makedirs(out)
+    x = load(prompts[0]["wav"]).samples
+    lines = []
+    for rate in (8000, 16000):
+        wav = os.path.join(out, f"p{rate}.wav")
+        sf.write(wav, resample(x, 16000, rate) if rate != 16000 else x, rate, subtype="PCM_16")
+        lines.append({"file": f"test/p{rate}", "path": wav, "speaker": f"test-{rate}", "language": "en",
+                      "duration": len(x) / 16000, "split": "realspeech_train", "route": "espeak_dtw",
+                      "text": "x", "phones": [["AA", 0.0, len(x) / 16000]], "gold_phones": [], "error": ""})
+    R._write_lines(os.path.join(out, "labels.jsonl"), lines)
+    assert [R.augmentation_source(ln) for ln in lines] == ["telephone", "wideband"]
+    band = {8000: 0, 16000: 0}
+    for seed in range(40):
+        plan = B.make_plan(seed, 0.0, real_labels=[out])
+        for u in (u for sh in plan["shards"] for u in sh["utts"] if u["augmentation"]):
+            band[8000 if u["voice"] == "test-8000" else 16000] += bool(
+                {"telephone", "lowpass"} & set(u["augmentation"]))
+    assert band[8000] == 0 and band[16000] > 0
 
 
 def test_a_missing_debian_voice_names_both_packages_to_install():

@@ -519,6 +519,8 @@ def _real_rank(kit: Dict, part: str = "all gold") -> float:
 # this the dev set cannot show an English difference: the paired bootstrap sd (over utterances,
 # bench/rank_noise.py) of the gold rank's difference between the round's models is 0.0013 (an
 # average with the packaged model) to 0.011 (an unaveraged student; docs/model.md round 31).
+# Each install is held against the installed model only, so a chain of installs could each spend
+# the margin on English; docs/model.md keeps the English gold of every installed model.
 REAL_MARGIN = 0.001
 
 
@@ -595,7 +597,8 @@ def install_if_better(model_json: str, corpus: str, dst: Optional[str] = None,
     voices of `corpus`, both scored now by score_model (same data, engine and post-processing;
     new_scores: the new model's test_voices scores when already measured). With real_labels
     (label-real folders) the comparison is the real-speech dev set instead (beats_on_real: the
-    kit's measures on the gold-truth utterances, the TTS voices as a guard; then closures_hold:
+    kit's measures on the gold-truth utterances and on the silver ones, the held-out Debian
+    voice, the TTS voices as a guard; then closures_hold:
     its lip closures under each of DEGRADATIONS; new_kit: the new model's kit_scores on
     real_labels when already measured)."""
     from .. import model_io

@@ -188,7 +188,8 @@ def _realspeech_specs(real_labels, rng: random.Random, tiny: bool, degraded_copi
                 "est_s": round(float(ln["duration"]), 2)}
         out[ln["split"]].append(dict(base, split=ln["split"], augmentation={}))
         if ln["split"] == "realspeech_train":
-            aug = augment.draw(np.random.default_rng(rng.getrandbits(63)), source="wideband")
+            aug = augment.draw(np.random.default_rng(rng.getrandbits(63)),
+                               source=realspeech.augmentation_source(ln))
             out[ln["split"]].append(dict(base, split=ln["split"], augmentation=aug,
                                          est_s=round(base["est_s"] / aug.get("tempo", 1.0), 2)))
             for _ in range(degraded_copies):

@@ -43,13 +43,14 @@ def add_parser(subparsers) -> None:
     r.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     r.add_argument("--root", default=None, help="the realspeech folder (default: shared/data/realspeech)")
     r.add_argument("--debian", action="store_true",
-                   help="label the Debian " + ", ".join(v.package for v in DEBIAN_VOICES) + " voices instead "
+                   help="label the Debian " + ", ".join(v.package for v in DEBIAN_VOICES if v.default) + " voices instead "
                         "(route espeak_dtw; needs those packages and ffmpeg), e.g. --out "
                         "corpus/realspeech_debian --workers 1")
     r.add_argument("--voice", action="append", default=None, metavar="SPEAKER",
                    choices=[v.speaker for v in DEBIAN_VOICES],
-                   help="with --debian: only this voice (repeatable; default all): "
-                        + ", ".join(v.speaker for v in DEBIAN_VOICES))
+                   help="with --debian: this voice (repeatable; default: "
+                        + ", ".join(v.speaker for v in DEBIAN_VOICES if v.default) + "; also "
+                        + ", ".join(v.speaker for v in DEBIAN_VOICES if not v.default) + ")")
     r.set_defaults(func=_label_real)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
@@ -75,7 +76,8 @@ def _label_real(args) -> int:
         return 2
     if args.debian:
         try:
-            voices = [v for v in realspeech.DEBIAN_VOICES if not args.voice or v.speaker in args.voice]
+            voices = [v for v in realspeech.DEBIAN_VOICES
+                      if (v.speaker in args.voice if args.voice else v.default)]
             lines = realspeech.label_debian(args.out, args.workers, log, voices=voices)
         except FileNotFoundError as ex:
             print(f"visemenet corpus label-real --debian: {ex}", file=sys.stderr)

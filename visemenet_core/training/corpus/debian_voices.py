@@ -19,6 +19,8 @@ class DebianVoice(NamedTuple):
     check_text: bool = False  # the texts are another voice's translation of the same prompts,
                               # which this voice may have worded otherwise: a prompt is labelled
                               # only where its text fits the audio (realspeech.text_fit)
+    default: bool = True      # `label-real --debian` without --voice labels it (False: only
+                              # when named, so the four voices' folder and command stay as they were)
 
 
 ASTERISK_SOUNDS = "/usr/share/asterisk/sounds"
@@ -41,6 +43,6 @@ DEBIAN_VOICES = (
     DebianVoice("it", "asterisk-prompt-it-menardi-wav", "it_IT_f_Menardi", "asterisk-it-IT-f-Menardi",
                 "CC BY-SA 3.0 IT", "Italian prompts by Marco Menardi and Paola Dal Zot (the voice), "
                 "http://www.voip.ammdomus.it; the English texts they translate: Digium, Inc.",
-                texts="it", audio="wav", check_text=True),
+                texts="it", audio="wav", check_text=True, default=False),
 )
 DEBIAN_DEV_SPEAKER = "asterisk-it-IT-m-Carlo"

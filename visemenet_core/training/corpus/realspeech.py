@@ -32,6 +32,14 @@ outliers of the warp (apply_cost_rule: dtw_cost high for the prompt's length, a 
 recording does not say or a recording that is not only speech). DEBIAN_DEV_SPEAKER (the
 Italian male voice) is the held-out realspeech_dev voice; the others are realspeech_train.
 
+    visemenet corpus label-real --debian --voice asterisk-it-IT-f-Menardi --out corpus/realspeech_menardi
+
+labels one voice of the registry (debian_voices.DEBIAN_VOICES; a voice with `default` False, as
+this second Italian voice, only when named) and leaves the folder's other voices' lines. That
+voice's package holds 8 kHz WAV prompts and no texts: it speaks its own translations of prompts
+whose core-sounds-it.txt texts are another voice's, so each prompt is kept only where its text
+fits the audio (text_fit / text_fits, in apply_cost_rule; the line's `text_fit`).
+
 The split is by speaker (DEV_SPEAKERS): no voice of the dev set is ever trained on.
 """
 from __future__ import annotations
@@ -153,6 +161,21 @@ def audio_path(line: Dict) -> str:
     return line.get("path") or os.path.join(REALSPEECH_DIR, line["file"])
 
 
+TELEPHONE_RATE = 8000          # a recording at this rate or below is telephone band already
+
+
+def augmentation_source(line: Dict) -> str:
+    """The augment.draw source of a label line's recording: "telephone" where its file's sample
+    rate is TELEPHONE_RATE or less (the second Italian voice's 8 kHz prompts: no telephone band
+    or low-pass again), else "wideband" (16 kHz recordings, the G.722 voices' 7 kHz band)."""
+    import soundfile as sf
+    try:
+        rate = sf.info(audio_path(line)).samplerate
+    except RuntimeError as ex:          # libsndfile's "not a sound file" / missing file
+        raise FileNotFoundError(f"{audio_path(line)}: {ex}; relabel (visemenet corpus label-real)")
+    return "telephone" if rate <= TELEPHONE_RATE else "wideband"
+
+
 def phones_of(rows: Iterable[list]):
     """[[label, start, end], ...] -> [Phone] (ARPAbet)."""
     from ...phones import Phone
@@ -230,9 +253,10 @@ def debian_prompts(voice: DebianVoice) -> List[Dict]:
     txt = f"/usr/share/doc/asterisk-core-sounds-{lang}/core-sounds-{lang}.txt.gz"
     folder = os.path.join(ASTERISK_SOUNDS, voice.folder)
     if not os.path.exists(txt) or not os.path.isdir(folder):
+        need = f"{voice.package} asterisk-core-sounds-{lang}" + (" ffmpeg" if voice.audio == "g722" else "")
         raise FileNotFoundError(f"{voice.package}: prompts or texts missing ({folder}, {txt}): "
-                                f"apt-get install {voice.package} asterisk-core-sounds-{lang} "
-                                f"ffmpeg (the texts are in the second package)")
+                                f"apt-get install {need} (the texts are in the second package), "
+                                f"or leave the voice out (label-real --debian --voice SPEAKER)")
     out = []
     for name, text in textsrc.asterisk_prompt_lines(txt):
         path = os.path.join(folder, f"{name}.{voice.audio}")
@@ -331,11 +355,13 @@ TEXT_AGREE_GAP = 0.1          # and this much above its agreement with the other
 class TextFit(NamedTuple):
     """How well a prompt's text fits its audio, held against another prompt's text (a label
     line's `text_fit`, as a dict)."""
-    agreement: float          # shape agreement (mouth_measures) of the packaged model's curves
-                              # with the text's espeak_dtw labels
-    other_agreement: float    # the same with the other text's labels (-1: no other text)
+    agreement: float          # shape agreement (mouth_measures) of the network's curves (the
+                              # packaged model unless text_fit is given another) with the text's
+                              # espeak_dtw labels
+    other_agreement: float    # the same with the other text's labels (-1: no other text, or
+                              # one espeak_dtw cannot align)
     cost: float               # the text's DTW cost (dtw_align.DtwAlignment.cost)
-    other_cost: float         # the other text's (inf: no other text)
+    other_cost: Optional[float]  # the other text's (None where other_agreement is -1)
     model: str                # sha256 of the network's weights (the labels depend on it)
 
 
@@ -348,16 +374,22 @@ def text_fit(x: np.ndarray, al, other_text: str, language: str,
     m = model_io.load(model)
     dense = pipeline.animate(x, 16000, model=m.path, keys=False).dense
     agree = lambda a: mm.measure_curves(phones_of(_rows(a.phones)), dense).scores()["shape"] or 0.0
-    other = dtw_align.align(x, other_text, language) if other_text else None
+    try:
+        other = dtw_align.align(x, other_text, language) if other_text else None
+    except dtw_align.DtwError:          # the other text not alignable: nothing to hold against
+        other = None
     return TextFit(round(agree(al), 4), round(agree(other), 4) if other else -1.0,
-                   round(al.cost, 4), round(other.cost, 4) if other else float("inf"),
+                   round(al.cost, 4), round(other.cost, 4) if other else None,
                    m.meta.get("sha256") or "")
 
 
 def text_fits(fit: Dict) -> bool:
     """A label line's text_fit passes: the network agrees with the text's labels at
-    TEXT_AGREE_MIN and TEXT_AGREE_GAP more than with the other text's. (The costs are recorded,
-    not ruled on: a right and a wrong text often warp within 1% of each other.)"""
+    TEXT_AGREE_MIN and TEXT_AGREE_GAP more than with the other text's (an other_agreement of -1,
+    no other text, leaves TEXT_AGREE_MIN alone to decide). The costs are recorded, not ruled on:
+    a right and a wrong text often warp within 1% of each other. Known limit: the other text is
+    the nearest in length, sometimes a sibling prompt worded almost alike ("per ridurre il
+    volume" against "per alzare il volume"), which a right text cannot beat by the gap."""
     return (fit["agreement"] >= TEXT_AGREE_MIN
             and fit["agreement"] - fit["other_agreement"] >= TEXT_AGREE_GAP)
 
@@ -417,7 +449,8 @@ def label_debian(out_dir: str, workers: int = 1, log=print, voices: Sequence[Deb
     prompts = {v: debian_prompts(v) for v in voices}
     wanted = {f"{v.folder}/{p['name']}" for v, ps in prompts.items() for p in ps}
     # lines of these voices' prompts the code no longer labels (e.g. a no-speech rule added) are
-    # dropped; other voices' lines stay as they are
+    # dropped; other voices' lines are kept (apply_cost_rule runs over them again, as on every
+    # resume)
     mine = {v.speaker for v in voices}
     lines = [ln for ln in (read_labels(out_dir) if os.path.exists(path) else [])
              if ln["file"] in wanted or ln["speaker"] not in mine]
