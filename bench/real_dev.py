@@ -3,13 +3,18 @@
     .venv/bin/python bench/real_dev.py [--labels corpus/realspeech --labels corpus/realspeech_debian]
         [--methods transcript,network,...] [--split realspeech_dev] [--model M]
         [--json docs/real_dev.json] [--confusions] [--noise white:20] [--channel telephone]
-        [--per-phone] [--speaker S] [--every N]
+        [--per-phone] [--speaker S] [--every N] [--text-overlap DIR]
 
 --confusions also counts the network's false closure runs by the truth phone under them.
 --per-phone prints, for the network, each truth phone's scored frames, the share whose mouth
 agrees, and the visemes they show (what an accent or a language does to the mouth: the Italian T
 shown as MBP, docs/model.md round 19/20). --speaker S keeps one speaker's utterances and --every N
 each N-th utterance (a quick subset; the docs name the subset they used).
+--text-overlap DIR splits each speaker's row in two by the utterance's text: "SPEAKER (text
+trained on)" where DIR's realspeech_train lines (with phones) hold the same text, "SPEAKER (other
+text)" where not. The held-out Italian voice and the second Italian voice read the same prompt
+texts (docs/corpus.md): this shows whether a model trained on the second voice scores better on
+the texts it heard (a sentence learned) than on the others.
 --noise KIND:SNR adds noise to every utterance before any method hears it (robustness: a voice
 recorded in a room, not a booth): KIND one of augment.NOISE_KINDS (white, pink, brown,
 speech_shaped, hum), SNR in dB against the speech's active RMS, as the corpus builder's
@@ -215,6 +220,19 @@ def phone_table(counts: Counter, top: int = 4) -> str:
     return "\n".join(rows)
 
 
+TRAINED_TEXT, OTHER_TEXT = " (text trained on)", " (other text)"
+
+
+def by_text_overlap(labels: List[Dict], train_dir: str) -> List[Dict]:
+    """The label lines with each speaker renamed SPEAKER + TRAINED_TEXT where train_dir's
+    realspeech_train lines that carry phones hold the same text, SPEAKER + OTHER_TEXT where not
+    (new dicts; the lines given are left as they are)."""
+    trained = {ln["text"].strip() for ln in realspeech.read_labels(train_dir, "realspeech_train")
+               if truth_rows(ln) and ln.get("text", "").strip()}
+    return [{**ln, "speaker": ln["speaker"] + (TRAINED_TEXT if ln.get("text", "").strip() in trained
+                                               else OTHER_TEXT)} for ln in labels]
+
+
 def pooled(per: Dict) -> Dict:
     """{method: {speaker: scores, "all": scores}}"""
     out = {}
@@ -270,6 +288,9 @@ def main(argv=None) -> int:
     ap.add_argument("--channel", default=None, metavar="CHANNEL",
                     help="pass the audio through a channel before scoring, one of "
                          f"{', '.join(CHANNEL_SPELLING)} (after --noise)")
+    ap.add_argument("--text-overlap", default=None, metavar="DIR",
+                    help="split each speaker's row by whether DIR's training lines hold the same "
+                         "text (e.g. corpus/realspeech_menardi)")
     a = ap.parse_args(argv)
     try:
         noise = parse_noise(a.noise) if a.noise else None
@@ -292,6 +313,11 @@ def main(argv=None) -> int:
             ap.error(f"--speaker {a.speaker!r}: no such speaker in {', '.join(dirs)} "
                      f"({a.split}); known: {', '.join(known[:20])}{' ...' if len(known) > 20 else ''}")
     labels = [ln for ln in labels if truth_rows(ln)][::a.every]
+    if a.text_overlap:
+        try:
+            labels = by_text_overlap(labels, a.text_overlap)
+        except FileNotFoundError as ex:
+            ap.error(f"--text-overlap: {ex}")
     if "previous" in methods and not a.previous:
         methods.remove("previous")
     if (noise or channel) and "recognised" in methods:

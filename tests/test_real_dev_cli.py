@@ -113,3 +113,23 @@ def test_phone_table_counts_frames_shares_and_what_they_show():
     rows = rd.phone_table(counts, top=2).splitlines()
     assert rows[2] == "| T | 10 | 0.40 | MBP 6, LNTD 3 |"
     assert rows[3] == "| AO | 4 | 0.50 | Oh 2, Ah 2 |"
+
+
+def test_text_overlap_splits_a_speaker_by_the_texts_another_voice_trained_on(tmp_path):
+    import json
+    rd = _real_dev()
+    train = tmp_path / "second_voice"
+    train.mkdir()
+    rows = [  # a kept prompt, a prompt whose text did not fit its audio (no phones), a dev line
+        {"file": "m/a.wav", "speaker": "M", "split": "realspeech_train", "route": "espeak_dtw",
+         "text": "premere uno ", "phones": [["p", 0.0, 0.1]], "gold_phones": []},
+        {"file": "m/b.wav", "speaker": "M", "split": "realspeech_train", "route": "espeak_dtw",
+         "text": "premere due", "phones": [], "gold_phones": [], "error": "text does not fit"},
+        {"file": "m/c.wav", "speaker": "M", "split": "realspeech_dev", "route": "espeak_dtw",
+         "text": "premere tre", "phones": [["p", 0.0, 0.1]], "gold_phones": []}]
+    (train / "labels.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    dev = [{"file": f"c/{i}.wav", "speaker": "C", "text": t, "phones": [["p", 0.0, 0.1]]}
+           for i, t in enumerate(("premere uno", "premere due", "premere tre"))]
+    got = [ln["speaker"] for ln in rd.by_text_overlap(dev, str(train))]
+    assert got == ["C" + rd.TRAINED_TEXT, "C" + rd.OTHER_TEXT, "C" + rd.OTHER_TEXT]
+    assert [ln["speaker"] for ln in dev] == ["C", "C", "C"]      # the caller's lines untouched
