@@ -4,9 +4,9 @@ utterances.
     .venv/bin/python bench/rank_noise.py NEW.json [--old OLD.json] [--labels corpus/realspeech
         --labels corpus/realspeech_debian2] [--draws 1000]
 
-Both models run once on every realspeech_dev utterance with truth (as training/cli.kit_scores
-runs them: pipeline.animate, numpy engine, post-processing as shipped; OLD defaults to the
-packaged model). For each of the guard's two truths (training/cli._real_rank: shape + lip closure
+Both models run once on every realspeech_dev utterance with truth (training/cli.dev_counts, the
+loop the guard's kit_scores pools: pipeline.animate, numpy engine, post-processing as shipped;
+OLD defaults to the packaged model). For each of the guard's two truths (training/cli._real_rank: shape + lip closure
 + rest over the gold, forced-aligned utterances, and over the silver ones, the held-out Debian
 voice) it prints the new model's rank difference, and, resampling the utterances with
 replacement (the same draw for both models, so what they share cancels), the difference's
@@ -19,17 +19,15 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import List
+from typing import Dict, List
 
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from visemenet_core import model_io, mouth_measures as mm, pipeline  # noqa: E402
-from visemenet_core.audio import load  # noqa: E402
+from visemenet_core import model_io, mouth_measures as mm  # noqa: E402
 from visemenet_core.training import cli as train_cli  # noqa: E402
-from visemenet_core.training.corpus import realspeech  # noqa: E402
 
 
 def rank(counts: List[mm.MouthCounts]) -> float:
@@ -52,6 +50,15 @@ def paired_bootstrap(new: List[mm.MouthCounts], old: List[mm.MouthCounts], draws
     return out
 
 
+def by_truth(utterances) -> Dict[str, List[mm.MouthCounts]]:
+    """training/cli.dev_counts' utterances -> {"gold": counts, "silver": counts}, in file order
+    (gold: the line has a transcript alignment, `gold_phones`)."""
+    out: Dict[str, List[mm.MouthCounts]] = {"gold": [], "silver": []}
+    for u in utterances:
+        out["gold" if u.line.get("gold_phones") else "silver"].append(u.counts)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("new", help="the candidate model file")
@@ -60,18 +67,10 @@ def main(argv=None) -> int:
                     help="label-real folders (default corpus/realspeech, corpus/realspeech_debian2)")
     ap.add_argument("--draws", type=int, default=1000)
     args = ap.parse_args(argv)
-    old = args.old or model_io.default_path()
-    parts = {"gold": ([], []), "silver": ([], [])}
-    for d in args.labels or [os.path.join(ROOT, "corpus", n) for n in ("realspeech", "realspeech_debian2")]:
-        for ln in realspeech.read_labels(d, "realspeech_dev"):
-            rows = realspeech.truth_rows(ln)
-            if not rows:
-                continue
-            x = load(realspeech.audio_path(ln)).samples
-            phones = realspeech.phones_of(rows)
-            new_c, old_c = parts["gold" if ln.get("gold_phones") else "silver"]
-            for m, dst in ((args.new, new_c), (old, old_c)):
-                dst.append(mm.measure_curves(phones, pipeline.animate(x, 16000, model=m, keys=False).dense))
+    old_model = args.old or model_io.default_path()
+    dirs = args.labels or [os.path.join(ROOT, "corpus", n) for n in ("realspeech", "realspeech_debian2")]
+    new, old = (by_truth(train_cli.dev_counts(m, dirs)) for m in (args.new, old_model))
+    parts = {name: (new[name], old[name]) for name in ("gold", "silver")}
     for name, (new_c, old_c) in parts.items():
         if not new_c:
             print(f"{name}: no utterances")

@@ -16,7 +16,7 @@ import os
 import shutil
 import time
 from dataclasses import asdict, replace
-from typing import Dict, List, NamedTuple, Optional, Sequence
+from typing import Any, Dict, Iterator, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -255,18 +255,21 @@ def score_model(model_json: Optional[str], corpus: str, splits=EVAL_SPLITS) -> D
     return res
 
 
-def kit_scores(model_json: Optional[str], label_dirs, degrade=None) -> Dict:
-    """The real-speech kit's measures (mouth_measures: shape, lip closure, false closures, rest)
-    of a model file through what ships (pipeline.animate: numpy engine + post-processing) on the
-    realspeech_dev utterances of label-real folders, per speaker and pooled ("all"; "all gold":
-    the utterances with gold, transcript-aligned truth; "all silver": the others, whose truth is
-    their label route's own, e.g. the held-out Debian voice's espeak_dtw labels). degrade: optional Degradation.apply,
-    (16 kHz float32 samples, the line's file name) -> samples, run on each utterance first."""
+class DevUtterance(NamedTuple):
+    """One realspeech_dev utterance scored by the kit's measures (what dev_counts yields)."""
+    line: Dict            # its label line (realspeech.read_labels; `gold_phones` set: gold truth)
+    counts: Any           # mouth_measures.MouthCounts of the model's curves against its truth
+
+
+def dev_counts(model_json: Optional[str], label_dirs, degrade=None) -> Iterator[DevUtterance]:
+    """The realspeech_dev utterances with truth (realspeech.truth_rows) of label-real folders, in
+    file order, each run through what ships (pipeline.animate: numpy engine + post-processing,
+    model_json or the packaged model) and counted against its truth (mouth_measures). degrade:
+    optional Degradation.apply, (16 kHz float32 samples, the line's file name) -> samples, run on
+    each utterance first. kit_scores pools these; bench/rank_noise.py resamples them."""
     from .. import mouth_measures as mm, pipeline
     from ..audio import SAMPLE_RATE, load
     from .corpus import realspeech
-    per: Dict[str, mm.MouthCounts] = {}
-    gold, silver = mm.MouthCounts(), mm.MouthCounts()
     for d in label_dirs:
         for ln in realspeech.read_labels(d, "realspeech_dev"):
             rows = realspeech.truth_rows(ln)
@@ -276,9 +279,21 @@ def kit_scores(model_json: Optional[str], label_dirs, degrade=None) -> Dict:
             if degrade is not None:
                 x = degrade(x, ln["file"])
             anim = pipeline.animate(x, SAMPLE_RATE, model=model_json, keys=False)
-            c = mm.measure_curves(realspeech.phones_of(rows), anim.dense)
-            per.setdefault(ln["speaker"], mm.MouthCounts()).add(c)
-            (gold if ln.get("gold_phones") else silver).add(c)
+            yield DevUtterance(ln, mm.measure_curves(realspeech.phones_of(rows), anim.dense))
+
+
+def kit_scores(model_json: Optional[str], label_dirs, degrade=None) -> Dict:
+    """The real-speech kit's measures (mouth_measures: shape, lip closure, false closures, rest)
+    of a model file on the realspeech_dev utterances of label-real folders (dev_counts; degrade as
+    there), per speaker and pooled ("all"; "all gold": the utterances with gold,
+    transcript-aligned truth; "all silver": the others, whose truth is their label route's own,
+    e.g. the held-out Debian voice's espeak_dtw labels)."""
+    from .. import mouth_measures as mm
+    per: Dict[str, mm.MouthCounts] = {}
+    gold, silver = mm.MouthCounts(), mm.MouthCounts()
+    for u in dev_counts(model_json, label_dirs, degrade):
+        per.setdefault(u.line["speaker"], mm.MouthCounts()).add(u.counts)
+        (gold if u.line.get("gold_phones") else silver).add(u.counts)
     allc = mm.MouthCounts()
     for c in per.values():
         allc.add(c)

@@ -369,10 +369,10 @@ def text_fit(x: np.ndarray, al, other_text: str, language: str,
              model: Optional[str] = None) -> TextFit:
     """x: 16 kHz samples; al: dtw_align.align(x, text, language). The network (a model file, or
     the packaged model) runs once; the other text is aligned as the text was."""
-    from ... import model_io, mouth_measures as mm, pipeline
+    from ... import mouth_measures as mm, pipeline
     from . import dtw_align
-    m = model_io.load(model)
-    dense = pipeline.animate(x, 16000, model=m.path, keys=False).dense
+    m = pipeline.get_engine(model).model      # cached: the file is read once, not per prompt
+    dense = pipeline.animate(x, 16000, model=model, keys=False).dense
     agree = lambda a: mm.measure_curves(phones_of(_rows(a.phones)), dense).scores()["shape"] or 0.0
     try:
         other = dtw_align.align(x, other_text, language) if other_text else None
