@@ -131,6 +131,41 @@ def test_training_with_a_teacher_brings_the_student_closer_to_it():
     assert gap(kept) == __import__("pytest").approx(gap(student), rel=1e-4)
 
 
+def test_distil_rounded_frees_the_rounded_frames_from_the_teacher():
+    """--distil-rounded F: the teacher's weight at the frames labelled with a rounded mouth is F
+    (times any other factor); at 0 a crop of rounded frames trains as if there were no teacher."""
+    torch = __import__("torch")
+    from visemenet_core.schema import PHONEME_GROUPS
+    teacher, _ = _student_of_tiny()
+    feats = engine.Engine(teacher).normalise(features.compute(audio.load(HELLO).samples))
+    n = len(feats)
+    rounded, plain = PHONEME_GROUPS.index("U"), PHONEME_GROUPS.index("Ee")
+    groups = np.where(np.arange(n) < n // 2, rounded, plain).astype(np.int64)
+    u = Utterance(feats, groups, np.zeros((n, 31), np.float32), np.zeros((n, 29), np.float32),
+                  np.zeros((n, 76), np.float32), "hello")
+    b = train.Sampler(train.stack_utterances([u], distil_factors={"hello": 0.5}), 40, 4, 0)()
+    cfg = train.TrainConfig(distil_rounded=0.25, distil_languages={"it": 0.5})
+    w = train.distil_frame_weights(b, cfg)
+    want = torch.where(b.groups == rounded, 0.125, 0.5)
+    assert torch.equal(w, want.to(w.dtype))
+    assert train.distil_frame_weights(b, train.TrainConfig()) is None
+    # every frame rounded and a factor 0: step for step the run without a teacher
+    all_round = Utterance(feats, np.full(n, rounded, np.int64), np.zeros((n, 31), np.float32),
+                          np.zeros((n, 29), np.float32), np.zeros((n, 76), np.float32), "hello")
+    data = train.stack_utterances([all_round])
+    cfg = train.TrainConfig(pretrain_steps=0, joint_steps=5, batch=2, crop=60, lr=3e-3, threads=1,
+                            log_every=1000, bf16=False, distil_weight=50.0)
+    _, alone = _student_of_tiny()
+    train.train(data, replace(cfg, distil_weight=0.0, net=alone.cfg), model=alone)
+    _, freed = _student_of_tiny()
+    train.train(data, replace(cfg, distil_rounded=0.0, net=freed.cfg), model=freed,
+                teacher=nets.from_model(teacher))
+    assert all(torch.equal(v, alone.state_dict()[k]) for k, v in freed.state_dict().items())
+    _, taught = _student_of_tiny()
+    train.train(data, replace(cfg, net=taught.cfg), model=taught, teacher=nets.from_model(teacher))
+    assert not all(torch.equal(v, alone.state_dict()[k]) for k, v in taught.state_dict().items())
+
+
 def test_distillation_frame_weights_free_the_zero_weighted_frames():
     torch = __import__("torch")
     teacher, student = _student_of_tiny()
@@ -206,6 +241,12 @@ def test_the_cli_refuses_a_distil_weight_without_a_teacher_and_a_teacher_that_is
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     r = run("--distil-dtw", "0")
     assert r.returncode == 2 and "--distil-dtw needs --teacher" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    for flag in ("--distil-rounded", "--distil-dtw"):
+        r = run(flag, "-1", "--teacher", str(tmp_path / "t.json"))
+        assert r.returncode == 2 and f"{flag} needs --teacher MODEL.json and a factor of 0" in r.stderr, r.stderr
+    r = run("--distil-rounded", "0")
+    assert r.returncode == 2 and "--distil-rounded needs --teacher" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     for spec, says in (("it", "give LANG=F"), ("it=-1", "give LANG=F"), ("=0", "give LANG=F"),
                        ("it=nan", "give LANG=F"), ("it=0", "--distil-language needs --teacher")):

@@ -76,6 +76,10 @@ def add_parser(sub) -> None:
                         "manifest language is LANG, relative to the batch's other frames (e.g. "
                         "it=0: a language the teacher was not taught learns its own targets "
                         "only; repeatable; times --distil-dtw)")
+    p.add_argument("--distil-rounded", type=float, default=1.0, metavar="F",
+                   help="factor on the teacher's weight at the frames labelled with a rounded "
+                        "mouth (Oh, Uh, U, Eu, WA_PEDAL), where the teacher often shows an "
+                        "unrounded vowel on real voices (0: the labels' rounding only; default 1)")
     p.add_argument("--distil-clean", action="store_true",
                    help="the teacher hears each augmented utterance's clean copy (the same "
                         "recording and length, unaugmented, in any of the corpora) while the "
@@ -369,6 +373,8 @@ def cmd_train(args) -> int:
         raise ValueError("--distil-weight needs --teacher MODEL.json and a weight above 0")
     if args.distil_dtw != 1.0 and (not args.teacher or not 0 <= args.distil_dtw < math.inf):
         raise ValueError("--distil-dtw needs --teacher MODEL.json and a factor of 0 or more")
+    if args.distil_rounded != 1.0 and (not args.teacher or not 0 <= args.distil_rounded < math.inf):
+        raise ValueError("--distil-rounded needs --teacher MODEL.json and a factor of 0 or more")
     if args.distil_clean and not args.teacher:
         raise ValueError("--distil-clean needs --teacher MODEL.json")
     if args.distil_clean and args.tempo:
@@ -459,6 +465,7 @@ def cmd_train(args) -> int:
                       rounding_weight=args.rounding_weight,
                       distil_weight=distil if teacher is not None else 0.0,
                       distil_dtw=args.distil_dtw, distil_languages=distil_languages,
+                      distil_rounded=args.distil_rounded,
                       teacher=_file_sha256(args.teacher) if teacher is not None else "",
                       distil_clean=args.distil_clean, new_unit_lr=args.new_unit_lr, net=net)
     factors = distil_factors(cfg, routes.get("espeak_dtw", ()), languages)

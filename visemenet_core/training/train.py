@@ -100,6 +100,10 @@ class TrainConfig:
                                  # on the distillation at its utterances' frames} (Data.distil_factor;
                                  # e.g. {"it": 0}: a language the teacher was not taught learns its
                                  # own targets only); with distil_dtw, the factors multiply
+    distil_rounded: float = 1.0  # factor on the distillation at the frames whose phoneme group is
+                                 # a rounded mouth (ROUNDED_GROUPS): the teacher shows an unrounded
+                                 # vowel on a fifth of the real training voices' OW / UW frames
+                                 # (round 33), which the labels' rounding_weight then fights
     distil_clean: bool = False   # the teacher hears each augmented utterance's clean twin where
                                  # one is stacked (clean_twins; Data.teacher_frames), unwarped,
                                  # while the student hears the augmented copy
@@ -298,8 +302,14 @@ def _language_flags(factors: Dict[str, float]) -> str:
 
 def distil_frame_weights(b: "Batch", cfg: TrainConfig) -> Optional[torch.Tensor]:
     """(B, T) per-frame weights of distillation_loss: each frame's b.distil_factor (cfg.distil_dtw
-    x its language's factor, from distil_factors()); None where every weight is 1."""
-    return b.distil_factor if _weighs_distillation_per_frame(cfg) else None
+    x its language's factor, from distil_factors()), times cfg.distil_rounded at the frames whose
+    phoneme group (b.groups, the labels) is a rounded mouth; None where every weight is 1."""
+    w = b.distil_factor if _weighs_distillation_per_frame(cfg) else None
+    if cfg.distil_rounded == 1.0:
+        return w
+    rounded = torch.isin(b.groups, torch.tensor(ROUNDED_GROUPS, dtype=b.groups.dtype))
+    f = torch.where(rounded, torch.tensor(cfg.distil_rounded), torch.tensor(1.0))
+    return f if w is None else w * f
 
 
 class Batch(NamedTuple):
@@ -422,17 +432,19 @@ def train(data: Data, cfg: TrainConfig, run_dir: Optional[str] = None,
                              f"move it away to start the run afresh") from None
         was = st.get("cfg") or {}
         if ((was.get("distil_weight", 0.0), was.get("teacher", ""), was.get("distil_dtw", 1.0),
-             was.get("distil_languages", {}), was.get("distil_clean", False))
+             was.get("distil_languages", {}), was.get("distil_clean", False),
+             was.get("distil_rounded", 1.0))
                 != (cfg.distil_weight, cfg.teacher, cfg.distil_dtw, cfg.distil_languages,
-                    cfg.distil_clean)):
+                    cfg.distil_clean, cfg.distil_rounded)):
             raise ValueError(f"{ckpt}: this run was trained with distil weight "
                              f"{was.get('distil_weight', 0.0)} (espeak_dtw frames x"
                              f"{was.get('distil_dtw', 1.0)}, --distil-language "
-                             f"{_language_flags(was.get('distil_languages', {}))}"
+                             f"{_language_flags(was.get('distil_languages', {}))}, rounded frames x"
+                             f"{was.get('distil_rounded', 1.0):g}"
                              f"{', --distil-clean' if was.get('distil_clean') else ''}) and teacher "
                              f"{was.get('teacher') or 'none'}; resume it with the same --teacher, "
-                             f"--distil-weight, --distil-dtw, --distil-language and "
-                             f"--distil-clean, or use another --run")
+                             f"--distil-weight, --distil-dtw, --distil-language, --distil-rounded "
+                             f"and --distil-clean, or use another --run")
         if was.get("new_unit_lr", 1.0) != cfg.new_unit_lr:
             raise ValueError(f"{ckpt}: this run was trained with --new-unit-lr "
                              f"{was.get('new_unit_lr', 1.0):g}; resume it with the same factor, or "
