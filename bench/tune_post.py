@@ -177,7 +177,8 @@ class GateFit(NamedTuple):
 
 def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -> GateFit:
     """start with the (event_act, event_joint) of GATE_GRID and the dip_act of DIP_ACT_GRID (dip
-    events on at start's depth, or DIP_DB where start has them off: a record from before round 30)
+    events on at start's depth, or DIP_DB where start has them off: a record from before round 30;
+    lead events on, LEAD_FRAMES where start has them off: before round 33)
     that scores the best shape + closure + rest on cache, among those whose false closures stay
     within FALSE_SLACK of start's and, with check (CorpusCached rows: the second truth), whose lip
     closure there stays within CHECK_SLACK of start's, and, with robust (RobustCheck), that keep the install guard's
@@ -191,9 +192,11 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -
         f"({start.dip_db:g} dB): {_line(base)}{_check_line(base_check)}"
         f"{f'  (refused: {start_miss})' if start_miss else ''}")
     dip_db = start.dip_db or P.DIP_DB
+    lead = start.lead_frames or P.LEAD_FRAMES   # a record from before round 33: lead events on
     scored = [] if start_miss else [(start, base, base_check)]
     for (act, joint), dip_act in ((g, d) for g in GATE_GRID for d in DIP_ACT_GRID):
-        cs = start._replace(event_act=act, event_joint=joint, dip_act=dip_act, dip_db=dip_db)
+        cs = start._replace(event_act=act, event_joint=joint, dip_act=dip_act, dip_db=dip_db,
+                            lead_frames=lead)
         s = kit(cache, closures=cs)
         c = corpus_kit(check, cs) if check else None
         why = ""
@@ -308,6 +311,7 @@ def main(argv=None) -> int:
         return 0
     grid = [D, D._replace(event_act=1.01, dip_db=0.0)]          # event_act 1.01, dip_db 0: no closure events
     grid += [D._replace(dip_db=0.0)]                            # no dip events (before round 30)
+    grid += [D._replace(lead_frames=n) for n in (0, 3, 8)]       # lead events (round 33): off, on
     grid += [D._replace(dip_act=act, dip_joint=joint, dip_db=db)
              for act, joint, db in ((0.4, 0.07, 6.5), (0.5, 0.05, 6.5), (0.5, 0.07, 4.3), (0.5, 0.07, 8.7))]
     grid += [D._replace(event_act=act, event_joint=joint)

@@ -77,6 +77,9 @@ MUTANTS = [
     ("postprocess", CORE + "postprocess.py", "return (before - lev >= depth) & (after - lev >= depth)", "return (before - lev >= depth) | (after - lev >= depth)", POST, "a level dip needs a louder frame on one side only (a pause's edge counts)"),
     ("postprocess", CORE + "postprocess.py", "depth = depth_db * np.log(10.0) / 10.0", "depth = depth_db", POST, "dip depth in nats, not dB"),
     ("postprocess", CORE + "postprocess.py", 'events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures, level)', 'events = closure_events(prob[:, CHANNEL_INDEX["MBP"]], groups, closures)', POST, "to_dense does not give the closure events the level (no dip events)"),
+    ("postprocess", CORE + "postprocess.py", "n = min(settings.lead_frames, T)", "n = min(LEAD_FRAMES, T)", POST, "the lead events' span from the module, not the model's settings"),
+    ("postprocess", CORE + "postprocess.py", "on[:n] |= weak[:n]", "on[:n] |= weak[:n] & (joint[:n] >= settings.event_joint)", POST, "the clip's first frames need step 4's joint gate (no lead events)"),
+    ("model_io", CORE + "model_io.py", 'out.setdefault("lead_frames", 0)', 'pass', ["tests/test_model_io.py"], "a record from before the lead events gets them (its curves move)"),
     ("pipeline", CORE + "pipeline.py", "dense = postprocess.model_dense(out, eng.model, level=level)", "dense = postprocess.model_dense(out, eng.model)", ["tests/test_postprocess.py", "tests/test_cli.py"], "the pipeline does not give the pause gate the level"),
     # keys
     ("keys", CORE + "keys/frames.py", "frames = np.arange(f0, f1 + 1)", "frames = np.arange(f0, f1)", KEYS, "scene-frame grid drops its last frame (issue 17 survivor)"),

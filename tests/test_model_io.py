@@ -87,19 +87,24 @@ def test_bad_values(model, field, value, msg):
 
 
 def test_a_closures_record_from_before_the_dip_events_keeps_them_off(model):
-    """Round 30 added the dip events (postprocess step 4b) with defaults that are on; a model whose
-    closures were tuned before them keeps its curves: a record without dip_db loads with 0, a
-    record with it as written, and a file with no record gets the defaults (a fresh model)."""
+    """Round 30 added the dip events (postprocess step 4b) and round 33 the lead events (step 4c)
+    with defaults that are on; a model whose closures were tuned before them keeps its curves: a
+    record without dip_db or lead_frames loads with 0, a record with them as written, and a
+    file with no record gets the defaults (a fresh model)."""
     js, doc = model
     doc["closures"] = {"event_act": 0.4, "event_joint": 0.1}
     _write(js, doc)
     old = model_io.load(str(js)).closures
-    assert old.dip_db == 0.0 and (old.event_act, old.event_joint) == (0.4, 0.1)
-    assert old._replace(dip_db=P.DIP_DB, event_act=P.CLOSURE_EVENT_ACT,
+    assert old.dip_db == 0.0 and old.lead_frames == 0 and (old.event_act, old.event_joint) == (0.4, 0.1)
+    assert old._replace(dip_db=P.DIP_DB, lead_frames=P.LEAD_FRAMES, event_act=P.CLOSURE_EVENT_ACT,
                         event_joint=P.CLOSURE_EVENT_JOINT) == P.DEFAULT_CLOSURES
     doc["closures"] = {"event_act": 0.4, "dip_db": 6.5, "dip_act": 0.4}
     _write(js, doc)
-    assert model_io.load(str(js)).closures == P.DEFAULT_CLOSURES._replace(event_act=0.4, dip_act=0.4)
+    assert model_io.load(str(js)).closures == P.DEFAULT_CLOSURES._replace(event_act=0.4, dip_act=0.4,
+                                                                          lead_frames=0)
+    doc["closures"] = {"event_act": 0.4, "dip_db": 6.5, "lead_frames": 5}
+    _write(js, doc)
+    assert model_io.load(str(js)).closures == P.DEFAULT_CLOSURES._replace(event_act=0.4, lead_frames=5)
     del doc["closures"]
     _write(js, doc)
     assert model_io.load(str(js)).closures == P.DEFAULT_CLOSURES

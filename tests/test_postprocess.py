@@ -226,6 +226,33 @@ def test_weak_closure_inside_a_level_dip_closes_the_lips():
     assert mbp(dipped, P.DEFAULT_CLOSURES._replace(dip_db=P.DIP_DB + 6.0)).max() < 0.5
 
 
+def test_weak_closure_at_the_clips_start_closes_the_lips():
+    """Step 4c: a clip trimmed to a P's release starts with the end of the closure's evidence;
+    there the dip gates hold without a dip (no level needed), in the first lead_frames frames
+    only: the same evidence later in the clip, or under the dip gates, or with the step off,
+    stays open."""
+    act = P.DIP_ACT + 0.05
+    logit = _group_logit((P.DIP_JOINT + P.CLOSURE_EVENT_JOINT) / 2 / act)   # between the gates
+
+    def mbp(at, settings=P.DEFAULT_CLOSURES, a=act, level=None):
+        o = outputs()
+        o["v"][:, C["MBP"]] = 0.95
+        o["a"][at:at + 2, C["MBP"]] = a
+        o["z"] = np.zeros((100, 21))
+        o["z"][at:at + 2, P.MBP_GROUP] = logit
+        return P.to_dense(o, np.full(29, 0.72), settings, level=level)[:, C["MBP"]]
+
+    got = mbp(0)
+    assert got[:2].min() == 1.0 and (got >= 0.5).sum() <= 6, got[:10]
+    assert mbp(0, level=np.full(100, -3.0))[0] == 1.0          # a flat level changes nothing
+    assert mbp(P.LEAD_FRAMES - 2)[P.LEAD_FRAMES - 2] == 1.0     # its last frames still count
+    assert mbp(P.LEAD_FRAMES).max() < 0.5                       # past them: step 4's gates
+    assert mbp(40).max() < 0.5
+    assert mbp(0, a=P.DIP_ACT - 0.05).max() < 0.5
+    assert mbp(0, P.DEFAULT_CLOSURES._replace(lead_frames=0)).max() < 0.5
+    assert mbp(0, P.DEFAULT_CLOSURES._replace(lead_frames=200))[0] == 1.0   # longer than the clip
+
+
 def test_level_dip_window_boundary():
     """A louder frame exactly `window` frames away counts; one frame further it does not."""
     for w in (3, 8):

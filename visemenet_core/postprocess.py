@@ -47,6 +47,18 @@
    shape 0.9145 -> 0.9148; training speakers shape 0.9449 -> 0.9448, false closures 0.562 ->
    0.568; looser gates (activation 0.3-0.4, joint 0.03-0.07, docs/model.md round 30) added up to
    6 Debian bilabials for up to 0.07 more false closures.
+4c. A closure the clip's trim cut off (round 33): in the clip's first LEAD_FRAMES frames an event
+   takes step 4b's weaker gates (DIP_ACT activation, DIP_JOINT joint evidence) whatever the
+   level. A recording trimmed tight to its first sound (game dialogue lines, IVR prompts: the
+   held-out Italian voice's "Prego ...", "Premere ...") starts at a P's release: the closure's
+   silence lay before the clip, so the network hears only the end of the evidence (MBP
+   activation 0.4-0.7 at frames 0-1 where a bilabial after a pause peaks at 0.9-1.0). On the
+   held-out Italian voice 38 of its 80 missed bilabials (of 1,371) were the first phone of the
+   clip; the step (the packaged stM2br's gates, 0.4 / 0.07) closed 22 of them: lip closure
+   0.942 -> 0.958, false closures 0.703 -> 0.701, shape 0.8423 -> 0.8424; the English dev and
+   training speakers keep every closure and their shape and rest (false closures 0.621 -> 0.623
+   and 0.557 -> 0.561). 3, 5 and 8 frames close the same bilabials; 3 keeps the step to the
+   clip's first 30 ms.
 5. Pauses: where the phoneme-group stage's silence posterior (a 90 ms moving mean) is at least
    PAUSE_SIL_P for PAUSE_MIN_RUN frames or more (200 ms; PAUSE_MIN_RUN_EDGE, 100 ms, where the run
    opens or closes the clip), every rig control is faded to 0 from PAUSE_LAG frames after the
@@ -114,6 +126,7 @@ DIP_DB = 6.5        # step 4b: a frame this much quieter (dB) than the loudest f
 DIP_WINDOW = 8      # ... this many frames on each side is a closure the audio shows; there ...
 DIP_ACT = 0.5       # ... an MBP activation of at least this ...
 DIP_JOINT = 0.07    # ... and activation x MBP group posterior of at least this make an event
+LEAD_FRAMES = 3     # step 4c: the clip's first frames, where step 4b's gates hold without a dip
 EVENT_CHANNELS = [CHANNEL_INDEX[c] for c in ("MBP", "lips_MMM")]
 PAUSE_SMOOTH = 9     # step 5: frames of the moving mean of the silence posterior ...
 PAUSE_SIL_P = 0.2    # ... at least this (a breath or a sniff leaves it hovering at 0.2-0.7) ...
@@ -146,6 +159,9 @@ class ClosureSettings(NamedTuple):
     dip_window: int = DIP_WINDOW            # frames each side where a louder frame must lie
     dip_act: float = DIP_ACT                # MBP activation at least, inside a dip ...
     dip_joint: float = DIP_JOINT            # ... and activation x group posterior at least
+    lead_frames: int = LEAD_FRAMES          # step 4c: the clip's first frames where the dip gates
+                                            # hold without a dip (a trim cut the closure off);
+                                            # 0: no lead events
 
 
 DEFAULT_CLOSURES = ClosureSettings()
@@ -252,9 +268,10 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
     """(T,) MBP activation probabilities and (T, 21) phoneme-group logits -> (T,) float32 closure
     track: 1 over each event (frames where both stages point to a bilabial, see step 4; with
     `level`, (T,) log frame energy in nats, also the weaker evidence inside a level dip, step
-    4b), held CLOSURE_EVENT_HOLD to settings.event_hold_max frames either side of its most
-    confident frame (half the run of evidence, within those bounds), ramped over
-    settings.event_ramp frames either side; 0 elsewhere."""
+    4b; the weaker evidence in the clip's first settings.lead_frames frames too, step 4c), held
+    CLOSURE_EVENT_HOLD to settings.event_hold_max frames either side of its most confident
+    frame (half the run of evidence, within those bounds), ramped over settings.event_ramp
+    frames either side; 0 elsewhere."""
     T = len(prob_mbp)
     track = np.zeros(T, np.float32)
     if T == 0:
@@ -262,9 +279,11 @@ def closure_events(prob_mbp: np.ndarray, group_logits: np.ndarray,
     group = group_posteriors(group_logits)[:, MBP_GROUP]
     joint = prob_mbp * group
     on = (prob_mbp >= settings.event_act) & (joint >= settings.event_joint)
+    weak = (prob_mbp >= settings.dip_act) & (joint >= settings.dip_joint)
     if level is not None and settings.dip_db > 0:
-        dip = level_dips(level, settings.dip_db, settings.dip_window)
-        on |= dip & (prob_mbp >= settings.dip_act) & (joint >= settings.dip_joint)
+        on |= level_dips(level, settings.dip_db, settings.dip_window) & weak
+    n = min(settings.lead_frames, T)        # step 4c: the clip starts at a release
+    on[:n] |= weak[:n]
     for a, b in zip(*true_runs(on)):
         centre = a + int(np.argmax(joint[a:b]))
         half = min(max(CLOSURE_EVENT_HOLD, (b - a) // 2), settings.event_hold_max)
