@@ -178,13 +178,15 @@ class GateFit(NamedTuple):
 def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -> GateFit:
     """start with the (event_act, event_joint) of GATE_GRID and the dip_act of DIP_ACT_GRID (dip
     events on at start's depth, or DIP_DB where start has them off: a record from before round 30;
-    lead events on, LEAD_FRAMES where start has them off: before round 33)
+    start itself with its lead events on, LEAD_FRAMES where it has them off: before round 33)
     that scores the best shape + closure + rest on cache, among those whose false closures stay
     within FALSE_SLACK of start's and, with check (CorpusCached rows: the second truth), whose lip
     closure there stays within CHECK_SLACK of start's, and, with robust (RobustCheck), that keep the install guard's
     degraded closures (start's own gates too); of the settings within 1e-4 of the best, the fewest
     false closures, then the nearest to start. Returns that choice (start where no setting
     passes: None) with check's scores under start and under it."""
+    if not start.lead_frames:       # a record from before round 33: fitted with its lead events on
+        start = start._replace(lead_frames=P.LEAD_FRAMES)
     base = kit(cache, closures=start)
     base_check = corpus_kit(check, start) if check else None
     start_miss = _robust_miss(robust, start)
@@ -192,11 +194,9 @@ def fit_gates(cache, start: P.ClosureSettings, log=print, check=(), robust=()) -
         f"({start.dip_db:g} dB): {_line(base)}{_check_line(base_check)}"
         f"{f'  (refused: {start_miss})' if start_miss else ''}")
     dip_db = start.dip_db or P.DIP_DB
-    lead = start.lead_frames or P.LEAD_FRAMES   # a record from before round 33: lead events on
     scored = [] if start_miss else [(start, base, base_check)]
     for (act, joint), dip_act in ((g, d) for g in GATE_GRID for d in DIP_ACT_GRID):
-        cs = start._replace(event_act=act, event_joint=joint, dip_act=dip_act, dip_db=dip_db,
-                            lead_frames=lead)
+        cs = start._replace(event_act=act, event_joint=joint, dip_act=dip_act, dip_db=dip_db)
         s = kit(cache, closures=cs)
         c = corpus_kit(check, cs) if check else None
         why = ""

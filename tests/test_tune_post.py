@@ -52,6 +52,10 @@ def test_a_low_peaking_bilabial_gets_the_gate_that_closes_it_and_no_false_closur
     assert got._replace(event_act=0.3, event_joint=0.12) == P.DEFAULT_CLOSURES   # only the gates
     # nothing to gain: the model's own gates stay
     assert fit_gates([_row((0.2, None))], P.DEFAULT_CLOSURES, log=lambda *_: None).closures == P.DEFAULT_CLOSURES
+    # a record from before the lead events (round 33) gets them with its own gates, even where
+    # the fit's truth has no clip-start bilabial to show them (the English dev set has none)
+    old = P.DEFAULT_CLOSURES._replace(lead_frames=0)
+    assert fit_gates([_row((0.2, None))], old, log=lambda *_: None).closures == P.DEFAULT_CLOSURES
 
 
 def test_a_model_file_carries_its_gates_and_the_pipeline_applies_them(tmp_path):
