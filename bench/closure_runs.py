@@ -13,6 +13,14 @@ phoneme-group stage's MBP posterior's peak, and the frame level's dip (nats: the
 level, +-2 frames, under the quieter of the loudest levels in the 120 ms either side), then the
 truth phones at the false runs' middle frames. Round 28 (docs/model.md): the events' true and
 false runs look alike on all three.
+
+Then the aligned M/B/P that no closed frame meets (the kit's missed lip closures), counted by
+where they stand (bilabial_context: the clip's first phone, after a pause, between vowels, beside
+a consonant, before a pause), with the same peaks over each one's +- 30 ms span. Round 33: 38 of
+the held-out Italian voice's 80 misses were the first phone of a clip trimmed to its P's release
+(postprocess step 4c). --labels reads gold alignments and the espeak_dtw route's own phones alike
+(realspeech.truth_rows); --speaker keeps one speaker.
+    .venv/bin/python bench/closure_runs.py --labels corpus/realspeech_debian2 --speaker asterisk-it-IT-m-Carlo
 """
 from __future__ import annotations
 
@@ -20,7 +28,7 @@ import argparse
 import os
 import sys
 from collections import Counter
-from typing import List, NamedTuple, Optional
+from typing import List, NamedTuple, Optional, Tuple
 
 import numpy as np
 
@@ -76,6 +84,70 @@ def closure_runs(row: "tune_post.Cached") -> List[ClosureRun]:
     return out
 
 
+VOWEL_KEYS = frozenset("AA AE AH AO AW AY EH ER EY IH IY OW OY UH UW".split())  # ARPAbet vowels
+CLIP_START_S = 0.1    # a bilabial that starts this soon after the clip's start is its first sound
+
+
+class Bilabial(NamedTuple):
+    """One aligned M/B/P and the network's evidence over its +- CLOSURE_SLACK_S span."""
+    start: float            # seconds: the phone's start in the clip
+    phone: str              # M, B or P (phone_key)
+    context: str            # bilabial_context
+    act_peak: float         # the MBP activation probability's peak over the span
+    group_peak: float       # the phoneme-group stage's MBP posterior's peak over the span
+
+
+def bilabial_context(phones, i: int) -> str:
+    """Where phones[i] stands: "clip start" (the clip's first sounding phone, starting within
+    CLIP_START_S: a trim cut its closure off), "after a pause" (a silence, or a gap of 10 ms or
+    more, before it), "between vowels", "before a pause", else "beside a consonant"."""
+    p = phones[i]
+    prev = next((q for q in reversed(phones[:i]) if mm.phone_key(q.label)), None)
+    if prev is None and p.start < CLIP_START_S:
+        return "clip start"
+    before = phones[i - 1] if i else None
+    if before is None or not mm.phone_key(before.label) or p.start - before.end >= 0.01:
+        return "after a pause"
+    after = phones[i + 1] if i + 1 < len(phones) else None
+    if after is None or not mm.phone_key(after.label):
+        return "before a pause"
+    if mm.phone_key(before.label) in VOWEL_KEYS and mm.phone_key(after.label) in VOWEL_KEYS:
+        return "between vowels"
+    return "beside a consonant"
+
+
+def bilabials(row: "tune_post.Cached") -> List[Tuple[bool, Bilabial]]:
+    """(missed, record) of every aligned M/B/P of one cached utterance, its curves post-processed
+    with its model's own settings."""
+    dense = P.to_dense(row.out, row.thresholds, row.closures, level=row.level)
+    closed = mm._closed(dense)
+    group = P.group_posteriors(row.out["z"])[:, P.MBP_GROUP]
+    act = np.asarray(row.out["a"])[:, CHANNEL_INDEX["MBP"]]
+    at = [i for i, p in enumerate(row.phones) if mm.phone_key(p.label) in mm.CLOSURE_PHONES]
+    spans = mm._bilabial_spans(row.phones, len(closed), mm.DENSE_FPS)    # the same order
+    out = []
+    for i, (a, b) in zip(at, spans):
+        p = row.phones[i]
+        out.append((not closed[a:b].any(),
+                    Bilabial(float(p.start), mm.phone_key(p.label), bilabial_context(row.phones, i),
+                                   float(act[a:b].max()) if b > a else 0.0,
+                                   float(group[a:b].max()) if b > a else 0.0)))
+    return out
+
+
+def missed_table(flagged) -> str:
+    """Per context: bilabials, missed, and the missed ones' activation and group peaks."""
+    contexts = sorted({m.context for _, m in flagged})
+    lines = ["| context | bilabials | missed | missed: MBP activation peak | MBP group posterior peak |",
+             "|---|---|---|---|---|"]
+    for c in sorted(contexts, key=lambda c: -sum(miss for miss, m in flagged if m.context == c)):
+        allc = [m for _, m in flagged if m.context == c]
+        miss = [m for x, m in flagged if x and m.context == c]
+        lines.append(f"| {c} | {len(allc)} | {len(miss)} | {_pct([m.act_peak for m in miss])} | "
+                     f"{_pct([m.group_peak for m in miss])} |")
+    return "\n".join(lines)
+
+
 def _pct(values) -> str:
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
@@ -109,18 +181,25 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--model", default=None, help="model file (default: the packaged one)")
     ap.add_argument("--labels", default="corpus/realspeech")
     ap.add_argument("--split", default="realspeech_dev")
+    ap.add_argument("--speaker", default=None, help="only this speaker's utterances (exact name)")
     a = ap.parse_args(argv)
     try:
-        labels = [ln for ln in realspeech.read_labels(a.labels, a.split) if ln.get("gold_phones")]
+        labels = [ln for ln in realspeech.read_labels(a.labels, a.split) if realspeech.truth_rows(ln)
+                  and (a.speaker is None or ln["speaker"] == a.speaker)]
     except FileNotFoundError as e:
         print(f"closure_runs: {e}", file=sys.stderr)
         return 2
     if not labels:
-        print(f"closure_runs: {a.labels}: no gold-labelled utterance in split {a.split}", file=sys.stderr)
+        print(f"closure_runs: {a.labels}: no utterance with truth in split {a.split}"
+              f"{f' for speaker {a.speaker!r}' if a.speaker else ''}", file=sys.stderr)
         return 2
-    runs = [r for row in tune_post.outputs(labels, a.model) for r in closure_runs(row)]
+    rows = list(tune_post.outputs(labels, a.model))
+    runs = [r for row in rows for r in closure_runs(row)]
     print(f"{len(labels)} utterances, {len(runs)} closure runs, {sum(not r.true for r in runs)} false")
     print(table(runs))
+    flagged = [x for row in rows for x in bilabials(row)]
+    print(f"\n{len(flagged)} aligned M/B/P, {sum(m for m, _ in flagged)} with no closed frame:")
+    print(missed_table(flagged))
     return 0
 
 

@@ -46,3 +46,28 @@ def test_runs_are_classed_as_the_kit_and_the_event_step_make_them():
     assert closure_runs.closure_runs(_row(0.5, 0.5, joint=0.05)) == []
     table = closure_runs.table(runs)
     assert "| false, events only | 1 |" in table and "false runs by truth phone: T 1" in table
+
+
+def test_bilabials_are_placed_by_context_and_flagged_missed_as_the_kit_counts_them():
+    ph = lambda *ps: [Phone(*p, "arpabet") for p in ps]
+    # a clip trimmed to its P's release; a P after a pause; an M between vowels; an M before a pause
+    phones = ph(("P", 0.02, 0.05), ("R", 0.05, 0.1), ("EH", 0.1, 0.3), ("sil", 0.3, 0.5),
+                ("P", 0.5, 0.55), ("AA", 0.55, 0.7), ("M", 0.7, 0.75), ("AA", 0.75, 0.9),
+                ("M", 0.9, 0.95))
+    assert [closure_runs.bilabial_context(phones, i) for i in (0, 4, 6, 8)] == [
+        "clip start", "after a pause", "between vowels", "before a pause"]
+    # a clip with leading silence: its first P follows a pause, it does not start the clip
+    late = ph(("sil", 0.0, 0.3), ("P", 0.3, 0.35), ("S", 0.35, 0.4))
+    assert closure_runs.bilabial_context(late, 1) == "after a pause"
+    assert closure_runs.bilabial_context(ph(("AA", 0.0, 0.2), ("B", 0.2, 0.25), ("S", 0.25, 0.4)), 1) == "beside a consonant"
+    # the M closed by its activation, the T row's lone bilabial missed: the kit's own count
+    row = _row(0.95, 0.5)
+    flagged = closure_runs.bilabials(row)
+    assert [(miss, b.phone, b.context) for miss, b in flagged] == [(False, "M", "between vowels")]
+    weak = _row(0.5, 0.5, joint=0.05)
+    [(miss, b)] = closure_runs.bilabials(weak)
+    assert miss and abs(b.act_peak - 0.5) < 1e-6 and b.start == 0.3
+    k = mm.measure_curves(weak.phones, P.to_dense(weak.out, weak.thresholds, weak.closures, level=weak.level))
+    assert k.closure_hit == 0 and k.closure_n == 1
+    table = closure_runs.missed_table(flagged + [(miss, b)])
+    assert "| between vowels | 2 | 1 |" in table
