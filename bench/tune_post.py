@@ -260,6 +260,9 @@ def main(argv=None) -> int:
         ap.error("--write needs --model MODEL.json (the model whose gates to fit)")
     if a.write and os.path.abspath(a.write) == os.path.abspath(a.model):
         ap.error("--write must name a new file, not the model itself")
+    if a.write and not os.path.isdir(os.path.dirname(os.path.abspath(a.write))):
+        ap.error(f"--write {a.write}: its folder does not exist; create it first (checked before "
+                 f"the minutes of scoring)")
     if a.robust and not a.write:
         ap.error("--robust goes with --write (it is a condition of the gate fit)")
     try:
@@ -297,13 +300,15 @@ def main(argv=None) -> int:
                   f"install guard's degradations", file=sys.stderr)
             return 1
         best, fitted = fit.closures, _check_line(fit.check_fitted)
-        model_io.save_copy(a.model, a.write, {"closures": best._asdict()},
-                           {"closures": f"bench/tune_post.py --labels {a.labels} --split {a.split} "
-                                        f"{f'--corpus {a.corpus} ' if a.corpus else ''}"
-                                        f"{'--robust ' if a.robust else ''}"
-                                        f"--write: act {best.event_act:g}, joint {best.event_joint:g}, "
-                                        f"dip act {best.dip_act:g}"
-                                        f"{fitted}"})
+        how = (f"bench/tune_post.py --labels {a.labels} --split {a.split} "
+               f"{f'--corpus {a.corpus} ' if a.corpus else ''}{'--robust ' if a.robust else ''}"
+               f"--write: act {best.event_act:g}, joint {best.event_joint:g}, "
+               f"dip act {best.dip_act:g}{fitted}")
+        try:
+            model_io.save_copy(a.model, a.write, {"closures": best._asdict()}, {"closures": how})
+        except OSError as e:            # safe_io.OutputError names the file and what to do
+            print(f"tune_post: {e}", file=sys.stderr)
+            return 2
         print(f"wrote {a.write}: event_act {best.event_act:g}, event_joint {best.event_joint:g}, "
               f"dip_act {best.dip_act:g}")
         if check:

@@ -89,6 +89,12 @@ def test_the_cli_refuses_write_without_a_model_in_one_line(tmp_path):
                         str(tmp_path / "o.json")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "--write needs --model" in r.stderr.strip().splitlines()[-1]
+    # a --write folder that does not exist is refused before any scoring, in one line
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "bench", "tune_post.py"), "--model",
+                        model_io.default_path(), "--write", str(tmp_path / "no" / "o.json")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "its folder does not exist" in r.stderr.strip().splitlines()[-1]
 
 
 def _corpus(tmp_path, groups):
