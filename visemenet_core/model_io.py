@@ -340,9 +340,9 @@ def load(path: Optional[str] = None) -> Model:
 def _closures(doc: Optional[Dict], path: str) -> ClosureSettings:
     """The file's "closures" object -> ClosureSettings (fields it leaves out: the defaults, except
     that a record without "dip_db" or "lead_frames" gets 0: it was tuned before round 30's dip
-    events or round 33's lead events existed, and later defaults must not move a tuned model); each value a number >= 0 of its default's type (a
-    whole number for the frame counts). No record at all: the defaults, as a freshly trained
-    model has."""
+    events or round 33's lead events existed, and later defaults must not move a tuned model);
+    each value a number >= 0 of its default's type (a whole number for the frame counts). No
+    record at all: the defaults, as a freshly trained model has."""
     if doc is None:
         return DEFAULT_CLOSURES
     if not isinstance(doc, dict):
