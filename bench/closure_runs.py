@@ -28,7 +28,7 @@ import argparse
 import os
 import sys
 from collections import Counter
-from typing import List, NamedTuple, Optional, Tuple
+from typing import List, NamedTuple, Optional
 
 import numpy as np
 
@@ -90,6 +90,7 @@ CLIP_START_S = 0.1    # a bilabial that starts this soon after the clip's start 
 
 class Bilabial(NamedTuple):
     """One aligned M/B/P and the network's evidence over its +- CLOSURE_SLACK_S span."""
+    missed: bool            # no closed frame in the span (the kit counts its lip closure missed)
     start: float            # seconds: the phone's start in the clip
     phone: str              # M, B or P (phone_key)
     context: str            # bilabial_context
@@ -116,9 +117,9 @@ def bilabial_context(phones, i: int) -> str:
     return "beside a consonant"
 
 
-def bilabials(row: "tune_post.Cached") -> List[Tuple[bool, Bilabial]]:
-    """(missed, record) of every aligned M/B/P of one cached utterance, its curves post-processed
-    with its model's own settings."""
+def bilabials(row: "tune_post.Cached") -> List[Bilabial]:
+    """Every aligned M/B/P of one cached utterance, its curves post-processed with its model's
+    own settings."""
     dense = P.to_dense(row.out, row.thresholds, row.closures, level=row.level)
     closed = mm._closed(dense)
     group = P.group_posteriors(row.out["z"])[:, P.MBP_GROUP]
@@ -128,21 +129,21 @@ def bilabials(row: "tune_post.Cached") -> List[Tuple[bool, Bilabial]]:
     out = []
     for i, (a, b) in zip(at, spans):
         p = row.phones[i]
-        out.append((not closed[a:b].any(),
-                    Bilabial(float(p.start), mm.phone_key(p.label), bilabial_context(row.phones, i),
-                                   float(act[a:b].max()) if b > a else 0.0,
-                                   float(group[a:b].max()) if b > a else 0.0)))
+        out.append(Bilabial(not closed[a:b].any(), float(p.start), mm.phone_key(p.label),
+                            bilabial_context(row.phones, i),
+                            float(act[a:b].max()) if b > a else 0.0,
+                            float(group[a:b].max()) if b > a else 0.0))
     return out
 
 
-def missed_table(flagged) -> str:
+def missed_table(found: List[Bilabial]) -> str:
     """Per context: bilabials, missed, and the missed ones' activation and group peaks."""
-    contexts = sorted({m.context for _, m in flagged})
+    contexts = sorted({m.context for m in found})
     lines = ["| context | bilabials | missed | missed: MBP activation peak | MBP group posterior peak |",
              "|---|---|---|---|---|"]
-    for c in sorted(contexts, key=lambda c: -sum(miss for miss, m in flagged if m.context == c)):
-        allc = [m for _, m in flagged if m.context == c]
-        miss = [m for x, m in flagged if x and m.context == c]
+    for c in sorted(contexts, key=lambda c: -sum(m.missed for m in found if m.context == c)):
+        allc = [m for m in found if m.context == c]
+        miss = [m for m in allc if m.missed]
         lines.append(f"| {c} | {len(allc)} | {len(miss)} | {_pct([m.act_peak for m in miss])} | "
                      f"{_pct([m.group_peak for m in miss])} |")
     return "\n".join(lines)
@@ -197,9 +198,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     runs = [r for row in rows for r in closure_runs(row)]
     print(f"{len(labels)} utterances, {len(runs)} closure runs, {sum(not r.true for r in runs)} false")
     print(table(runs))
-    flagged = [x for row in rows for x in bilabials(row)]
-    print(f"\n{len(flagged)} aligned M/B/P, {sum(m for m, _ in flagged)} with no closed frame:")
-    print(missed_table(flagged))
+    found = [b for row in rows for b in bilabials(row)]
+    print(f"\n{len(found)} aligned M/B/P, {sum(b.missed for b in found)} with no closed frame:")
+    print(missed_table(found))
     return 0
 
 

@@ -62,12 +62,12 @@ def test_bilabials_are_placed_by_context_and_flagged_missed_as_the_kit_counts_th
     assert closure_runs.bilabial_context(ph(("AA", 0.0, 0.2), ("B", 0.2, 0.25), ("S", 0.25, 0.4)), 1) == "beside a consonant"
     # the M closed by its activation, the T row's lone bilabial missed: the kit's own count
     row = _row(0.95, 0.5)
-    flagged = closure_runs.bilabials(row)
-    assert [(miss, b.phone, b.context) for miss, b in flagged] == [(False, "M", "between vowels")]
+    found = closure_runs.bilabials(row)
+    assert [(b.missed, b.phone, b.context) for b in found] == [(False, "M", "between vowels")]
     weak = _row(0.5, 0.5, joint=0.05)
-    [(miss, b)] = closure_runs.bilabials(weak)
-    assert miss and abs(b.act_peak - 0.5) < 1e-6 and b.start == 0.3
+    [b] = closure_runs.bilabials(weak)
+    assert b.missed and abs(b.act_peak - 0.5) < 1e-6 and b.start == 0.3
     k = mm.measure_curves(weak.phones, P.to_dense(weak.out, weak.thresholds, weak.closures, level=weak.level))
     assert k.closure_hit == 0 and k.closure_n == 1
-    table = closure_runs.missed_table(flagged + [(miss, b)])
+    table = closure_runs.missed_table(found + [b])
     assert "| between vowels | 2 | 1 |" in table
