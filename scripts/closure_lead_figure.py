@@ -19,11 +19,13 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "bench"))
 
 from visemenet_core import features, mouth_measures as mm, pipeline, postprocess as P  # noqa: E402
 from visemenet_core.audio import load  # noqa: E402
 from visemenet_core.schema import CHANNEL_INDEX  # noqa: E402
 from visemenet_core.training.corpus import realspeech  # noqa: E402
+from closure_runs import bilabial_context  # noqa: E402
 
 SECONDS = 0.25
 MBP = CHANNEL_INDEX["MBP"]
@@ -48,9 +50,12 @@ def main():
         rows = realspeech.truth_rows(ln) if ln["speaker"] == a.speaker else None
         if not rows:
             continue
-        phones = [p for p in realspeech.phones_of(rows) if mm.phone_key(p.label)]
-        if not phones or mm.phone_key(phones[0].label) not in mm.CLOSURE_PHONES or phones[0].start >= 0.1:
+        allp = realspeech.phones_of(rows)
+        first = next((i for i, p in enumerate(allp) if mm.phone_key(p.label)), None)
+        if (first is None or mm.phone_key(allp[first].label) not in mm.CLOSURE_PHONES
+                or bilabial_context(allp, first) != "clip start"):
             continue
+        phones = [p for p in allp if mm.phone_key(p.label)]
         feats = features.compute(load(realspeech.audio_path(ln)).samples)
         out = eng.run(feats, outputs=("z", "a", "v", "j"))
         level = features.level(feats)
